@@ -1,0 +1,16 @@
+add_library(mgps_core
+  binary_io.cc
+  camera.cc
+  error.cc
+  features.cc
+  image_io.cc
+  log.cc
+  matching.cc
+  options.cc
+  progress.cc
+  rigid2.cc
+  rigid_fit.cc
+)
+target_include_directories(mgps_core PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(mgps_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} Threads::Threads)
+target_include_directories(mgps_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})

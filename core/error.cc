@@ -1,0 +1,8 @@
+#include "core/error.h"
+
+namespace mgps {
+
+FileError::FileError(const std::string& path, const std::string& problem)
+    : std::runtime_error(path + ": " + problem), path_(path) {}
+
+}  // namespace mgps

@@ -1,0 +1,173 @@
+#include "core/features.h"
+
+#include <algorithm>
+#include <cmath>
+#include <iostream>
+
+#include <opencv2/features2d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "core/binary_io.h"
+#include "core/error.h"
+
+namespace mgps {
+namespace {
+
+constexpr char kFeatMagic[8] = {'M', 'G', 'P', 'S', 'F', 'E', 'A', 'T'};
+constexpr uint32_t kFeatVersion = 1;
+constexpr uint32_t kEncodingFloat = 0;
+constexpr uint32_t kEncodingUint8 = 1;
+constexpr float kUint8Scale = 512.0f;
+
+void NormalizeRows(cv::Mat* m) {
+  for (int r = 0; r < m->rows; ++r) {
+    cv::Mat row = m->row(r);
+    const double n = cv::norm(row);
+    if (n > 0) row /= n;
+  }
+}
+
+}  // namespace
+
+bool SiftOptions::Check() const {
+  auto fail = [](const char* what) {
+    std::cerr << "sift options: " << what << "\n";
+    return false;
+  };
+  if (!(downscale > 0.0 && downscale <= 2.0)) return fail("downscale must be in (0, 2]");
+  if (max_features < 0) return fail("max_features must be >= 0");
+  if (octave_layers < 1) return fail("octave_layers must be >= 1");
+  if (!(contrast_threshold > 0)) return fail("contrast_threshold must be positive");
+  if (!(edge_threshold > 0)) return fail("edge_threshold must be positive");
+  if (!(sigma > 0)) return fail("sigma must be positive");
+  return true;
+}
+
+FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {
+  CV_Assert(gray.channels() == 1);
+  cv::Mat image8;
+  if (gray.depth() == CV_16U) {
+    gray.convertTo(image8, CV_8U, 1.0 / 257.0);
+  } else {
+    image8 = gray;
+  }
+  cv::Mat small;
+  if (options.downscale == 1.0) {
+    small = image8;
+  } else {
+    cv::resize(image8, small, cv::Size(), options.downscale, options.downscale,
+               options.downscale < 1.0 ? cv::INTER_AREA : cv::INTER_LINEAR);
+  }
+  auto sift = cv::SIFT::create(options.max_features, options.octave_layers,
+                               options.contrast_threshold, options.edge_threshold, options.sigma);
+  std::vector<cv::KeyPoint> kps;
+  cv::Mat desc;
+  sift->detectAndCompute(small, cv::noArray(), kps, desc);
+
+  FeatureSet out;
+  out.keypoints.reserve(kps.size());
+  // Pixel centres at integers: full = (small + 0.5) / s - 0.5.
+  const float s = static_cast<float>(options.downscale);
+  for (const cv::KeyPoint& k : kps) {
+    Keypoint kp;
+    kp.x = (k.pt.x + 0.5f) / s - 0.5f;
+    kp.y = (k.pt.y + 0.5f) / s - 0.5f;
+    // OpenCV's degrees already turn with the x-right/y-down convention of Rigid2 (tested).
+    kp.angle = static_cast<float>(k.angle * M_PI / 180.0);
+    kp.angle = static_cast<float>(std::remainder(kp.angle, 2.0 * M_PI));
+    kp.scale = k.size / s;
+    kp.response = k.response;
+    out.keypoints.push_back(kp);
+  }
+  desc.convertTo(out.descriptors, CV_32F);
+  if (out.descriptors.empty()) out.descriptors = cv::Mat(0, 128, CV_32F);
+  NormalizeRows(&out.descriptors);
+  return out;
+}
+
+void WriteFeatures(const std::string& path, const FeatureSet& features) {
+  const uint32_t n = static_cast<uint32_t>(features.keypoints.size());
+  const uint32_t dim = static_cast<uint32_t>(features.descriptors.cols);
+  if (static_cast<uint32_t>(features.descriptors.rows) != n)
+    throw FileError(path, "descriptor rows do not match keypoint count");
+  CV_Assert(features.descriptors.empty() || features.descriptors.type() == CV_32F);
+  // uint8 when every value fits 512 * v in [0, 255] (SIFT clamps components at 0.2).
+  bool fits_uint8 = true;
+  for (int r = 0; r < features.descriptors.rows && fits_uint8; ++r) {
+    const float* row = features.descriptors.ptr<float>(r);
+    for (uint32_t c = 0; c < dim; ++c) {
+      if (row[c] < 0.0f || row[c] * kUint8Scale > 255.5f) {
+        fits_uint8 = false;
+        break;
+      }
+    }
+  }
+  ByteWriter w;
+  w.Put<uint32_t>(n);
+  w.Put<uint32_t>(dim);
+  w.Put<uint32_t>(fits_uint8 ? kEncodingUint8 : kEncodingFloat);
+  w.Put<uint32_t>(0);
+  for (const Keypoint& k : features.keypoints) {
+    w.Put(k.x);
+    w.Put(k.y);
+    w.Put(k.angle);
+    w.Put(k.scale);
+    w.Put(k.response);
+  }
+  for (uint32_t r = 0; r < n; ++r) {
+    const float* row = features.descriptors.ptr<float>(static_cast<int>(r));
+    if (fits_uint8) {
+      std::vector<uint8_t> q(dim);
+      for (uint32_t c = 0; c < dim; ++c)
+        q[c] = static_cast<uint8_t>(std::min(255.0f, std::round(row[c] * kUint8Scale)));
+      w.PutBytes(q.data(), q.size());
+    } else {
+      w.PutBytes(row, dim * sizeof(float));
+    }
+  }
+  WriteBinaryFile(path, kFeatMagic, kFeatVersion, w.bytes());
+}
+
+FeatureSet ReadFeatures(const std::string& path) {
+  const std::string payload = ReadBinaryFile(path, kFeatMagic, kFeatVersion, kFeatVersion);
+  ByteReader r(path, payload.data(), payload.size());
+  const uint32_t n = r.Get<uint32_t>();
+  const uint32_t dim = r.Get<uint32_t>();
+  const uint32_t encoding = r.Get<uint32_t>();
+  r.Get<uint32_t>();
+  if (encoding != kEncodingFloat && encoding != kEncodingUint8)
+    throw FileError(path, "unknown descriptor encoding " + std::to_string(encoding));
+  if (dim == 0 || dim > 4096) throw FileError(path, "bad descriptor dimension " + std::to_string(dim));
+  const uint64_t value_size = encoding == kEncodingUint8 ? 1 : 4;
+  const uint64_t expected = uint64_t(n) * (5 * sizeof(float) + dim * value_size);
+  if (expected != r.remaining())
+    throw FileError(path, "size does not match " + std::to_string(n) + " features of dim " +
+                              std::to_string(dim));
+  FeatureSet out;
+  out.keypoints.resize(n);
+  for (Keypoint& k : out.keypoints) {
+    k.x = r.Get<float>();
+    k.y = r.Get<float>();
+    k.angle = r.Get<float>();
+    k.scale = r.Get<float>();
+    k.response = r.Get<float>();
+    if (!std::isfinite(k.x) || !std::isfinite(k.y) || !std::isfinite(k.angle) ||
+        !std::isfinite(k.scale))
+      throw FileError(path, "non-finite keypoint value");
+  }
+  out.descriptors.create(static_cast<int>(n), static_cast<int>(dim), CV_32F);
+  std::vector<uint8_t> q(dim);
+  for (uint32_t i = 0; i < n; ++i) {
+    float* row = out.descriptors.ptr<float>(static_cast<int>(i));
+    if (encoding == kEncodingUint8) {
+      r.GetBytes(q.data(), dim);
+      for (uint32_t c = 0; c < dim; ++c) row[c] = q[c] / kUint8Scale;
+    } else {
+      r.GetBytes(row, dim * sizeof(float));
+    }
+  }
+  if (encoding == kEncodingUint8) NormalizeRows(&out.descriptors);
+  return out;
+}
+
+}  // namespace mgps

@@ -1,0 +1,66 @@
+// SIFT features of a frame and their `.feat` file.
+//
+// Paper settings (section "Database Construction"): OpenCV SIFT on the frame downscaled by 0.5,
+// keypoints reported in full-resolution pixel coordinates, descriptors L2-normalised.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+namespace mgps {
+
+// One keypoint in full-resolution frame pixels (pixel centres at integers, x right, y down).
+struct Keypoint {
+  float x = 0.0f;
+  float y = 0.0f;
+  // Orientation in radians, counter-clockwise in x-right/y-down axes: rotating the frame content
+  // by +a (p' = R(a) p) adds a to it.
+  float angle = 0.0f;
+  // Feature diameter in full-resolution pixels (OpenCV KeyPoint::size / downscale).
+  float scale = 0.0f;
+  // Detector response (DoG contrast).
+  float response = 0.0f;
+};
+
+// The features of one frame: keypoints and a row of descriptor per keypoint.
+struct FeatureSet {
+  std::vector<Keypoint> keypoints;
+  // N x D, CV_32F, each row of unit L2 norm (D = 128 for SIFT).
+  cv::Mat descriptors;
+
+  size_t size() const { return keypoints.size(); }
+  int dim() const { return descriptors.cols; }
+};
+
+struct SiftOptions {
+  // Frame scale at which SIFT runs (paper: 0.5); keypoints are mapped back to full resolution.
+  double downscale = 0.5;
+  // Keep at most this many strongest features (0 = all).
+  int max_features = 0;
+  // Scale-space layers per octave (Lowe: 3).
+  int octave_layers = 3;
+  // DoG contrast threshold (OpenCV default 0.04).
+  double contrast_threshold = 0.04;
+  // Edge response threshold (OpenCV default 10).
+  double edge_threshold = 10.0;
+  // Gaussian sigma of the base octave (Lowe: 1.6).
+  double sigma = 1.6;
+
+  bool Check() const;
+};
+
+// SIFT on an 8-bit (or 16-bit, scaled down) single-channel image. Deterministic.
+FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options);
+
+// `.feat` file: the common header (magic "MGPSFEAT", version 1), then
+//   uint32 n, uint32 dim, uint32 descriptor_encoding (0 = float32, 1 = uint8 of 512 * unit value),
+//   uint32 reserved, n x {float x, y, angle, scale, response}, n x dim descriptor values.
+// SIFT descriptors are stored as uint8 (their native precision in OpenCV); others as float32.
+void WriteFeatures(const std::string& path, const FeatureSet& features);
+// Throws FileError on a missing, foreign, truncated, corrupt or wrong-version file.
+FeatureSet ReadFeatures(const std::string& path);
+
+}  // namespace mgps

@@ -1,0 +1,52 @@
+// A parallel loop over independent items (frames) on a fixed number of threads.
+#pragma once
+
+#include <algorithm>
+#include <atomic>
+#include <cstddef>
+#include <exception>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+namespace mgps {
+
+// Threads to use for `requested` (0 = all hardware threads).
+inline int ResolveThreads(int requested) {
+  if (requested > 0) return requested;
+  return std::max(1u, std::thread::hardware_concurrency());
+}
+
+// Calls fn(i) for i in [0, n) on `threads` threads, items handed out one at a time. The first
+// exception thrown by any call is rethrown here after all threads stop.
+template <typename Fn>
+void ParallelFor(size_t n, int threads, Fn&& fn) {
+  threads = std::min<int>(ResolveThreads(threads), static_cast<int>(std::max<size_t>(n, 1)));
+  if (threads <= 1) {
+    for (size_t i = 0; i < n; ++i) fn(i);
+    return;
+  }
+  std::atomic<size_t> next{0};
+  std::atomic<bool> failed{false};
+  std::exception_ptr error;
+  std::mutex error_mutex;
+  auto worker = [&]() {
+    while (!failed) {
+      const size_t i = next++;
+      if (i >= n) break;
+      try {
+        fn(i);
+      } catch (...) {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (!error) error = std::current_exception();
+        failed = true;
+      }
+    }
+  };
+  std::vector<std::thread> pool;
+  for (int t = 0; t < threads; ++t) pool.emplace_back(worker);
+  for (auto& th : pool) th.join();
+  if (error) std::rethrow_exception(error);
+}
+
+}  // namespace mgps

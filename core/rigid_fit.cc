@@ -1,0 +1,125 @@
+#include "core/rigid_fit.h"
+
+#include <cmath>
+#include <iostream>
+#include <random>
+
+namespace mgps {
+
+Rigid2 FitRigid2(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst) {
+  const size_t n = src.size();
+  Eigen::Vector2d ms = Eigen::Vector2d::Zero(), md = Eigen::Vector2d::Zero();
+  for (size_t i = 0; i < n; ++i) {
+    ms += src[i];
+    md += dst[i];
+  }
+  ms /= static_cast<double>(n);
+  md /= static_cast<double>(n);
+  double sxx = 0, sxy = 0;  // sum of dot and cross products of centred points
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d a = src[i] - ms, b = dst[i] - md;
+    sxx += a.dot(b);
+    sxy += a.x() * b.y() - a.y() * b.x();
+  }
+  const double theta = std::atan2(sxy, sxx);
+  Rigid2 t(theta, Eigen::Vector2d::Zero());
+  t.t = md - t.R() * ms;
+  return t;
+}
+
+bool RansacOptions::Check() const {
+  if (!(threshold > 0)) {
+    std::cerr << "ransac: threshold must be positive\n";
+    return false;
+  }
+  if (max_iterations < 1) {
+    std::cerr << "ransac: max_iterations must be >= 1\n";
+    return false;
+  }
+  if (!(confidence > 0 && confidence < 1)) {
+    std::cerr << "ransac: confidence must be in (0, 1)\n";
+    return false;
+  }
+  if (min_inliers < 2) {
+    std::cerr << "ransac: min_inliers must be >= 2\n";
+    return false;
+  }
+  return true;
+}
+
+namespace {
+
+std::vector<int> CollectInliers(const std::vector<Eigen::Vector2d>& src,
+                                const std::vector<Eigen::Vector2d>& dst, const Rigid2& model,
+                                double threshold2) {
+  std::vector<int> inliers;
+  const Eigen::Matrix2d r = model.R();
+  for (size_t i = 0; i < src.size(); ++i) {
+    if ((r * src[i] + model.t - dst[i]).squaredNorm() <= threshold2)
+      inliers.push_back(static_cast<int>(i));
+  }
+  return inliers;
+}
+
+Rigid2 FitSubset(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst,
+                 const std::vector<int>& idx) {
+  std::vector<Eigen::Vector2d> a, b;
+  a.reserve(idx.size());
+  b.reserve(idx.size());
+  for (int i : idx) {
+    a.push_back(src[i]);
+    b.push_back(dst[i]);
+  }
+  return FitRigid2(a, b);
+}
+
+}  // namespace
+
+RansacResult RansacRigid2(const std::vector<Eigen::Vector2d>& src,
+                          const std::vector<Eigen::Vector2d>& dst, const RansacOptions& options) {
+  RansacResult result;
+  const int n = static_cast<int>(src.size());
+  if (n < 2 || n < options.min_inliers) return result;
+  std::mt19937_64 rng(options.seed);
+  std::uniform_int_distribution<int> pick(0, n - 1);
+  const double threshold2 = options.threshold * options.threshold;
+  std::vector<int> best;
+  int iterations = options.max_iterations;
+  for (int it = 0; it < iterations; ++it) {
+    const int i = pick(rng);
+    int j = pick(rng);
+    if (i == j) continue;
+    const Eigen::Vector2d ds = src[j] - src[i], dd = dst[j] - dst[i];
+    // Rigid: the two distances must agree; skip degenerate or inconsistent samples early.
+    if (ds.squaredNorm() < 1e-6 || std::abs(ds.norm() - dd.norm()) > 2.0 * options.threshold) continue;
+    const double theta = std::atan2(dd.y(), dd.x()) - std::atan2(ds.y(), ds.x());
+    Rigid2 model(theta, Eigen::Vector2d::Zero());
+    model.t = dst[i] - model.R() * src[i];
+    std::vector<int> inliers = CollectInliers(src, dst, model, threshold2);
+    if (inliers.size() > best.size()) {
+      best = std::move(inliers);
+      const double w = static_cast<double>(best.size()) / n;
+      const double p_fail = 1.0 - w * w;
+      if (p_fail <= 0) break;
+      const double needed = std::log(1.0 - options.confidence) / std::log(p_fail);
+      if (needed < iterations) iterations = std::max(it + 1, static_cast<int>(std::ceil(needed)));
+    }
+  }
+  if (static_cast<int>(best.size()) < std::max(2, options.min_inliers)) return result;
+  Rigid2 model = FitSubset(src, dst, best);
+  std::vector<int> refined = CollectInliers(src, dst, model, threshold2);
+  if (refined.size() >= best.size()) {
+    best = std::move(refined);
+    model = FitSubset(src, dst, best);
+  }
+  if (static_cast<int>(best.size()) < options.min_inliers) return result;
+  double sum2 = 0;
+  for (int i : best) sum2 += (model * src[i] - dst[i]).squaredNorm();
+  result.success = true;
+  result.model = model;
+  result.rms = std::sqrt(sum2 / best.size());
+  result.inliers = std::move(best);
+  return result;
+}
+
+}  // namespace mgps

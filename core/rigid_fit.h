@@ -1,0 +1,46 @@
+// Least-squares and RANSAC fits of a 2D rigid transform to point correspondences.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "core/rigid2.h"
+
+namespace mgps {
+
+// The rigid transform minimising sum |dst_i - T src_i|^2 (2D Procrustes, no scale).
+// Requires at least 2 correspondences.
+Rigid2 FitRigid2(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst);
+
+struct RansacOptions {
+  // Inlier threshold on |dst - T src|, in dst units (pixels).
+  double threshold = 3.0;
+  // Upper bound on hypotheses.
+  int max_iterations = 1000;
+  // Stop early once this confidence of having seen an all-inlier sample is reached.
+  double confidence = 0.999;
+  // A model needs at least this many inliers to be returned as a success.
+  int min_inliers = 8;
+  // Seed of the sampler (deterministic results).
+  uint64_t seed = 0;
+
+  bool Check() const;
+};
+
+struct RansacResult {
+  bool success = false;
+  // dst_from_src, refit by least squares on the inliers.
+  Rigid2 model;
+  // Indices into the correspondence lists.
+  std::vector<int> inliers;
+  // Root mean square residual of the inliers after the refit.
+  double rms = 0.0;
+};
+
+// 2-point RANSAC for dst = T src, then refit on the inliers (and re-collect them once).
+RansacResult RansacRigid2(const std::vector<Eigen::Vector2d>& src,
+                          const std::vector<Eigen::Vector2d>& dst, const RansacOptions& options);
+
+}  // namespace mgps

@@ -1,0 +1,208 @@
+#include "datasets/datasets_commands.h"
+
+#include <cstdio>
+#include <filesystem>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/image_io.h"
+#include "core/log.h"
+#include "core/options.h"
+#include "core/progress.h"
+#include "datasets/capture.h"
+#include "datasets/feature_stage.h"
+#include "datasets/microgps.h"
+#include "datasets/synth.h"
+#include "datasets/texture.h"
+#include "datasets/texture_sheet.h"
+
+namespace mgps {
+namespace fs = std::filesystem;
+
+namespace {
+
+// "1.0x2.5" -> (1.0, 2.5)
+void ParseArea(const std::string& text, double* w, double* h) {
+  const size_t x = text.find_first_of("xX");
+  char* end = nullptr;
+  if (x == std::string::npos) throw UsageError("--area: expected WIDTHxHEIGHT in metres, got '" + text + "'");
+  const std::string a = text.substr(0, x), b = text.substr(x + 1);
+  *w = std::strtod(a.c_str(), &end);
+  if (a.empty() || *end) throw UsageError("--area: bad width '" + a + "'");
+  *h = std::strtod(b.c_str(), &end);
+  if (b.empty() || *end) throw UsageError("--area: bad height '" + b + "'");
+}
+
+std::string Fixed(double v, int digits) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
+  return buf;
+}
+
+}  // namespace
+
+int SynthCommand(int argc, const char* const* argv) {
+  SynthOptions o;
+  std::string out, area = "1.0x1.0";
+  bool all_effects = true;
+  std::string families;
+  for (TextureFamily f : AllTextureFamilies()) families += (families.empty() ? "" : ", ") + TextureFamilyName(f);
+  ArgParser p("mgps synth --texture NAME --area WxH --seed N --out CAPTURE_DIR [options]",
+              "Generates a synthetic capture folder (images, capture.json, frames.csv with exact\n"
+              "ground truth) over procedural ground. --session database (default) writes the\n"
+              "zig-zag mapping sweep; --session test writes a test session of the SAME ground\n"
+              "(same --texture/--area/--seed) on another day: a different path crossing the\n"
+              "sweeps with any heading, other exposure and gamma, wear and leaves. Each session\n"
+              "goes to its own --out folder, e.g. data/asphalt/database and data/asphalt/test.\n"
+              "Textures: " + families + ".");
+  p.AddRequired("out", &out, "output capture folder");
+  p.Add("texture", &o.texture, "texture family");
+  p.Add("photo", &o.photo, "use this photograph as the ground instead of a texture");
+  p.Add("photo-mm-per-px", &o.photo_mm_per_px, "ground mm per photo pixel");
+  p.Add("area", &area, "mapped area WIDTHxHEIGHT in metres");
+  p.Add("seed", &o.seed, "seed of the ground (sessions of one seed share the ground)");
+  p.Add("session", &o.session, "database or test");
+  p.Add("width", &o.width, "frame width, px");
+  p.Add("height", &o.height, "frame height, px");
+  p.Add("mm-per-px", &o.mm_per_px, "ground mm per pixel at the nominal height");
+  p.Add("camera-height-mm", &o.camera_height_mm, "nominal camera height, mm");
+  p.Add("overlap-along", &o.overlap_along, "fraction of a frame shared with the next along a sweep");
+  p.Add("overlap-across", &o.overlap_across, "fraction of a frame shared between sweeps");
+  p.Add("heading-jitter-deg", &o.heading_jitter_deg, "heading noise, degrees (std)");
+  p.Add("position-jitter-mm", &o.position_jitter_mm, "position noise, mm (std)");
+  p.Add("height-jitter", &o.height_jitter, "camera height (scale) noise, relative std");
+  p.Add("speed-mm-s", &o.speed_mm_s, "cart speed, mm/s (timestamps)");
+  p.Add("supersample", &o.supersample, "anti-aliasing samples per pixel side");
+  p.Add("image-format", &o.image_format, "png, pgm or tif");
+  p.Add("threads", &o.threads, "rendering threads (0 = all)");
+  p.Add("effects", &all_effects, "camera effects on (--no-effects switches all off)");
+  p.Add("distortion", &o.effects.distortion, "lens distortion");
+  p.Add("k1", &o.effects.k1, "radial distortion k1");
+  p.Add("k2", &o.effects.k2, "radial distortion k2");
+  p.Add("vignetting", &o.effects.vignetting, "ring-light vignetting");
+  p.Add("vignetting-strength", &o.effects.vignetting_strength, "brightness lost in the corners");
+  p.Add("exposure", &o.effects.exposure, "per-frame exposure drift");
+  p.Add("exposure-jitter", &o.effects.exposure_jitter, "exposure drift, relative std");
+  p.Add("noise", &o.effects.noise, "sensor noise");
+  p.Add("read-noise", &o.effects.read_noise, "read noise, 8-bit levels (std)");
+  p.Add("shot-noise", &o.effects.shot_noise, "shot noise at full scale, levels (std)");
+  p.Add("motion-blur", &o.effects.motion_blur, "motion blur along the motion");
+  p.Add("motion-blur-px", &o.effects.motion_blur_px, "motion blur length, px");
+  p.Add("defocus", &o.effects.defocus, "defocus blur");
+  p.Add("defocus-sigma-px", &o.effects.defocus_sigma_px, "defocus Gaussian sigma, px");
+  p.Add("test-frames", &o.test.frames, "test session: number of frames");
+  p.Add("test-step-mm", &o.test.step_mm, "test session: distance between frames, mm");
+  p.Add("test-exposure", &o.test.exposure, "test session: exposure gain");
+  p.Add("test-gamma", &o.test.gamma, "test session: gamma");
+  p.Add("wear", &o.test.wear, "test session: new scratches and dirt");
+  p.Add("scratches-per-m2", &o.test.wear_options.scratches_per_m2, "test session: new scratches per m^2");
+  p.Add("dirt-per-m2", &o.test.wear_options.dirt_per_m2, "test session: dirt stains per m^2");
+  p.Add("occluded-fraction", &o.test.occluded_fraction, "test session: mean frame fraction under leaves");
+  p.Add("leaf-length-mm", &o.test.leaf_length_mm, "test session: leaf length, mm");
+  if (!p.Parse(argc, argv)) return 0;
+  ParseArea(area, &o.area_width_m, &o.area_height_m);
+  if (!all_effects) {
+    o.effects.distortion = o.effects.vignetting = o.effects.exposure = false;
+    o.effects.noise = o.effects.motion_blur = o.effects.defocus = false;
+  }
+  if (!o.Check()) throw UsageError("synth: invalid options (see message above)");
+  LogHeading("synth " + (o.photo.empty() ? o.texture : "photo " + o.photo) + " " + o.session +
+             " session, " + area + " m, seed " + std::to_string(o.seed));
+  const size_t n = PlanSession(o).size();
+  Progress progress("frames", n);
+  const Capture c = GenerateCapture(o, out, progress.Callback());
+  progress.Finish();
+  const double s = progress.elapsed_seconds();
+  LogSummary("synth: wrote " + std::to_string(c.frames.size()) + " frames (" +
+             std::to_string(o.width) + "x" + std::to_string(o.height) + ") to " + out + " in " +
+             FormatDuration(s) + " (" + Fixed(c.frames.size() / std::max(s, 1e-9), 2) + " frames/s)");
+  return 0;
+}
+
+int FeaturesCommand(int argc, const char* const* argv) {
+  FeatureStageOptions o;
+  std::string capture_dir, work;
+  ArgParser p("mgps features --capture CAPTURE_DIR --work WORK_DIR [options]",
+              "Extracts SIFT features (paper settings: frame downscaled by --downscale, keypoints\n"
+              "at full resolution and undistorted, unit-norm descriptors) of every frame into\n"
+              "WORK_DIR/features/<frame>.feat. Frames whose .feat is up to date are skipped.");
+  p.AddRequired("capture", &capture_dir, "capture folder");
+  p.AddRequired("work", &work, "work folder");
+  p.Add("downscale", &o.sift.downscale, "scale at which SIFT runs");
+  p.Add("max-features", &o.sift.max_features, "keep at most this many features (0 = all)");
+  p.Add("octave-layers", &o.sift.octave_layers, "SIFT layers per octave");
+  p.Add("contrast-threshold", &o.sift.contrast_threshold, "SIFT contrast threshold");
+  p.Add("edge-threshold", &o.sift.edge_threshold, "SIFT edge threshold");
+  p.Add("sigma", &o.sift.sigma, "SIFT base sigma");
+  p.Add("threads", &o.threads, "threads over frames (0 = all)");
+  p.Add("force", &o.force, "recompute every frame");
+  if (!p.Parse(argc, argv)) return 0;
+  if (!o.Check()) throw UsageError("features: invalid options (see message above)");
+  const Capture capture = ReadCapture(capture_dir);
+  LogHeading("features of " + std::to_string(capture.frames.size()) + " frames of " + capture_dir);
+  Progress progress("frames", capture.frames.size());
+  const FeatureStageSummary s = RunFeatureStage(capture, work, o, progress.Callback());
+  progress.Finish();
+  LogSummary("features: " + std::to_string(s.extracted) + " extracted, " +
+             std::to_string(s.skipped) + " up to date, " +
+             (s.extracted ? Fixed(double(s.keypoints) / s.extracted, 0) : std::string("0")) +
+             " keypoints per frame, " + Fixed(s.extracted / std::max(s.seconds, 1e-9), 2) +
+             " frames/s -> " + (fs::path(work) / "features").string());
+  return 0;
+}
+
+int ImportMicroGpsCommand(int argc, const char* const* argv) {
+  ImportMicroGpsOptions o;
+  ArgParser p("mgps import-microgps --microgps DATASET_DIR --out CAPTURE_DIR [options]",
+              "Converts a public Micro-GPS dataset (database.txt, *.test) into a capture folder.\n"
+              "Database poses become the frames' poses (truth_source microgps-database); with\n"
+              "--test-list the frames of that .test list are imported as a test session.");
+  p.AddRequired("microgps", &o.root, "Micro-GPS dataset root");
+  p.AddRequired("out", &o.out, "output capture folder");
+  p.Add("test-list", &o.test_list, "a .test list (relative to the root) to import instead");
+  p.Add("mm-per-px", &o.mm_per_px, "ground mm per pixel");
+  p.Add("texture", &o.texture, "texture name to record");
+  p.Add("link-images", &o.link_images, "hard-link images instead of copying");
+  if (!p.Parse(argc, argv)) return 0;
+  if (!o.Check()) throw UsageError("import-microgps: invalid options");
+  const Capture c = ImportMicroGps(o);
+  LogSummary("import-microgps: " + std::to_string(c.frames.size()) + " frames -> " + o.out);
+  return 0;
+}
+
+int ExportMicroGpsCommand(int argc, const char* const* argv) {
+  ExportMicroGpsOptions o;
+  ArgParser p("mgps export-microgps --capture CAPTURE_DIR --out DATASET_DIR [options]",
+              "Writes a capture in the public Micro-GPS layout: database.txt with database/\n"
+              "images (poses from the capture's truth or --poses), and with --test-capture a\n"
+              "sequence folder and its .test list.");
+  p.AddRequired("capture", &o.capture, "database capture folder");
+  p.AddRequired("out", &o.out, "output dataset root");
+  p.Add("poses", &o.poses_csv, "poses.csv (index,x,y,theta) to use instead of the truth");
+  p.Add("test-capture", &o.test_capture, "test session capture to export as a .test list");
+  if (!p.Parse(argc, argv)) return 0;
+  if (!o.Check()) throw UsageError("export-microgps: invalid options");
+  ExportMicroGps(o);
+  LogSummary("export-microgps: wrote " + o.out);
+  return 0;
+}
+
+int TexturesCommand(int argc, const char* const* argv) {
+  std::string out = "textures.png";
+  uint64_t seed = 7;
+  int tile = 400;
+  double mm_per_px = 0.16;
+  ArgParser p("mgps textures --out FILE.png [options]",
+              "Renders a contact sheet with a patch of every texture family.");
+  p.Add("out", &out, "output PNG");
+  p.Add("seed", &seed, "texture seed");
+  p.Add("tile", &tile, "patch size, px");
+  p.Add("mm-per-px", &mm_per_px, "ground mm per pixel");
+  if (!p.Parse(argc, argv)) return 0;
+  if (tile < 16) throw UsageError("--tile must be >= 16");
+  WriteImage(out, RenderContactSheet(seed, tile, mm_per_px));
+  LogSummary("textures: wrote " + out);
+  return 0;
+}
+
+}  // namespace mgps

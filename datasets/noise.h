@@ -1,0 +1,346 @@
+// Building blocks of the procedural ground textures: lattice hashing, value / gradient noise,
+// fBm and cellular (Worley / Voronoi) patterns.
+//
+// Every random number is a pure function of integer lattice coordinates and a seed, hashed over
+// the full 64-bit coordinates. There is no permutation table (a 256-entry table would make every
+// texture repeat every 256 cells) and no global state, so all functions are thread-safe and the
+// patterns never repeat. Everything is inline because the textures call these functions millions
+// of times per frame and need them folded into their own loops.
+//
+// Units: the functions work in lattice units (one cell = 1); textures scale their millimetre
+// coordinates before calling them.
+#pragma once
+
+#include <cmath>
+#include <cstdint>
+
+namespace mgps {
+
+// splitmix64's finalizer: a bijection of 64-bit words with full avalanche.
+inline uint64_t Mix64(uint64_t z) {
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+
+// An independent seed for a named sub-layer of a texture (stones, pores, ...), so that the layers
+// of one texture are uncorrelated while all follow from the texture's seed.
+inline uint64_t SubSeed(uint64_t seed, uint64_t layer) {
+  return Mix64(seed ^ Mix64(layer + 0x632be59bd9b4e019ULL));
+}
+
+// Hash of a 1-D cell index. Mixing twice keeps neighbouring indices uncorrelated.
+inline uint64_t HashCell(int64_t ix, uint64_t seed) {
+  return Mix64(seed ^ Mix64(static_cast<uint64_t>(ix) * 0x9e3779b97f4a7c15ULL));
+}
+
+// Hash of a 2-D cell: each coordinate goes through its own mixing round, so no linear
+// combination of (ix, iy) collides (a single round of seed + a*ix + b*iy would repeat wherever
+// a*dx + b*dy wraps to 0 mod 2^64). Split in two so that loops over a block of cells hash each
+// row once: HashCell(ix, iy, seed) == HashInRow(ix, RowHash(iy, seed)).
+inline uint64_t RowHash(int64_t iy, uint64_t seed) {
+  return Mix64(seed ^ (static_cast<uint64_t>(iy) * 0xc2b2ae3d27d4eb4fULL));
+}
+inline uint64_t HashInRow(int64_t ix, uint64_t row_hash) {
+  return Mix64(row_hash ^ (static_cast<uint64_t>(ix) * 0x9e3779b97f4a7c15ULL));
+}
+inline uint64_t HashCell(int64_t ix, int64_t iy, uint64_t seed) {
+  return HashInRow(ix, RowHash(iy, seed));
+}
+
+// Uniform in [0, 1) from the top 53 bits. (Converting through int64_t matters: an unsigned
+// 64-bit to double conversion is a branchy sequence on x86-64 without AVX-512.)
+inline double UnitFromHash(uint64_t h) {
+  return static_cast<double>(static_cast<int64_t>(h >> 11)) * (1.0 / 9007199254740992.0);
+}
+// Two uniforms in [0, 1) from one hash (32 bits each): enough for positions inside a cell.
+inline double HighUnit(uint64_t h) {
+  return static_cast<double>(static_cast<int64_t>(h >> 32)) * (1.0 / 4294967296.0);
+}
+inline double LowUnit(uint64_t h) {
+  return static_cast<double>(static_cast<int64_t>(h & 0xffffffffULL)) * (1.0 / 4294967296.0);
+}
+
+// A short deterministic stream of random numbers for the attributes of one cell (position,
+// size, tone, ...): seeded by the cell's hash, it lives on the stack of the evaluating call.
+class CellRng {
+ public:
+  explicit CellRng(uint64_t cell_hash) : state_(cell_hash) {}
+  uint64_t NextU64() {
+    state_ += 0x9e3779b97f4a7c15ULL;
+    return Mix64(state_);
+  }
+  // Uniform in [0, 1).
+  double Uniform() { return UnitFromHash(NextU64()); }
+  // Uniform in [lo, hi).
+  double Uniform(double lo, double hi) { return lo + (hi - lo) * Uniform(); }
+  // True with probability p.
+  bool Bernoulli(double p) { return Uniform() < p; }
+
+ private:
+  uint64_t state_;
+};
+
+// Poisson-distributed count with mean `mean` from one uniform u (inverse CDF), capped at
+// max_count. Cells use it to decide how many sparse objects (scratches, stains) they hold.
+inline int PoissonFromUniform(double mean, double u, int max_count) {
+  double p = std::exp(-mean);
+  double cdf = p;
+  int k = 0;
+  while (u > cdf && k < max_count) {
+    ++k;
+    p *= mean / k;
+    cdf += p;
+  }
+  return k;
+}
+
+// Cubic smoothstep of t clamped to [0, 1].
+inline double Smoothstep01(double t) {
+  t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+  return t * t * (3.0 - 2.0 * t);
+}
+// 0 below edge0, 1 above edge1, cubic between: the anti-aliased step of every edge in the
+// textures (edge1 - edge0 is the blur width, about one sample footprint).
+inline double Smoothstep(double edge0, double edge1, double x) {
+  return Smoothstep01((x - edge0) / (edge1 - edge0));
+}
+
+inline double Lerp(double a, double b, double t) { return a + (b - a) * t; }
+
+inline double Clamp01(double v) { return v < 0.0 ? 0.0 : (v > 1.0 ? 1.0 : v); }
+
+// Quintic fade of Perlin's improved noise: C2-continuous, so the noise has no visible grid
+// creases in its gradient (which SIFT would pick up as lattice-aligned features).
+inline double Fade(double t) { return t * t * t * (t * (t * 6.0 - 15.0) + 10.0); }
+
+// Signed uniform in [-1, 1) from a hash.
+inline double SignedFromHash(uint64_t h) { return UnitFromHash(h) * 2.0 - 1.0; }
+
+// Value noise in [-1, 1]: random values at integer lattice points, quintic interpolation.
+// Band-limited to wavelengths of about 2 cells and longer.
+inline double ValueNoise(double x, double y, uint64_t seed) {
+  const double fx = std::floor(x);
+  const double fy = std::floor(y);
+  const int64_t ix = static_cast<int64_t>(fx);
+  const int64_t iy = static_cast<int64_t>(fy);
+  const double u = Fade(x - fx);
+  const double v = Fade(y - fy);
+  const uint64_t row0 = RowHash(iy, seed);
+  const uint64_t row1 = RowHash(iy + 1, seed);
+  const double a = SignedFromHash(HashInRow(ix, row0));
+  const double b = SignedFromHash(HashInRow(ix + 1, row0));
+  const double c = SignedFromHash(HashInRow(ix, row1));
+  const double d = SignedFromHash(HashInRow(ix + 1, row1));
+  return Lerp(Lerp(a, b, u), Lerp(c, d, u), v);
+}
+
+// 1-D value noise in [-1, 1] (grain along a wood plank, wobble along a crack).
+inline double ValueNoise1(double x, uint64_t seed) {
+  const double fx = std::floor(x);
+  const int64_t ix = static_cast<int64_t>(fx);
+  const double a = SignedFromHash(HashCell(ix, seed));
+  const double b = SignedFromHash(HashCell(ix + 1, seed));
+  return Lerp(a, b, Fade(x - fx));
+}
+
+// Gradient (Perlin-style) noise, roughly in [-1, 1], zero at lattice points. Smoother spectrum
+// than value noise (no energy at the lattice frequency), used where blockiness would show.
+inline double GradientNoise(double x, double y, uint64_t seed) {
+  const double fx = std::floor(x);
+  const double fy = std::floor(y);
+  const int64_t ix = static_cast<int64_t>(fx);
+  const int64_t iy = static_cast<int64_t>(fy);
+  const double tx = x - fx;
+  const double ty = y - fy;
+  auto corner = [&](int64_t cx, int64_t cy, double dx, double dy) {
+    const uint64_t h = HashCell(cx, cy, seed);
+    const double gx = HighUnit(h) * 2.0 - 1.0;
+    const double gy = LowUnit(h) * 2.0 - 1.0;
+    return gx * dx + gy * dy;
+  };
+  const double u = Fade(tx);
+  const double v = Fade(ty);
+  const double a = corner(ix, iy, tx, ty);
+  const double b = corner(ix + 1, iy, tx - 1.0, ty);
+  const double c = corner(ix, iy + 1, tx, ty - 1.0);
+  const double d = corner(ix + 1, iy + 1, tx - 1.0, ty - 1.0);
+  return 1.6 * Lerp(Lerp(a, b, u), Lerp(c, d, u), v);
+}
+
+// Fractional Brownian motion of value noise, normalised to [-1, 1]: `octaves` layers, the first
+// with lattice spacing 1, each next one `lacunarity` times finer and `gain` times weaker. Each
+// octave is rotated by an irrational angle and has its own seed, so the lattices never line up.
+// The caller picks the base scale so that the finest octave stays above ~0.1 mm (band limit).
+inline double Fbm(double x, double y, uint64_t seed, int octaves, double lacunarity = 2.0,
+                  double gain = 0.5) {
+  // cos / sin of 0.61 rad (~35 degrees).
+  constexpr double kC = 0.8196106;
+  constexpr double kS = 0.5728674;
+  double sum = 0.0;
+  double norm = 0.0;
+  double amplitude = 1.0;
+  for (int i = 0; i < octaves; ++i) {
+    sum += amplitude * ValueNoise(x, y, seed + static_cast<uint64_t>(i) * 0x9e3779b97f4a7c15ULL);
+    norm += amplitude;
+    amplitude *= gain;
+    const double rx = kC * x - kS * y;
+    const double ry = kS * x + kC * y;
+    x = rx * lacunarity + 17.31;
+    y = ry * lacunarity - 9.77;
+  }
+  return sum / norm;
+}
+
+// The nearest Voronoi site of a query point and its distance to the cell border.
+struct VoronoiSample {
+  // Hash of the lattice cell owning the nearest site (identifies the Voronoi region).
+  uint64_t cell_hash = 0;
+  // Hash of the cell of the neighbouring region across the closest border.
+  uint64_t neighbor_hash = 0;
+  // Query minus nearest site, lattice units.
+  double dx = 0.0;
+  double dy = 0.0;
+  // Distance to the nearest site.
+  double f1 = 0.0;
+  // Euclidean distance to the closest border of the region (the bisector of the two sites):
+  // the exact quantity to inset stones and to anti-alias region edges with, unlike F2 - F1.
+  double edge = 0.0;
+};
+
+// Voronoi diagram of one jittered site per unit cell (jitter in [0, 1]: 0 = square grid, 1 =
+// anywhere in the cell). Sites come from the 4x4 block of cells centred on the query, which
+// holds the nearest site exactly (it is within sqrt(2)/2 * (1 + jitter) of the query) and the
+// neighbours that define the border near it. Costs 16 hashes.
+inline VoronoiSample Voronoi(double x, double y, uint64_t seed, double jitter) {
+  const double fx = std::floor(x);
+  const double fy = std::floor(y);
+  const int64_t bx = static_cast<int64_t>(fx) - (x - fx < 0.5 ? 2 : 1);
+  const int64_t by = static_cast<int64_t>(fy) - (y - fy < 0.5 ? 2 : 1);
+  const double lo = 0.5 - 0.5 * jitter;
+  const double ox = static_cast<double>(bx) + lo - x;
+  const double oy = static_cast<double>(by) + lo - y;
+  double px[16];
+  double py[16];
+  double d2[16];
+  uint64_t hs[16];
+  for (int j = 0; j < 4; ++j) {
+    const uint64_t row = RowHash(by + j, seed);
+    for (int i = 0; i < 4; ++i) {
+      const int k = j * 4 + i;
+      const uint64_t h = HashInRow(bx + i, row);
+      hs[k] = h;
+      px[k] = ox + i + jitter * HighUnit(h);
+      py[k] = oy + j + jitter * LowUnit(h);
+      d2[k] = px[k] * px[k] + py[k] * py[k];
+    }
+  }
+  // Minimum searches carry the value in a register: indexing d2[best] would chain a load
+  // through every iteration.
+  int best = 0;
+  double best_d2 = d2[0];
+  for (int k = 1; k < 16; ++k) {
+    const bool closer = d2[k] < best_d2;
+    best_d2 = closer ? d2[k] : best_d2;
+    best = closer ? k : best;
+  }
+  // Distance from the query (origin) to the bisector of a (nearest) and b is
+  // (|b|^2 - |a|^2) / (2 |b - a|); the search runs on its square, the divisions of which are
+  // independent and pipeline.
+  const double ax = px[best];
+  const double ay = py[best];
+  d2[best] = 1e30;  // never its own neighbour
+  double ratio[16];
+  for (int k = 0; k < 16; ++k) {
+    const double num = d2[k] - best_d2;
+    const double ex = px[k] - ax;
+    const double ey = py[k] - ay;
+    ratio[k] = num * num / (ex * ex + ey * ey + 1e-30);
+  }
+  int neighbor = best == 0 ? 1 : 0;
+  double best_ratio = ratio[neighbor];
+  for (int k = 0; k < 16; ++k) {
+    const bool closer = ratio[k] < best_ratio;
+    best_ratio = closer ? ratio[k] : best_ratio;
+    neighbor = closer ? k : neighbor;
+  }
+  VoronoiSample s;
+  s.cell_hash = hs[best];
+  s.neighbor_hash = hs[neighbor];
+  s.dx = -ax;
+  s.dy = -ay;
+  s.f1 = std::sqrt(best_d2);
+  s.edge = 0.5 * std::sqrt(best_ratio);
+  return s;
+}
+
+// The two nearest sites of a cellular (Worley) pattern, for regions whose borders only need
+// anti-aliasing, not an exact inset: (f2 - f1) / 2 is a stand-in for the border distance that is
+// exact on the bisector and grows about as fast near it.
+struct WorleySample {
+  // Hashes of the cells of the nearest and second-nearest site.
+  uint64_t cell_hash = 0;
+  uint64_t second_hash = 0;
+  // Query minus nearest site, lattice units.
+  double dx = 0.0;
+  double dy = 0.0;
+  // Distances to the nearest and second-nearest site.
+  double f1 = 0.0;
+  double f2 = 0.0;
+};
+
+// Worley pattern with one site per unit cell, searched over the 3x3 cells around the query:
+// half the cost of Voronoi(). Jitter is capped at 0.65 so that the nearest site is always in the
+// block (the own cell's site is within sqrt(2) (1 + j) / 2, any site outside beyond 1.5 - j / 2);
+// f2 can be slightly overestimated far from borders, where it does not matter.
+inline WorleySample Worley(double x, double y, uint64_t seed, double jitter) {
+  jitter = jitter > 0.65 ? 0.65 : jitter;
+  const double fx = std::floor(x);
+  const double fy = std::floor(y);
+  const int64_t ix = static_cast<int64_t>(fx);
+  const int64_t iy = static_cast<int64_t>(fy);
+  const double lo = 0.5 - 0.5 * jitter;
+  double d1 = 1e30;
+  double d2 = 1e30;
+  uint64_t h1 = 0;
+  uint64_t h2 = 0;
+  double dx1 = 0.0;
+  double dy1 = 0.0;
+  for (int j = -1; j <= 1; ++j) {
+    const uint64_t row = RowHash(iy + j, seed);
+    for (int i = -1; i <= 1; ++i) {
+      const uint64_t h = HashInRow(ix + i, row);
+      const double sx = (fx - x) + i + lo + jitter * HighUnit(h);
+      const double sy = (fy - y) + j + lo + jitter * LowUnit(h);
+      const double d = sx * sx + sy * sy;
+      if (d < d1) {
+        d2 = d1;
+        h2 = h1;
+        d1 = d;
+        h1 = h;
+        dx1 = -sx;
+        dy1 = -sy;
+      } else if (d < d2) {
+        d2 = d;
+        h2 = h;
+      }
+    }
+  }
+  WorleySample s;
+  s.cell_hash = h1;
+  s.second_hash = h2;
+  s.dx = dx1;
+  s.dy = dy1;
+  s.f1 = std::sqrt(d1);
+  s.f2 = std::sqrt(d2);
+  return s;
+}
+
+// Nearest lattice cells of a query for objects smaller than one cell around their cell centre:
+// (x0, y0) is the lower-left of the 2x2 block of cells whose centres surround the query.
+inline void NearestCellBlock(double x, double y, int64_t* x0, int64_t* y0) {
+  *x0 = static_cast<int64_t>(std::floor(x - 0.5));
+  *y0 = static_cast<int64_t>(std::floor(y - 0.5));
+}
+
+}  // namespace mgps
