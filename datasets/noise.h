@@ -281,9 +281,11 @@ struct WorleySample {
   // Hashes of the cells of the nearest and second-nearest site.
   uint64_t cell_hash = 0;
   uint64_t second_hash = 0;
-  // Query minus nearest site, lattice units.
+  // Query minus nearest site and query minus second-nearest site, lattice units.
   double dx = 0.0;
   double dy = 0.0;
+  double dx2 = 0.0;
+  double dy2 = 0.0;
   // Distances to the nearest and second-nearest site.
   double f1 = 0.0;
   double f2 = 0.0;
@@ -306,6 +308,8 @@ inline WorleySample Worley(double x, double y, uint64_t seed, double jitter) {
   uint64_t h2 = 0;
   double dx1 = 0.0;
   double dy1 = 0.0;
+  double dx2 = 0.0;
+  double dy2 = 0.0;
   for (int j = -1; j <= 1; ++j) {
     const uint64_t row = RowHash(iy + j, seed);
     for (int i = -1; i <= 1; ++i) {
@@ -316,6 +320,8 @@ inline WorleySample Worley(double x, double y, uint64_t seed, double jitter) {
       if (d < d1) {
         d2 = d1;
         h2 = h1;
+        dx2 = dx1;
+        dy2 = dy1;
         d1 = d;
         h1 = h;
         dx1 = -sx;
@@ -323,6 +329,8 @@ inline WorleySample Worley(double x, double y, uint64_t seed, double jitter) {
       } else if (d < d2) {
         d2 = d;
         h2 = h;
+        dx2 = -sx;
+        dy2 = -sy;
       }
     }
   }
@@ -331,6 +339,8 @@ inline WorleySample Worley(double x, double y, uint64_t seed, double jitter) {
   s.second_hash = h2;
   s.dx = dx1;
   s.dy = dy1;
+  s.dx2 = dx2;
+  s.dy2 = dy2;
   s.f1 = std::sqrt(d1);
   s.f2 = std::sqrt(d2);
   return s;

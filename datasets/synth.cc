@@ -98,53 +98,102 @@ bool SynthOptions::Check() const {
 
 // Leaves lying on the ground on a test day: cells of about one leaf length, each holding a
 // Poisson number of leaves whose centres lie in the cell; a point checks its 3x3 cells.
+struct SynthLeaf {
+  double x, y;      // centre, mm
+  double c, s;      // cos, sin of the leaf axis
+  double half_len;  // mm
+  double width;     // mm
+  double depth;     // stacking order: the largest depth is on top
+  double tone;      // albedo
+};
+
 struct SynthGround::Leaves {
   double cell_mm;
   double mean_per_cell;
   double length_mm;
   uint64_t seed;
 
-  struct Hit {
-    bool covered = false;
-    double depth = -1;  // the topmost leaf (largest depth) wins
-    float albedo = 0;
-  };
-
-  void Test(double x, double y, Hit* hit) const {
-    const int64_t cx = static_cast<int64_t>(std::floor(x / cell_mm));
-    const int64_t cy = static_cast<int64_t>(std::floor(y / cell_mm));
-    for (int64_t j = cy - 1; j <= cy + 1; ++j) {
-      for (int64_t i = cx - 1; i <= cx + 1; ++i) {
-        CellRng rng(HashCell(i, j, seed));
-        const int n = PoissonFromUniform(mean_per_cell, rng.Uniform(), 8);
-        for (int k = 0; k < n; ++k) {
-          const double lx = (i + rng.Uniform()) * cell_mm;
-          const double ly = (j + rng.Uniform()) * cell_mm;
-          const double angle = rng.Uniform(0, 2 * M_PI);
-          const double len = length_mm * rng.Uniform(0.75, 1.25);
-          const double wid = len * kLeafWidthRatio * rng.Uniform(0.8, 1.2);
-          const double depth = rng.Uniform();
-          const double tone = rng.Uniform(0.18, 0.55);
-          const double dx = x - lx, dy = y - ly;
-          const double c = std::cos(angle), s = std::sin(angle);
-          const double u = (c * dx + s * dy) / (0.5 * len);
-          const double v = (-s * dx + c * dy);
-          if (std::abs(u) >= 1.0 || depth <= hit->depth) continue;
-          const double half_width = 0.5 * wid * std::pow(1.0 - u * u, kLeafShapeExponent);
-          if (std::abs(v) >= half_width) continue;
-          // Midrib and side veins: thin darker lines, so a leaf is not a flat blob.
-          double shade = tone;
-          if (std::abs(v) < 0.25) shade *= 0.8;
-          const double vein_phase = std::abs(v) * 0.35 - u * len * 0.12;
-          if (std::abs(vein_phase - std::round(vein_phase)) < 0.06) shade *= 0.88;
-          hit->covered = true;
-          hit->depth = depth;
-          hit->albedo = static_cast<float>(shade * (0.92 + 0.08 * (1.0 - std::abs(u))));
-        }
-      }
+  void CellLeaves(int64_t i, int64_t j, std::vector<SynthLeaf>* out) const {
+    CellRng rng(HashCell(i, j, seed));
+    const int n = PoissonFromUniform(mean_per_cell, rng.Uniform(), 8);
+    for (int k = 0; k < n; ++k) {
+      SynthLeaf l;
+      l.x = (i + rng.Uniform()) * cell_mm;
+      l.y = (j + rng.Uniform()) * cell_mm;
+      const double angle = rng.Uniform(0, 2 * M_PI);
+      l.c = std::cos(angle);
+      l.s = std::sin(angle);
+      const double len = length_mm * rng.Uniform(0.75, 1.25);
+      l.half_len = 0.5 * len;
+      l.width = len * kLeafWidthRatio * rng.Uniform(0.8, 1.2);
+      l.depth = rng.Uniform();
+      l.tone = rng.Uniform(0.18, 0.55);
+      out->push_back(l);
     }
   }
+
+  // Leaves whose centre cell is within one cell of (i, j): all that can cover that cell.
+  void NearbyLeaves(int64_t i, int64_t j, std::vector<SynthLeaf>* out) const {
+    for (int64_t b = j - 1; b <= j + 1; ++b)
+      for (int64_t a = i - 1; a <= i + 1; ++a) CellLeaves(a, b, out);
+  }
 };
+
+namespace {
+
+// Shades the topmost leaf of `leaves` covering (x, y); false if none does.
+bool ShadeLeaves(const std::vector<SynthLeaf>& leaves, double x, double y, float* albedo) {
+  double best_depth = -1;
+  for (const SynthLeaf& l : leaves) {
+    const double dx = x - l.x, dy = y - l.y;
+    if (dx * dx + dy * dy >= l.half_len * l.half_len || l.depth <= best_depth) continue;
+    const double u = (l.c * dx + l.s * dy) / l.half_len;
+    const double v = -l.s * dx + l.c * dy;
+    const double half_width = 0.5 * l.width * std::pow(1.0 - u * u, kLeafShapeExponent);
+    if (std::abs(v) >= half_width) continue;
+    // Midrib and side veins: thin darker lines, so a leaf is not a flat blob.
+    double shade = l.tone;
+    if (std::abs(v) < 0.25) shade *= 0.8;
+    const double vein_phase = std::abs(v) * 0.35 - u * l.half_len * 0.24;
+    if (std::abs(vein_phase - std::round(vein_phase)) < 0.06) shade *= 0.88;
+    best_depth = l.depth;
+    *albedo = static_cast<float>(shade * (0.92 + 0.08 * (1.0 - std::abs(u))));
+  }
+  return best_depth >= 0;
+}
+
+}  // namespace
+
+SynthGround::Region::Region(const SynthGround& ground, double x0, double y0, double x1, double y1)
+    : ground_(ground) {
+  if (!ground.leaves_) return;
+  const Leaves& leaves = *ground.leaves_;
+  cell_mm_ = leaves.cell_mm;
+  i0_ = static_cast<int64_t>(std::floor(x0 / cell_mm_));
+  j0_ = static_cast<int64_t>(std::floor(y0 / cell_mm_));
+  ni_ = static_cast<int>(std::floor(x1 / cell_mm_) - i0_) + 1;
+  nj_ = static_cast<int>(std::floor(y1 / cell_mm_) - j0_) + 1;
+  cells_.resize(static_cast<size_t>(ni_) * nj_);
+  for (int j = 0; j < nj_; ++j)
+    for (int i = 0; i < ni_; ++i) leaves.NearbyLeaves(i0_ + i, j0_ + j, &cells_[j * ni_ + i]);
+}
+
+float SynthGround::Region::Albedo(double x_mm, double y_mm, bool* occluded) const {
+  if (!cells_.empty()) {
+    const int i = static_cast<int>(std::floor(x_mm / cell_mm_) - i0_);
+    const int j = static_cast<int>(std::floor(y_mm / cell_mm_) - j0_);
+    float albedo = 0;
+    if (i >= 0 && j >= 0 && i < ni_ && j < nj_) {
+      if (ShadeLeaves(cells_[j * ni_ + i], x_mm, y_mm, &albedo)) {
+        *occluded = true;
+        return albedo;
+      }
+      *occluded = false;
+      return ground_.texture_->Albedo(x_mm, y_mm);
+    }
+  }
+  return ground_.Albedo(x_mm, y_mm, occluded);
+}
 
 SynthGround::SynthGround(const SynthOptions& options, bool test_day) {
   if (!options.photo.empty()) {
@@ -172,11 +221,13 @@ SynthGround::SynthGround(const SynthOptions& options, bool test_day) {
 
 float SynthGround::Albedo(double x_mm, double y_mm, bool* occluded) const {
   if (leaves_) {
-    Leaves::Hit hit;
-    leaves_->Test(x_mm, y_mm, &hit);
-    if (hit.covered) {
+    std::vector<SynthLeaf> nearby;
+    leaves_->NearbyLeaves(static_cast<int64_t>(std::floor(x_mm / leaves_->cell_mm)),
+                          static_cast<int64_t>(std::floor(y_mm / leaves_->cell_mm)), &nearby);
+    float albedo = 0;
+    if (ShadeLeaves(nearby, x_mm, y_mm, &albedo)) {
       if (occluded) *occluded = true;
-      return hit.albedo;
+      return albedo;
     }
   }
   if (occluded) *occluded = false;
@@ -380,6 +431,18 @@ cv::Mat RenderFrame(const SynthGround& ground, const CameraModel& camera,
   const double gamma = test_day ? options.test.gamma : 1.0;
   const double half_diag2 = 0.25 * (double(camera.width) * camera.width + double(camera.height) * camera.height);
 
+  // The ground under the frame (its footprint, with a margin for distortion and subsamples).
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+  for (double cx : {-0.1 * camera.width, 1.1 * camera.width})
+    for (double cy : {-0.1 * camera.height, 1.1 * camera.height}) {
+      const Eigen::Vector2d w = a * Eigen::Vector2d(cx, cy) + b;
+      x0 = std::min(x0, w.x());
+      y0 = std::min(y0, w.y());
+      x1 = std::max(x1, w.x());
+      y1 = std::max(y1, w.y());
+    }
+  const SynthGround::Region region(ground, x0, y0, x1, y1);
+
   cv::Mat image(camera.height, camera.width, CV_32F);
   size_t covered = 0;
   for (int y = 0; y < camera.height; ++y) {
@@ -395,7 +458,7 @@ cv::Mat RenderFrame(const SynthGround& ground, const CameraModel& camera,
       bool any_leaf = false;
       for (const Eigen::Vector2d& o : offsets) {
         bool leaf = false;
-        sum += ground.Albedo(base.x() + o.x(), base.y() + o.y(), &leaf);
+        sum += region.Albedo(base.x() + o.x(), base.y() + o.y(), &leaf);
         any_leaf |= leaf;
       }
       covered += any_leaf;

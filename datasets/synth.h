@@ -119,6 +119,9 @@ struct PlannedFrame {
   double exposure = 1.0;
 };
 
+// A leaf on the ground (synth.cc).
+struct SynthLeaf;
+
 // The ground of a session: texture, plus wear and leaves on a test day.
 class SynthGround {
  public:
@@ -127,6 +130,21 @@ class SynthGround {
   float Albedo(double x_mm, double y_mm, bool* occluded) const;
   // Extent of a bounded (photo) ground, false for procedural ground.
   bool Bounds(double* width_mm, double* height_mm) const;
+
+  // The ground over a rectangle (mm) with its occluders indexed, for rendering a frame fast.
+  // Points outside the rectangle fall back to SynthGround::Albedo. Keeps a reference to ground.
+  class Region {
+   public:
+    Region(const SynthGround& ground, double x0, double y0, double x1, double y1);
+    float Albedo(double x_mm, double y_mm, bool* occluded) const;
+
+   private:
+    const SynthGround& ground_;
+    double cell_mm_ = 1;
+    int64_t i0_ = 0, j0_ = 0;
+    int ni_ = 0, nj_ = 0;
+    std::vector<std::vector<SynthLeaf>> cells_;
+  };
 
  private:
   std::unique_ptr<GroundTexture> texture_;

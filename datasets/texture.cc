@@ -21,7 +21,7 @@ constexpr double kEdgeBlurMm = 0.08;
 constexpr double kPi = 3.14159265358979323846;
 
 // A smooth periodic wave in [-1, 1] with period 1, cheaper than std::sin (a cubic-smoothed
-// triangle wave); used for fibre strokes and wood rings.
+// triangle wave); used for wood rings.
 inline double Wave(double t) {
   const double f = t - std::floor(t);
   const double p = 4.0 * std::fabs(f - 0.5) - 1.0;
@@ -78,15 +78,18 @@ class AsphaltTexture : public GroundTexture {
 
   float Albedo(double x_mm, double y_mm) const override {
     const double inv_cell = 1.0 / p_.cell_mm;
-    const VoronoiSample v = Voronoi(x_mm * inv_cell, y_mm * inv_cell, stone_seed_, 1.0);
+    const VoronoiSample v = Voronoi(x_mm * inv_cell, y_mm * inv_cell, stone_seed_, 0.75);
     CellRng rng(v.cell_hash);
     const double gap = rng.Uniform(p_.gap_min_mm, p_.gap_max_mm);
-    const double radius = rng.Uniform(0.25, 0.75) * p_.cell_mm;
+    const double radius = rng.Uniform(0.4, 0.8) * p_.cell_mm;
     const double kind = rng.Uniform();
     const double sand = ValueNoise(x_mm * (1.0 / 0.3), y_mm * (1.0 / 0.3), sand_seed_);
     double binder = p_.binder_tone * (1.0 + p_.sand_amplitude * sand);
     const double edge_mm = v.edge * p_.cell_mm;
-    const double inside = std::min(edge_mm - gap, radius - v.f1 * p_.cell_mm);
+    // Rough outline: the border distance wobbles by a few percent of the stone size.
+    const double rough =
+        0.05 * p_.cell_mm * ValueNoise(x_mm * 4.0 * inv_cell, y_mm * 4.0 * inv_cell, tone_seed_);
+    const double inside = std::min(edge_mm - gap, radius - v.f1 * p_.cell_mm) + rough;
     if (p_.chip_cell_mm > 0.0 && inside < 0.5 * kEdgeBlurMm) binder = Chips(x_mm, y_mm, binder);
     if (kind < p_.empty_prob) {
       if (kind > p_.empty_prob * p_.pit_prob) return static_cast<float>(Clamp01(binder));
@@ -98,7 +101,7 @@ class AsphaltTexture : public GroundTexture {
     if (coverage <= 0.0) return static_cast<float>(Clamp01(binder));
     double tone = 0.0;
     if (kind < p_.empty_prob + p_.coated_prob) {
-      tone = p_.binder_tone * rng.Uniform(1.15, 1.6);
+      tone = p_.binder_tone * rng.Uniform(1.1, 1.45);
     } else if (rng.Bernoulli(p_.bright_prob)) {
       tone = rng.Uniform(p_.stone_hi, std::min(1.0, p_.stone_hi + 0.2));
     } else {
@@ -136,17 +139,17 @@ class AsphaltTexture : public GroundTexture {
 
 AsphaltParams FineAsphaltParams() {
   AsphaltParams p;
-  p.cell_mm = 2.5;
+  p.cell_mm = 2.8;
   p.gap_min_mm = 0.1;
-  p.gap_max_mm = 0.5;
-  p.empty_prob = 0.15;
+  p.gap_max_mm = 0.45;
+  p.empty_prob = 0.12;
   p.pit_prob = 0.3;
-  p.coated_prob = 0.45;
-  p.stone_lo = 0.25;
-  p.stone_hi = 0.45;
-  p.bright_prob = 0.15;
-  p.binder_tone = 0.13;
-  p.sand_amplitude = 0.3;
+  p.coated_prob = 0.64;
+  p.stone_lo = 0.26;
+  p.stone_hi = 0.42;
+  p.bright_prob = 0.12;
+  p.binder_tone = 0.16;
+  p.sand_amplitude = 0.25;
   p.chip_cell_mm = 0.0;
   return p;
 }
@@ -267,13 +270,14 @@ class ConcreteTexture : public GroundTexture {
 };
 
 // ---------------------------------------------------------------------------------------------
-// Granite tiles: polished crystal speckle (black mica / hornblende, white quartz, gray and pink
-// feldspar) on 300 mm tiles with 2.5 mm grout seams.
+// Granite tiles: polished crystal speckle on 300 mm tiles with 2.5 mm grout seams.
 //
-// Crystals are Voronoi regions at two scales: a 1.1 mm base layer and sparse 3.5 mm feldspar
-// grains on top. Region borders are anti-aliased by blending with the neighbouring region's tone
-// (the Voronoi sample names the neighbour across the nearest border). Each tile seeds its own
-// crystals, so the pattern breaks at the seams as cut stone does.
+// Crystals are the cells of a 1.3 mm Worley pattern. A crystal is black (mica, hornblende) where
+// a 2.2 mm value-noise field, read at the crystal's site, is high, so dark crystals gather into
+// irregular grains of one to a few crystals (1-4 mm), as in real salt-and-pepper granite; the
+// others are white feldspar or gray quartz. Crystal borders are anti-aliased by blending with
+// the second-nearest crystal's tone. Each tile seeds its own crystals, so the pattern breaks at
+// the seams as cut stone does.
 class GraniteTexture : public GroundTexture {
  public:
   explicit GraniteTexture(uint64_t seed)
@@ -290,43 +294,37 @@ class GraniteTexture : public GroundTexture {
     const double seam = std::min(std::min(lx, kTile - lx), std::min(ly, kTile - ly));
     const double grout_cov = 1.0 - Smoothstep(kHalfGrout - 0.5 * kEdgeBlurMm,
                                               kHalfGrout + 0.5 * kEdgeBlurMm, seam);
-    const double grout = 0.42 + 0.04 * ValueNoise(x_mm * 2.0, y_mm * 2.0, gloss_seed_);
+    const double grout = 0.4 + 0.04 * ValueNoise(x_mm * 2.0, y_mm * 2.0, gloss_seed_);
     if (grout_cov >= 1.0) return static_cast<float>(grout);
     const uint64_t crystal_seed =
         HashCell(static_cast<int64_t>(tx), static_cast<int64_t>(ty), tile_seed_);
 
-    // Base crystals.
-    constexpr double kCell = 1.1;
-    const VoronoiSample v = Voronoi(lx * (1.0 / kCell), ly * (1.0 / kCell), crystal_seed, 1.0);
-    const double own = CrystalTone(v.cell_hash);
-    const double other = CrystalTone(v.neighbor_hash);
-    const double w = 0.5 + 0.5 * Smoothstep(0.0, 0.5 * kEdgeBlurMm, v.edge * kCell);
-    double tone = Lerp(other, own, w);
-
-    // Sparse large feldspar grains on top.
-    constexpr double kBigCell = 3.5;
-    const VoronoiSample b =
-        Voronoi(lx * (1.0 / kBigCell), ly * (1.0 / kBigCell), crystal_seed ^ 0x5bd1e995ULL, 0.9);
-    CellRng rng(b.cell_hash);
-    if (rng.Bernoulli(0.3)) {
-      const double gap = rng.Uniform(0.3, 0.9);
-      const double cov = Smoothstep(-0.5 * kEdgeBlurMm, 0.5 * kEdgeBlurMm, b.edge * kBigCell - gap);
-      const double big = rng.Uniform(0.55, 0.8) * (1.0 + 0.06 * (b.dx * rng.Uniform(-1.0, 1.0)));
-      tone = Lerp(tone, big, cov);
-    }
+    constexpr double kCell = 1.3;
+    const double gx = lx * (1.0 / kCell);
+    const double gy = ly * (1.0 / kCell);
+    const WorleySample w = Worley(gx, gy, crystal_seed, 0.65);
+    const double own = CrystalTone(w.cell_hash, gx - w.dx, gy - w.dy, crystal_seed);
+    const double other = CrystalTone(w.second_hash, gx - w.dx2, gy - w.dy2, crystal_seed);
+    const double border_mm = 0.5 * (w.f2 - w.f1) * kCell;
+    const double blend = 0.5 + 0.5 * Smoothstep(0.0, 0.5 * kEdgeBlurMm, border_mm);
+    double tone = Lerp(other, own, blend);
     // Polish: slow sheen variation across the tile.
     tone *= 1.0 + 0.04 * ValueNoise(x_mm * (1.0 / 60.0), y_mm * (1.0 / 60.0), gloss_seed_);
     return static_cast<float>(Clamp01(Lerp(tone, grout, grout_cov)));
   }
 
  private:
-  // Tone of one crystal: black (mica), white (quartz) or gray feldspar.
-  static double CrystalTone(uint64_t cell_hash) {
+  // Tone of the crystal with site (sx, sy) in lattice units.
+  static double CrystalTone(uint64_t cell_hash, double sx, double sy, uint64_t tile_seed) {
     CellRng rng(cell_hash);
-    const double kind = rng.Uniform();
-    if (kind < 0.22) return rng.Uniform(0.05, 0.18);
-    if (kind < 0.55) return rng.Uniform(0.75, 0.95);
-    return rng.Uniform(0.42, 0.65);
+    const double u = rng.Uniform();
+    // Rotated so that the dark grains do not line up with any lattice.
+    constexpr double kScale = 1.3 / 2.2;
+    const double dark_field = GradientNoise((0.8 * sx - 0.6 * sy) * kScale,
+                                            (0.6 * sx + 0.8 * sy) * kScale, tile_seed ^ 0x9e37ULL);
+    if (dark_field > 0.42) return 0.07 + 0.1 * u;
+    if (u < 0.3) return 0.58 + 0.1 * rng.Uniform();  // quartz
+    return 0.68 + 0.12 * rng.Uniform();              // feldspar
   }
 
   uint64_t tile_seed_;
@@ -334,57 +332,69 @@ class GraniteTexture : public GroundTexture {
 };
 
 // ---------------------------------------------------------------------------------------------
-// Carpet: cut-pile tufts on a 2.5 mm grid. Each tuft is an ellipse with its own jitter (+-0.15
-// pitch), orientation, size, brightness and fibre strokes along its long axis; the gaps between
-// tufts are in shadow. Tufts are at most 0.75 pitch from their cell centre, so a point only
-// visits the 2x2 nearest cells; overlapping tufts are composited with max (the tuft on top
-// wins), which is continuous and anti-aliased.
+// Carpet: tufts of fibres on a 2.5 mm grid. Each tuft is an ellipse with its own jitter (+-0.15
+// pitch), orientation, size, brightness, height and fibre strokes (value noise stretched along
+// the tuft's long axis); the gaps between tufts are in shadow. Tufts reach at most 0.95 pitch
+// from their cell centre, so a point only visits the 2x2 nearest cells; the (up to four) tufts
+// over it are composited back to front by height, each with its anti-aliased coverage.
 class CarpetTexture : public GroundTexture {
  public:
   explicit CarpetTexture(uint64_t seed)
       : tuft_seed_(SubSeed(seed, 31)), dye_seed_(SubSeed(seed, 32)) {}
 
   float Albedo(double x_mm, double y_mm) const override {
-    constexpr double kPitch = 2.5;
+    constexpr double kPitch = 2.8;
     constexpr double kInvPitch = 1.0 / kPitch;
-    const double gx = x_mm * kInvPitch;
-    const double gy = y_mm * kInvPitch;
     int64_t x0 = 0;
     int64_t y0 = 0;
-    NearestCellBlock(gx, gy, &x0, &y0);
-    const double dye = 1.0 + 0.08 * ValueNoise(x_mm * (1.0 / 40.0), y_mm * (1.0 / 40.0), dye_seed_);
-    double best = 0.1;  // shadow between tufts
+    NearestCellBlock(x_mm * kInvPitch, y_mm * kInvPitch, &x0, &y0);
+    struct Layer {
+      double height;
+      double coverage;
+      double value;
+    };
+    Layer layers[4];
+    int n = 0;
     for (int64_t j = y0; j <= y0 + 1; ++j) {
       for (int64_t i = x0; i <= x0 + 1; ++i) {
-        CellRng rng(HashCell(i, j, tuft_seed_));
+        const uint64_t h = HashCell(i, j, tuft_seed_);
+        CellRng rng(h);
         const double cx = (static_cast<double>(i) + 0.5 + rng.Uniform(-0.15, 0.15)) * kPitch;
         const double cy = (static_cast<double>(j) + 0.5 + rng.Uniform(-0.15, 0.15)) * kPitch;
-        const double semi_major = rng.Uniform(0.5, 0.62) * kPitch;
-        const double semi_minor = rng.Uniform(0.36, 0.5) * kPitch;
+        const double semi_major = rng.Uniform(0.65, 0.8) * kPitch;
+        const double semi_minor = rng.Uniform(0.42, 0.55) * kPitch;
         const double dx = x_mm - cx;
         const double dy = y_mm - cy;
-        if (dx * dx + dy * dy > (semi_major + kEdgeBlurMm) * (semi_major + kEdgeBlurMm)) continue;
+        const double reach = semi_major + kEdgeBlurMm;
+        if (dx * dx + dy * dy > reach * reach) continue;
         const double angle = rng.Uniform(0.0, kPi);
         const double ca = std::cos(angle);
         const double sa = std::sin(angle);
-        const double u = dx * ca + dy * sa;    // along the fibres
+        const double u = dx * ca + dy * sa;   // along the fibres
         const double w = -dx * sa + dy * ca;  // across the fibres
         const double r = std::sqrt((u * u) / (semi_major * semi_major) +
                                    (w * w) / (semi_minor * semi_minor));
-        // The elliptical radius r is in semi-axis units; blur one sample footprint.
+        // r is in semi-axis units; blur over one sample footprint.
         const double blur = kEdgeBlurMm / semi_minor;
         const double coverage = 1.0 - Smoothstep(1.0 - blur, 1.0 + blur, r);
         if (coverage <= 0.0) continue;
-        const double brightness = rng.Uniform(0.35, 0.7);
-        const double stroke_period = rng.Uniform(0.3, 0.45);
-        const double phase = rng.Uniform();
-        const double strokes = Wave(w / stroke_period + phase);
-        const double dome = 1.0 - 0.45 * r * r;
-        const double value = brightness * dome * (1.0 + 0.18 * strokes) * coverage;
-        best = std::max(best, value);
+        const double brightness = rng.Uniform(0.46, 0.6);
+        const double height = rng.Uniform();
+        const double fibres = ValueNoise(u * (1.0 / 0.9), w * (1.0 / 0.16), h);
+        const double shade = 0.8 + 0.2 * (1.0 - r * r);
+        layers[n++] = {height, coverage, brightness * shade * (1.0 + 0.15 * fibres)};
       }
     }
-    return static_cast<float>(Clamp01(best * dye));
+    // Back to front: lowest tuft first.
+    for (int a = 1; a < n; ++a) {
+      for (int b = a; b > 0 && layers[b].height < layers[b - 1].height; --b) {
+        std::swap(layers[b], layers[b - 1]);
+      }
+    }
+    double value = 0.42;  // shadow at the backing
+    for (int k = 0; k < n; ++k) value = Lerp(value, layers[k].value, layers[k].coverage);
+    const double dye = 1.0 + 0.06 * ValueNoise(x_mm * (1.0 / 40.0), y_mm * (1.0 / 40.0), dye_seed_);
+    return static_cast<float>(Clamp01(value * dye));
   }
 
  private:

@@ -1,0 +1,187 @@
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "core/error.h"
+#include "core/features.h"
+#include "datasets/capture.h"
+#include "datasets/microgps.h"
+
+namespace mgps {
+namespace {
+namespace fs = std::filesystem;
+
+class CaptureFiles : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::temp_directory_path() /
+           ("mgps_cap_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+
+  // A small capture with `n` noise images and truth.
+  Capture MakeCapture(const fs::path& dir, int n) {
+    Capture c;
+    c.dir = dir.string();
+    c.info.name = "unit";
+    c.info.texture = "asphalt";
+    c.info.truth_source = "synthetic";
+    c.info.camera = CameraModel::Nominal(64, 48, 0.16, 260);
+    c.info.camera.k1 = -0.01;
+    c.info.geo_anchor = GeoAnchor{40.35, -74.65, 30.0, 12.5};
+    fs::create_directories(dir / "frames");
+    for (int i = 0; i < n; ++i) {
+      FrameRecord f;
+      f.index = i;
+      f.file = "frames/f" + std::to_string(i) + ".png";
+      f.timestamp_us = 1000 * i;
+      f.has_truth = true;
+      f.truth_map_from_frame = Rigid2(0.1 * i, 10.0 * i, -3.5 * i);
+      f.truth_scale = 1.0 + 0.001 * i;
+      cv::Mat image(48, 64, CV_8U);
+      cv::randu(image, 0, 255);
+      cv::imwrite((dir / f.file).string(), image);
+      c.frames.push_back(f);
+    }
+    WriteCapture(c);
+    return c;
+  }
+
+  static void ExpectFileError(const std::string& dir, const std::string& needle) {
+    try {
+      ReadCapture(dir);
+      FAIL() << "accepted a bad capture, expected: " << needle;
+    } catch (const FileError& e) {
+      EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
+    }
+  }
+
+  fs::path dir_;
+};
+
+TEST_F(CaptureFiles, RoundTrip) {
+  const Capture c = MakeCapture(dir_ / "cap", 3);
+  const Capture r = ReadCapture(c.dir);
+  ASSERT_EQ(r.frames.size(), 3u);
+  EXPECT_EQ(r.info.name, "unit");
+  EXPECT_EQ(r.info.camera.width, 64);
+  EXPECT_DOUBLE_EQ(r.info.camera.k1, -0.01);
+  ASSERT_TRUE(r.info.geo_anchor.has_value());
+  EXPECT_DOUBLE_EQ(r.info.geo_anchor->azimuth_deg, 12.5);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(r.frames[i].file, c.frames[i].file);
+    EXPECT_NEAR(r.frames[i].truth_map_from_frame.theta, 0.1 * i, 1e-9);
+    EXPECT_NEAR(r.frames[i].truth_map_from_frame.t.y(), -3.5 * i, 1e-9);
+    EXPECT_NEAR(r.frames[i].truth_scale, 1.0 + 0.001 * i, 1e-9);
+  }
+}
+
+TEST_F(CaptureFiles, BadCapturesAreRejectedWithTheFileNamed) {
+  ExpectFileError((dir_ / "nowhere").string(), "does not exist");
+  const Capture c = MakeCapture(dir_ / "cap", 2);
+  fs::remove(dir_ / "cap" / "frames" / "f1.png");
+  ExpectFileError(c.dir, "f1.png");
+  MakeCapture(dir_ / "cap", 2);
+  std::ofstream(dir_ / "cap" / "frames.csv") << "index,file,timestamp_us\n";
+  ExpectFileError(c.dir, "no frames");
+  std::ofstream(dir_ / "cap" / "frames.csv") << "index,file,timestamp_us\n0,frames/f0.png,0\n0,frames/f1.png,5\n";
+  ExpectFileError(c.dir, "duplicate frame index");
+  std::ofstream(dir_ / "cap" / "frames.csv") << "index,file,timestamp_us,gt_x,gt_y,gt_theta\n0,frames/f0.png,0,1,zz,0\n";
+  ExpectFileError(c.dir, "frames.csv:2");
+  std::ofstream(dir_ / "cap" / "capture.json") << "{ not json";
+  ExpectFileError(c.dir, "malformed JSON");
+  std::ofstream(dir_ / "cap" / "capture.json") << R"({"format": "something-else", "version": 1})";
+  ExpectFileError(c.dir, "not an mgps capture");
+  std::ofstream(dir_ / "cap" / "capture.json")
+      << R"({"format": "mgps-capture", "version": 1, "camera": {"width": 64}})";
+  ExpectFileError(c.dir, "bad camera");
+}
+
+TEST_F(CaptureFiles, MicroGpsDatabaseRoundTrip) {
+  std::vector<MicroGpsImage> images;
+  for (int i = 0; i < 5; ++i)
+    images.push_back({"database/frame" + std::to_string(i) + ".pgm", Rigid2(0.7 * i - 1, 1234.5 * i, -77.25 * i)});
+  const std::string path = (dir_ / "database.txt").string();
+  WriteMicroGpsDatabase(path, images);
+  const std::vector<MicroGpsImage> read = ReadMicroGpsDatabase(path);
+  ASSERT_EQ(read.size(), images.size());
+  for (size_t i = 0; i < images.size(); ++i) {
+    EXPECT_EQ(read[i].path, images[i].path);
+    EXPECT_NEAR(AngleDistance(read[i].map_from_frame.theta, images[i].map_from_frame.theta), 0, 1e-9);
+    EXPECT_NEAR((read[i].map_from_frame.t - images[i].map_from_frame.t).norm(), 0, 1e-6);
+  }
+  const std::string list = (dir_ / "seq.test").string();
+  WriteTestList(list, {"sequence1/a.pgm", "sequence1/b.pgm"});
+  EXPECT_EQ(ReadTestList(list), (std::vector<std::string>{"sequence1/a.pgm", "sequence1/b.pgm"}));
+}
+
+TEST_F(CaptureFiles, MicroGpsDatabaseRejectsBadFiles) {
+  const std::string path = (dir_ / "database.txt").string();
+  std::ofstream(path) << "database/a.pgm\n1 0 0 0 1 0 0 0 1\ndatabase/b.pgm\n";
+  EXPECT_THROW(ReadMicroGpsDatabase(path), FileError);
+  std::ofstream(path) << "database/a.pgm\n1 0 0 0 1 0\n";
+  EXPECT_THROW(ReadMicroGpsDatabase(path), FileError);
+  std::ofstream(path) << "database/a.pgm\n2 0 0 0 2 0 0 0 1\n";
+  EXPECT_THROW(ReadMicroGpsDatabase(path), FileError);
+  std::ofstream(path) << "database/a.pgm\n1 0 0 0 1 0 1 0 1\n";
+  EXPECT_THROW(ReadMicroGpsDatabase(path), FileError);
+  EXPECT_THROW(ReadMicroGpsDatabase((dir_ / "missing.txt").string()), FileError);
+}
+
+TEST_F(CaptureFiles, MicroGpsFeatureFilesRoundTripAndRejectTruncation) {
+  FeatureSet f;
+  f.descriptors.create(4, 16, CV_32F);
+  cv::randu(f.descriptors, -1, 1);
+  for (int i = 0; i < 4; ++i) f.keypoints.push_back({1.f * i, 2.f * i, 0.5f, 3.f, 0.01f});
+  const std::string path = (dir_ / "f.bin").string();
+  WriteMicroGpsFeatures(path, f);
+  const FeatureSet g = ReadMicroGpsFeatures(path);
+  ASSERT_EQ(g.size(), 4u);
+  EXPECT_EQ(g.dim(), 16);
+  EXPECT_EQ(cv::norm(g.descriptors - f.descriptors), 0.0);
+  EXPECT_EQ(g.keypoints[3].y, 6.f);
+  fs::resize_file(path, fs::file_size(path) - 4);
+  EXPECT_THROW(ReadMicroGpsFeatures(path), FileError);
+  std::ofstream(path, std::ios::binary) << "xx";
+  EXPECT_THROW(ReadMicroGpsFeatures(path), FileError);
+}
+
+TEST_F(CaptureFiles, MicroGpsImportExportPreservesPosesAndPaths) {
+  const Capture c = MakeCapture(dir_ / "cap", 4);
+  ExportMicroGpsOptions e;
+  e.capture = c.dir;
+  e.test_capture = c.dir;
+  e.out = (dir_ / "microgps").string();
+  ExportMicroGps(e);
+  const auto db = ReadMicroGpsDatabase((dir_ / "microgps" / "database.txt").string());
+  ASSERT_EQ(db.size(), 4u);
+  EXPECT_EQ(db[2].path, "database/f2.png");
+  EXPECT_TRUE(fs::exists(dir_ / "microgps" / db[2].path));
+  ImportMicroGpsOptions im;
+  im.root = e.out;
+  im.out = (dir_ / "imported").string();
+  const Capture back = ImportMicroGps(im);
+  ASSERT_EQ(back.frames.size(), 4u);
+  EXPECT_EQ(back.info.truth_source, "microgps-database");
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_NEAR((back.frames[i].truth_map_from_frame.t - c.frames[i].truth_map_from_frame.t).norm(), 0, 1e-6);
+    EXPECT_NEAR(back.frames[i].truth_map_from_frame.theta, c.frames[i].truth_map_from_frame.theta, 1e-9);
+  }
+  const Capture reread = ReadCapture(im.out);
+  EXPECT_EQ(reread.frames[3].file, "images/f3.png");
+  // The test list imports as a test session without poses.
+  im.test_list = "sequence_unit.test";
+  im.out = (dir_ / "imported_test").string();
+  const Capture test = ImportMicroGps(im);
+  EXPECT_EQ(test.frames.size(), 4u);
+  EXPECT_EQ(test.info.session, "test");
+  EXPECT_FALSE(test.frames[0].has_truth);
+}
+
+}  // namespace
+}  // namespace mgps
