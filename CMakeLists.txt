@@ -36,15 +36,28 @@ function(mgps_add_module_tests module)
                        PROPERTIES ENVIRONMENT "MGPS_BIN=$<TARGET_FILE:mgps>")
 endfunction()
 
+# The program first, so that each module's CMakeLists can link its stage commands into it.
+add_executable(mgps tools/mgps.cc)
+
 add_subdirectory(core)
 add_subdirectory(datasets)
-
-add_executable(mgps tools/mgps.cc)
 target_link_libraries(mgps PRIVATE mgps_datasets)
+# Modules in layer order (DESIGN.md section 2); each appears with its CMakeLists.txt.
+set(MGPS_OPTIONAL_MODULES mapping stitching database eval)
+foreach(module ${MGPS_OPTIONAL_MODULES})
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
+    add_subdirectory(${module})
+  endif()
+endforeach()
 
 if(MGPS_BUILD_TESTS)
   add_library(mgps_test_main STATIC tests/test_main.cc)
   target_link_libraries(mgps_test_main PUBLIC mgps_core GTest::gtest GTest::gmock)
   mgps_add_module_tests(core mgps_core)
   mgps_add_module_tests(datasets mgps_datasets)
+  foreach(module ${MGPS_OPTIONAL_MODULES})
+    if(TARGET mgps_${module})
+      mgps_add_module_tests(${module} mgps_${module})
+    endif()
+  endforeach()
 endif()

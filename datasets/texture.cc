@@ -18,7 +18,6 @@ namespace {
 // Width of every anti-aliased edge (stone border, grout line, seam): one sample footprint of the
 // 0.16 mm/px camera with 2x2 supersampling.
 constexpr double kEdgeBlurMm = 0.08;
-constexpr double kPi = 3.14159265358979323846;
 
 // A smooth periodic wave in [-1, 1] with period 1, cheaper than std::sin (a cubic-smoothed
 // triangle wave); used for wood rings.
@@ -172,12 +171,11 @@ AsphaltParams CoarseAsphaltParams() {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Concrete: smooth light cement with large-scale mottling (fBm, 80 mm down to 10 mm), fine sand
-// (value noise + sparse grains), air holes in two size classes and rare hairline cracks.
+// Concrete: smooth light cement with large-scale mottling (fBm, 80 and 40 mm), fine sand (fBm at
+// 0.8 and 0.3 mm plus sparse grains), air holes in two size classes and rare hairline cracks.
 //
-// Grains and pores sit inside their own cell (centre drawn so the disc never leaves it), so a
-// point only checks its own cell. Cracks are long, so they live in 256 mm cells and a point
-// checks the 3x3 block, with a bounding-box reject before any noise is evaluated.
+// Grains, pores and cracks each sit inside their own cell (placed so that they never leave it),
+// so a point only checks its own cell of each layer.
 class ConcreteTexture : public GroundTexture {
  public:
   explicit ConcreteTexture(uint64_t seed)
@@ -189,9 +187,8 @@ class ConcreteTexture : public GroundTexture {
         crack_seed_(SubSeed(seed, 16)) {}
 
   float Albedo(double x_mm, double y_mm) const override {
-    double tone = 0.63 + 0.09 * Fbm(x_mm * (1.0 / 80.0), y_mm * (1.0 / 80.0), mottle_seed_, 3);
-    tone += 0.025 * ValueNoise(x_mm * (1.0 / 0.3), y_mm * (1.0 / 0.3), sand_seed_);
-    tone += 0.02 * ValueNoise(x_mm * (1.0 / 0.9) + 31.7, y_mm * (1.0 / 0.9), sand_seed_);
+    double tone = 0.63 + 0.1 * Fbm(x_mm * (1.0 / 80.0), y_mm * (1.0 / 80.0), mottle_seed_, 2);
+    tone += 0.02 * Fbm(x_mm * (1.0 / 0.8), y_mm * (1.0 / 0.8), sand_seed_, 2, 2.6);
     tone += Disc(x_mm, y_mm, 0.8, grain_seed_, 0.35, 0.08, 0.25, 0.12);
     tone -= tone * Disc(x_mm, y_mm, 1.6, pore_seed_, 0.2, 0.1, 0.35, 0.55);
     tone -= tone * Disc(x_mm, y_mm, 7.0, hole_seed_, 0.25, 0.35, 1.0, 0.7);
@@ -226,39 +223,37 @@ class ConcreteTexture : public GroundTexture {
     return a * coverage * profile;
   }
 
-  // Coverage in [0, 1] of hairline cracks: a few wobbly segments of 60-240 mm.
+  // Coverage in [0, 1] of hairline cracks: wobbly segments of 80-300 mm, at most one per
+  // 400 mm cell and kept inside it (with room for the wobble), so only the own cell is visited.
   double Crack(double x_mm, double y_mm) const {
-    constexpr double kCell = 256.0;
-    const int64_t cx = static_cast<int64_t>(std::floor(x_mm / kCell));
-    const int64_t cy = static_cast<int64_t>(std::floor(y_mm / kCell));
-    double coverage = 0.0;
-    for (int64_t j = cy - 1; j <= cy + 1; ++j) {
-      for (int64_t i = cx - 1; i <= cx + 1; ++i) {
-        const uint64_t h = HashCell(i, j, crack_seed_);
-        CellRng rng(h);
-        if (!rng.Bernoulli(0.12)) continue;
-        const double sx = (static_cast<double>(i) + rng.Uniform()) * kCell;
-        const double sy = (static_cast<double>(j) + rng.Uniform()) * kCell;
-        const double angle = rng.Uniform(0.0, kPi);
-        const double length = rng.Uniform(60.0, 240.0);
-        const double half_width = rng.Uniform(0.06, 0.12);
-        const double ux = std::cos(angle);
-        const double uy = std::sin(angle);
-        const double rx = x_mm - sx;
-        const double ry = y_mm - sy;
-        const double t = rx * ux + ry * uy;
-        if (t < -2.0 || t > length + 2.0) continue;
-        const double n = -rx * uy + ry * ux;
-        if (std::fabs(n) > 6.0) continue;
-        // Wobble perpendicular to the crack and taper at both ends.
-        const double wobble = 3.0 * ValueNoise1(t * (1.0 / 15.0), h) +
-                              0.6 * ValueNoise1(t * (1.0 / 2.5) + 100.0, h);
-        const double taper = Smoothstep(0.0, 10.0, t) * Smoothstep(0.0, 10.0, length - t);
-        const double c = BandCoverage(n - wobble, half_width * (0.3 + 0.7 * taper)) * taper;
-        coverage = std::max(coverage, c);
-      }
-    }
-    return coverage;
+    constexpr double kCell = 400.0;
+    const double fx = std::floor(x_mm / kCell);
+    const double fy = std::floor(y_mm / kCell);
+    const uint64_t h = HashCell(static_cast<int64_t>(fx), static_cast<int64_t>(fy), crack_seed_);
+    CellRng rng(h);
+    if (!rng.Bernoulli(0.3)) return 0.0;
+    const double length = rng.Uniform(80.0, 300.0);
+    const double margin = 0.5 * length + 6.0;
+    const double mx = fx * kCell + rng.Uniform(margin, kCell - margin);
+    const double my = fy * kCell + rng.Uniform(margin, kCell - margin);
+    // Direction from a random point on the unit circle's square (normalised), no trigonometry.
+    double ux = rng.Uniform(-1.0, 1.0);
+    double uy = rng.Uniform(-1.0, 1.0);
+    const double norm = std::sqrt(ux * ux + uy * uy) + 1e-12;
+    ux /= norm;
+    uy /= norm;
+    const double half_width = rng.Uniform(0.06, 0.12);
+    const double rx = x_mm - mx;
+    const double ry = y_mm - my;
+    const double t = rx * ux + ry * uy + 0.5 * length;  // 0 .. length along the crack
+    if (t < 0.0 || t > length) return 0.0;
+    const double n = -rx * uy + ry * ux;
+    if (std::fabs(n) > 5.0) return 0.0;
+    // Wobble perpendicular to the crack, taper at both ends.
+    const double wobble = 3.0 * ValueNoise1(t * (1.0 / 15.0), h) +
+                          0.6 * ValueNoise1(t * (1.0 / 2.5) + 100.0, h);
+    const double taper = Smoothstep(0.0, 10.0, t) * Smoothstep(0.0, 10.0, length - t);
+    return BandCoverage(n - wobble, half_width * (0.3 + 0.7 * taper)) * taper;
   }
 
   uint64_t mottle_seed_;
@@ -272,8 +267,8 @@ class ConcreteTexture : public GroundTexture {
 // ---------------------------------------------------------------------------------------------
 // Granite tiles: polished crystal speckle on 300 mm tiles with 2.5 mm grout seams.
 //
-// Crystals are the cells of a 1.3 mm Worley pattern. A crystal is black (mica, hornblende) where
-// a 2.2 mm value-noise field, read at the crystal's site, is high, so dark crystals gather into
+// Crystals are the cells of a 1.5 mm Worley pattern. A crystal is black (mica, hornblende) where
+// a 4 mm gradient-noise field, read at the crystal's site, is high, so dark crystals gather into
 // irregular grains of one to a few crystals (1-4 mm), as in real salt-and-pepper granite; the
 // others are white feldspar or gray quartz. Crystal borders are anti-aliased by blending with
 // the second-nearest crystal's tone. Each tile seeds its own crystals, so the pattern breaks at
@@ -299,7 +294,7 @@ class GraniteTexture : public GroundTexture {
     const uint64_t crystal_seed =
         HashCell(static_cast<int64_t>(tx), static_cast<int64_t>(ty), tile_seed_);
 
-    constexpr double kCell = 1.3;
+    constexpr double kCell = 1.5;
     const double gx = lx * (1.0 / kCell);
     const double gy = ly * (1.0 / kCell);
     const WorleySample w = Worley(gx, gy, crystal_seed, 0.65);
@@ -319,12 +314,12 @@ class GraniteTexture : public GroundTexture {
     CellRng rng(cell_hash);
     const double u = rng.Uniform();
     // Rotated so that the dark grains do not line up with any lattice.
-    constexpr double kScale = 1.3 / 2.2;
+    constexpr double kScale = 1.5 / 4.0;
     const double dark_field = GradientNoise((0.8 * sx - 0.6 * sy) * kScale,
                                             (0.6 * sx + 0.8 * sy) * kScale, tile_seed ^ 0x9e37ULL);
-    if (dark_field > 0.42) return 0.07 + 0.1 * u;
-    if (u < 0.3) return 0.58 + 0.1 * rng.Uniform();  // quartz
-    return 0.68 + 0.12 * rng.Uniform();              // feldspar
+    if (dark_field > 0.35) return 0.12 + 0.12 * u;
+    if (u < 0.3) return 0.6 + 0.07 * rng.Uniform();  // quartz
+    return 0.67 + 0.08 * rng.Uniform();              // feldspar
   }
 
   uint64_t tile_seed_;
@@ -332,7 +327,7 @@ class GraniteTexture : public GroundTexture {
 };
 
 // ---------------------------------------------------------------------------------------------
-// Carpet: tufts of fibres on a 2.5 mm grid. Each tuft is an ellipse with its own jitter (+-0.15
+// Carpet: tufts of fibres on a 2.8 mm grid. Each tuft is an ellipse with its own jitter (+-0.15
 // pitch), orientation, size, brightness, height and fibre strokes (value noise stretched along
 // the tuft's long axis); the gaps between tufts are in shadow. Tufts reach at most 0.95 pitch
 // from their cell centre, so a point only visits the 2x2 nearest cells; the (up to four) tufts
@@ -367,9 +362,12 @@ class CarpetTexture : public GroundTexture {
         const double dy = y_mm - cy;
         const double reach = semi_major + kEdgeBlurMm;
         if (dx * dx + dy * dy > reach * reach) continue;
-        const double angle = rng.Uniform(0.0, kPi);
-        const double ca = std::cos(angle);
-        const double sa = std::sin(angle);
+        // Orientation as a normalised random vector: no trigonometry in the inner loop.
+        double ca = rng.Uniform(-1.0, 1.0);
+        double sa = rng.Uniform(0.0, 1.0);
+        const double norm = 1.0 / (std::sqrt(ca * ca + sa * sa) + 1e-12);
+        ca *= norm;
+        sa *= norm;
         const double u = dx * ca + dy * sa;   // along the fibres
         const double w = -dx * sa + dy * ca;  // across the fibres
         const double r = std::sqrt((u * u) / (semi_major * semi_major) +

@@ -9,8 +9,8 @@ PACKAGES=(
   libopencv-dev            # SIFT, image I/O, RANSAC helpers
   libceres-dev             # bundle optimization (brings glog, gflags)
   libsuitesparse-dev       # SPARSE_NORMAL_CHOLESKY for Ceres
-  libflann-dev liblz4-dev  # kd-trees for the database (FLANN needs lz4)
-  libopenimageio-dev       # tiled pyramidal TIFF mosaics
+  libflann-dev liblz4-dev libhdf5-dev  # kd-trees for the database (flann.pc requires lz4 and hdf5)
+  libopenimageio-dev openimageio-tools  # tiled pyramidal TIFF mosaics (its CMake config needs the tools)
   libgeographiclib-dev     # georeferencing (LocalCartesian)
   nlohmann-json3-dev       # capture.json, report.json
   libgtest-dev libgmock-dev  # tests
