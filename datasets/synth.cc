@@ -37,6 +37,8 @@ bool Fail(const char* who, const char* what) {
 constexpr double kLeafShapeExponent = 0.8;
 constexpr double kLeafAreaFactor = 0.707;
 constexpr double kLeafWidthRatio = 0.42;
+// Mean image level (fraction of full scale) the exposure is set for.
+constexpr double kTargetMeanLevel = 0.42;
 
 }  // namespace
 
@@ -200,6 +202,16 @@ SynthGround::SynthGround(const SynthOptions& options, bool test_day) {
     texture_ = MakePhotoTexture(options.photo, options.photo_mm_per_px);
   } else {
     texture_ = MakeGroundTexture(ParseTextureFamily(options.texture), options.seed);
+  }
+  {
+    double w = 400.0, h = 400.0;
+    texture_->Bounds(&w, &h);
+    double sum = 0;
+    const int n = 96;
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) sum += texture_->Albedo((i + 0.37) * w / n, (j + 0.61) * h / n);
+    const double mean = sum / (n * n);
+    exposure_gain_ = std::clamp(kTargetMeanLevel / std::max(mean, 1e-3), 0.25, 4.0);
   }
   if (!test_day) return;
   if (options.test.wear) {
@@ -427,7 +439,7 @@ cv::Mat RenderFrame(const SynthGround& ground, const CameraModel& camera,
     for (int i = 0; i < n; ++i)
       offsets.push_back(a * Eigen::Vector2d((i + 0.5) / n - 0.5, (j + 0.5) / n - 0.5));
   const double inv_samples = 1.0 / offsets.size();
-  const double gain = frame.exposure * (test_day ? options.test.exposure : 1.0);
+  const double gain = ground.exposure_gain() * frame.exposure * (test_day ? options.test.exposure : 1.0);
   const double gamma = test_day ? options.test.gamma : 1.0;
   const double half_diag2 = 0.25 * (double(camera.width) * camera.width + double(camera.height) * camera.height);
 

@@ -130,6 +130,9 @@ class SynthGround {
   float Albedo(double x_mm, double y_mm, bool* occluded) const;
   // Extent of a bounded (photo) ground, false for procedural ground.
   bool Bounds(double* width_mm, double* height_mm) const;
+  // Gain that brings the ground's mean reflectance to mid-gray: the exposure a camera operator
+  // sets for the surface (measured on the mapping day's ground, so a test day keeps it).
+  double exposure_gain() const { return exposure_gain_; }
 
   // The ground over a rectangle (mm) with its occluders indexed, for rendering a frame fast.
   // Points outside the rectangle fall back to SynthGround::Albedo. Keeps a reference to ground.
@@ -148,6 +151,7 @@ class SynthGround {
 
  private:
   std::unique_ptr<GroundTexture> texture_;
+  double exposure_gain_ = 1.0;
   struct Leaves;
   std::shared_ptr<const Leaves> leaves_;
 };
