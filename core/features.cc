@@ -66,12 +66,16 @@ FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {
 
   FeatureSet out;
   out.keypoints.reserve(kps.size());
-  // Pixel centres at integers: full = (small + 0.5) / s - 0.5.
+  // Pixel centres at integers: full = (small + 0.5) / s - 0.5. OpenCV's SIFT upsamples its first
+  // octave by 2 and halves the coordinates found there, which puts every keypoint 0.25 input
+  // pixels right of and below the structure (measured on a Gaussian blob, see features_test);
+  // take that off first, or it becomes a 0.5 px bias at full resolution.
+  constexpr float kOpenCvUpsamplingOffset = 0.25f;
   const float s = static_cast<float>(options.downscale);
   for (const cv::KeyPoint& k : kps) {
     Keypoint kp;
-    kp.x = (k.pt.x + 0.5f) / s - 0.5f;
-    kp.y = (k.pt.y + 0.5f) / s - 0.5f;
+    kp.x = (k.pt.x - kOpenCvUpsamplingOffset + 0.5f) / s - 0.5f;
+    kp.y = (k.pt.y - kOpenCvUpsamplingOffset + 0.5f) / s - 0.5f;
     // OpenCV's degrees already turn with the x-right/y-down convention of Rigid2 (tested).
     kp.angle = static_cast<float>(k.angle * M_PI / 180.0);
     kp.angle = static_cast<float>(std::remainder(kp.angle, 2.0 * M_PI));
