@@ -11,10 +11,18 @@
 // coordinates before calling them.
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 
 namespace mgps {
+
+// floor() for |x| < 2^63 without a libm call: x86-64's baseline (SSE2) has no rounding
+// instruction, so std::floor is a function call, and the textures take several per sample.
+inline double FastFloor(double x) {
+  const double t = static_cast<double>(static_cast<int64_t>(x));
+  return t > x ? t - 1.0 : t;  // taken only for negative x: predictable
+}
 
 // splitmix64's finalizer: a bijection of 64-bit words with full avalanche.
 inline uint64_t Mix64(uint64_t z) {
@@ -63,22 +71,41 @@ inline double LowUnit(uint64_t h) {
 
 // A short deterministic stream of random numbers for the attributes of one cell (position,
 // size, tone, ...): seeded by the cell's hash, it lives on the stack of the evaluating call.
+// Uniform() hands out 16-bit lanes, four per mixing round, because a texture sample draws many
+// attributes for several cells; 1/65536 resolution is far finer than any attribute needs.
 class CellRng {
  public:
-  explicit CellRng(uint64_t cell_hash) : state_(cell_hash) {}
+  // The stream starts one mixing round away from the hash, so its values are independent of
+  // anything the caller already derived from the hash itself (e.g. a Voronoi site position).
+  explicit CellRng(uint64_t cell_hash) : state_(cell_hash) { Refill(); }
+  // A full-width random word (independent of the 16-bit lanes).
   uint64_t NextU64() {
     state_ += 0x9e3779b97f4a7c15ULL;
-    return Mix64(state_);
+    return Mix64(state_ ^ 0xa0761d6478bd642fULL);
   }
-  // Uniform in [0, 1).
-  double Uniform() { return UnitFromHash(NextU64()); }
+  // Uniform in [0, 1), multiples of 1/65536.
+  double Uniform() {
+    if (lanes_left_ == 0) Refill();
+    const double u = static_cast<double>(static_cast<int>(lanes_ & 0xffffu)) * (1.0 / 65536.0);
+    lanes_ >>= 16;
+    --lanes_left_;
+    return u;
+  }
   // Uniform in [lo, hi).
   double Uniform(double lo, double hi) { return lo + (hi - lo) * Uniform(); }
   // True with probability p.
   bool Bernoulli(double p) { return Uniform() < p; }
 
  private:
+  void Refill() {
+    state_ += 0x9e3779b97f4a7c15ULL;
+    lanes_ = Mix64(state_);
+    lanes_left_ = 4;
+  }
+
   uint64_t state_;
+  uint64_t lanes_ = 0;
+  int lanes_left_ = 0;
 };
 
 // Poisson-distributed count with mean `mean` from one uniform u (inverse CDF), capped at
@@ -97,18 +124,19 @@ inline int PoissonFromUniform(double mean, double u, int max_count) {
 
 // Cubic smoothstep of t clamped to [0, 1].
 inline double Smoothstep01(double t) {
-  t = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+  t = std::min(1.0, std::max(0.0, t));  // minsd / maxsd, no branches
   return t * t * (3.0 - 2.0 * t);
 }
 // 0 below edge0, 1 above edge1, cubic between: the anti-aliased step of every edge in the
 // textures (edge1 - edge0 is the blur width, about one sample footprint).
+// Written with a reciprocal so that constant edges fold into one multiplication.
 inline double Smoothstep(double edge0, double edge1, double x) {
-  return Smoothstep01((x - edge0) / (edge1 - edge0));
+  return Smoothstep01((x - edge0) * (1.0 / (edge1 - edge0)));
 }
 
 inline double Lerp(double a, double b, double t) { return a + (b - a) * t; }
 
-inline double Clamp01(double v) { return v < 0.0 ? 0.0 : (v > 1.0 ? 1.0 : v); }
+inline double Clamp01(double v) { return std::min(1.0, std::max(0.0, v)); }
 
 // Quintic fade of Perlin's improved noise: C2-continuous, so the noise has no visible grid
 // creases in its gradient (which SIFT would pick up as lattice-aligned features).
@@ -120,8 +148,8 @@ inline double SignedFromHash(uint64_t h) { return UnitFromHash(h) * 2.0 - 1.0; }
 // Value noise in [-1, 1]: random values at integer lattice points, quintic interpolation.
 // Band-limited to wavelengths of about 2 cells and longer.
 inline double ValueNoise(double x, double y, uint64_t seed) {
-  const double fx = std::floor(x);
-  const double fy = std::floor(y);
+  const double fx = FastFloor(x);
+  const double fy = FastFloor(y);
   const int64_t ix = static_cast<int64_t>(fx);
   const int64_t iy = static_cast<int64_t>(fy);
   const double u = Fade(x - fx);
@@ -137,7 +165,7 @@ inline double ValueNoise(double x, double y, uint64_t seed) {
 
 // 1-D value noise in [-1, 1] (grain along a wood plank, wobble along a crack).
 inline double ValueNoise1(double x, uint64_t seed) {
-  const double fx = std::floor(x);
+  const double fx = FastFloor(x);
   const int64_t ix = static_cast<int64_t>(fx);
   const double a = SignedFromHash(HashCell(ix, seed));
   const double b = SignedFromHash(HashCell(ix + 1, seed));
@@ -147,8 +175,8 @@ inline double ValueNoise1(double x, uint64_t seed) {
 // Gradient (Perlin-style) noise, roughly in [-1, 1], zero at lattice points. Smoother spectrum
 // than value noise (no energy at the lattice frequency), used where blockiness would show.
 inline double GradientNoise(double x, double y, uint64_t seed) {
-  const double fx = std::floor(x);
-  const double fy = std::floor(y);
+  const double fx = FastFloor(x);
+  const double fy = FastFloor(y);
   const int64_t ix = static_cast<int64_t>(fx);
   const int64_t iy = static_cast<int64_t>(fy);
   const double tx = x - fx;
@@ -208,27 +236,31 @@ struct VoronoiSample {
   double edge = 0.0;
 };
 
-// Voronoi diagram of one jittered site per unit cell (jitter in [0, 1]: 0 = square grid, 1 =
-// anywhere in the cell). Sites come from the 4x4 block of cells centred on the query, which
-// holds the nearest site exactly (it is within sqrt(2)/2 * (1 + jitter) of the query) and the
-// neighbours that define the border near it. Costs 16 hashes.
+// Voronoi diagram of one jittered site per unit cell (jitter in [0, 0.75]: 0 = square grid;
+// larger values are clamped). Sites come from the 3x3 cells around the query. That holds the
+// nearest site exactly for jitter <= 0.65 (the own cell's site is within sqrt(2) (1 + j) / 2,
+// any site outside the block beyond 1.5 - j / 2), and the sites whose bisectors bound the region
+// near the query: against an exhaustive search on 2e7 random points, jitter 0.65 gave no
+// difference and jitter 0.75 two border distances, both at points more than 0.3 cells from the
+// border (where no stone inset or edge blur looks). Costs 9 hashes.
 inline VoronoiSample Voronoi(double x, double y, uint64_t seed, double jitter) {
-  const double fx = std::floor(x);
-  const double fy = std::floor(y);
-  const int64_t bx = static_cast<int64_t>(fx) - (x - fx < 0.5 ? 2 : 1);
-  const int64_t by = static_cast<int64_t>(fy) - (y - fy < 0.5 ? 2 : 1);
+  jitter = jitter > 0.75 ? 0.75 : jitter;
+  const double fx = FastFloor(x);
+  const double fy = FastFloor(y);
+  const int64_t ix = static_cast<int64_t>(fx);
+  const int64_t iy = static_cast<int64_t>(fy);
   const double lo = 0.5 - 0.5 * jitter;
-  const double ox = static_cast<double>(bx) + lo - x;
-  const double oy = static_cast<double>(by) + lo - y;
-  double px[16];
-  double py[16];
-  double d2[16];
-  uint64_t hs[16];
-  for (int j = 0; j < 4; ++j) {
-    const uint64_t row = RowHash(by + j, seed);
-    for (int i = 0; i < 4; ++i) {
-      const int k = j * 4 + i;
-      const uint64_t h = HashInRow(bx + i, row);
+  const double ox = fx - x + lo - 1.0;
+  const double oy = fy - y + lo - 1.0;
+  double px[9];
+  double py[9];
+  double d2[9];
+  uint64_t hs[9];
+  for (int j = 0; j < 3; ++j) {
+    const uint64_t row = RowHash(iy + j - 1, seed);
+    for (int i = 0; i < 3; ++i) {
+      const int k = j * 3 + i;
+      const uint64_t h = HashInRow(ix + i - 1, row);
       hs[k] = h;
       px[k] = ox + i + jitter * HighUnit(h);
       py[k] = oy + j + jitter * LowUnit(h);
@@ -239,27 +271,27 @@ inline VoronoiSample Voronoi(double x, double y, uint64_t seed, double jitter) {
   // through every iteration.
   int best = 0;
   double best_d2 = d2[0];
-  for (int k = 1; k < 16; ++k) {
+  for (int k = 1; k < 9; ++k) {
     const bool closer = d2[k] < best_d2;
     best_d2 = closer ? d2[k] : best_d2;
     best = closer ? k : best;
   }
   // Distance from the query (origin) to the bisector of a (nearest) and b is
-  // (|b|^2 - |a|^2) / (2 |b - a|); the search runs on its square, the divisions of which are
-  // independent and pipeline.
+  // (|b|^2 - |a|^2) / (2 |b - a|); the search runs on its square, in float (the divisions
+  // dominate the cost; they are independent and pipeline, and float divides faster).
   const double ax = px[best];
   const double ay = py[best];
   d2[best] = 1e30;  // never its own neighbour
-  double ratio[16];
-  for (int k = 0; k < 16; ++k) {
-    const double num = d2[k] - best_d2;
-    const double ex = px[k] - ax;
-    const double ey = py[k] - ay;
-    ratio[k] = num * num / (ex * ex + ey * ey + 1e-30);
+  float ratio[9];
+  for (int k = 0; k < 9; ++k) {
+    const float num = static_cast<float>(d2[k] - best_d2);
+    const float ex = static_cast<float>(px[k] - ax);
+    const float ey = static_cast<float>(py[k] - ay);
+    ratio[k] = num * num / (ex * ex + ey * ey + 1e-30f);
   }
   int neighbor = best == 0 ? 1 : 0;
-  double best_ratio = ratio[neighbor];
-  for (int k = 0; k < 16; ++k) {
+  float best_ratio = ratio[neighbor];
+  for (int k = 0; k < 9; ++k) {
     const bool closer = ratio[k] < best_ratio;
     best_ratio = closer ? ratio[k] : best_ratio;
     neighbor = closer ? k : neighbor;
@@ -281,24 +313,23 @@ struct WorleySample {
   // Hashes of the cells of the nearest and second-nearest site.
   uint64_t cell_hash = 0;
   uint64_t second_hash = 0;
-  // Query minus nearest site and query minus second-nearest site, lattice units.
+  // Query minus nearest site, lattice units.
   double dx = 0.0;
   double dy = 0.0;
-  double dx2 = 0.0;
-  double dy2 = 0.0;
   // Distances to the nearest and second-nearest site.
   double f1 = 0.0;
   double f2 = 0.0;
 };
 
-// Worley pattern with one site per unit cell, searched over the 3x3 cells around the query:
-// half the cost of Voronoi(). Jitter is capped at 0.65 so that the nearest site is always in the
-// block (the own cell's site is within sqrt(2) (1 + j) / 2, any site outside beyond 1.5 - j / 2);
-// f2 can be slightly overestimated far from borders, where it does not matter.
+// Worley pattern with one site per unit cell, searched over the 3x3 cells around the query;
+// cheaper than Voronoi() (no bisector distances). Jitter is capped at 0.65 so that the nearest
+// site is always in the block (the own cell's site is within sqrt(2) (1 + j) / 2, any site
+// outside beyond 1.5 - j / 2); f2 can be slightly overestimated far from borders, where it does
+// not matter.
 inline WorleySample Worley(double x, double y, uint64_t seed, double jitter) {
   jitter = jitter > 0.65 ? 0.65 : jitter;
-  const double fx = std::floor(x);
-  const double fy = std::floor(y);
+  const double fx = FastFloor(x);
+  const double fy = FastFloor(y);
   const int64_t ix = static_cast<int64_t>(fx);
   const int64_t iy = static_cast<int64_t>(fy);
   const double lo = 0.5 - 0.5 * jitter;
@@ -308,8 +339,6 @@ inline WorleySample Worley(double x, double y, uint64_t seed, double jitter) {
   uint64_t h2 = 0;
   double dx1 = 0.0;
   double dy1 = 0.0;
-  double dx2 = 0.0;
-  double dy2 = 0.0;
   for (int j = -1; j <= 1; ++j) {
     const uint64_t row = RowHash(iy + j, seed);
     for (int i = -1; i <= 1; ++i) {
@@ -320,8 +349,6 @@ inline WorleySample Worley(double x, double y, uint64_t seed, double jitter) {
       if (d < d1) {
         d2 = d1;
         h2 = h1;
-        dx2 = dx1;
-        dy2 = dy1;
         d1 = d;
         h1 = h;
         dx1 = -sx;
@@ -329,8 +356,6 @@ inline WorleySample Worley(double x, double y, uint64_t seed, double jitter) {
       } else if (d < d2) {
         d2 = d;
         h2 = h;
-        dx2 = -sx;
-        dy2 = -sy;
       }
     }
   }
@@ -339,18 +364,67 @@ inline WorleySample Worley(double x, double y, uint64_t seed, double jitter) {
   s.second_hash = h2;
   s.dx = dx1;
   s.dy = dy1;
-  s.dx2 = dx2;
-  s.dy2 = dy2;
   s.f1 = std::sqrt(d1);
   s.f2 = std::sqrt(d2);
   return s;
 }
 
+// A cellular pattern of regions with their own values, anti-aliased at the borders: the value
+// of the query is sum_k w_k v_k / sum_k w_k over the sites k of the 3x3 cells around it, with
+// w_k = 1 - smoothstep(0, width, d_k^2 - d_1^2) (d_1 the nearest distance). The weights are
+// continuous functions of the query (unlike blending only the nearest and second-nearest region,
+// which jumps where the second and third swap near a junction), so the result is continuous
+// everywhere; d_k^2 - d_1^2 is twice the site spacing times the distance to the border, so
+// width ~ 2 * (blur / cell size). Exact (no site outside the block can weigh) for jitter <= 0.6
+// and width <= 0.15 (d_1^2 <= 1.28, any site outside the block has d^2 >= 1.44). value(cell_hash,
+// site_x, site_y) gets the site in lattice units and is only called for the few sites that weigh
+// (usually one, two at a border).
+template <typename SiteValue>
+double BlendedCells(double x, double y, uint64_t seed, double jitter, double width,
+                    SiteValue&& value) {
+  jitter = jitter > 0.6 ? 0.6 : jitter;
+  const double fx = FastFloor(x);
+  const double fy = FastFloor(y);
+  const int64_t ix = static_cast<int64_t>(fx);
+  const int64_t iy = static_cast<int64_t>(fy);
+  const double lo = 0.5 - 0.5 * jitter;
+  double sx[9];
+  double sy[9];
+  double d2[9];
+  uint64_t hs[9];
+  double best = 1e30;
+  for (int j = 0; j < 3; ++j) {
+    const uint64_t row = RowHash(iy + j - 1, seed);
+    for (int i = 0; i < 3; ++i) {
+      const int k = j * 3 + i;
+      const uint64_t h = HashInRow(ix + i - 1, row);
+      hs[k] = h;
+      sx[k] = fx + (i - 1) + lo + jitter * HighUnit(h);
+      sy[k] = fy + (j - 1) + lo + jitter * LowUnit(h);
+      const double dx = sx[k] - x;
+      const double dy = sy[k] - y;
+      d2[k] = dx * dx + dy * dy;
+      best = std::min(best, d2[k]);
+    }
+  }
+  double sum = 0.0;
+  double weight = 0.0;
+  const double inv_width = 1.0 / width;
+  for (int k = 0; k < 9; ++k) {
+    const double t = (d2[k] - best) * inv_width;
+    if (t >= 1.0) continue;
+    const double w = 1.0 - Smoothstep01(t);
+    sum += w * value(hs[k], sx[k], sy[k]);
+    weight += w;
+  }
+  return sum / weight;
+}
+
 // Nearest lattice cells of a query for objects smaller than one cell around their cell centre:
 // (x0, y0) is the lower-left of the 2x2 block of cells whose centres surround the query.
 inline void NearestCellBlock(double x, double y, int64_t* x0, int64_t* y0) {
-  *x0 = static_cast<int64_t>(std::floor(x - 0.5));
-  *y0 = static_cast<int64_t>(std::floor(y - 0.5));
+  *x0 = static_cast<int64_t>(FastFloor(x - 0.5));
+  *y0 = static_cast<int64_t>(FastFloor(y - 0.5));
 }
 
 }  // namespace mgps

@@ -78,7 +78,9 @@ std::unique_ptr<GroundTexture> MakePhotoTexture(const std::string& path, double 
   }
   cv::Mat gray;
   raw.convertTo(gray, CV_32F, scale);
-  cv::min(cv::max(gray, 0.0), 1.0, gray);
+  // Float images may hold anything; the albedo contract is [0, 1].
+  cv::max(gray, 0.0, gray);
+  cv::min(gray, 1.0, gray);
   return std::make_unique<PhotoTexture>(std::move(gray), mm_per_photo_px);
 }
 

@@ -4,13 +4,14 @@
 #include <cstdio>
 #include <stdexcept>
 #include <string>
+#include <vector>
 
 #include <opencv2/imgproc.hpp>
 
 namespace mgps {
 
-cv::Mat RenderTexturePatch(const GroundTexture& texture, double x0_mm, double y0_mm,
-                           int width_px, int height_px, double mm_per_px, int supersample) {
+cv::Mat RenderTexturePatch(const GroundTexture& texture, double x0_mm, double y0_mm, int width_px,
+                           int height_px, double mm_per_px, int supersample) {
   if (width_px <= 0 || height_px <= 0 || supersample < 1 || !(mm_per_px > 0.0)) {
     throw std::invalid_argument("RenderTexturePatch: need positive size, scale and supersample");
   }
@@ -50,7 +51,8 @@ cv::Mat RenderContactSheet(uint64_t seed, int tile_px, double mm_per_px) {
     const int left = margin + col * (tile_px + margin);
     const int top = margin + row * (tile_px + label_px + margin);
     const auto texture = MakeGroundTexture(families[k], seed);
-    RenderTexturePatch(*texture, 0.0, 0.0, tile_px, tile_px, mm_per_px, 2)
+    const double origin_mm = -tile_px * mm_per_px / 3.0;
+    RenderTexturePatch(*texture, origin_mm, origin_mm, tile_px, tile_px, mm_per_px, 2)
         .copyTo(sheet(cv::Rect(left, top, tile_px, tile_px)));
     char label[96];
     std::snprintf(label, sizeof(label), "%s  (%.0f mm)", TextureFamilyName(families[k]).c_str(),

@@ -1,9 +1,9 @@
 // MakeWornTexture: new scratches and dirt drawn over a base texture (the test-day ground).
 //
-// Both kinds of wear are sparse objects in 64 mm cells, a Poisson number per cell, drawn from
-// the wear seed alone; an object never reaches beyond the 3x3 cells around its own (scratches
-// are at most 60 mm long, stains at most 30 mm across), so a point visits nine cells and rejects
-// most objects with a bounding test before evaluating any noise.
+// Both kinds of wear are sparse objects in 64 mm cells, a Poisson number of each per cell,
+// drawn from the wear seed alone. Objects are anchored at their centre and reach at most 32 mm
+// from it (scratches are at most 60 mm long, stains at most 30 mm across), so a point only
+// visits the 2x2 cells nearest to it; the common case, a cell without wear, costs one hash.
 #include <algorithm>
 #include <cmath>
 #include <iostream>
@@ -28,21 +28,27 @@ class WornTexture : public GroundTexture {
       : base_(std::move(base)),
         scratch_mean_(options.scratches_per_m2 * kCellAreaM2),
         dirt_mean_(options.dirt_per_m2 * kCellAreaM2),
-        scratch_seed_(SubSeed(options.seed, 101)),
-        dirt_seed_(SubSeed(options.seed, 102)) {}
+        no_scratch_(std::exp(-scratch_mean_)),
+        no_dirt_(std::exp(-dirt_mean_)),
+        seed_(SubSeed(options.seed, 101)) {}
 
   float Albedo(double x_mm, double y_mm) const override {
     double albedo = base_->Albedo(x_mm, y_mm);
-    const int64_t cx = static_cast<int64_t>(std::floor(x_mm / kWearCellMm));
-    const int64_t cy = static_cast<int64_t>(std::floor(y_mm / kWearCellMm));
-    for (int64_t j = cy - 1; j <= cy + 1; ++j) {
-      for (int64_t i = cx - 1; i <= cx + 1; ++i) {
-        if (dirt_mean_ > 0.0) albedo = Dirt(i, j, x_mm, y_mm, albedo);
-      }
-    }
-    for (int64_t j = cy - 1; j <= cy + 1; ++j) {
-      for (int64_t i = cx - 1; i <= cx + 1; ++i) {
-        if (scratch_mean_ > 0.0) albedo = Scratches(i, j, x_mm, y_mm, albedo);
+    int64_t x0 = 0;
+    int64_t y0 = 0;
+    NearestCellBlock(x_mm * (1.0 / kWearCellMm), y_mm * (1.0 / kWearCellMm), &x0, &y0);
+    for (int64_t j = y0; j <= y0 + 1; ++j) {
+      for (int64_t i = x0; i <= x0 + 1; ++i) {
+        // The counts come straight from the cell hash; the objects' stream only when needed.
+        const uint64_t h = HashCell(i, j, seed_);
+        const double u_dirt = HighUnit(h);
+        const double u_scratch = LowUnit(h);
+        if (u_dirt <= no_dirt_ && u_scratch <= no_scratch_) continue;
+        const int dirt = PoissonCount(dirt_mean_, no_dirt_, u_dirt);
+        const int scratches = PoissonCount(scratch_mean_, no_scratch_, u_scratch);
+        CellRng rng(h);
+        for (int k = 0; k < dirt; ++k) albedo = Dirt(i, j, x_mm, y_mm, albedo, &rng);
+        for (int k = 0; k < scratches; ++k) albedo = Scratch(i, j, x_mm, y_mm, albedo, &rng);
       }
     }
     return static_cast<float>(Clamp01(albedo));
@@ -53,74 +59,82 @@ class WornTexture : public GroundTexture {
   }
 
  private:
-  // Soft dark blotches, 2-30 mm across, with a ragged outline and mottled inside.
-  double Dirt(int64_t i, int64_t j, double x_mm, double y_mm, double albedo) const {
-    const uint64_t cell = HashCell(i, j, dirt_seed_);
-    CellRng rng(cell);
-    const int count = PoissonFromUniform(dirt_mean_, rng.Uniform(), kMaxObjectsPerCell);
-    for (int k = 0; k < count; ++k) {
-      const double px = (static_cast<double>(i) + rng.Uniform()) * kWearCellMm;
-      const double py = (static_cast<double>(j) + rng.Uniform()) * kWearCellMm;
-      const double u = rng.Uniform();
-      const double radius = 1.0 * std::pow(15.0, u);  // log-uniform 1..15 mm
-      const double darkness = rng.Uniform(0.15, 0.5);
-      const uint64_t shape_seed = rng.NextU64();
-      const double dx = x_mm - px;
-      const double dy = y_mm - py;
-      const double d2 = dx * dx + dy * dy;
-      const double reach = 1.35 * radius;
-      if (d2 >= reach * reach) continue;
-      const double inv = 2.0 / radius;
-      const double ragged =
-          radius * (1.0 + 0.3 * ValueNoise(dx * inv + 0.5, dy * inv + 0.5, shape_seed));
-      const double mask = 1.0 - Smoothstep(0.35 * ragged, ragged, std::sqrt(d2));
-      if (mask <= 0.0) continue;
-      const double mottle = 0.75 + 0.25 * ValueNoise(x_mm * 1.2, y_mm * 1.2, shape_seed ^ 1);
-      albedo *= 1.0 - darkness * mask * mottle;
+  // Inverse-CDF Poisson draw; p0 = exp(-mean) is precomputed (std::exp per cell would cost
+  // more than the rest of the wear layer).
+  static int PoissonCount(double mean, double p0, double u) {
+    double p = p0;
+    double cdf = p0;
+    int k = 0;
+    while (u > cdf && k < kMaxObjectsPerCell) {
+      ++k;
+      p *= mean / k;
+      cdf += p;
     }
-    return albedo;
+    return k;
   }
 
-  // Thin bright or dark lines, 5-60 mm long, slightly bowed, tapering at both ends.
-  double Scratches(int64_t i, int64_t j, double x_mm, double y_mm, double albedo) const {
-    const uint64_t cell = HashCell(i, j, scratch_seed_);
-    CellRng rng(cell);
-    const int count = PoissonFromUniform(scratch_mean_, rng.Uniform(), kMaxObjectsPerCell);
-    for (int k = 0; k < count; ++k) {
-      const double sx = (static_cast<double>(i) + rng.Uniform()) * kWearCellMm;
-      const double sy = (static_cast<double>(j) + rng.Uniform()) * kWearCellMm;
-      const double angle = rng.Uniform(0.0, 6.283185307179586);
-      const double length = 5.0 * std::pow(12.0, rng.Uniform());  // log-uniform 5..60 mm
-      const double bow = length * rng.Uniform(-0.12, 0.12);         // sagitta of the bend
-      const double half_width = rng.Uniform(0.05, 0.14);
-      const bool bright = rng.Bernoulli(0.5);
-      const double tone = bright ? rng.Uniform(0.8, 0.95) : rng.Uniform(0.03, 0.12);
-      const double opacity = rng.Uniform(0.5, 0.9);
-      const double ux = std::cos(angle);
-      const double uy = std::sin(angle);
-      const double rx = x_mm - sx;
-      const double ry = y_mm - sy;
-      const double t = rx * ux + ry * uy;
-      if (t < -0.5 || t > length + 0.5) continue;
-      const double n = -rx * uy + ry * ux;
-      if (std::fabs(n) > std::fabs(bow) + 0.5) continue;
-      const double s = t / length;
-      const double offset = 4.0 * bow * s * (1.0 - s);
-      const double taper = Smoothstep(0.0, 0.15, s) * Smoothstep(0.0, 0.15, 1.0 - s);
-      const double w = half_width * (0.25 + 0.75 * taper);
-      const double d = std::fabs(n - offset);
-      const double coverage =
-          (1.0 - Smoothstep(w - 0.5 * kEdgeBlurMm, w + 0.5 * kEdgeBlurMm, d)) * taper;
-      albedo = Lerp(albedo, tone, opacity * coverage);
-    }
-    return albedo;
+  // A soft dark blotch, 2-30 mm across, with a ragged outline and mottled inside. Every
+  // object draws all its attributes before any early exit, so the stream stays in step.
+  static double Dirt(int64_t i, int64_t j, double x_mm, double y_mm, double albedo, CellRng* rng) {
+    const double px = (static_cast<double>(i) + rng->Uniform()) * kWearCellMm;
+    const double py = (static_cast<double>(j) + rng->Uniform()) * kWearCellMm;
+    const double radius = std::pow(15.0, rng->Uniform());  // log-uniform 1..15 mm
+    const double darkness = rng->Uniform(0.15, 0.5);
+    const uint64_t shape_seed = rng->NextU64();
+    const double dx = x_mm - px;
+    const double dy = y_mm - py;
+    const double d2 = dx * dx + dy * dy;
+    const double reach = 1.35 * radius;
+    if (d2 >= reach * reach) return albedo;
+    const double inv = 2.0 / radius;
+    const double ragged =
+        radius * (1.0 + 0.3 * GradientNoise(dx * inv + 0.5, dy * inv + 0.5, shape_seed));
+    const double mask = 1.0 - Smoothstep(0.35 * ragged, ragged, std::sqrt(d2));
+    if (mask <= 0.0) return albedo;
+    const double mottle = 0.75 + 0.25 * GradientNoise(x_mm * 0.4, y_mm * 0.4, shape_seed ^ 1);
+    return albedo * (1.0 - darkness * mask * mottle);
+  }
+
+  // A thin bright or dark line, 5-60 mm long, slightly bowed, tapering at both ends.
+  static double Scratch(int64_t i, int64_t j, double x_mm, double y_mm, double albedo,
+                        CellRng* rng) {
+    const double mx = (static_cast<double>(i) + rng->Uniform()) * kWearCellMm;
+    const double my = (static_cast<double>(j) + rng->Uniform()) * kWearCellMm;
+    double ux = rng->Uniform(-1.0, 1.0);
+    double uy = rng->Uniform(-1.0, 1.0);
+    const double length = 5.0 * std::pow(12.0, rng->Uniform());  // log-uniform 5..60 mm
+    const double bow = length * rng->Uniform(-0.1, 0.1);         // sagitta of the bend
+    const double half_width = rng->Uniform(0.05, 0.14);
+    const bool bright = rng->Bernoulli(0.5);
+    const double tone = bright ? rng->Uniform(0.8, 0.95) : rng->Uniform(0.03, 0.12);
+    const double opacity = rng->Uniform(0.5, 0.9);
+    const double rx = x_mm - mx;
+    const double ry = y_mm - my;
+    // Cheap reject on the bounding circle before normalising the direction.
+    const double reach = 0.5 * length + std::fabs(bow) + 0.5;
+    if (rx * rx + ry * ry >= reach * reach) return albedo;
+    const double norm = 1.0 / (std::sqrt(ux * ux + uy * uy) + 1e-9);
+    ux *= norm;
+    uy *= norm;
+    const double t = rx * ux + ry * uy + 0.5 * length;  // 0 .. length along the chord
+    if (t < 0.0 || t > length) return albedo;
+    const double n = -rx * uy + ry * ux;
+    const double s = t / length;
+    const double offset = 4.0 * bow * s * (1.0 - s);
+    const double taper = Smoothstep(0.0, 0.15, s) * Smoothstep(0.0, 0.15, 1.0 - s);
+    const double w = half_width * (0.25 + 0.75 * taper);
+    const double d = std::fabs(n - offset);
+    const double coverage =
+        (1.0 - Smoothstep(w - 0.5 * kEdgeBlurMm, w + 0.5 * kEdgeBlurMm, d)) * taper;
+    return Lerp(albedo, tone, opacity * coverage);
   }
 
   std::unique_ptr<GroundTexture> base_;
   double scratch_mean_;
   double dirt_mean_;
-  uint64_t scratch_seed_;
-  uint64_t dirt_seed_;
+  double no_scratch_;  // exp(-scratch_mean_): probability of a cell without scratches
+  double no_dirt_;
+  uint64_t seed_;
 };
 
 }  // namespace

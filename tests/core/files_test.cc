@@ -2,6 +2,8 @@
 #include <fstream>
 #include <random>
 
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 
 #include "core/binary_io.h"
@@ -145,7 +147,7 @@ TEST(ArgParser, ParsesTypedFlagsAndConfig) {
   p.Add("s", &s, "a string");
   p.Add("b", &b, "a bool");
   p.Add("seed", &seed, "a seed");
-  const std::string config = (fs::temp_directory_path() / "mgps_args.conf").string();
+  const std::string config = (fs::temp_directory_path() / ("mgps_args_" + std::to_string(::getpid()) + ".conf")).string();
   std::ofstream(config) << "# comment\nn = 10\ns = from_config\n";
   const char* argv[] = {"test", "--config", config.c_str(), "--x=2.25", "--s", "cli", "--b", "--seed", "99"};
   ASSERT_TRUE(p.Parse(9, argv));

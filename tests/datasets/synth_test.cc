@@ -1,6 +1,8 @@
 #include <cmath>
 #include <filesystem>
 
+#include <unistd.h>
+
 #include <gtest/gtest.h>
 
 #include "core/matching.h"
@@ -144,7 +146,7 @@ TEST(Synth, TestDayHasLeavesAndOtherExposure) {
 }
 
 TEST(Synth, GenerateCaptureWritesAReadableCaptureWithTruth) {
-  const fs::path dir = fs::temp_directory_path() / "mgps_synth_capture";
+  const fs::path dir = fs::temp_directory_path() / ("mgps_synth_capture_" + std::to_string(::getpid()));
   fs::remove_all(dir);
   SynthOptions o = SmallOptions();
   const Capture written = GenerateCapture(o, dir.string());

@@ -1,0 +1,187 @@
+#include "database/database_commands.h"
+
+#include <cstdio>
+#include <memory>
+#include <mutex>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/log.h"
+#include "core/options.h"
+#include "core/progress.h"
+#include "database/pca.h"
+#include "database/stages.h"
+
+namespace mgps {
+namespace {
+
+std::string Fixed(double v, int digits) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
+  return buf;
+}
+
+std::vector<std::string> SplitList(const std::string& text) {
+  std::vector<std::string> out;
+  std::stringstream ss(text);
+  std::string item;
+  while (std::getline(ss, item, ','))
+    if (!item.empty()) out.push_back(item);
+  return out;
+}
+
+// A progress line that appears with the first report, so that a stage failing on its inputs
+// prints only its error.
+class LazyProgress {
+ public:
+  explicit LazyProgress(std::string label) : label_(std::move(label)) {}
+  ProgressCallback Callback() {
+    return [this](size_t done, size_t total) {
+      std::call_once(once_, [&] { progress_ = std::make_unique<Progress>(label_, total); });
+      progress_->Callback()(done, total);
+    };
+  }
+  void Finish() {
+    if (progress_) progress_->Finish();
+  }
+
+ private:
+  std::string label_;
+  std::once_flag once_;
+  std::unique_ptr<Progress> progress_;
+};
+
+void AddSiftFlags(ArgParser* p, SiftOptions* s) {
+  p->Add("downscale", &s->downscale, "scale at which SIFT runs");
+  p->Add("max-features", &s->max_features, "keep at most this many features (0 = all)");
+  p->Add("contrast-threshold", &s->contrast_threshold, "SIFT contrast threshold");
+  p->Add("edge-threshold", &s->edge_threshold, "SIFT edge threshold");
+}
+
+}  // namespace
+
+int PcaCommand(int argc, const char* const* argv) {
+  PcaStageOptions o;
+  std::string captures, out;
+  ArgParser p("mgps pca --captures CAPTURE[,CAPTURE...] --out BASIS.pca [options]",
+              "Trains a PCA basis on SIFT descriptors sampled from several captures (use the union\n"
+              "of textures for a universal basis, paper Table 2). Stores the mean and the leading\n"
+              "components; projections subtract the mean. `make -f scripts/basis.mk` regenerates\n"
+              "the universal basis shipped in database/data/universal.pca.");
+  p.AddRequired("captures", &captures, "comma-separated capture folders");
+  p.AddRequired("out", &out, "output .pca file");
+  p.Add("frames-per-capture", &o.frames_per_capture, "frames sampled per capture (0 = all)");
+  p.Add("features-per-frame", &o.features_per_frame, "descriptors sampled per frame (0 = all)");
+  p.Add("components", &o.components, "components stored (0 = all 128)");
+  p.Add("seed", &o.seed, "sampling seed");
+  p.Add("threads", &o.threads, "threads over frames (0 = all)");
+  AddSiftFlags(&p, &o.sift);
+  if (!p.Parse(argc, argv)) return 0;
+  o.captures = SplitList(captures);
+  if (!o.Check()) throw UsageError("pca: invalid options (see message above)");
+  LogHeading("pca over " + std::to_string(o.captures.size()) + " captures");
+  PcaStageSummary s;
+  LazyProgress progress("frames");
+  PcaBasis basis = RunPcaStage(o, &s, progress.Callback());
+  progress.Finish();
+  WritePcaBasis(out, basis);
+  LogSummary("pca: " + std::to_string(s.samples) + " descriptors from " + std::to_string(s.frames) +
+             " frames, variance kept by 8 / 16 dims " + Fixed(100 * s.variance_8, 1) + "% / " +
+             Fixed(100 * s.variance_16, 1) + "% -> " + out);
+  return 0;
+}
+
+int BuildDbCommand(int argc, const char* const* argv) {
+  BuildDbStageOptions o;
+  ArgParser p("mgps build-db (--capture CAPTURE_DIR --work WORK_DIR | --microgps DATASET_DIR --out MAP.mgpsdb) [options]",
+              "Builds the localization database: a seeded random sample of --features-per-image SIFT\n"
+              "features per map image, projected to --dims PCA dimensions, stored with its map pose,\n"
+              "split into --scale-groups groups at scale quantiles. Capture poses come from\n"
+              "WORK_DIR/poses.csv (mapping) or, with --poses truth, the capture's ground truth;\n"
+              "Micro-GPS poses from its database.txt. Features in WORK_DIR/features are reused.");
+  p.Add("capture", &o.capture, "map capture folder");
+  p.Add("work", &o.work, "work folder (features/, poses.csv; writes map.mgpsdb)");
+  p.Add("microgps", &o.microgps, "Micro-GPS dataset root (database.txt)");
+  p.Add("out", &o.out, "output .mgpsdb (default WORK_DIR/map.mgpsdb)");
+  p.Add("poses", &o.poses, "'truth' or a poses.csv (default WORK_DIR/poses.csv)");
+  p.Add("basis", &o.basis, "PCA basis .pca (default: the universal basis)");
+  p.Add("mm-per-px", &o.mm_per_px, "Micro-GPS ground mm per pixel");
+  p.Add("dims", &o.db.dims, "PCA dimensions (8 or 16)");
+  p.Add("features-per-image", &o.db.features_per_image, "features sampled per map image");
+  p.Add("scale-groups", &o.db.scale_groups, "scale groups (one kd-tree each)");
+  p.Add("encoding", &o.db.encoding, "descriptor storage: float32 or uint8");
+  p.Add("seed", &o.db.seed, "sampling seed");
+  p.Add("threads", &o.db.threads, "threads over map images (0 = all)");
+  AddSiftFlags(&p, &o.db.sift);
+  if (!p.Parse(argc, argv)) return 0;
+  if (!o.Check()) throw UsageError("build-db: invalid options (see message above)");
+  LogHeading("build-db from " + (o.capture.empty() ? o.microgps : o.capture));
+  LazyProgress progress("images");
+  const BuildDbStageSummary s = RunBuildDbStage(o, progress.Callback());
+  progress.Finish();
+  const double kb = s.file_bytes / 1024.0;
+  LogSummary("build-db: " + std::to_string(s.images) + " images, " + std::to_string(s.features) +
+             " features (" + std::to_string(s.reused_feature_files) + " feature files reused), " +
+             Fixed(kb, 1) + " KiB = " + Fixed(kb / std::max<size_t>(s.images, 1), 2) + " KiB per image, " +
+             (s.area_m2 > 0 ? Fixed(kb / s.area_m2, 1) + " KiB per m^2 (" + Fixed(s.area_m2, 3) + " m^2)"
+                            : std::string("area unknown")) +
+             ", " + FormatDuration(s.seconds) + " -> " + s.out);
+  return 0;
+}
+
+int LocateCommand(int argc, const char* const* argv) {
+  LocateStageOptions o;
+  LocateOptions& l = o.locate;
+  ArgParser p("mgps locate --db MAP.mgpsdb (--image FILE | --list SEQ.test | --capture DIR) --out RESULTS.csv [options]",
+              "Localizes each query frame in the map with no initial guess: SIFT, PCA projection,\n"
+              "1-NN in the feature's scale group, votes for the query origin on a grid, RANSAC on\n"
+              "the peak's matches. A query that cannot be localized is reported as such (empty\n"
+              "pose). Paths in a .test list are relative to the list's folder. With a capture that\n"
+              "has ground truth, errors are added and the summary counts correct / wrong verdicts.");
+  p.AddRequired("db", &o.db, "the .mgpsdb database");
+  p.Add("image", &o.image, "one query image");
+  p.Add("list", &o.list, "a .test list of query images");
+  p.Add("capture", &o.capture, "a test capture (its camera undistorts the queries)");
+  p.Add("camera", &o.camera_from, "undistort --image/--list queries with this capture's camera");
+  p.Add("out", &o.out, "results CSV (default stdout)");
+  p.Add("debug-dir", &o.debug_dir, "write voting heat maps here");
+  p.Add("debug-max", &o.debug_max, "heat maps for at most this many queries");
+  p.Add("threads", &o.threads, "threads over queries (0 = all)");
+  p.Add("flann-trees", &l.flann_trees, "kd-trees per scale group");
+  p.Add("flann-checks", &l.flann_checks, "leaves checked per search");
+  p.Add("scale-margin", &l.scale_margin, "also search the next scale group within this relative margin");
+  p.Add("cell-px", &l.cell_px, "voting cell, px");
+  p.Add("candidate-peaks", &l.candidate_peaks, "vote peaks verified by RANSAC");
+  p.Add("peak-neighbourhood", &l.peak_neighbourhood, "cells around a peak given to RANSAC");
+  p.Add("ransac-threshold", &l.ransac_threshold_px, "RANSAC inlier threshold, px");
+  p.Add("ransac-iterations", &l.ransac_iterations, "RANSAC hypotheses");
+  p.Add("max-angle-error-deg", &l.max_angle_error_deg, "inlier orientation tolerance, degrees");
+  p.Add("min-inliers", &l.min_inliers, "verdict: minimum inliers");
+  p.Add("max-rms", &l.max_rms_px, "verdict: maximum inlier RMS, px");
+  p.Add("min-distinctness", &l.min_distinctness, "verdict: inliers / competing inliers at least");
+  p.Add("max-log10-nfa", &l.max_log10_nfa, "verdict: log10 expected chance hypotheses at most");
+  p.Add("seed", &l.seed, "RANSAC seed");
+  AddSiftFlags(&p, &l.sift);
+  if (!p.Parse(argc, argv)) return 0;
+  if (!o.Check()) throw UsageError("locate: invalid options (see message above)");
+  LogHeading("locate in " + o.db);
+  LazyProgress progress("queries");
+  const LocateStageSummary s = RunLocateStage(o, progress.Callback());
+  progress.Finish();
+  const LocateTimings& t = s.mean;
+  std::string line = "locate: " + std::to_string(s.localized) + " of " + std::to_string(s.queries) +
+                     " localized (" + Fixed(100.0 * s.localized / std::max<size_t>(s.queries, 1), 1) + "%)";
+  if (s.has_truth)
+    line += ", correct " + std::to_string(s.correct) + " (" +
+            Fixed(100.0 * s.correct / std::max<size_t>(s.queries, 1), 1) + "%), wrong localized " +
+            std::to_string(s.wrong_localized) + ", median error " + Fixed(s.median_error_px, 2) + " px";
+  line += "; db load " + Fixed(s.load_seconds * 1e3, 0) + " ms + index " + Fixed(s.index_seconds * 1e3, 0) +
+          " ms; per query ms: features " + Fixed(t.features * 1e3, 1) + ", projection " +
+          Fixed(t.projection * 1e3, 2) + ", search " + Fixed(t.search * 1e3, 1) + ", voting " +
+          Fixed(t.voting * 1e3, 2) + ", ransac " + Fixed(t.ransac * 1e3, 2) + ", total " + Fixed(t.total * 1e3, 1) +
+          "; wall " + Fixed(s.wall_seconds * 1e3 / std::max<size_t>(s.queries, 1), 1) + " ms/query";
+  LogSummary(line + (o.out.empty() ? "" : " -> " + o.out));
+  return 0;
+}
+
+}  // namespace mgps

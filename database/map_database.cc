@@ -1,0 +1,401 @@
+#include "database/map_database.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+#include <fstream>
+#include <iostream>
+#include <numeric>
+#include <sstream>
+#include <unordered_set>
+
+#include "core/binary_io.h"
+#include "core/error.h"
+#include "core/parallel.h"
+#include "database/sampling.h"
+
+namespace mgps {
+namespace {
+
+constexpr char kDbMagic[8] = {'M', 'G', 'P', 'S', 'M', 'P', 'D', 'B'};
+constexpr uint32_t kDbVersion = 1;
+
+void PutString(ByteWriter* w, const std::string& s) {
+  w->Put<uint32_t>(static_cast<uint32_t>(s.size()));
+  w->PutBytes(s.data(), s.size());
+}
+
+std::string GetString(ByteReader* r) {
+  const uint32_t n = r->Get<uint32_t>();
+  if (n > r->remaining()) throw FileError(r->path(), "truncated string field");
+  std::string s(n, '\0');
+  if (n) r->GetBytes(&s[0], n);
+  return s;
+}
+
+}  // namespace
+
+std::string DescriptorEncodingName(DescriptorEncoding e) {
+  return e == DescriptorEncoding::kUint8 ? "uint8" : "float32";
+}
+
+DescriptorEncoding ParseDescriptorEncoding(const std::string& name) {
+  if (name == "float32" || name == "float") return DescriptorEncoding::kFloat32;
+  if (name == "uint8" || name == "u8") return DescriptorEncoding::kUint8;
+  throw UsageError("--encoding: expected float32 or uint8, got '" + name + "'");
+}
+
+int MapDatabase::GroupOfScale(float s) const {
+  return static_cast<int>(std::upper_bound(group_cuts.begin(), group_cuts.end(), s) - group_cuts.begin());
+}
+
+void MapDatabase::Bounds(double* x0, double* y0, double* x1, double* y1) const {
+  *x0 = *y0 = 0;
+  *x1 = *y1 = 0;
+  if (features.empty()) return;
+  *x0 = *x1 = features[0].x;
+  *y0 = *y1 = features[0].y;
+  for (const DatabaseFeature& f : features) {
+    *x0 = std::min<double>(*x0, f.x);
+    *y0 = std::min<double>(*y0, f.y);
+    *x1 = std::max<double>(*x1, f.x);
+    *y1 = std::max<double>(*y1, f.y);
+  }
+}
+
+double MapDatabase::CoveredAreaM2() const {
+  // Union of the image footprints rasterised on 10 mm cells (cell centres inside a footprint).
+  if (frame_width <= 0 || frame_height <= 0 || images.empty()) return 0.0;
+  const double cell = 10.0 / mm_per_px;
+  std::unordered_set<int64_t> cells;
+  const Eigen::Vector2d corners[4] = {{-0.5, -0.5},
+                                      {frame_width - 0.5, -0.5},
+                                      {-0.5, frame_height - 0.5},
+                                      {frame_width - 0.5, frame_height - 0.5}};
+  for (const DatabaseImage& im : images) {
+    double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+    for (const Eigen::Vector2d& c : corners) {
+      const Eigen::Vector2d p = im.map_from_frame * c;
+      x0 = std::min(x0, p.x()), y0 = std::min(y0, p.y());
+      x1 = std::max(x1, p.x()), y1 = std::max(y1, p.y());
+    }
+    const Sim2 frame_from_map = im.map_from_frame.Inverse();
+    for (int64_t j = static_cast<int64_t>(std::floor(y0 / cell)); j <= static_cast<int64_t>(std::floor(y1 / cell)); ++j) {
+      for (int64_t i = static_cast<int64_t>(std::floor(x0 / cell)); i <= static_cast<int64_t>(std::floor(x1 / cell)); ++i) {
+        const Eigen::Vector2d q = frame_from_map * Eigen::Vector2d((i + 0.5) * cell, (j + 0.5) * cell);
+        if (q.x() >= -0.5 && q.y() >= -0.5 && q.x() <= frame_width - 0.5 && q.y() <= frame_height - 0.5)
+          cells.insert(static_cast<int64_t>((static_cast<uint64_t>(j) << 32) | (static_cast<uint64_t>(i) & 0xffffffffull)));
+      }
+    }
+  }
+  return cells.size() * 1e-4;
+}
+
+bool BuildDbOptions::Check() const {
+  auto fail = [](const char* what) {
+    std::cerr << "build-db: " << what << "\n";
+    return false;
+  };
+  if (features_per_image < 1) return fail("features_per_image must be >= 1");
+  if (dims < 1 || dims > 128) return fail("dims must be in [1, 128]");
+  if (scale_groups < 1 || scale_groups > 1000) return fail("scale_groups must be in [1, 1000]");
+  if (encoding != "float32" && encoding != "float" && encoding != "uint8" && encoding != "u8")
+    return fail("encoding must be float32 or uint8");
+  if (threads < 0) return fail("threads must be >= 0");
+  return sift.Check();
+}
+
+MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const FeatureLoader& load,
+                             const PcaBasis& basis, const BuildDbOptions& options,
+                             const ProgressCallback& progress) {
+  if (!options.Check()) throw UsageError("build-db: invalid options (see message above)");
+  if (basis.max_dims() < options.dims)
+    throw UsageError("build-db: the basis has " + std::to_string(basis.max_dims()) +
+                     " components, fewer than --dims " + std::to_string(options.dims));
+  MapDatabase db;
+  db.dims = options.dims;
+  db.encoding = ParseDescriptorEncoding(options.encoding);
+  db.features_per_image = options.features_per_image;
+  db.seed = options.seed;
+  db.basis = basis.Truncated(options.dims);
+
+  struct PerImage {
+    std::vector<DatabaseFeature> features;
+    cv::Mat descriptors;
+  };
+  std::vector<PerImage> per_image(sources.size());
+  std::atomic<size_t> done{0};
+  ParallelFor(sources.size(), options.threads, [&](size_t i) {
+    const FeatureSet f = load(i);
+    if (f.size() && f.dim() != basis.input_dim())
+      throw FileError(sources[i].path, "descriptors have " + std::to_string(f.dim()) +
+                                           " dimensions, the basis expects " + std::to_string(basis.input_dim()));
+    const std::vector<int> keep =
+        SampleIndices(static_cast<int>(f.size()), options.features_per_image, ItemSeed(options.seed, i));
+    cv::Mat picked(static_cast<int>(keep.size()), basis.input_dim(), CV_32F);
+    PerImage& out = per_image[i];
+    const Sim2& m = sources[i].map_from_frame;
+    for (size_t r = 0; r < keep.size(); ++r) {
+      const Keypoint& k = f.keypoints[keep[r]];
+      f.descriptors.row(keep[r]).copyTo(picked.row(static_cast<int>(r)));
+      const Eigen::Vector2d p = m * Eigen::Vector2d(k.x, k.y);
+      DatabaseFeature d;
+      d.x = static_cast<float>(p.x());
+      d.y = static_cast<float>(p.y());
+      d.angle = static_cast<float>(WrapAngle(m.theta + k.angle));
+      d.scale = static_cast<float>(m.scale * k.scale);
+      d.image = static_cast<uint32_t>(i);
+      out.features.push_back(d);
+    }
+    out.descriptors = db.basis.Project(picked, options.dims);
+    const size_t n = ++done;
+    if (progress) progress(n, sources.size());
+  });
+
+  std::vector<DatabaseFeature> all;
+  cv::Mat all_desc(0, options.dims, CV_32F);
+  for (size_t i = 0; i < sources.size(); ++i) {
+    db.images.push_back({sources[i].path, sources[i].map_from_frame});
+    all.insert(all.end(), per_image[i].features.begin(), per_image[i].features.end());
+    if (per_image[i].descriptors.rows) all_desc.push_back(per_image[i].descriptors);
+  }
+  // Scale groups cut at quantiles (paper: 10 buckets), so every group holds as many features.
+  std::vector<float> scales;
+  for (const DatabaseFeature& f : all) scales.push_back(f.scale);
+  std::sort(scales.begin(), scales.end());
+  const int groups = std::max(1, std::min<int>(options.scale_groups, static_cast<int>(scales.size())));
+  for (int g = 1; g < groups; ++g) db.group_cuts.push_back(scales[static_cast<size_t>(g) * scales.size() / groups]);
+  std::vector<int> order(all.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::vector<int> group(all.size());
+  for (size_t i = 0; i < all.size(); ++i) group[i] = db.GroupOfScale(all[i].scale);
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return group[a] < group[b]; });
+  db.group_begin.assign(groups + 1, 0);
+  for (int g : group) ++db.group_begin[g + 1];
+  for (int g = 0; g < groups; ++g) db.group_begin[g + 1] += db.group_begin[g];
+  db.descriptors = cv::Mat(static_cast<int>(all.size()), options.dims, CV_32F);
+  for (size_t r = 0; r < order.size(); ++r) {
+    db.features.push_back(all[order[r]]);
+    all_desc.row(order[r]).copyTo(db.descriptors.row(static_cast<int>(r)));
+  }
+  if (db.encoding == DescriptorEncoding::kUint8) {
+    // Per-dimension affine 8-bit code over the stored range; the in-memory copy is the decoded
+    // one, so a freshly built database answers exactly as the file it writes.
+    db.quant_offset.assign(db.dims, 0.0f);
+    db.quant_step.assign(db.dims, 1.0f);
+    for (int d = 0; d < db.dims && db.descriptors.rows; ++d) {
+      double lo, hi;
+      cv::minMaxLoc(db.descriptors.col(d), &lo, &hi);
+      db.quant_offset[d] = static_cast<float>(lo);
+      db.quant_step[d] = hi > lo ? static_cast<float>((hi - lo) / 255.0) : 1.0f;
+    }
+    for (int r = 0; r < db.descriptors.rows; ++r) {
+      float* row = db.descriptors.ptr<float>(r);
+      for (int d = 0; d < db.dims; ++d) {
+        const float q = std::round((row[d] - db.quant_offset[d]) / db.quant_step[d]);
+        row[d] = db.quant_offset[d] + db.quant_step[d] * std::min(255.0f, std::max(0.0f, q));
+      }
+    }
+  }
+  return db;
+}
+
+void WriteMapDatabase(const std::string& path, const MapDatabase& db) {
+  ByteWriter w;
+  const uint32_t n = static_cast<uint32_t>(db.features.size());
+  CV_Assert(db.descriptors.rows == static_cast<int>(n) && (n == 0 || db.descriptors.cols == db.dims));
+  CV_Assert(static_cast<int>(db.group_cuts.size()) + 1 == db.num_groups());
+  w.Put<uint32_t>(static_cast<uint32_t>(db.dims));
+  w.Put<uint32_t>(static_cast<uint32_t>(db.encoding));
+  w.Put<uint32_t>(static_cast<uint32_t>(db.images.size()));
+  w.Put<uint32_t>(n);
+  w.Put<uint32_t>(static_cast<uint32_t>(db.num_groups()));
+  w.Put<uint32_t>(static_cast<uint32_t>(db.features_per_image));
+  w.Put<uint64_t>(db.seed);
+  w.Put<int32_t>(db.frame_width);
+  w.Put<int32_t>(db.frame_height);
+  w.Put<double>(db.mm_per_px);
+  w.Put<uint8_t>(db.geo_anchor ? 1 : 0);
+  const GeoAnchor geo = db.geo_anchor.value_or(GeoAnchor());
+  w.Put<double>(geo.latitude_deg);
+  w.Put<double>(geo.longitude_deg);
+  w.Put<double>(geo.height_m);
+  w.Put<double>(geo.azimuth_deg);
+  PutString(&w, db.name);
+  PutString(&w, db.texture);
+  PutString(&w, db.source);
+  const uint32_t d = static_cast<uint32_t>(db.basis.input_dim());
+  CV_Assert(db.basis.max_dims() == db.dims);
+  w.Put<uint32_t>(d);
+  w.PutBytes(db.basis.mean.ptr<float>(), d * sizeof(float));
+  for (int r = 0; r < db.dims; ++r) w.PutBytes(db.basis.components.ptr<float>(r), d * sizeof(float));
+  w.PutBytes(db.group_cuts.data(), db.group_cuts.size() * sizeof(float));
+  w.PutBytes(db.group_begin.data(), db.group_begin.size() * sizeof(uint32_t));
+  for (const DatabaseImage& im : db.images) {
+    PutString(&w, im.path);
+    w.Put<double>(im.map_from_frame.t.x());
+    w.Put<double>(im.map_from_frame.t.y());
+    w.Put<double>(im.map_from_frame.theta);
+    w.Put<double>(im.map_from_frame.scale);
+  }
+  for (const DatabaseFeature& f : db.features) {
+    w.Put<float>(f.x);
+    w.Put<float>(f.y);
+    w.Put<float>(f.angle);
+    w.Put<float>(f.scale);
+    w.Put<uint32_t>(f.image);
+  }
+  if (db.encoding == DescriptorEncoding::kUint8) {
+    CV_Assert(static_cast<int>(db.quant_offset.size()) == db.dims);
+    w.PutBytes(db.quant_offset.data(), db.dims * sizeof(float));
+    w.PutBytes(db.quant_step.data(), db.dims * sizeof(float));
+    std::vector<uint8_t> q(db.dims);
+    for (uint32_t r = 0; r < n; ++r) {
+      const float* row = db.descriptors.ptr<float>(static_cast<int>(r));
+      for (int k = 0; k < db.dims; ++k) {
+        const float v = std::round((row[k] - db.quant_offset[k]) / db.quant_step[k]);
+        q[k] = static_cast<uint8_t>(std::min(255.0f, std::max(0.0f, v)));
+      }
+      w.PutBytes(q.data(), q.size());
+    }
+  } else {
+    for (uint32_t r = 0; r < n; ++r)
+      w.PutBytes(db.descriptors.ptr<float>(static_cast<int>(r)), db.dims * sizeof(float));
+  }
+  WriteBinaryFile(path, kDbMagic, kDbVersion, w.bytes());
+}
+
+MapDatabase ReadMapDatabase(const std::string& path) {
+  const std::string payload = ReadBinaryFile(path, kDbMagic, kDbVersion, kDbVersion);
+  ByteReader r(path, payload.data(), payload.size());
+  MapDatabase db;
+  db.dims = static_cast<int>(r.Get<uint32_t>());
+  const uint32_t encoding = r.Get<uint32_t>();
+  const uint32_t num_images = r.Get<uint32_t>();
+  const uint32_t n = r.Get<uint32_t>();
+  const uint32_t groups = r.Get<uint32_t>();
+  db.features_per_image = static_cast<int>(r.Get<uint32_t>());
+  db.seed = r.Get<uint64_t>();
+  if (db.dims < 1 || db.dims > 128) throw FileError(path, "bad descriptor dimension " + std::to_string(db.dims));
+  if (encoding > 1) throw FileError(path, "unknown descriptor encoding " + std::to_string(encoding));
+  db.encoding = static_cast<DescriptorEncoding>(encoding);
+  if (groups < 1 || groups > 1000) throw FileError(path, "bad scale group count " + std::to_string(groups));
+  // Each feature needs >= 21 bytes and each image >= 36: reject absurd counts before allocating.
+  if (n > r.remaining() / 21 || num_images > r.remaining() / 36)
+    throw FileError(path, "feature or image count does not fit the file (truncated or corrupt)");
+  db.frame_width = r.Get<int32_t>();
+  db.frame_height = r.Get<int32_t>();
+  db.mm_per_px = r.Get<double>();
+  if (!(db.mm_per_px > 0)) throw FileError(path, "bad mm_per_px");
+  const uint8_t has_geo = r.Get<uint8_t>();
+  GeoAnchor geo;
+  geo.latitude_deg = r.Get<double>();
+  geo.longitude_deg = r.Get<double>();
+  geo.height_m = r.Get<double>();
+  geo.azimuth_deg = r.Get<double>();
+  if (has_geo) db.geo_anchor = geo;
+  db.name = GetString(&r);
+  db.texture = GetString(&r);
+  db.source = GetString(&r);
+  const uint32_t d = r.Get<uint32_t>();
+  if (d < static_cast<uint32_t>(db.dims) || d > 4096) throw FileError(path, "bad basis input dimension " + std::to_string(d));
+  db.basis.mean = cv::Mat(1, static_cast<int>(d), CV_32F);
+  r.GetBytes(db.basis.mean.ptr<float>(), d * sizeof(float));
+  db.basis.components = cv::Mat(db.dims, static_cast<int>(d), CV_32F);
+  r.GetBytes(db.basis.components.ptr<float>(), size_t(db.dims) * d * sizeof(float));
+  db.basis.eigenvalues.assign(db.dims, 0.0f);
+  db.group_cuts.resize(groups - 1);
+  r.GetBytes(db.group_cuts.data(), db.group_cuts.size() * sizeof(float));
+  db.group_begin.resize(groups + 1);
+  r.GetBytes(db.group_begin.data(), db.group_begin.size() * sizeof(uint32_t));
+  if (db.group_begin.front() != 0 || db.group_begin.back() != n ||
+      !std::is_sorted(db.group_begin.begin(), db.group_begin.end()) ||
+      !std::is_sorted(db.group_cuts.begin(), db.group_cuts.end()))
+    throw FileError(path, "inconsistent scale groups");
+  db.images.resize(num_images);
+  for (DatabaseImage& im : db.images) {
+    im.path = GetString(&r);
+    const double x = r.Get<double>(), y = r.Get<double>(), theta = r.Get<double>(), s = r.Get<double>();
+    im.map_from_frame = Sim2(s, theta, Eigen::Vector2d(x, y));
+  }
+  db.features.resize(n);
+  for (DatabaseFeature& f : db.features) {
+    f.x = r.Get<float>();
+    f.y = r.Get<float>();
+    f.angle = r.Get<float>();
+    f.scale = r.Get<float>();
+    f.image = r.Get<uint32_t>();
+    if (f.image >= num_images) throw FileError(path, "feature refers to image " + std::to_string(f.image) +
+                                                         " of " + std::to_string(num_images));
+  }
+  db.descriptors = cv::Mat(static_cast<int>(n), db.dims, CV_32F);
+  if (db.encoding == DescriptorEncoding::kUint8) {
+    db.quant_offset.resize(db.dims);
+    db.quant_step.resize(db.dims);
+    r.GetBytes(db.quant_offset.data(), db.dims * sizeof(float));
+    r.GetBytes(db.quant_step.data(), db.dims * sizeof(float));
+    if (r.remaining() != size_t(n) * db.dims) throw FileError(path, "descriptor block has the wrong size");
+    std::vector<uint8_t> q(db.dims);
+    for (uint32_t i = 0; i < n; ++i) {
+      r.GetBytes(q.data(), q.size());
+      float* row = db.descriptors.ptr<float>(static_cast<int>(i));
+      for (int k = 0; k < db.dims; ++k) row[k] = db.quant_offset[k] + db.quant_step[k] * q[k];
+    }
+  } else {
+    if (r.remaining() != size_t(n) * db.dims * sizeof(float))
+      throw FileError(path, "descriptor block has the wrong size");
+    if (n) r.GetBytes(db.descriptors.ptr<float>(), size_t(n) * db.dims * sizeof(float));
+  }
+  return db;
+}
+
+std::vector<std::pair<FrameId, Rigid2>> ReadPosesCsv(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw FileError(path, "cannot open poses file (missing?)");
+  std::string line;
+  if (!std::getline(in, line)) throw FileError(path, "empty poses file");
+  auto split = [](const std::string& s) {
+    std::vector<std::string> cells;
+    std::stringstream ss(s);
+    std::string c;
+    while (std::getline(ss, c, ',')) {
+      while (!c.empty() && (c.back() == '\r' || c.back() == ' ')) c.pop_back();
+      while (!c.empty() && c.front() == ' ') c.erase(c.begin());
+      cells.push_back(c);
+    }
+    return cells;
+  };
+  const std::vector<std::string> header = split(line);
+  int ci = -1, cx = -1, cy = -1, ct = -1;
+  for (size_t i = 0; i < header.size(); ++i) {
+    if (header[i] == "index") ci = static_cast<int>(i);
+    if (header[i] == "x") cx = static_cast<int>(i);
+    if (header[i] == "y") cy = static_cast<int>(i);
+    if (header[i] == "theta") ct = static_cast<int>(i);
+  }
+  if (ci < 0 || cx < 0 || cy < 0 || ct < 0)
+    throw FileError(path, "line 1: header must name the columns index, x, y, theta");
+  std::vector<std::pair<FrameId, Rigid2>> poses;
+  int line_no = 1;
+  while (std::getline(in, line)) {
+    ++line_no;
+    if (line.empty() || line[0] == '#') continue;
+    const std::vector<std::string> cells = split(line);
+    const int need = std::max(std::max(ci, cx), std::max(cy, ct));
+    if (static_cast<int>(cells.size()) <= need)
+      throw FileError(path, "line " + std::to_string(line_no) + ": too few columns");
+    try {
+      size_t used = 0;
+      const int index = std::stoi(cells[ci], &used);
+      const double x = std::stod(cells[cx]), y = std::stod(cells[cy]), t = std::stod(cells[ct]);
+      if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(t)) throw std::invalid_argument("nan");
+      poses.emplace_back(index, Rigid2(t, x, y));
+    } catch (const std::exception&) {
+      throw FileError(path, "line " + std::to_string(line_no) + ": bad number");
+    }
+  }
+  if (poses.empty()) throw FileError(path, "no poses");
+  return poses;
+}
+
+}  // namespace mgps

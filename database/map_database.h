@@ -1,0 +1,142 @@
+// The localization database (paper, "Database Construction"): for every map image a seeded
+// random sample of its SIFT features, projected onto k principal components, each stored with
+// its pose in the map; features split into scale groups cut at scale quantiles.
+//
+// `.mgpsdb` file: the common header (magic "MGPSMPDB", version 1), then (little endian)
+//   uint32 dims k, uint32 encoding (0 = float32, 1 = uint8), uint32 images, uint32 features,
+//   uint32 scale groups G, uint32 features_per_image, uint64 seed,
+//   int32 frame width, int32 frame height, double mm_per_px,
+//   uint8 has_geo, double latitude_deg, longitude_deg, height_m, azimuth_deg,
+//   string name, string texture, string source (each uint32 length + bytes),
+//   float mean[D], float components[k][D] with uint32 D first (the projection used to build it,
+//     so `locate` always projects queries with the same basis),
+//   float group_cuts[G - 1] (scale upper bounds of groups 0..G-2), uint32 group_begin[G + 1],
+//   images x {string path, double x, y, theta, scale}                 (map_from_frame, px)
+//   features x {float x, y, angle, scale, uint32 image}               (map_from_feature, px)
+//   encoding 1: float offset[k], float step[k]; descriptors features x k uint8 (v = offset+step*q)
+//   encoding 0: descriptors features x k float32.
+// Features are ordered by scale group: group g owns [group_begin[g], group_begin[g + 1]).
+#pragma once
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "core/features.h"
+#include "core/progress.h"
+#include "core/rigid2.h"
+#include "database/pca.h"
+#include "datasets/capture.h"
+
+namespace mgps {
+
+enum class DescriptorEncoding : uint32_t { kFloat32 = 0, kUint8 = 1 };
+// "float32" / "uint8"; ParseDescriptorEncoding throws UsageError for anything else.
+std::string DescriptorEncodingName(DescriptorEncoding e);
+DescriptorEncoding ParseDescriptorEncoding(const std::string& name);
+
+// A map image: where its file is and where it lies in the map.
+struct DatabaseImage {
+  // As given to the builder (relative to the capture or dataset root).
+  std::string path;
+  // map_from_frame; scale is 1 except for ground truth with height jitter.
+  Sim2 map_from_frame;
+};
+
+// One stored feature: map_from_feature = map_from_frame * frame_from_feature.
+struct DatabaseFeature {
+  float x = 0;      // map px
+  float y = 0;      // map px
+  float angle = 0;  // radians in the map frame
+  float scale = 0;  // diameter in map px (= keypoint scale at native resolution)
+  uint32_t image = 0;
+};
+
+struct MapDatabase {
+  // Projected dimension k.
+  int dims = 16;
+  // How descriptors are stored in the file (in memory they are always float).
+  DescriptorEncoding encoding = DescriptorEncoding::kFloat32;
+  int features_per_image = 50;
+  uint64_t seed = 7;
+  // Frame size of the map images, px (0 if unknown).
+  int frame_width = 0;
+  int frame_height = 0;
+  double mm_per_px = 0.16;
+  std::optional<GeoAnchor> geo_anchor;
+  std::string name;
+  std::string texture;
+  // Where the poses came from ("truth", "poses.csv", "microgps database.txt").
+  std::string source;
+  // The projection (truncated to dims).
+  PcaBasis basis;
+  // Upper scale bound of groups 0..G-2 (group G-1 is open-ended).
+  std::vector<float> group_cuts;
+  // G + 1 offsets into features.
+  std::vector<uint32_t> group_begin;
+  std::vector<DatabaseImage> images;
+  std::vector<DatabaseFeature> features;
+  // features.size() x dims, CV_32F (decoded when stored as uint8).
+  cv::Mat descriptors;
+  // uint8 decoding: value = offset[d] + step[d] * q (empty for float32).
+  std::vector<float> quant_offset;
+  std::vector<float> quant_step;
+
+  int num_groups() const { return static_cast<int>(group_begin.size()) - 1; }
+  // The group whose scale range holds s.
+  int GroupOfScale(float s) const;
+  // Bounding box of the stored features in map px: min x, min y, max x, max y.
+  void Bounds(double* x0, double* y0, double* x1, double* y1) const;
+  // Frames' area union estimate in square metres: the number of 50 mm cells holding features.
+  double CoveredAreaM2() const;
+};
+
+struct BuildDbOptions {
+  // Features sampled at random per map image (paper: 50).
+  int features_per_image = 50;
+  // PCA dimensions kept (paper: 8 or 16).
+  int dims = 16;
+  // Scale groups cut at scale quantiles (paper: 10).
+  int scale_groups = 10;
+  // Descriptor storage in the file: float32 or uint8 (per-dimension 8-bit quantization).
+  std::string encoding = "float32";
+  // Seed of the per-image feature sampling.
+  uint64_t seed = 7;
+  // Threads over map images (0 = all).
+  int threads = 0;
+  // SIFT settings where features are extracted here (no WORK/features file).
+  SiftOptions sift;
+
+  bool Check() const;
+};
+
+// One map image to put in the database; `features` (ideal pixels of the frame) are loaded by
+// the callback so that only the samples stay in memory.
+struct DatabaseSource {
+  std::string path;
+  Sim2 map_from_frame;
+};
+using FeatureLoader = std::function<FeatureSet(size_t source_index)>;
+
+// Samples, projects and groups the features of every source. Deterministic for the options
+// (independent of threads). basis must have input dim of the features and >= dims components.
+MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const FeatureLoader& load,
+                             const PcaBasis& basis, const BuildDbOptions& options,
+                             const ProgressCallback& progress = nullptr);
+
+// Writes atomically; throws FileError naming the file.
+void WriteMapDatabase(const std::string& path, const MapDatabase& db);
+// Throws FileError naming the file for a missing, foreign, truncated, corrupt or
+// version-mismatched file, or inconsistent contents (counts, group offsets, image indices).
+MapDatabase ReadMapDatabase(const std::string& path);
+
+// Reads WORK/poses.csv-style poses (header with at least index,x,y,theta; extra columns are
+// ignored) as FrameId -> map_from_frame. Throws FileError naming file and line.
+std::vector<std::pair<FrameId, Rigid2>> ReadPosesCsv(const std::string& path);
+
+}  // namespace mgps

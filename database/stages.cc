@@ -1,0 +1,330 @@
+#include "database/stages.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <sstream>
+
+#include <GeographicLib/LocalCartesian.hpp>
+#include <opencv2/core/utility.hpp>
+
+#include "core/binary_io.h"
+#include "core/error.h"
+#include "core/image_io.h"
+#include "core/log.h"
+#include "core/parallel.h"
+#include "datasets/feature_stage.h"
+#include "datasets/microgps.h"
+
+namespace mgps {
+namespace fs = std::filesystem;
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
+
+std::string Num(double v, int digits) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
+  return buf;
+}
+
+std::string CsvField(const std::string& s) {
+  if (s.find_first_of(",\"\n") == std::string::npos) return s;
+  std::string q = "\"";
+  for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return q + "\"";
+}
+
+// RAII: OpenCV's own threads off while we parallelize over frames.
+struct SingleThreadedOpenCv {
+  int saved = cv::getNumThreads();
+  SingleThreadedOpenCv() { cv::setNumThreads(1); }
+  ~SingleThreadedOpenCv() { cv::setNumThreads(saved); }
+};
+
+}  // namespace
+
+bool BuildDbStageOptions::Check() const {
+  auto fail = [](const std::string& what) {
+    std::cerr << "build-db: " << what << "\n";
+    return false;
+  };
+  if (capture.empty() == microgps.empty()) return fail("give exactly one of --capture or --microgps");
+  if (!capture.empty() && work.empty() && out.empty()) return fail("--capture needs --work (or --out)");
+  if (!microgps.empty() && out.empty()) return fail("--microgps needs --out");
+  if (!(mm_per_px > 0)) return fail("mm_per_px must be positive");
+  return db.Check();
+}
+
+BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const ProgressCallback& progress) {
+  if (!o.Check()) throw UsageError("build-db: invalid options (see message above)");
+  const auto t0 = Clock::now();
+  const std::string basis_path = o.basis.empty() ? UniversalBasisPath() : o.basis;
+  const PcaBasis basis = ReadPcaBasis(basis_path);
+  std::vector<DatabaseSource> sources;
+  FeatureLoader loader;
+  BuildDbStageSummary summary;
+  std::atomic<size_t> reused{0};
+  Capture capture;
+  std::string root, source;
+  int width = 0, height = 0;
+  double mm_per_px = o.mm_per_px;
+  std::optional<GeoAnchor> geo;
+  std::string name, texture;
+  if (!o.capture.empty()) {
+    capture = ReadCapture(o.capture);
+    width = capture.info.camera.width;
+    height = capture.info.camera.height;
+    mm_per_px = capture.info.camera.mm_per_px;
+    geo = capture.info.geo_anchor;
+    name = capture.info.name;
+    texture = capture.info.texture;
+    std::string poses = o.poses;
+    if (poses.empty()) {
+      poses = (fs::path(o.work) / "poses.csv").string();
+      if (o.work.empty() || !fs::exists(poses))
+        throw FileError(poses, "no map poses yet (run mapping first, or build from the capture's "
+                               "ground truth with --poses truth)");
+    }
+    std::map<FrameId, Sim2> pose_of;
+    if (poses == "truth") {
+      if (!capture.HasTruth())
+        throw FileError(o.capture + "/frames.csv", "--poses truth: the capture has no ground-truth poses");
+      for (const FrameRecord& f : capture.frames)
+        if (f.has_truth)
+          pose_of[f.index] = Sim2(f.truth_scale, f.truth_map_from_frame.theta, f.truth_map_from_frame.t);
+      source = "truth (" + (capture.info.truth_source.empty() ? std::string("capture") : capture.info.truth_source) + ")";
+    } else {
+      for (const auto& p : ReadPosesCsv(poses)) pose_of[p.first] = Sim2(p.second);
+      source = "poses " + poses;
+    }
+    std::vector<const FrameRecord*> frames;
+    for (const FrameRecord& f : capture.frames) {
+      auto it = pose_of.find(f.index);
+      if (it == pose_of.end()) continue;
+      sources.push_back({f.file, it->second});
+      frames.push_back(&f);
+    }
+    if (sources.size() < capture.frames.size())
+      LogWarning("build-db: " + std::to_string(capture.frames.size() - sources.size()) +
+                 " frames have no pose and are left out");
+    loader = [&, frames](size_t i) {
+      const FrameRecord& f = *frames[i];
+      if (!o.work.empty()) {
+        const std::string feat = FeaturePath(o.work, f);
+        if (fs::exists(feat)) {
+          ++reused;
+          return ReadFeatures(feat);
+        }
+      }
+      return ExtractFrameFeatures(capture.ImagePath(f), capture.info.camera, o.db.sift);
+    };
+  } else {
+    root = o.microgps;
+    const std::string list = (fs::path(root) / "database.txt").string();
+    for (const MicroGpsImage& im : ReadMicroGpsDatabase(list)) sources.push_back({im.path, Sim2(im.map_from_frame)});
+    source = "microgps " + list;
+    name = fs::path(root).filename().string();
+    if (!sources.empty()) {
+      const cv::Mat first = ReadGrayImage((fs::path(root) / sources[0].path).string());
+      width = first.cols;
+      height = first.rows;
+    }
+    loader = [&](size_t i) {
+      return ExtractSift(ReadGrayImage((fs::path(root) / sources[i].path).string()), o.db.sift);
+    };
+  }
+  if (sources.empty()) throw FileError(o.capture.empty() ? o.microgps : o.capture, "no map images with poses");
+  MapDatabase db;
+  {
+    SingleThreadedOpenCv cv_threads;
+    db = BuildMapDatabase(sources, loader, basis, o.db, progress);
+  }
+  db.frame_width = width;
+  db.frame_height = height;
+  db.mm_per_px = mm_per_px;
+  db.geo_anchor = geo;
+  db.name = name;
+  db.texture = texture;
+  db.source = source;
+  summary.out = !o.out.empty() ? o.out : (fs::path(o.work) / "map.mgpsdb").string();
+  WriteMapDatabase(summary.out, db);
+  summary.images = db.images.size();
+  summary.features = db.features.size();
+  summary.reused_feature_files = reused;
+  summary.file_bytes = static_cast<size_t>(fs::file_size(summary.out));
+  summary.area_m2 = db.CoveredAreaM2();
+  summary.seconds = Since(t0);
+  return summary;
+}
+
+bool LocateStageOptions::Check() const {
+  auto fail = [](const std::string& what) {
+    std::cerr << "locate: " << what << "\n";
+    return false;
+  };
+  if (db.empty()) return fail("--db is required");
+  const int inputs = !image.empty() + !list.empty() + !capture.empty();
+  if (inputs != 1) return fail("give exactly one of --image, --list or --capture");
+  if (threads < 0) return fail("threads must be >= 0");
+  if (debug_max < 0) return fail("debug_max must be >= 0");
+  return locate.Check();
+}
+
+void PoseError(const Rigid2& estimate, const Sim2& truth, int width, int height, double* error_px,
+               double* error_rad) {
+  const Eigen::Vector2d c(0.5 * (width - 1), 0.5 * (height - 1));
+  *error_px = (estimate * c - truth * c).norm();
+  *error_rad = AngleDistance(estimate.theta, truth.theta);
+}
+
+LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCallback& progress) {
+  if (!o.Check()) throw UsageError("locate: invalid options (see message above)");
+  LocateStageSummary summary;
+  auto t0 = Clock::now();
+  const MapDatabase db = ReadMapDatabase(o.db);
+  summary.load_seconds = Since(t0);
+  const Localizer localizer(db, o.locate);
+  summary.index_seconds = localizer.index_seconds();
+
+  struct Query {
+    std::string shown;  // as given in the list / capture
+    std::string path;   // to read
+    const FrameRecord* frame = nullptr;
+  };
+  std::vector<Query> queries;
+  Capture capture;
+  const CameraModel* camera = nullptr;
+  int width = db.frame_width, height = db.frame_height;
+  Capture camera_capture;
+  if (!o.camera_from.empty() && o.capture.empty()) {
+    camera_capture = ReadCapture(o.camera_from);
+    camera = &camera_capture.info.camera;
+  }
+  if (!o.image.empty()) {
+    queries.push_back({o.image, o.image, nullptr});
+  } else if (!o.list.empty()) {
+    const fs::path dir = fs::path(o.list).parent_path();
+    for (const std::string& p : ReadTestList(o.list)) queries.push_back({p, (dir / p).string(), nullptr});
+  } else {
+    capture = ReadCapture(o.capture);
+    camera = &capture.info.camera;
+    width = camera->width;
+    height = camera->height;
+    if (std::abs(camera->mm_per_px - db.mm_per_px) > 1e-3 * db.mm_per_px)
+      LogWarning("locate: the capture has " + Num(camera->mm_per_px, 4) + " mm/px, the map " +
+                 Num(db.mm_per_px, 4) + ": feature scales will not match");
+    for (const FrameRecord& f : capture.frames) queries.push_back({f.file, capture.ImagePath(f), &f});
+    summary.has_truth = capture.HasTruth();
+  }
+  summary.queries = queries.size();
+
+  std::vector<LocateResult> results(queries.size());
+  std::vector<VoteMap> votes(std::min<size_t>(queries.size(), o.debug_dir.empty() ? 0 : o.debug_max));
+  std::atomic<size_t> done{0};
+  t0 = Clock::now();
+  {
+    SingleThreadedOpenCv cv_threads;
+    ParallelFor(queries.size(), o.threads, [&](size_t i) {
+      results[i] = localizer.LocateImage(queries[i].path, camera, i < votes.size() ? &votes[i] : nullptr);
+      const size_t d = ++done;
+      if (progress) progress(d, queries.size());
+    });
+  }
+  summary.wall_seconds = Since(t0);
+  for (size_t i = 0; i < votes.size(); ++i) {
+    const std::string stem = fs::path(queries[i].shown).stem().string();
+    WriteImage((fs::path(o.debug_dir) / (stem + "_votes.png")).string(),
+               RenderVoteHeatMap(db, votes[i], o.locate.cell_px));
+  }
+
+  std::unique_ptr<GeographicLib::LocalCartesian> geo;
+  if (db.geo_anchor)
+    geo = std::make_unique<GeographicLib::LocalCartesian>(db.geo_anchor->latitude_deg, db.geo_anchor->longitude_deg,
+                                                          db.geo_anchor->height_m);
+  std::ostringstream csv;
+  csv << "image,localized,x_px,y_px,theta,x_mm,y_mm,lat,lon,heading_deg,features,matches,peak_votes,"
+         "second_peak_votes,inliers,second_inliers,rms_px,confidence,log10_nfa,reason,t_features_ms,"
+         "t_projection_ms,t_search_ms,t_voting_ms,t_ransac_ms,t_total_ms";
+  if (summary.has_truth) csv << ",err_px,err_deg,correct";
+  csv << "\n";
+  std::vector<double> errors;
+  for (size_t i = 0; i < queries.size(); ++i) {
+    const LocateResult& r = results[i];
+    csv << CsvField(queries[i].shown) << "," << (r.localized ? 1 : 0);
+    if (r.localized) {
+      const Rigid2& m = r.map_from_frame;
+      csv << "," << Num(m.t.x(), 3) << "," << Num(m.t.y(), 3) << "," << Num(m.theta, 6) << ","
+          << Num(m.t.x() * db.mm_per_px, 3) << "," << Num(m.t.y() * db.mm_per_px, 3);
+      if (geo) {
+        // Map x axis at azimuth az (clockwise from north), map y 90 degrees clockwise from it.
+        const double az = db.geo_anchor->azimuth_deg * M_PI / 180.0;
+        const double x = m.t.x() * db.mm_per_px * 1e-3, y = m.t.y() * db.mm_per_px * 1e-3;
+        const double east = x * std::sin(az) + y * std::cos(az);
+        const double north = x * std::cos(az) - y * std::sin(az);
+        double lat, lon, h;
+        geo->Reverse(east, north, 0.0, lat, lon, h);
+        double heading = std::fmod(db.geo_anchor->azimuth_deg + m.theta * 180.0 / M_PI, 360.0);
+        if (heading < 0) heading += 360.0;
+        csv << "," << Num(lat, 9) << "," << Num(lon, 9) << "," << Num(heading, 4);
+      } else {
+        csv << ",,,";
+      }
+    } else {
+      csv << ",,,,,,,,";
+    }
+    csv << "," << r.features << "," << r.matches << "," << r.peak_votes << "," << r.second_peak_votes << ","
+        << r.inliers << "," << r.second_inliers << "," << Num(r.rms_px, 3) << "," << Num(r.confidence, 4) << ","
+        << Num(r.log10_nfa, 1) << "," << CsvField(r.reason);
+    const LocateTimings& t = r.timings;
+    for (double s : {t.features, t.projection, t.search, t.voting, t.ransac, t.total}) csv << "," << Num(s * 1e3, 2);
+    summary.mean.features += t.features;
+    summary.mean.projection += t.projection;
+    summary.mean.search += t.search;
+    summary.mean.voting += t.voting;
+    summary.mean.ransac += t.ransac;
+    summary.mean.total += t.total;
+    if (r.localized) ++summary.localized;
+    if (summary.has_truth) {
+      const FrameRecord& f = *queries[i].frame;
+      if (f.has_truth && r.localized) {
+        double e_px, e_rad;
+        PoseError(r.map_from_frame, Sim2(f.truth_scale, f.truth_map_from_frame.theta, f.truth_map_from_frame.t),
+                  width, height, &e_px, &e_rad);
+        const bool ok = e_px <= 30.0 && e_rad <= 1.5 * M_PI / 180.0;
+        csv << "," << Num(e_px, 3) << "," << Num(e_rad * 180.0 / M_PI, 4) << "," << (ok ? 1 : 0);
+        if (ok) {
+          ++summary.correct;
+          errors.push_back(e_px);
+        } else {
+          ++summary.wrong_localized;
+        }
+      } else {
+        csv << ",,,0";
+      }
+    }
+    csv << "\n";
+  }
+  if (!queries.empty()) {
+    const double n = static_cast<double>(queries.size());
+    LocateTimings& m = summary.mean;
+    m.features /= n, m.projection /= n, m.search /= n, m.voting /= n, m.ransac /= n, m.total /= n;
+  }
+  if (!errors.empty()) {
+    std::nth_element(errors.begin(), errors.begin() + errors.size() / 2, errors.end());
+    summary.median_error_px = errors[errors.size() / 2];
+  }
+  if (o.out.empty()) {
+    std::fputs(csv.str().c_str(), stdout);
+  } else {
+    WriteFileAtomic(o.out, csv.str());
+  }
+  return summary;
+}
+
+}  // namespace mgps

@@ -1,0 +1,94 @@
+// The stage drivers of the database module, callable from tests without a process:
+// `mgps pca` (pca.h RunPcaStage), `mgps build-db` and `mgps locate`.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/progress.h"
+#include "database/localizer.h"
+#include "database/map_database.h"
+
+namespace mgps {
+
+struct BuildDbStageOptions {
+  // A capture folder (map images with frames.csv) ...
+  std::string capture;
+  // ... and its work folder (features/*.feat are reused; poses.csv; map.mgpsdb is written).
+  std::string work;
+  // Or a Micro-GPS dataset root (poses from its database.txt).
+  std::string microgps;
+  // Output file (default WORK/map.mgpsdb with --capture; required with --microgps).
+  std::string out;
+  // Capture poses: "truth" (capture ground truth) or a poses.csv path; empty = WORK/poses.csv.
+  std::string poses;
+  // PCA basis file (empty = the universal basis shipped with mgps).
+  std::string basis;
+  // Ground mm per pixel of a Micro-GPS dataset (its 30 px = 4.8 mm).
+  double mm_per_px = 0.16;
+  BuildDbOptions db;
+
+  bool Check() const;
+};
+
+struct BuildDbStageSummary {
+  std::string out;
+  size_t images = 0;
+  size_t features = 0;
+  size_t reused_feature_files = 0;
+  size_t file_bytes = 0;
+  double area_m2 = 0;
+  double seconds = 0;
+};
+
+// Builds and writes the database. Throws FileError / UsageError with a clear message (e.g. no
+// poses.csv yet: suggests --poses truth).
+BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& options,
+                                    const ProgressCallback& progress = nullptr);
+
+struct LocateStageOptions {
+  // The .mgpsdb file.
+  std::string db;
+  // Queries: one image, a .test list (paths relative to the list's folder), or a capture.
+  std::string image;
+  std::string list;
+  std::string capture;
+  // For --image / --list: undistort with the camera of this capture folder (default: none).
+  std::string camera_from;
+  // Results CSV (empty = stdout).
+  std::string out;
+  // Write voting heat maps of the first debug_max queries here (empty = none).
+  std::string debug_dir;
+  int debug_max = 10;
+  // Threads over queries (0 = all).
+  int threads = 0;
+  LocateOptions locate;
+
+  bool Check() const;
+};
+
+struct LocateStageSummary {
+  size_t queries = 0;
+  size_t localized = 0;
+  // Against ground truth (capture queries with truth): within 30 px and 1.5 deg.
+  bool has_truth = false;
+  size_t correct = 0;
+  size_t wrong_localized = 0;
+  double median_error_px = 0;
+  // Mean seconds per query and step.
+  LocateTimings mean;
+  double load_seconds = 0;
+  double index_seconds = 0;
+  double wall_seconds = 0;
+};
+
+// Position error of a pose at the frame centre, px, and rotation error, radians: how far the
+// camera is from where it was (at the origin pixel a rigid pose also absorbs the true frame's
+// height-jitter scale).
+void PoseError(const Rigid2& estimate, const Sim2& truth, int width, int height, double* error_px,
+               double* error_rad);
+
+LocateStageSummary RunLocateStage(const LocateStageOptions& options,
+                                  const ProgressCallback& progress = nullptr);
+
+}  // namespace mgps

@@ -1,0 +1,256 @@
+// End to end on a small synthetic case: synth -> build-db from ground-truth poses -> locate a
+// test session (success floor, no wrong "localized" verdict), the pca stage, and bad input
+// through the mgps program: a blank query, a query off the map, a map without poses.
+#include <array>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include "core/image_io.h"
+#include "database/pca.h"
+#include "database/stages.h"
+#include "datasets/feature_stage.h"
+#include "datasets/microgps.h"
+#include "datasets/synth.h"
+
+namespace mgps {
+namespace {
+namespace fs = std::filesystem;
+
+std::string MgpsBinary() {
+  if (const char* env = std::getenv("MGPS_BIN")) return env;
+  return std::string(MGPS_BINARY_DIR) + "/mgps";
+}
+
+struct RunResult {
+  int exit_code;
+  std::string output;
+};
+
+RunResult RunMgps(const std::string& args) {
+  const std::string cmd = MgpsBinary() + " " + args + " 2>&1";
+  FILE* pipe = popen(cmd.c_str(), "r");
+  std::string out;
+  std::array<char, 512> buf;
+  while (pipe && fgets(buf.data(), buf.size(), pipe)) out += buf.data();
+  const int status = pipe ? pclose(pipe) : -1;
+  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
+}
+
+// Small frames (320 x 256 at the paper's 0.16 mm/px) keep the whole suite well under a minute.
+SynthOptions SmallOptions(const std::string& session) {
+  SynthOptions o;
+  o.texture = "asphalt";
+  o.width = 320;
+  o.height = 256;
+  o.area_width_m = 0.16;
+  o.area_height_m = 0.16;
+  o.seed = 3;
+  o.threads = 2;
+  o.session = session;
+  o.test.frames = 16;
+  return o;
+}
+
+// One capture pair for the whole suite.
+class EndToEnd : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(fs::temp_directory_path() / ("mgps_database_e2e_" + std::to_string(::getpid())));
+    fs::remove_all(*dir_);
+    GenerateCapture(SmallOptions("database"), D("db"));
+    GenerateCapture(SmallOptions("test"), D("test"));
+    // The features stage first, so build-db reuses WORK/features like the pipeline does.
+    FeatureStageOptions f;
+    f.threads = 2;
+    RunFeatureStage(ReadCapture(D("db")), D("work"), f);
+    BuildDbStageOptions b;
+    b.capture = D("db");
+    b.work = D("work");
+    b.poses = "truth";
+    b.db.threads = 2;
+    RunBuildDbStage(b);
+  }
+  static void TearDownTestSuite() {
+    fs::remove_all(*dir_);
+    delete dir_;
+  }
+  static std::string D(const std::string& name) { return (*dir_ / name).string(); }
+  static fs::path* dir_;
+};
+fs::path* EndToEnd::dir_ = nullptr;
+
+TEST_F(EndToEnd, LocatesTheTestSessionWithoutWrongVerdicts) {
+  LocateStageOptions o;
+  o.db = D("work/map.mgpsdb");
+  o.capture = D("test");
+  o.out = D("results.csv");
+  o.threads = 2;
+  const LocateStageSummary s = RunLocateStage(o);
+  ASSERT_EQ(s.queries, 16u);
+  ASSERT_TRUE(s.has_truth);
+  // Chance is ~0: a pose within 30 px and 1.5 deg anywhere on the map.
+  EXPECT_GE(s.correct, 13u);
+  EXPECT_EQ(s.wrong_localized, 0u);
+  EXPECT_LT(s.median_error_px, 1.5);
+  std::ifstream in(o.out);
+  std::string header;
+  std::getline(in, header);
+  for (const char* col : {"image", "localized", "x_px", "y_px", "theta", "x_mm", "peak_votes", "second_peak_votes",
+                          "inliers", "confidence", "t_features_ms", "t_search_ms", "t_ransac_ms", "t_total_ms"})
+    EXPECT_NE(header.find(col), std::string::npos) << col;
+  std::string row;
+  std::getline(in, row);
+  EXPECT_EQ(row.rfind("frames/", 0), 0u) << row;  // the image path as given
+
+  // A geo-anchored copy of the map reports WGS84 positions and headings.
+  MapDatabase geo_db = ReadMapDatabase(o.db);
+  geo_db.geo_anchor = GeoAnchor{40.3461, -74.6551, 20.0, 30.0};
+  WriteMapDatabase(D("geo.mgpsdb"), geo_db);
+  o.db = D("geo.mgpsdb");
+  o.out = D("geo.csv");
+  RunLocateStage(o);
+  {
+    std::ifstream g(o.out);
+    std::string line;
+    std::getline(g, line);
+    bool checked = false;
+    while (std::getline(g, line) && !checked) {
+      std::vector<std::string> cells;
+      std::stringstream ss(line);
+      for (std::string c; std::getline(ss, c, ',');) cells.push_back(c);
+      if (cells[1] != "1") continue;
+      // Within a metre of the anchor (the map is 16 cm across).
+      EXPECT_NEAR(std::stod(cells[7]), 40.3461, 1e-5);
+      EXPECT_NEAR(std::stod(cells[8]), -74.6551, 1e-5);
+      const double heading = std::stod(cells[9]);
+      EXPECT_GE(heading, 0.0);
+      EXPECT_LT(heading, 360.0);
+      checked = true;
+    }
+    EXPECT_TRUE(checked);
+  }
+  o.db = D("work/map.mgpsdb");
+
+  // The pca stage, then a compact (uint8, 8-dim) database with that basis.
+  PcaStageOptions p;
+  p.captures = {D("db")};
+  p.frames_per_capture = 6;
+  p.components = 16;
+  p.threads = 2;
+  PcaStageSummary ps;
+  const PcaBasis basis = RunPcaStage(p, &ps);
+  EXPECT_EQ(basis.max_dims(), 16);
+  EXPECT_GT(ps.variance_16, ps.variance_8);
+  WritePcaBasis(D("own.pca"), basis);
+  BuildDbStageOptions b;
+  b.capture = D("db");
+  b.work = D("work");
+  b.poses = "truth";
+  b.basis = D("own.pca");
+  b.out = D("u8.mgpsdb");
+  b.db.encoding = "uint8";
+  b.db.dims = 8;
+  const BuildDbStageSummary bs = RunBuildDbStage(b);
+  EXPECT_EQ(bs.reused_feature_files, bs.images);
+  EXPECT_LT(bs.file_bytes, fs::file_size(D("work/map.mgpsdb")));
+  o.db = b.out;
+  o.out = D("u8.csv");
+  const LocateStageSummary u = RunLocateStage(o);
+  EXPECT_EQ(u.wrong_localized, 0u);
+  EXPECT_GE(u.correct, 8u);
+}
+
+TEST_F(EndToEnd, MicroGpsLayoutThroughTheProgram) {
+  ExportMicroGpsOptions e;
+  e.capture = D("db");
+  e.test_capture = D("test");
+  e.out = D("microgps");
+  ExportMicroGps(e);
+  const RunResult b = RunMgps("build-db --quiet --microgps " + D("microgps") + " --dims 16 --out " + D("mg.mgpsdb"));
+  ASSERT_EQ(b.exit_code, 0) << b.output;
+  std::string list;
+  for (const auto& entry : fs::directory_iterator(D("microgps")))
+    if (entry.path().extension() == ".test") list = entry.path().string();
+  ASSERT_FALSE(list.empty());
+  const RunResult l = RunMgps("locate --db " + D("mg.mgpsdb") + " --list " + list + " --out " + D("mg.csv"));
+  ASSERT_EQ(l.exit_code, 0) << l.output;
+  // The Micro-GPS layout has no camera model: frames are used as they are (with the synthetic
+  // lens distortion), so only a loose floor; poses are checked against the capture's truth.
+  const Capture test = ReadCapture(D("test"));
+  std::ifstream in(D("mg.csv"));
+  std::string line;
+  std::getline(in, line);
+  int localized = 0, rows = 0;
+  while (std::getline(in, line)) {
+    std::stringstream ss(line);
+    std::string image, flag, x, y, theta;
+    std::getline(ss, image, ',');
+    std::getline(ss, flag, ',');
+    std::getline(ss, x, ',');
+    std::getline(ss, y, ',');
+    std::getline(ss, theta, ',');
+    const FrameRecord& f = test.frames[rows++];
+    if (flag != "1") continue;
+    ++localized;
+    double e_px, e_rad;
+    PoseError(Rigid2(std::stod(theta), std::stod(x), std::stod(y)),
+              Sim2(f.truth_scale, f.truth_map_from_frame.theta, f.truth_map_from_frame.t), 320, 256, &e_px, &e_rad);
+    EXPECT_LT(e_px, 30.0) << image;
+  }
+  EXPECT_EQ(rows, 16);
+  EXPECT_GE(localized, 8) << l.output;
+}
+
+TEST_F(EndToEnd, BadInputIsNotLocalizedAndNamed) {
+  // A blank (textureless) frame.
+  WriteImage(D("blank.png"), cv::Mat(256, 320, CV_8U, cv::Scalar(128)));
+  // A frame of other ground (another seed): off the map.
+  SynthOptions other = SmallOptions("database");
+  other.seed = 99;
+  const SynthGround ground(other, false);
+  const std::vector<PlannedFrame> plan = PlanSession(other);
+  WriteImage(D("offmap.png"), RenderFrame(ground, SynthCamera(other), other, false, plan[plan.size() / 2], 5));
+  std::ofstream(D("queries.test")) << "blank.png\noffmap.png\n";
+  const RunResult r = RunMgps("locate --quiet --db " + D("work/map.mgpsdb") + " --list " + D("queries.test") +
+                              " --out " + D("bad.csv"));
+  ASSERT_EQ(r.exit_code, 0) << r.output;
+  std::ifstream in(D("bad.csv"));
+  std::string line;
+  std::getline(in, line);
+  int rows = 0;
+  while (std::getline(in, line)) {
+    ++rows;
+    EXPECT_NE(line.find(",0,,,,"), std::string::npos) << "a pose was printed: " << line;
+  }
+  EXPECT_EQ(rows, 2);
+  // Single image mode, heat map for the debug dir.
+  const RunResult s = RunMgps("locate --quiet --db " + D("work/map.mgpsdb") + " --image " + D("test/frames/frame000003.png") +
+                              " --debug-dir " + D("debug") + " --out " + D("one.csv"));
+  EXPECT_EQ(s.exit_code, 0) << s.output;
+  EXPECT_TRUE(fs::exists(D("debug/frame000003_votes.png")));
+
+  // Clear messages: a map without poses, a foreign database or basis file, no queries.
+  const RunResult m = RunMgps("build-db --capture " + D("db") + " --work " + D("work2"));
+  EXPECT_NE(m.exit_code, 0);
+  EXPECT_NE(m.output.find("poses.csv"), std::string::npos) << m.output;
+  EXPECT_NE(m.output.find("--poses truth"), std::string::npos) << m.output;
+  std::ofstream(D("junk.mgpsdb")) << "not a database";
+  const RunResult l = RunMgps("locate --db " + D("junk.mgpsdb") + " --capture " + D("test"));
+  EXPECT_NE(l.exit_code, 0);
+  EXPECT_NE(l.output.find("junk.mgpsdb"), std::string::npos) << l.output;
+  const RunResult b = RunMgps("build-db --capture " + D("db") + " --work " + D("work") + " --poses truth --basis " +
+                              D("junk.mgpsdb") + " --out " + D("x.mgpsdb"));
+  EXPECT_NE(b.exit_code, 0);
+  EXPECT_NE(b.output.find("junk.mgpsdb"), std::string::npos) << b.output;
+  EXPECT_NE(RunMgps("locate --db " + D("work/map.mgpsdb")).exit_code, 0);  // no queries
+}
+
+}  // namespace
+}  // namespace mgps

@@ -1,0 +1,202 @@
+// Precise voting and RANSAC on a synthetic map database built in memory (no images): the
+// localizer recovers a known pose, and a strong but geometrically inconsistent vote peak is
+// rejected instead of being reported as a pose.
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "database/localizer.h"
+#include "database/map_database.h"
+#include "database/pca.h"
+
+namespace mgps {
+namespace {
+
+constexpr int kDim = 128;
+
+cv::Mat RandomUnitRows(int n, std::mt19937_64* rng) {
+  std::normal_distribution<float> normal(0.0f, 1.0f);
+  cv::Mat m(n, kDim, CV_32F);
+  for (int r = 0; r < n; ++r) {
+    for (int c = 0; c < kDim; ++c) m.at<float>(r, c) = normal(*rng);
+    cv::normalize(m.row(r), m.row(r));
+  }
+  return m;
+}
+
+// A 2 m x 2 m map (px at 0.16 mm) of random features with random descriptors.
+struct SyntheticMap {
+  MapDatabase db;
+  cv::Mat full;  // the 128-d descriptors before projection
+};
+
+SyntheticMap MakeMap(int n, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> pos(0.0, 2000.0 / 0.16), ang(-M_PI, M_PI), scale(4.0, 40.0);
+  SyntheticMap m;
+  m.full = RandomUnitRows(n, &rng);
+  std::vector<DatabaseSource> sources(1);
+  sources[0].path = "map";
+  std::vector<Keypoint> kps(n);
+  for (Keypoint& k : kps) {
+    k.x = static_cast<float>(pos(rng));
+    k.y = static_cast<float>(pos(rng));
+    k.angle = static_cast<float>(ang(rng));
+    k.scale = static_cast<float>(scale(rng));
+  }
+  BuildDbOptions o;
+  o.features_per_image = n;
+  o.dims = 16;
+  o.threads = 1;
+  const PcaBasis basis = TrainPca(m.full.rowRange(0, 4000), 32);
+  FeatureSet f;
+  f.keypoints = kps;
+  f.descriptors = m.full;
+  m.db = BuildMapDatabase(sources, [&](size_t) { return f; }, basis, o);
+  m.db.frame_width = 640;
+  m.db.frame_height = 512;
+  return m;
+}
+
+// Query features: db features seen from map_from_frame (with pixel noise), plus clutter.
+FeatureSet MakeQuery(const SyntheticMap& m, const Rigid2& map_from_frame, int inliers, int clutter,
+                     uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> noise(0.0, 0.3);
+  FeatureSet q;
+  q.descriptors = cv::Mat(0, kDim, CV_32F);
+  const Rigid2 frame_from_map = map_from_frame.Inverse();
+  int taken = 0;
+  for (size_t i = 0; i < m.db.features.size() && taken < inliers; ++i) {
+    const DatabaseFeature& d = m.db.features[i];
+    const Eigen::Vector2d p = frame_from_map * Eigen::Vector2d(d.x, d.y);
+    if (p.x() < 0 || p.y() < 0 || p.x() > 639 || p.y() > 511) continue;
+    Keypoint k;
+    k.x = static_cast<float>(p.x() + noise(rng));
+    k.y = static_cast<float>(p.y() + noise(rng));
+    k.angle = static_cast<float>(WrapAngle(d.angle - map_from_frame.theta + 0.02 * noise(rng)));
+    k.scale = d.scale;
+    q.keypoints.push_back(k);
+    // The full descriptor of this feature, found by its projection (rows were reordered).
+    cv::Mat row = m.db.descriptors.row(static_cast<int>(i));
+    cv::Mat back;
+    cv::gemm(row, m.db.basis.components, 1.0, m.db.basis.mean, 1.0, back);  // approx. inverse
+    q.descriptors.push_back(back);
+    ++taken;
+  }
+  cv::Mat extra = RandomUnitRows(clutter, &rng);
+  std::uniform_real_distribution<double> px(0, 639), py(0, 511), ang(-M_PI, M_PI), scale(4.0, 40.0);
+  for (int i = 0; i < clutter; ++i) {
+    Keypoint k;
+    k.x = static_cast<float>(px(rng));
+    k.y = static_cast<float>(py(rng));
+    k.angle = static_cast<float>(ang(rng));
+    k.scale = static_cast<float>(scale(rng));
+    q.keypoints.push_back(k);
+    q.descriptors.push_back(extra.row(i));
+  }
+  return q;
+}
+
+TEST(Voting, RecoversAKnownPose) {
+  // Dense enough that a 640 x 512 frame holds ~60 map features (as 50 per map image do).
+  const SyntheticMap m = MakeMap(27000, 3);
+  const Localizer localizer(m.db, LocateOptions());
+  const Rigid2 truth(0.7, 9000.0, 7000.0);
+  const FeatureSet q = MakeQuery(m, truth, 30, 600, 5);
+  VoteMap votes;
+  const LocateResult r = localizer.Locate(q, &votes);
+  ASSERT_TRUE(r.localized) << r.reason;
+  EXPECT_NEAR(r.map_from_frame.t.x(), truth.t.x(), 1.0);
+  EXPECT_NEAR(r.map_from_frame.t.y(), truth.t.y(), 1.0);
+  EXPECT_NEAR(AngleDistance(r.map_from_frame.theta, truth.theta), 0.0, 0.01);
+  EXPECT_GE(r.inliers, 25);
+  // The true origin sits on a cell corner: its votes split over 4 cells, and the peak's
+  // neighbourhood still brings them all to RANSAC.
+  EXPECT_GE(r.peak_votes, 8);
+  EXPECT_LT(r.second_peak_votes, 10);
+  EXPECT_GT(r.confidence, 0.5);
+  EXPECT_EQ(votes.origins.size(), static_cast<size_t>(r.matches));
+  EXPECT_LT((votes.peak - truth.t).norm(), 2 * 50.0);
+  const cv::Mat heat = RenderVoteHeatMap(m.db, votes, 50.0);
+  EXPECT_EQ(heat.type(), CV_8UC3);
+  EXPECT_GE(std::max(heat.cols, heat.rows), 600);
+}
+
+// Appends matches that all vote for `origin` but with random rotations: a strong vote peak
+// that no single rigid motion explains.
+void AddFalsePeak(const SyntheticMap& m, const Eigen::Vector2d& origin, int count, uint64_t seed,
+                  MapDatabase* db, FeatureSet* q) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> px(0, 639), py(0, 511), ang(-M_PI, M_PI), jitter(-8, 8);
+  for (int i = 0; i < count; ++i) {
+    Keypoint k;
+    k.x = static_cast<float>(px(rng));
+    k.y = static_cast<float>(py(rng));
+    k.angle = static_cast<float>(ang(rng));
+    k.scale = 10.0f;
+    const double phi = ang(rng);
+    const Rigid2 fake(phi, origin + Eigen::Vector2d(jitter(rng), jitter(rng)));
+    const Eigen::Vector2d p = fake * Eigen::Vector2d(k.x, k.y);
+    DatabaseFeature d;
+    d.x = static_cast<float>(p.x());
+    d.y = static_cast<float>(p.y());
+    d.angle = static_cast<float>(WrapAngle(phi + k.angle));
+    d.scale = 10.0f;
+    // The query descriptor is exactly the stored one (a perfect but wrong match).
+    cv::Mat row = RandomUnitRows(1, &rng);
+    cv::Mat proj = m.db.basis.Project(row, m.db.dims);
+    const int g = db->GroupOfScale(d.scale);
+    const int at = static_cast<int>(db->group_begin[g + 1]);
+    db->features.insert(db->features.begin() + at, d);
+    cv::Mat desc;
+    desc.push_back(db->descriptors.rowRange(0, at));
+    desc.push_back(proj);
+    if (at < db->descriptors.rows) desc.push_back(db->descriptors.rowRange(at, db->descriptors.rows));
+    db->descriptors = desc;
+    for (int h = g + 1; h < static_cast<int>(db->group_begin.size()); ++h) ++db->group_begin[h];
+    q->keypoints.push_back(k);
+    q->descriptors.push_back(row);
+  }
+}
+
+TEST(Voting, RansacRejectsAWrongPeak) {
+  SyntheticMap m = MakeMap(27000, 4);
+  const Rigid2 truth(-2.0, 5000.0, 9000.0);
+  FeatureSet q = MakeQuery(m, truth, 20, 400, 6);
+  MapDatabase db = m.db;
+  AddFalsePeak(m, Eigen::Vector2d(10025.0, 3025.0), 45, 8, &db, &q);
+  {
+    // Only the (false) strongest peak is verified: it must not become a pose.
+    LocateOptions o;
+    o.candidate_peaks = 1;
+    const Localizer localizer(db, o);
+    const LocateResult r = localizer.Locate(q);
+    EXPECT_GE(r.peak_votes, 40);
+    EXPECT_FALSE(r.localized) << "claimed " << r.map_from_frame.t.transpose();
+    EXPECT_FALSE(r.reason.empty());
+  }
+  {
+    // With several candidate peaks the true one wins RANSAC although it has fewer votes.
+    const Localizer localizer(db, LocateOptions());
+    const LocateResult r = localizer.Locate(q);
+    ASSERT_TRUE(r.localized) << r.reason;
+    EXPECT_LT((r.map_from_frame.t - truth.t).norm(), 1.0);
+  }
+}
+
+TEST(Voting, ClutterAloneIsNotLocalized) {
+  const SyntheticMap m = MakeMap(27000, 5);
+  const Localizer localizer(m.db, LocateOptions());
+  const FeatureSet q = MakeQuery(m, Rigid2(0.0, 1000.0, 1000.0), 0, 1500, 9);
+  const LocateResult r = localizer.Locate(q);
+  EXPECT_FALSE(r.localized);
+  EXPECT_FALSE(r.reason.empty());
+  FeatureSet empty;
+  empty.descriptors = cv::Mat(0, kDim, CV_32F);
+  EXPECT_FALSE(localizer.Locate(empty).localized);
+}
+
+}  // namespace
+}  // namespace mgps
