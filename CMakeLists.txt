@@ -50,6 +50,10 @@ foreach(module ${MGPS_OPTIONAL_MODULES})
   endif()
 endforeach()
 
+if(TARGET mgps_stitching)
+  add_subdirectory(bench)
+endif()
+
 if(MGPS_BUILD_TESTS)
   add_library(mgps_test_main STATIC tests/test_main.cc)
   target_link_libraries(mgps_test_main PUBLIC mgps_core GTest::gtest GTest::gmock)

@@ -487,10 +487,10 @@ class TilesTexture : public GroundTexture {
     const double cx = FastFloor(x_mm * (1.0 / kCell));
     const double cy = FastFloor(y_mm * (1.0 / kCell));
     CellRng rng(HashCell(static_cast<int64_t>(cx), static_cast<int64_t>(cy), fleck_seed_));
-    if (!rng.Bernoulli(0.5)) return 0.0;
+    if (!rng.Bernoulli(0.6)) return 0.0;
     const double strength = rng.Uniform();
     const double contrast =
-        (rng.Bernoulli(0.8) ? -1.0 : 1.0) * (0.015 + 0.13 * strength * strength * strength);
+        (rng.Bernoulli(0.8) ? -1.0 : 1.0) * (0.02 + 0.2 * strength * strength);
     const int count = 1 + static_cast<int>(rng.Uniform() * 3.0);
     double coverage = 0.0;
     for (int k = 0; k < count; ++k) {

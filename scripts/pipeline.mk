@@ -1,6 +1,10 @@
 # The mgps pipeline as file dependencies: each target is a stage's output, so `make -j` reruns
-# only what changed. Called by `make demo`; usable directly:
-#   make -f scripts/pipeline.mk MGPS=build/mgps TEXTURE=granite OUT=demo/granite
+# only what changed and a rerun after an interruption picks up where it stopped. `make demo`
+# calls it with the defaults; usable directly:
+#   make -f scripts/pipeline.mk MGPS=build/mgps TEXTURE=granite AREA=0.5x0.5 OUT=demo/granite
+#
+# synth (database, test) -> features -> match -> loops -> optimize -> link (poses.csv) -> mosaic
+#   -> build-db (map-DIMS.mgpsdb) -> locate (results-DIMS.csv) -> eval -> report
 MGPS ?= build/mgps
 TEXTURE ?= asphalt
 AREA ?= 1.0x1.0
@@ -9,36 +13,98 @@ SEED ?= 7
 WIDTH ?= 1280
 HEIGHT ?= 1024
 TEST_FRAMES ?= 100
+# Extra flags of the test session (e.g. --occluded-fraction 0.3 --motion-blur-px 8).
+TEST_FLAGS ?=
 THREADS ?= 0
+# Descriptor dimensions of the database (8 or 16).
+DIMS ?= 16
+# Map poses for the database: "mapped" (this pipeline's poses.csv) or "truth" (synthetic truth).
+POSES ?= mapped
+# PCA basis (empty = the universal basis shipped with mgps).
+BASIS ?=
+# Free text recorded with the evaluation (experiment variable).
+VARIANT ?=
 OUT ?= demo/$(TEXTURE)
+# Name of the test session folder (several sessions can share one map).
+TEST_NAME ?= test
 
 DATABASE := $(OUT)/database
-TEST := $(OUT)/test
+TEST := $(OUT)/$(TEST_NAME)
 WORK := $(OUT)/work
-TEST_WORK := $(OUT)/test-work
+TEST_WORK := $(OUT)/$(TEST_NAME)-work
+empty :=
+space := $(empty) $(empty)
+# One folder per run (dims and variant): its database, results, evaluation and report.
+RUN := $(OUT)/run-$(DIMS)$(if $(VARIANT),-$(subst $(space),_,$(strip $(VARIANT))))
+DB := $(RUN)/map.mgpsdb
 SYNTH_FLAGS := --texture $(TEXTURE) --area $(AREA) --seed $(SEED) --width $(WIDTH) \
                --height $(HEIGHT) --threads $(THREADS)
+POSES_FLAG := $(if $(filter truth,$(POSES)),--poses truth,)
+BASIS_FLAG := $(if $(BASIS),--basis $(BASIS),)
+MAP_DEPS := $(if $(filter truth,$(POSES)),$(WORK)/features/settings.txt,$(WORK)/poses.csv)
 
-.PHONY: all capture features
-all: features
+.PHONY: all capture features map database locate eval report
+all: report
 	@echo
-	@echo "mgps demo outputs ($(TEXTURE), $(AREA) m, seed $(SEED)):"
+	@echo "mgps pipeline outputs ($(TEXTURE), $(AREA) m, seed $(SEED), $(DIMS) dims, $(POSES) poses):"
 	@echo "  database capture : $(DATABASE)/ (frames/, capture.json, frames.csv with ground truth)"
 	@echo "  test session     : $(TEST)/ (another day: other path, exposure, wear, leaves)"
-	@echo "  features         : $(WORK)/features/ and $(TEST_WORK)/features/ (*.feat)"
-	@echo "  look at          : $(DATABASE)/frames/frame000000.png, $(TEST)/frames/frame000000.png"
+	@echo "  features         : $(WORK)/features/, $(TEST_WORK)/features/"
+	@echo "  map              : $(WORK)/poses.csv, mosaic $(WORK)/mosaic/preview.png and mosaic.tif"
+	@echo "  database         : $(DB)"
+	@echo "  localization     : $(RUN)/results.csv"
+	@echo "  report           : $(RUN)/report/report.html  <- open this"
 
 capture: $(DATABASE)/frames.csv $(TEST)/frames.csv
 features: $(WORK)/features/settings.txt $(TEST_WORK)/features/settings.txt
+map: $(WORK)/poses.csv $(WORK)/mosaic/preview.png
+database: $(DB)
+locate: $(RUN)/results.csv
+eval: $(RUN)/eval/eval.json
+report: $(RUN)/report/report.html
 
 $(DATABASE)/frames.csv: $(MGPS)
 	$(MGPS) synth $(SYNTH_FLAGS) --session database --out $(DATABASE)
 
 $(TEST)/frames.csv: $(MGPS)
-	$(MGPS) synth $(SYNTH_FLAGS) --session test --test-frames $(TEST_FRAMES) --out $(TEST)
+	$(MGPS) synth $(SYNTH_FLAGS) --session test --test-frames $(TEST_FRAMES) $(TEST_FLAGS) --out $(TEST)
 
 $(WORK)/features/settings.txt: $(DATABASE)/frames.csv
 	$(MGPS) features --capture $(DATABASE) --work $(WORK) --threads $(THREADS)
 
 $(TEST_WORK)/features/settings.txt: $(TEST)/frames.csv
 	$(MGPS) features --capture $(TEST) --work $(TEST_WORK) --threads $(THREADS)
+
+# Mapping (docs/mapping.md): one region here; scripts/mapping.mk runs regions as parallel jobs.
+$(WORK)/graph/sequential.pairs: $(WORK)/features/settings.txt
+	$(MGPS) match --capture $(DATABASE) --work $(WORK) --threads $(THREADS)
+
+$(WORK)/graph/loops.pairs: $(WORK)/graph/sequential.pairs
+	$(MGPS) loops --capture $(DATABASE) --work $(WORK) --threads $(THREADS)
+
+$(WORK)/regions/0.poses: $(WORK)/graph/loops.pairs
+	$(MGPS) optimize --capture $(DATABASE) --work $(WORK)
+
+$(WORK)/poses.csv: $(WORK)/regions/0.poses
+	$(MGPS) link --capture $(DATABASE) --work $(WORK)
+
+$(WORK)/mosaic/preview.png: $(WORK)/poses.csv
+	$(MGPS) mosaic --capture $(DATABASE) --work $(WORK) --threads $(THREADS) --outlines
+
+$(DB): $(MAP_DEPS)
+	$(MGPS) build-db --capture $(DATABASE) --work $(WORK) $(POSES_FLAG) $(BASIS_FLAG) \
+	  --dims $(DIMS) --out $@
+
+$(RUN)/results.csv: $(DB) $(TEST_WORK)/features/settings.txt
+	$(MGPS) locate --db $(DB) --capture $(TEST) --out $@ \
+	  --threads $(THREADS) --debug-dir $(RUN)/debug --debug-max 1
+
+$(RUN)/eval/eval.json: $(RUN)/results.csv
+	$(MGPS) eval --results $< --capture $(DATABASE) --work $(WORK) $(POSES_FLAG) \
+	  --test-capture $(TEST) --test-work $(TEST_WORK) --out $(RUN)/eval --dims $(DIMS) \
+	  --label $(TEXTURE) --variant "$(VARIANT)" --threads $(THREADS)
+
+$(RUN)/report/report.html: $(RUN)/eval/eval.json $(if $(filter mapped,$(POSES)),$(WORK)/mosaic/preview.png)
+	$(MGPS) report --eval $(RUN)/eval --out $(RUN)/report \
+	  --heatmap "$$(ls $(RUN)/debug/*.png 2>/dev/null | head -n 1)" \
+	  --title "mgps $(TEXTURE), $(DIMS) dims$(if $(VARIANT), ($(VARIANT)))"

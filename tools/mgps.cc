@@ -6,7 +6,11 @@
 #include <string>
 
 #include "core/error.h"
+#include "database/database_commands.h"
 #include "datasets/datasets_commands.h"
+#include "eval/eval_commands.h"
+#include "mapping/mapping_commands.h"
+#include "stitching/stitching_commands.h"
 
 namespace {
 
@@ -24,6 +28,21 @@ const Stage kStages[] = {
      mgps::ImportMicroGpsCommand},
     {"export-microgps", "write a capture in the Micro-GPS layout", mgps::ExportMicroGpsCommand},
     {"textures", "render a contact sheet of all texture families", mgps::TexturesCommand},
+    {"match", "match each frame with its next few and chain initial poses", mgps::MatchCommand},
+    {"loops", "zig-zag loop closure: match overlapping frames of neighbouring sweeps",
+     mgps::LoopsCommand},
+    {"optimize", "bundle-optimize the frame poses of one region (or all) with Ceres",
+     mgps::OptimizeCommand},
+    {"link", "link the regions into global maps: poses.csv and database.txt", mgps::LinkCommand},
+    {"mosaic", "render the map as a tiled pyramidal BigTIFF and a PNG preview", mgps::MosaicCommand},
+    {"pca", "train a PCA basis on descriptors sampled from several captures", mgps::PcaCommand},
+    {"build-db", "build the localization database (.mgpsdb) from map images and poses",
+     mgps::BuildDbCommand},
+    {"locate", "localize query frames in a .mgpsdb map with no initial guess", mgps::LocateCommand},
+    {"eval", "check localized poses with the paper's protocol (and the truth when known)",
+     mgps::EvalCommand},
+    {"report", "write the report of an evaluation (md, html, json, figures), or a summary table",
+     mgps::ReportCommand},
 };
 
 void PrintUsage(std::FILE* out) {

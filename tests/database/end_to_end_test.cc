@@ -18,30 +18,14 @@
 #include "datasets/feature_stage.h"
 #include "datasets/microgps.h"
 #include "datasets/synth.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
-std::string MgpsBinary() {
-  if (const char* env = std::getenv("MGPS_BIN")) return env;
-  return std::string(MGPS_BINARY_DIR) + "/mgps";
-}
-
-struct RunResult {
-  int exit_code;
-  std::string output;
-};
-
-RunResult RunMgps(const std::string& args) {
-  const std::string cmd = MgpsBinary() + " " + args + " 2>&1";
-  FILE* pipe = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 512> buf;
-  while (pipe && fgets(buf.data(), buf.size(), pipe)) out += buf.data();
-  const int status = pipe ? pclose(pipe) : -1;
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
+using ::mgps::testing::RunMgps;
+using ::mgps::testing::RunResult;
 
 // Small frames (320 x 256 at the paper's 0.16 mm/px) keep the whole suite well under a minute.
 SynthOptions SmallOptions(const std::string& session) {

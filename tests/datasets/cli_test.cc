@@ -8,36 +8,19 @@
 
 #include <gtest/gtest.h>
 
+#include "tests/test_util.h"
+
 namespace {
 namespace fs = std::filesystem;
 
-std::string MgpsBinary() {
-  if (const char* env = std::getenv("MGPS_BIN")) return env;
-  return std::string(MGPS_BINARY_DIR) + "/mgps";
-}
-
-struct RunResult {
-  int exit_code;
-  std::string output;
-};
-
-RunResult RunMgps(const std::string& args) {
-  const std::string cmd = MgpsBinary() + " " + args + " 2>&1";
-  FILE* pipe = popen(cmd.c_str(), "r");
-  std::string out;
-  std::array<char, 512> buf;
-  while (pipe && fgets(buf.data(), buf.size(), pipe)) out += buf.data();
-  const int status = pipe ? pclose(pipe) : -1;
-  return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
-}
+using ::mgps::testing::RunMgps;
+using ::mgps::testing::RunResult;
 
 class Cli : public ::testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("mgps_cli_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
+    dir_ = ::mgps::testing::FreshTempDir(
+        std::string("cli_") + ::testing::UnitTest::GetInstance()->current_test_info()->name());
   }
   void TearDown() override { fs::remove_all(dir_); }
   std::string D(const std::string& name) const { return (dir_ / name).string(); }

@@ -235,8 +235,8 @@ TEST_P(FamilyTest, YieldsSiftFeaturesInTheFamilysRange) {
       hi = 300;
       break;
     case TextureFamily::kTiles:
-      lo = 30;
-      hi = 400;
+      lo = 100;
+      hi = 1000;
       break;
     default:
       break;

@@ -1,0 +1,118 @@
+#include "eval/eval_commands.h"
+
+#include <cstdio>
+#include <filesystem>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/log.h"
+#include "core/options.h"
+#include "core/progress.h"
+#include "eval/eval_stage.h"
+#include "eval/report.h"
+
+namespace mgps {
+namespace fs = std::filesystem;
+
+namespace {
+std::string Percent(size_t a, size_t b) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.2f%%", b ? 100.0 * a / b : 0.0);
+  return buf;
+}
+}  // namespace
+
+int EvalCommand(int argc, const char* const* argv) {
+  EvalStageOptions o;
+  ArgParser p("mgps eval --results RESULTS.csv (--capture DB --work WORK | --microgps DIR)\n"
+              "                 (--test-capture TEST [--test-work TW] | --list SEQ.test) --out DIR",
+              "Checks every localized query with the paper's protocol: the map image overlapping\n"
+              "the predicted pose most is matched with ALL SIFT features of the query; the\n"
+              "prediction fails with too few correspondences or when the fitted pose differs by\n"
+              "more than --max-translation-px / --max-rotation-deg. Flags poses that jump against\n"
+              "their neighbours in the sequence. With ground truth (synthetic test captures) also\n"
+              "the true errors and a confusion matrix of the protocol against the truth.\n"
+              "Writes DIR/eval.csv and DIR/eval.json.");
+  p.AddRequired("results", &o.results, "locate results CSV");
+  p.Add("capture", &o.capture, "map capture folder");
+  p.Add("work", &o.work, "map work folder (features/, poses.csv)");
+  p.Add("poses", &o.poses, "map poses: 'truth' or a poses.csv (default WORK/poses.csv)");
+  p.Add("microgps", &o.microgps, "or a Micro-GPS dataset root as the map");
+  p.Add("test-capture", &o.test_capture, "query capture folder (truth when synthetic)");
+  p.Add("test-work", &o.test_work, "query work folder with features/ (optional)");
+  p.Add("list", &o.list, "or a .test list of the queries");
+  p.AddRequired("out", &o.out_dir, "output folder");
+  p.Add("label", &o.label, "name of this run in reports");
+  p.Add("dims", &o.dims, "descriptor dims of the database (recorded for reports)");
+  p.Add("variant", &o.variant, "the experiment's variable, e.g. 'occluded 0.3' (for summaries)");
+  p.Add("threads", &o.threads, "threads over queries (0 = all)");
+  p.Add("max-translation-px", &o.protocol.max_translation_px, "protocol: translation threshold, px");
+  p.Add("max-rotation-deg", &o.protocol.max_rotation_deg, "protocol: rotation threshold, degrees");
+  p.Add("min-correspondences", &o.protocol.min_correspondences, "protocol: fewest inliers of the check");
+  p.Add("jump-factor", &o.coherence.jump_factor, "coherence: jump = this many median steps");
+  p.Add("min-jump-px", &o.coherence.min_jump_px, "coherence: smallest jump, px");
+  if (!p.Parse(argc, argv)) return 0;
+  if (!o.Check()) throw UsageError("eval: invalid options (see message above)");
+  LogHeading("eval " + o.results);
+  size_t n = 0;
+  Progress progress("queries", n);
+  const EvalResult r = RunEvalStage(o, progress.Callback());
+  progress.Finish();
+  const std::string csv = (fs::path(o.out_dir) / "eval.csv").string();
+  const std::string json = (fs::path(o.out_dir) / "eval.json").string();
+  WriteEvalCsv(csv, r);
+  WriteEvalJson(json, r);
+  const EvalSummary& s = r.summary;
+  std::string line = "eval: " + s.label + ": " + std::to_string(s.protocol_pass) + "/" +
+                     std::to_string(s.queries) + " pass the protocol (" + Percent(s.protocol_pass, s.queries) +
+                     "), " + std::to_string(s.localized) + " localized, " + std::to_string(s.jumps) + " jumps";
+  if (s.has_truth) {
+    line += "; truth: " + std::to_string(s.truly_correct) + " correct (" + Percent(s.truly_correct, s.queries) +
+            "), " + std::to_string(s.wrong_localized) + " wrong but localized, protocol/truth agree on " +
+            std::to_string(s.pass_correct + s.fail_wrong) + "/" + std::to_string(s.localized);
+  }
+  LogSummary(line + " -> " + json);
+  return 0;
+}
+
+int ReportCommand(int argc, const char* const* argv) {
+  ReportOptions o;
+  std::string summary;
+  ArgParser p("mgps report --eval EVAL_DIR --out REPORT_DIR [options]\n"
+              "       mgps report --summary EVAL1.json,EVAL2.json,... --out DIR",
+              "Writes report.md, a self-contained report.html and report.json with figures: the\n"
+              "query poses over the map mosaic, the error distribution, success along the\n"
+              "sequence, time per step, and a voting heat map (--heatmap). With --summary, one table\n"
+              "across runs in the layout of the paper's Table 1 (summary.md/.html/.json).");
+  p.Add("eval", &o.eval_dir, "folder of eval.csv and eval.json (mgps eval --out)");
+  p.AddRequired("out", &o.out_dir, "output folder");
+  p.Add("capture", &o.capture, "map capture (default: as recorded by eval)");
+  p.Add("work", &o.work, "map work folder (default: as recorded by eval)");
+  p.Add("poses", &o.poses, "map poses (default: as recorded by eval)");
+  p.Add("heatmap", &o.heatmap, "a voting heat map PNG to include");
+  p.Add("title", &o.title, "report title");
+  p.Add("poses-figure-px", &o.poses_figure_px, "width of the poses figure, px");
+  p.Add("gnuplot", &o.gnuplot, "gnuplot program");
+  p.Add("summary", &summary, "comma-separated eval.json files: write the cross-run table instead");
+  bool matrix = false;
+  p.Add("matrix", &matrix, "with --summary: rows = labels, columns = variants (success rate)");
+  if (!p.Parse(argc, argv)) return 0;
+  if (!summary.empty()) {
+    SummaryOptions s;
+    std::stringstream list(summary);
+    std::string item;
+    while (std::getline(list, item, ',')) if (!item.empty()) s.evals.push_back(item);
+    s.out_dir = o.out_dir;
+    s.matrix = matrix;
+    if (!o.title.empty()) s.title = o.title;
+    LogSummary("report: " + WriteSummary(s));
+    return 0;
+  }
+  if (o.eval_dir.empty()) throw UsageError("report: --eval (or --summary) is required");
+  LogHeading("report " + o.eval_dir);
+  const std::string html = WriteReport(o);
+  LogSummary("report: open " + html);
+  return 0;
+}
+
+}  // namespace mgps

@@ -1,0 +1,160 @@
+#include "eval/protocol.h"
+
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+#include <map>
+
+#include "core/error.h"
+#include "core/image_io.h"
+#include "datasets/feature_stage.h"
+#include "datasets/microgps.h"
+#include "mapping/pose_table.h"
+
+namespace mgps {
+namespace fs = std::filesystem;
+
+MapView::MapView(std::vector<Image> images, int width, int height,
+                 std::function<FeatureSet(size_t)> load)
+    : images_(std::move(images)), width_(width), height_(height), load_(std::move(load)) {
+  cache_.resize(images_.size());
+}
+
+std::unique_ptr<MapView> MapView::FromCapture(const Capture& capture, const std::string& work_dir,
+                             const std::string& poses_csv) {
+  std::vector<Image> images;
+  std::vector<std::string> feature_paths;
+  auto add = [&](const FrameRecord& f, const Rigid2& pose) {
+    images.push_back({f.index, f.file, pose});
+    feature_paths.push_back(FeaturePath(work_dir, f));
+  };
+  if (poses_csv == "truth") {
+    if (!capture.HasTruth())
+      throw FileError(capture.dir, "capture has no ground truth poses for the map");
+    for (const FrameRecord& f : capture.frames)
+      add(f, Sim2(f.truth_scale, f.truth_map_from_frame.theta, f.truth_map_from_frame.t).ToRigid());
+  } else {
+    std::map<FrameId, const FrameRecord*> by_id;
+    for (const FrameRecord& f : capture.frames) by_id[f.index] = &f;
+    for (const FramePose& p : ReadPoseTable(poses_csv)) {
+      auto it = by_id.find(p.index);
+      if (it == by_id.end())
+        throw FileError(poses_csv, "frame " + std::to_string(p.index) + " is not in the capture");
+      add(*it->second, p.map_from_frame);
+    }
+  }
+  for (const std::string& p : feature_paths)
+    if (!fs::exists(p)) throw FileError(p, "map features missing (run mgps features first)");
+  return std::make_unique<MapView>(
+      std::move(images), capture.info.camera.width, capture.info.camera.height,
+      [feature_paths](size_t k) { return ReadFeatures(feature_paths[k]); });
+}
+
+std::unique_ptr<MapView> MapView::FromMicroGps(const std::string& root, const SiftOptions& sift) {
+  const std::vector<MicroGpsImage> db = ReadMicroGpsDatabase((fs::path(root) / "database.txt").string());
+  std::vector<Image> images;
+  std::vector<std::string> paths;
+  for (size_t i = 0; i < db.size(); ++i) {
+    images.push_back({static_cast<FrameId>(i), db[i].path, db[i].map_from_frame});
+    paths.push_back((fs::path(root) / db[i].path).string());
+  }
+  // Micro-GPS frames carry no calibration: an undistorted camera of the first image's size.
+  const cv::Mat first = ReadGrayImage(paths.front());
+  const CameraModel camera = CameraModel::Nominal(first.cols, first.rows, 0.16, 260.0);
+  return std::make_unique<MapView>(
+      std::move(images), camera.width, camera.height,
+      [paths, camera, sift](size_t k) { return ExtractFrameFeatures(paths[k], camera, sift); });
+}
+
+int MapView::MostOverlapping(const Rigid2& map_from_query, double* fraction) const {
+  // Sample the query footprint on a grid and count the samples inside each nearby image.
+  constexpr int kGrid = 8;
+  std::vector<Eigen::Vector2d> samples;
+  for (int j = 0; j < kGrid; ++j)
+    for (int i = 0; i < kGrid; ++i)
+      samples.push_back(map_from_query * Eigen::Vector2d((i + 0.5) * width_ / kGrid, (j + 0.5) * height_ / kGrid));
+  const Eigen::Vector2d centre(0.5 * (width_ - 1), 0.5 * (height_ - 1));
+  const Eigen::Vector2d query_centre = map_from_query * centre;
+  const double reach2 = std::pow(std::hypot(width_, height_), 2);
+  int best = -1, best_count = 0;
+  for (size_t k = 0; k < images_.size(); ++k) {
+    if ((images_[k].map_from_frame * centre - query_centre).squaredNorm() > reach2) continue;
+    const Rigid2 frame_from_map = images_[k].map_from_frame.Inverse();
+    int count = 0;
+    for (const Eigen::Vector2d& s : samples) {
+      const Eigen::Vector2d p = frame_from_map * s;
+      count += p.x() >= -0.5 && p.y() >= -0.5 && p.x() < width_ - 0.5 && p.y() < height_ - 0.5;
+    }
+    if (count > best_count) {
+      best_count = count;
+      best = static_cast<int>(k);
+    }
+  }
+  if (fraction) *fraction = static_cast<double>(best_count) / samples.size();
+  return best;
+}
+
+std::shared_ptr<const FeatureSet> MapView::Features(size_t k) const {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (cache_[k]) return cache_[k];
+  }
+  auto f = std::make_shared<const FeatureSet>(load_(k));
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!cache_[k]) cache_[k] = f;
+  return cache_[k];
+}
+
+bool ProtocolOptions::Check() const {
+  if (!(max_translation_px > 0) || !(max_rotation_deg > 0)) {
+    std::cerr << "eval: thresholds must be positive\n";
+    return false;
+  }
+  if (min_correspondences < 3) {
+    std::cerr << "eval: min-correspondences must be >= 3\n";
+    return false;
+  }
+  if (!(min_overlap >= 0 && min_overlap <= 1)) {
+    std::cerr << "eval: min-overlap must be in [0, 1]\n";
+    return false;
+  }
+  return match.Check() && ransac.Check();
+}
+
+void PoseDifference(const Rigid2& a, const Rigid2& b, const Eigen::Vector2d& centre,
+                    double* translation_px, double* rotation_deg) {
+  *translation_px = (a * centre - b * centre).norm();
+  *rotation_deg = AngleDistance(a.theta, b.theta) * 180.0 / M_PI;
+}
+
+ProtocolVerdict VerifyPrediction(const FeatureSet& query, const Rigid2& predicted,
+                                 const MapView& map, const ProtocolOptions& options) {
+  ProtocolVerdict v;
+  v.map_image = map.MostOverlapping(predicted, &v.overlap);
+  if (v.map_image < 0 || v.overlap < options.min_overlap) {
+    v.reason = "no overlapping map image";
+    return v;
+  }
+  const std::shared_ptr<const FeatureSet> image = map.Features(v.map_image);
+  RansacOptions ransac = options.ransac;
+  ransac.min_inliers = std::min(ransac.min_inliers, options.min_correspondences);
+  const PairFit fit = FitFramePair(query, *image, options.match, ransac);
+  v.correspondences = fit.ransac.success ? static_cast<int>(fit.ransac.inliers.size()) : 0;
+  if (v.correspondences < options.min_correspondences) {
+    v.reason = "too few correspondences";
+    return v;
+  }
+  v.fitted = map.image(v.map_image).map_from_frame * fit.ransac.model;
+  const Eigen::Vector2d centre(0.5 * (map.width() - 1), 0.5 * (map.height() - 1));
+  PoseDifference(v.fitted, predicted, centre, &v.translation_px, &v.rotation_deg);
+  if (v.translation_px > options.max_translation_px) {
+    v.reason = "translation";
+  } else if (v.rotation_deg > options.max_rotation_deg) {
+    v.reason = "rotation";
+  } else {
+    v.pass = true;
+  }
+  return v;
+}
+
+}  // namespace mgps

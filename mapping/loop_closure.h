@@ -1,0 +1,96 @@
+// Zig-zag loop closure (paper section "Image Stitching"): frames whose footprints overlap under
+// the current pose estimate but are far apart in sequence (the neighbouring sweeps) are
+// candidates; each is verified by matching and by agreeing with the estimate.
+//
+// Candidates come from a uniform grid over footprint centres (cell = frame diagonal), so their
+// generation costs O(frames * frames per neighbourhood), near-linear in the capture size.
+#pragma once
+
+#include <string>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
+#include "core/progress.h"
+#include "datasets/capture.h"
+#include "mapping/frame_matcher.h"
+#include "mapping/pairs.h"
+#include "mapping/pose_table.h"
+
+namespace mgps {
+
+// A pair of frames worth matching, with the transform the estimate predicts.
+struct LoopCandidate {
+  FrameId i = 0;
+  FrameId j = 0;
+  Rigid2 predicted_j_from_i;
+  // Predicted footprint overlap, fraction of a frame.
+  double overlap = 0.0;
+};
+
+struct LoopCandidateOptions {
+  // Frames closer than this in sequence are never candidates (the sequential window covers them).
+  int min_sequence_gap = 4;
+  // Predicted footprint overlap needed, fraction of a frame.
+  double min_overlap = 0.15;
+  // Keep at most this many candidates per frame (largest overlap first; 0 = all).
+  int max_per_frame = 4;
+
+  bool Check() const;
+};
+
+// Spatial hash of frame footprint centres (map pixels).
+class FootprintIndex {
+ public:
+  // cell: grid cell size in map pixels.
+  explicit FootprintIndex(double cell);
+  void Insert(int item, const Eigen::Vector2d& centre);
+  // Items whose centre lies within `radius` of `centre` (radius <= cell searches 3x3 cells).
+  std::vector<int> Near(const Eigen::Vector2d& centre, double radius) const;
+
+ private:
+  static int64_t Key(int64_t gx, int64_t gy) { return (gx << 32) ^ (gy & 0xffffffff); }
+  double cell_;
+  std::unordered_map<int64_t, std::vector<std::pair<int, Eigen::Vector2d>>> cells_;
+};
+
+// Candidates among posed frames of the same component; pairs in `existing` are skipped.
+// sequence_position maps a frame id to its position in the capture.
+std::vector<LoopCandidate> FindLoopCandidates(const std::vector<FramePose>& poses, int width,
+                                              int height,
+                                              const std::unordered_map<FrameId, int>& sequence_position,
+                                              const std::vector<std::pair<FrameId, FrameId>>& existing,
+                                              const LoopCandidateOptions& options);
+
+struct LoopStageOptions {
+  LoopCandidateOptions candidates;
+  // Matching and verification of a candidate (same checks as sequential pairs).
+  FrameMatchOptions pair;
+  // A verified transform must move the frame centre within this many px of the prediction.
+  double max_deviation_px = 60.0;
+  // ... and turn it within this many degrees of the prediction.
+  double max_deviation_deg = 5.0;
+  // Threads over candidates (0 = all).
+  int threads = 0;
+
+  bool Check() const;
+};
+
+struct LoopStageResult {
+  PairsFile loops;
+  size_t candidates = 0;
+  double seconds = 0.0;
+};
+
+// Finds and verifies candidates from the given poses (no files written).
+LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
+                           const std::vector<FramePose>& poses, const PairsFile& sequential,
+                           const LoopStageOptions& options,
+                           const ProgressCallback& progress = nullptr);
+
+// Reads WORK/graph/sequential.pairs and initial_poses.csv, writes WORK/graph/loops.pairs.
+LoopStageResult RunLoopStage(const Capture& capture, const std::string& work_dir,
+                             const LoopStageOptions& options,
+                             const ProgressCallback& progress = nullptr);
+
+}  // namespace mgps

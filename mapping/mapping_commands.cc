@@ -1,0 +1,112 @@
+#include "mapping/mapping_commands.h"
+
+#include <cstdio>
+#include <string>
+
+#include "core/error.h"
+#include "core/log.h"
+#include "core/options.h"
+#include "core/progress.h"
+#include "mapping/loop_closure.h"
+#include "mapping/match_stage.h"
+
+namespace mgps {
+namespace {
+
+std::string Fixed(double v, int digits) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
+  return buf;
+}
+
+void AddPairFlags(ArgParser* p, FrameMatchOptions* o) {
+  p->Add("ratio", &o->match.ratio, "Lowe ratio test threshold");
+  p->Add("ransac-threshold", &o->ransac.threshold, "RANSAC inlier threshold, px");
+  p->Add("ransac-iterations", &o->ransac.max_iterations, "RANSAC hypotheses at most");
+  p->Add("seed", &o->ransac.seed, "RANSAC seed (mixed with the frame ids)");
+  p->Add("min-inliers", &o->min_inliers, "inliers needed to accept a pair");
+  p->Add("max-rms", &o->max_rms, "largest inlier RMS residual of an accepted pair, px");
+  p->Add("min-inlier-ratio", &o->min_inlier_ratio, "inliers / ratio-test matches needed");
+  p->Add("min-pair-overlap", &o->min_overlap, "footprint overlap a fitted pair must imply");
+  p->Add("kdtree-min-features", &o->kdtree_min_features, "use a FLANN kd-tree from this many features (0 = never)");
+  p->Add("max-features", &o->max_features, "match the strongest this many features per frame (0 = all)");
+  p->Add("kdtree-trees", &o->kdtree_trees, "FLANN kd-trees");
+  p->Add("kdtree-checks", &o->kdtree_checks, "FLANN leaf checks");
+}
+
+std::string FrameList(const std::vector<FrameId>& frames, size_t max_shown = 20) {
+  std::string s;
+  for (size_t k = 0; k < frames.size() && k < max_shown; ++k) s += (k ? " " : "") + std::to_string(frames[k]);
+  if (frames.size() > max_shown) s += " ...";
+  return s;
+}
+
+}  // namespace
+
+int MatchCommand(int argc, const char* const* argv) {
+  MatchStageOptions o;
+  std::string capture_dir, work;
+  ArgParser p("mgps match --capture CAPTURE_DIR --work WORK_DIR [options]",
+              "Matches every frame with its next --window frames (SIFT ratio test, 2-point rigid\n"
+              "RANSAC, refit on inliers) and chains initial poses. Writes\n"
+              "WORK_DIR/graph/sequential.pairs (+ .txt) and WORK_DIR/graph/initial_poses.csv.\n"
+              "Frames that match nothing are reported and skipped.");
+  p.AddRequired("capture", &capture_dir, "capture folder");
+  p.AddRequired("work", &work, "work folder (with features/)");
+  p.Add("window", &o.window, "frames ahead each frame is matched with");
+  p.Add("stop-after", &o.stop_after, "stop looking ahead after this many accepted pairs (0 = whole window)");
+  p.Add("bridge-gaps", &o.bridge_gaps, "place components after a gap by extrapolating the motion");
+  p.Add("threads", &o.threads, "threads (0 = all)");
+  AddPairFlags(&p, &o.pair);
+  if (!p.Parse(argc, argv)) return 0;
+  if (!o.Check()) throw UsageError("match: invalid options (see message above)");
+  const Capture capture = ReadCapture(capture_dir);
+  LogHeading("match " + std::to_string(capture.frames.size()) + " frames of " + capture_dir);
+  Progress progress("frames", capture.frames.size());
+  const MatchStageResult r = RunMatchStage(capture, work, o, progress.Callback());
+  progress.Finish();
+  if (!r.pairs.unmatched.empty())
+    LogWarning("match: " + std::to_string(r.pairs.unmatched.size()) +
+               " frames matched none of their neighbours and are left out: " + FrameList(r.pairs.unmatched));
+  if (r.components > 1)
+    LogWarning("match: the sequence falls apart into " + std::to_string(r.components) +
+               " components (each becomes its own map unless loops join them)");
+  LogSummary("match: " + std::to_string(r.pairs.pairs.size()) + " of " + std::to_string(r.tried) +
+             " pairs accepted, " + std::to_string(r.pairs.unmatched.size()) + " unmatched frames, " +
+             std::to_string(r.components) + " components, " +
+             Fixed(capture.frames.size() / std::max(r.seconds, 1e-9), 1) + " frames/s (" +
+             Fixed(r.tried / std::max(r.seconds, 1e-9), 1) + " pairs/s) -> " + SequentialPairsPath(work));
+  return 0;
+}
+
+int LoopsCommand(int argc, const char* const* argv) {
+  LoopStageOptions o;
+  std::string capture_dir, work;
+  ArgParser p("mgps loops --capture CAPTURE_DIR --work WORK_DIR [options]",
+              "Zig-zag loop closure: frames whose footprints overlap under the initial poses but\n"
+              "are far apart in sequence are matched and checked against the prediction.\n"
+              "Reads WORK_DIR/graph/{sequential.pairs,initial_poses.csv}, writes\n"
+              "WORK_DIR/graph/loops.pairs (+ .txt).");
+  p.AddRequired("capture", &capture_dir, "capture folder");
+  p.AddRequired("work", &work, "work folder");
+  p.Add("min-sequence-gap", &o.candidates.min_sequence_gap, "smallest sequence distance of a candidate");
+  p.Add("min-overlap", &o.candidates.min_overlap, "predicted footprint overlap of a candidate");
+  p.Add("max-per-frame", &o.candidates.max_per_frame, "candidates per frame at most (0 = all)");
+  p.Add("max-deviation-px", &o.max_deviation_px, "verified vs predicted centre shift at most, px");
+  p.Add("max-deviation-deg", &o.max_deviation_deg, "verified vs predicted turn at most, degrees");
+  p.Add("threads", &o.threads, "threads (0 = all)");
+  AddPairFlags(&p, &o.pair);
+  if (!p.Parse(argc, argv)) return 0;
+  if (!o.Check()) throw UsageError("loops: invalid options (see message above)");
+  const Capture capture = ReadCapture(capture_dir);
+  LogHeading("loops of " + std::to_string(capture.frames.size()) + " frames of " + capture_dir);
+  Progress progress("candidates", 0);
+  const LoopStageResult r = RunLoopStage(capture, work, o, progress.Callback());
+  progress.Finish();
+  LogSummary("loops: " + std::to_string(r.loops.pairs.size()) + " of " + std::to_string(r.candidates) +
+             " candidates verified, " + Fixed(r.candidates / std::max(r.seconds, 1e-9), 1) +
+             " candidates/s -> " + LoopPairsPath(work));
+  return 0;
+}
+
+}  // namespace mgps

@@ -1,0 +1,137 @@
+#include "mapping/match_graph.h"
+
+#include <algorithm>
+#include <cstdlib>
+#include <numeric>
+#include <queue>
+
+namespace mgps {
+
+DisjointSets::DisjointSets(int n) : parent_(n), rank_(n, 0) {
+  std::iota(parent_.begin(), parent_.end(), 0);
+}
+
+int DisjointSets::Find(int a) {
+  while (parent_[a] != a) {
+    parent_[a] = parent_[parent_[a]];
+    a = parent_[a];
+  }
+  return a;
+}
+
+bool DisjointSets::Union(int a, int b) {
+  a = Find(a);
+  b = Find(b);
+  if (a == b) return false;
+  if (rank_[a] < rank_[b]) std::swap(a, b);
+  parent_[b] = a;
+  if (rank_[a] == rank_[b]) ++rank_[a];
+  return true;
+}
+
+MatchGraph MatchGraph::Build(const std::vector<FrameId>& frames,
+                             const std::vector<const FramePair*>& pairs) {
+  MatchGraph g;
+  g.frames = frames;
+  for (size_t k = 0; k < frames.size(); ++k) g.node_of[frames[k]] = static_cast<int>(k);
+  const int n = static_cast<int>(frames.size());
+  DisjointSets sets(n);
+  std::vector<bool> has_edge(n, false);
+  for (const FramePair* p : pairs) {
+    auto a = g.node_of.find(p->i), b = g.node_of.find(p->j);
+    if (a == g.node_of.end() || b == g.node_of.end()) continue;
+    g.edges.push_back(p);
+    sets.Union(a->second, b->second);
+    has_edge[a->second] = has_edge[b->second] = true;
+  }
+  // Number components by size, largest first; ties by first frame.
+  std::unordered_map<int, int> size_of_root;
+  for (int k = 0; k < n; ++k)
+    if (has_edge[k]) ++size_of_root[sets.Find(k)];
+  std::vector<std::pair<int, int>> roots;  // (-size, first node)
+  std::unordered_map<int, int> first_of_root;
+  for (int k = 0; k < n; ++k) {
+    if (!has_edge[k]) continue;
+    const int r = sets.Find(k);
+    if (!first_of_root.count(r)) {
+      first_of_root[r] = k;
+      roots.emplace_back(-size_of_root[r], k);
+    }
+  }
+  std::sort(roots.begin(), roots.end());
+  std::unordered_map<int, int> id_of_root;
+  for (size_t c = 0; c < roots.size(); ++c) id_of_root[sets.Find(roots[c].second)] = static_cast<int>(c);
+  g.component.assign(n, -1);
+  for (int k = 0; k < n; ++k)
+    if (has_edge[k]) g.component[k] = id_of_root[sets.Find(k)];
+  g.num_components = static_cast<int>(roots.size());
+  return g;
+}
+
+std::vector<FrameId> MatchGraph::ComponentFrames(int c) const {
+  std::vector<FrameId> out;
+  for (size_t k = 0; k < frames.size(); ++k)
+    if (component[k] == c) out.push_back(frames[k]);
+  return out;
+}
+
+std::vector<FramePose> ChainPoses(const MatchGraph& graph) {
+  const int n = static_cast<int>(graph.frames.size());
+  std::vector<const FramePair*> order = graph.edges;
+  std::stable_sort(order.begin(), order.end(), [](const FramePair* a, const FramePair* b) {
+    // Sequential pairs first: the chain follows the path, loops only join what it cannot.
+    if (a->kind != b->kind) return a->kind == PairKind::kSequential;
+    if (a->inliers() != b->inliers()) return a->inliers() > b->inliers();
+    return std::abs(a->j - a->i) < std::abs(b->j - b->i);
+  });
+  // Kruskal: the maximum spanning forest.
+  DisjointSets sets(n);
+  std::vector<std::vector<const FramePair*>> tree(n);
+  for (const FramePair* p : order) {
+    const int a = graph.node_of.at(p->i), b = graph.node_of.at(p->j);
+    if (sets.Union(a, b)) {
+      tree[a].push_back(p);
+      tree[b].push_back(p);
+    }
+  }
+  std::vector<bool> posed(n, false);
+  std::vector<Rigid2> pose(n);
+  for (int root = 0; root < n; ++root) {
+    if (posed[root] || graph.component[root] < 0) continue;
+    posed[root] = true;
+    pose[root] = Rigid2::Identity();
+    std::queue<int> todo;
+    todo.push(root);
+    while (!todo.empty()) {
+      const int a = todo.front();
+      todo.pop();
+      for (const FramePair* p : tree[a]) {
+        const int i = graph.node_of.at(p->i), j = graph.node_of.at(p->j);
+        const int other = (i == a) ? j : i;
+        if (posed[other]) continue;
+        // map_from_j = map_from_i * i_from_j, and the reverse.
+        pose[other] = (i == a) ? pose[a] * p->j_from_i.Inverse() : pose[a] * p->j_from_i;
+        posed[other] = true;
+        todo.push(other);
+      }
+    }
+  }
+  std::vector<FramePose> out;
+  for (int k = 0; k < n; ++k) {
+    if (!posed[k]) continue;
+    FramePose p;
+    p.index = graph.frames[k];
+    p.map_from_frame = pose[k];
+    p.component = graph.component[k];
+    out.push_back(p);
+  }
+  return out;
+}
+
+std::unordered_map<FrameId, FramePose> PoseMap(const std::vector<FramePose>& poses) {
+  std::unordered_map<FrameId, FramePose> m;
+  for (const FramePose& p : poses) m[p.index] = p;
+  return m;
+}
+
+}  // namespace mgps

@@ -1,0 +1,51 @@
+// The match graph: frames are nodes, verified pairs are edges. Gives connected components and a
+// chained first estimate of every frame's pose from a maximum spanning tree.
+#pragma once
+
+#include <unordered_map>
+#include <vector>
+
+#include "mapping/pairs.h"
+#include "mapping/pose_table.h"
+
+namespace mgps {
+
+// Union-find over dense ids [0, n).
+class DisjointSets {
+ public:
+  explicit DisjointSets(int n);
+  int Find(int a);
+  // Returns true if a and b were in different sets.
+  bool Union(int a, int b);
+
+ private:
+  std::vector<int> parent_;
+  std::vector<int> rank_;
+};
+
+struct MatchGraph {
+  // Frames in capture order (the node ids are positions in this list).
+  std::vector<FrameId> frames;
+  std::unordered_map<FrameId, int> node_of;
+  // Edges: pointers into the caller's pairs (which must outlive the graph).
+  std::vector<const FramePair*> edges;
+  // Component of each node, numbered by size (0 = largest), -1 for a frame with no edge.
+  std::vector<int> component;
+  int num_components = 0;
+
+  // Builds the graph; pairs naming frames not in `frames` are ignored.
+  static MatchGraph Build(const std::vector<FrameId>& frames,
+                          const std::vector<const FramePair*>& pairs);
+  // Frames of a component in capture order.
+  std::vector<FrameId> ComponentFrames(int c) const;
+};
+
+// Chains poses through a maximum spanning tree of the graph (sequential pairs before loop pairs,
+// then by inlier count, ties to the pair closest in sequence), each component rooted at its first frame with the identity pose.
+// Frames without any edge get no pose. Returned in capture order with component set.
+std::vector<FramePose> ChainPoses(const MatchGraph& graph);
+
+// Lookup of poses by frame id.
+std::unordered_map<FrameId, FramePose> PoseMap(const std::vector<FramePose>& poses);
+
+}  // namespace mgps

@@ -1,0 +1,68 @@
+// The `mgps match` stage: each frame against its next few in sequence, then the chained poses.
+//
+// Reads WORK/features/<frame>.feat; writes WORK/graph/sequential.pairs (+ .txt twin) and
+// WORK/graph/initial_poses.csv (maximum-spanning-tree chain, one component per connected part).
+// A frame that matches none of its neighbours is reported and left out; the chain continues from
+// the next frame that matches (a window > 1 bridges single bad frames).
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/progress.h"
+#include "datasets/capture.h"
+#include "mapping/frame_matcher.h"
+#include "mapping/pairs.h"
+#include "mapping/pose_table.h"
+
+namespace mgps {
+
+struct MatchStageOptions {
+  // How each pair is matched and verified.
+  FrameMatchOptions pair;
+  // Each frame is matched with this many following frames in sequence.
+  int window = 3;
+  // Stop looking further ahead once this many pairs of a frame are accepted (0 = match the whole
+  // window). 1 tries frame i+2 only when i+1 failed, which bridges a bad frame at a third of the
+  // cost of the whole window; where no accepted pair then spans a step of the sequence, a second
+  // pass tries every untried pair of the window across it (e.g. at a sweep turn).
+  int stop_after = 1;
+  // Place components that start after an unmatched gap by extrapolating the motion, so that
+  // loop closure can join them (ChainCapture).
+  bool bridge_gaps = true;
+  // Threads over pairs (0 = all).
+  int threads = 0;
+
+  bool Check() const;
+};
+
+struct MatchStageResult {
+  PairsFile pairs;
+  std::vector<FramePose> initial_poses;
+  size_t tried = 0;
+  int components = 0;
+  double seconds = 0.0;
+};
+
+// Reads a frame's features; throws FileError naming the .feat file (missing: "run mgps features").
+FeatureSet LoadFrameFeatures(const std::string& work_dir, const FrameRecord& frame);
+
+// Matches and chains without writing anything.
+MatchStageResult MatchSequence(const Capture& capture, const std::string& work_dir,
+                               const MatchStageOptions& options,
+                               const ProgressCallback& progress = nullptr);
+
+// MatchSequence, then writes the pairs file and initial poses.
+MatchStageResult RunMatchStage(const Capture& capture, const std::string& work_dir,
+                               const MatchStageOptions& options,
+                               const ProgressCallback& progress = nullptr);
+
+// Components and chained poses of a set of pairs over a capture's frames.
+// With bridge_gaps, a component that starts after an unmatched gap in the sequence is placed by
+// constant-velocity extrapolation from the frames before the gap and shares their `component`
+// (chain group), so that loop closure can look for the matches that join it; *num_components
+// still counts the real connected components.
+std::vector<FramePose> ChainCapture(const Capture& capture, const std::vector<const FramePair*>& pairs,
+                                    int* num_components = nullptr, bool bridge_gaps = false);
+
+}  // namespace mgps

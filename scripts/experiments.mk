@@ -1,0 +1,81 @@
+# The paper's experiments as Make targets (docs/evaluation.md records what was run and the
+# numbers). Each run is scripts/pipeline.mk on its own folder, so `make -j` runs textures in
+# parallel and a rerun only redoes what changed.
+#   make -f scripts/experiments.mk MGPS=build/mgps paper-table1      (or: make paper-table1)
+#   make -f scripts/experiments.mk MGPS=build/mgps AREA=0.5x0.5 TEST_FRAMES=50 paper-table1
+MGPS ?= build/mgps
+EXP ?= experiments
+TEXTURES ?= asphalt coarse-asphalt concrete granite carpet tiles wood
+AREA ?= 1.0x1.0
+TEST_FRAMES ?= 100
+WIDTH ?= 1280
+HEIGHT ?= 1024
+# Map poses of the databases: mapped (the full pipeline) or truth.
+POSES ?= mapped
+THREADS ?= 0
+# The robustness sweeps: texture, occluded fractions, motion blur lengths (px).
+ROBUST_TEXTURE ?= asphalt
+OCCLUSIONS ?= 0 0.1 0.2 0.3 0.4 0.5
+BLURS ?= 0 2 4 8 12 16
+ROBUST_TEST_FRAMES ?= 40
+
+PIPE = $(MAKE) --no-print-directory -f scripts/pipeline.mk MGPS=$(MGPS) AREA=$(AREA) \
+       TEST_FRAMES=$(TEST_FRAMES) WIDTH=$(WIDTH) HEIGHT=$(HEIGHT) POSES=$(POSES) THREADS=$(THREADS)
+empty :=
+space := $(empty) $(empty)
+comma := ,
+join = $(subst $(space),$(comma),$(strip $(1)))
+
+T1 := $(EXP)/table1
+T2 := $(EXP)/table2
+RB := $(EXP)/robustness
+
+.PHONY: paper-table1 paper-table2 robustness
+paper-table1: $(T1)/summary.md
+paper-table2: $(T2)/summary.md
+robustness: $(RB)/occlusion/summary.md $(RB)/blur/summary.md
+
+# Table 1: every texture, a database and a test session on another day, 8 and 16 dims.
+$(T1)/%/run-8/eval/eval.json:
+	$(PIPE) TEXTURE=$* OUT=$(T1)/$* DIMS=8 report
+$(T1)/%/run-16/eval/eval.json: $(T1)/%/run-8/eval/eval.json
+	$(PIPE) TEXTURE=$* OUT=$(T1)/$* DIMS=16 report
+T1_EVALS := $(foreach t,$(TEXTURES),$(T1)/$(t)/run-8/eval/eval.json $(T1)/$(t)/run-16/eval/eval.json)
+$(T1)/summary.md: $(T1_EVALS)
+	$(MGPS) report --summary $(call join,$^) --out $(T1) \
+	  --title "mgps on synthetic ground: success per texture (layout of the paper's Table 1)"
+
+# Table 2: a PCA basis trained on each texture and on the union, crossed with every texture's
+# test session (16 dims; the maps and test sessions of Table 1 are reused).
+$(T2)/basis-%.pca: $(T1)/%/run-16/eval/eval.json
+	$(MGPS) pca --captures $(T1)/$*/database --out $@ --threads $(THREADS)
+$(T2)/basis-union.pca: $(foreach t,$(TEXTURES),$(T1)/$(t)/run-16/eval/eval.json)
+	$(MGPS) pca --captures $(call join,$(foreach t,$(TEXTURES),$(T1)/$(t)/database)) --out $@ --threads $(THREADS)
+BASES := $(TEXTURES) union
+define table2_cell
+$(T2)/cells/$(1)--$(2).stamp: $(T2)/basis-$(2).pca $(T1)/$(1)/run-16/eval/eval.json
+	$$(PIPE) TEXTURE=$(1) OUT=$(T1)/$(1) DIMS=16 BASIS=$(T2)/basis-$(2).pca VARIANT="basis $(2)" eval
+	mkdir -p $(T2)/cells && touch $$@
+endef
+$(foreach t,$(TEXTURES),$(foreach b,$(BASES),$(eval $(call table2_cell,$(t),$(b)))))
+T2_CELLS := $(foreach t,$(TEXTURES),$(foreach b,$(BASES),$(T2)/cells/$(t)--$(b).stamp))
+$(T2)/summary.md: $(T2_CELLS)
+	$(MGPS) report --summary $(call join,$(foreach t,$(TEXTURES),$(foreach b,$(BASES),$(T1)/$(t)/run-16-basis_$(b)/eval/eval.json))) \
+	  --matrix --out $(T2) --title "mgps: success (16 dims) per texture and PCA basis (layout of the paper's Table 2)"
+
+# Robustness: success against the occluded fraction and the motion blur length, on one map.
+define robust_cell
+$(RB)/cells/$(1)-$(2).stamp:
+	$$(PIPE) TEXTURE=$(ROBUST_TEXTURE) OUT=$(RB)/map DIMS=16 TEST_NAME=test-$(1)-$(2) \
+	  TEST_FRAMES=$(ROBUST_TEST_FRAMES) \
+	  TEST_FLAGS="$(3)" VARIANT="$(1) $(2)" eval
+	mkdir -p $(RB)/cells && touch $$@
+endef
+$(foreach o,$(OCCLUSIONS),$(eval $(call robust_cell,occluded,$(o),--occluded-fraction $(o))))
+$(foreach b,$(BLURS),$(eval $(call robust_cell,blur,$(b),--motion-blur-px $(b))))
+$(RB)/occlusion/summary.md: $(foreach o,$(OCCLUSIONS),$(RB)/cells/occluded-$(o).stamp)
+	$(MGPS) report --summary $(call join,$(foreach o,$(OCCLUSIONS),$(RB)/map/run-16-occluded_$(o)/eval/eval.json)) \
+	  --matrix --out $(RB)/occlusion --title "mgps: success against the occluded fraction of a frame"
+$(RB)/blur/summary.md: $(foreach b,$(BLURS),$(RB)/cells/blur-$(b).stamp)
+	$(MGPS) report --summary $(call join,$(foreach b,$(BLURS),$(RB)/map/run-16-blur_$(b)/eval/eval.json)) \
+	  --matrix --out $(RB)/blur --title "mgps: success against motion blur length (px)"

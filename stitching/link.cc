@@ -1,0 +1,247 @@
+#include "stitching/link.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <set>
+#include <sstream>
+#include <unordered_map>
+
+#include "core/binary_io.h"
+#include "core/error.h"
+#include "core/rigid_fit.h"
+#include "mapping/match_graph.h"
+#include "stitching/optimize_stage.h"
+
+namespace mgps {
+namespace fs = std::filesystem;
+
+bool LinkOptions::Check() const { return bundle.Check(); }
+
+std::string PosesPath(const std::string& work_dir) {
+  return (fs::path(work_dir) / "poses.csv").string();
+}
+
+LinkResult LinkRegions(const Capture& capture, const std::vector<RegionPoses>& regions,
+                       const std::vector<FramePair>& pairs, const LinkOptions& options) {
+  if (!options.Check()) throw UsageError("link: invalid options (see message above)");
+  const auto start = std::chrono::steady_clock::now();
+  LinkResult result;
+  // Pieces and, per frame, where it appears: (piece, region_from_frame, core).
+  struct Appearance {
+    int piece;
+    Sim2 region_from_frame;
+    bool core;
+  };
+  std::map<std::pair<int, int>, int> piece_of;
+  std::unordered_map<FrameId, std::vector<Appearance>> seen;
+  std::set<std::pair<FrameId, FrameId>> rejected;
+  for (const RegionPoses& r : regions) {
+    for (size_t k = 0; k < r.poses.size(); ++k) {
+      const FramePose& p = r.poses[k];
+      auto key = std::make_pair(r.region, p.component);
+      if (!piece_of.count(key)) {
+        piece_of[key] = static_cast<int>(result.pieces.size());
+        RegionPiece piece;
+        piece.region = r.region;
+        piece.part = p.component;
+        result.pieces.push_back(piece);
+      }
+      const int piece = piece_of[key];
+      ++result.pieces[piece].frames;
+      seen[p.index].push_back({piece, p.Similarity(), r.core[k]});
+    }
+    for (const auto& pr : r.rejected_pairs) rejected.insert({pr.first, pr.second});
+  }
+  // Link "pairs" between pieces: shared frame corners and centre, and matches across pieces.
+  const double w = capture.info.camera.width, h = capture.info.camera.height;
+  const std::vector<Eigen::Vector2d> probe = {{0, 0}, {w - 1, 0}, {w - 1, h - 1}, {0, h - 1},
+                                              {(w - 1) / 2, (h - 1) / 2}};
+  std::map<std::pair<int, int>, FramePair> links;
+  auto link = [&](int a, int b) -> FramePair& {
+    FramePair& l = links[{a, b}];
+    l.i = a;
+    l.j = b;
+    return l;
+  };
+  for (const FrameRecord& f : capture.frames) {
+    auto it = seen.find(f.index);
+    if (it == seen.end()) continue;
+    const auto& app = it->second;
+    for (size_t x = 0; x < app.size(); ++x)
+      for (size_t y = x + 1; y < app.size(); ++y) {
+        if (app[x].piece == app[y].piece) continue;
+        const bool swap = app[x].piece > app[y].piece;
+        const Appearance& a = swap ? app[y] : app[x];
+        const Appearance& b = swap ? app[x] : app[y];
+        FramePair& l = link(a.piece, b.piece);
+        for (const Eigen::Vector2d& c : probe)
+          l.correspondences.push_back({(a.region_from_frame * c).cast<float>(),
+                                       (b.region_from_frame * c).cast<float>()});
+      }
+  }
+  for (const FramePair& p : pairs) {
+    if (rejected.count({p.i, p.j})) continue;
+    auto si = seen.find(p.i), sj = seen.find(p.j);
+    if (si == seen.end() || sj == seen.end()) continue;
+    bool together = false;
+    for (const Appearance& a : si->second)
+      for (const Appearance& b : sj->second) together |= a.piece == b.piece;
+    if (together) continue;
+    Appearance a = si->second[0], b = sj->second[0];
+    const bool swap = a.piece > b.piece;
+    if (swap) std::swap(a, b);
+    FramePair& l = link(a.piece, b.piece);
+    for (const Correspondence& c : p.correspondences) {
+      const Eigen::Vector2d in_a = swap ? c.in_j.cast<double>() : c.in_i.cast<double>();
+      const Eigen::Vector2d in_b = swap ? c.in_i.cast<double>() : c.in_j.cast<double>();
+      l.correspondences.push_back({(a.region_from_frame * in_a).cast<float>(),
+                                   (b.region_from_frame * in_b).cast<float>()});
+    }
+  }
+  // Solve over pieces; the largest piece of each linked group is the gauge.
+  BundleSetup setup;
+  for (size_t k = 0; k < result.pieces.size(); ++k) setup.initial[static_cast<int>(k)] = Rigid2::Identity();
+  std::vector<FramePair> link_list;
+  for (auto& kv : links) link_list.push_back(std::move(kv.second));
+  for (const FramePair& l : link_list) setup.pairs.push_back(&l);
+  result.links = static_cast<int>(link_list.size());
+  // Initial map_from_region by chaining over the links (region frames differ by whole sweeps).
+  {
+    std::vector<FrameId> nodes;
+    for (size_t k = 0; k < result.pieces.size(); ++k) nodes.push_back(static_cast<int>(k));
+    for (FramePair& l : link_list) {
+      std::vector<Eigen::Vector2d> src, dst;
+      for (const Correspondence& c : l.correspondences) {
+        src.push_back(c.in_i.cast<double>());
+        dst.push_back(c.in_j.cast<double>());
+      }
+      l.j_from_i = FitRigid2(src, dst);  // piece_j_from_piece_i
+    }
+    const MatchGraph graph = MatchGraph::Build(nodes, setup.pairs);
+    for (const FramePose& p : ChainPoses(graph)) setup.initial[p.index] = p.map_from_frame;
+  }
+  // Each region normalized its own scale (mean over its frames), so pieces get a scale too.
+  const BundleResult solved = SolveBundle(setup, options.bundle);
+  // Maps: linked parts of pieces, plus every unlinked piece on its own; numbered by frame count.
+  std::vector<int> group(result.pieces.size(), -1);
+  int groups = 0;
+  std::map<int, int> group_of_part;
+  for (size_t k = 0; k < result.pieces.size(); ++k) {
+    auto it = solved.part.find(static_cast<int>(k));
+    if (it != solved.part.end()) {
+      if (!group_of_part.count(it->second)) group_of_part[it->second] = groups++;
+      group[k] = group_of_part[it->second];
+      const Rigid2& r = solved.poses.at(static_cast<int>(k));
+      result.pieces[k].map_from_region = Sim2(solved.scales.at(static_cast<int>(k)), r.theta, r.t);
+    } else {
+      group[k] = groups++;
+      result.pieces[k].map_from_region = Sim2();
+    }
+  }
+  // Global poses from the owning region (core), else the first region that has the frame.
+  std::vector<size_t> group_size(groups, 0);
+  std::vector<FramePose> poses;
+  for (const FrameRecord& f : capture.frames) {
+    auto it = seen.find(f.index);
+    if (it == seen.end()) {
+      result.unposed.push_back(f.index);
+      continue;
+    }
+    const Appearance* use = &it->second[0];
+    for (const Appearance& a : it->second)
+      if (a.core) use = &a;
+    FramePose p;
+    p.index = f.index;
+    const Sim2 s = result.pieces[use->piece].map_from_region * use->region_from_frame;
+    p.map_from_frame = s.ToRigid();
+    p.scale = s.scale;
+    p.component = group[use->piece];
+    p.region = result.pieces[use->piece].region;
+    ++group_size[p.component];
+    poses.push_back(p);
+  }
+  std::vector<int> order(groups);
+  for (int g = 0; g < groups; ++g) order[g] = g;
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return group_size[a] > group_size[b]; });
+  std::vector<int> map_of_group(groups);
+  for (int m = 0; m < groups; ++m) map_of_group[order[m]] = m;
+  result.map_sizes.assign(groups, 0);
+  for (FramePose& p : poses) {
+    p.component = map_of_group[p.component];
+    ++result.map_sizes[p.component];
+  }
+  while (!result.map_sizes.empty() && result.map_sizes.back() == 0) result.map_sizes.pop_back();
+  for (size_t k = 0; k < result.pieces.size(); ++k) result.pieces[k].map = map_of_group[group[k]];
+  // Per-frame residuals in the global map.
+  std::unordered_map<FrameId, size_t> at;
+  for (size_t k = 0; k < poses.size(); ++k) at[poses[k].index] = k;
+  std::vector<double> sum2(poses.size(), 0.0);
+  std::vector<size_t> count(poses.size(), 0);
+  for (const FramePair& p : pairs) {
+    if (rejected.count({p.i, p.j})) continue;
+    auto a = at.find(p.i), b = at.find(p.j);
+    if (a == at.end() || b == at.end()) continue;
+    const FramePose& pa = poses[a->second];
+    const FramePose& pb = poses[b->second];
+    if (pa.component != pb.component) continue;
+    for (const Correspondence& c : p.correspondences) {
+      const double e2 = (pa.Similarity() * c.in_i.cast<double>() - pb.Similarity() * c.in_j.cast<double>()).squaredNorm();
+      sum2[a->second] += e2;
+      sum2[b->second] += e2;
+      ++count[a->second];
+      ++count[b->second];
+    }
+  }
+  for (size_t k = 0; k < poses.size(); ++k) poses[k].residual = count[k] ? std::sqrt(sum2[k] / count[k]) : -1.0;
+  result.poses = std::move(poses);
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+void WriteMicroGpsDatabase(const std::string& path, const Capture& capture,
+                           const std::vector<FramePose>& poses, int map) {
+  std::unordered_map<FrameId, const FrameRecord*> record;
+  for (const FrameRecord& f : capture.frames) record[f.index] = &f;
+  std::ostringstream t;
+  char line[512];
+  for (const FramePose& p : poses) {
+    if (p.component != map) continue;
+    const Eigen::Matrix3d m = p.Similarity().ToMatrix();
+    t << record.at(p.index)->file << "\n";
+    std::snprintf(line, sizeof(line), "%.9f %.9f %.6f %.9f %.9f %.6f %.1f %.1f %.1f\n", m(0, 0),
+                  m(0, 1), m(0, 2), m(1, 0), m(1, 1), m(1, 2), m(2, 0), m(2, 1), m(2, 2));
+    t << line;
+  }
+  WriteFileAtomic(path, t.str());
+}
+
+LinkResult RunLinkStage(const Capture& capture, const std::string& work_dir, int num_regions,
+                        bool use_loops, const LinkOptions& options) {
+  if (num_regions < 1) throw UsageError("link: regions must be >= 1");
+  std::vector<RegionPoses> regions;
+  for (int r = 0; r < num_regions; ++r) {
+    const std::string path = RegionPosesPath(work_dir, r);
+    regions.push_back(ReadRegionPoses(path));
+    if (regions.back().num_regions != num_regions || regions.back().region != r)
+      throw FileError(path, "written for region " + std::to_string(regions.back().region) + " of " +
+                                std::to_string(regions.back().num_regions) + ", expected " +
+                                std::to_string(r) + " of " + std::to_string(num_regions) +
+                                " (rerun mgps optimize with the same --regions)");
+  }
+  const std::vector<FramePair> pairs = LoadAllPairs(work_dir, use_loops);
+  LinkResult r = LinkRegions(capture, regions, pairs, options);
+  std::vector<std::string> comment = {
+      "mgps link: map_from_frame per frame, map pixels (" + std::to_string(capture.info.camera.mm_per_px) +
+          " mm/px); component = map (0 = largest), region = owner region, residual = RMS px",
+      "maps: " + std::to_string(r.map_sizes.size()) + ", unposed frames: " + std::to_string(r.unposed.size())};
+  WritePoseTable(PosesPath(work_dir), r.poses, comment);
+  WriteMicroGpsDatabase((fs::path(work_dir) / "database.txt").string(), capture, r.poses, 0);
+  return r;
+}
+
+}  // namespace mgps

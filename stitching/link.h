@@ -1,0 +1,68 @@
+// The `mgps link` stage: region linking. Each connected part of each region (a "piece") gets a
+// map_from_region from the frames it shares with other pieces (their corners must land on the
+// same map pixels) and the matches that cross pieces, solved as one small bundle problem over
+// the pieces. Frames then get global poses map_from_frame = map_from_region * region_from_frame,
+// taken from the region that owns them (its core).
+//
+// Pieces that nothing links become separate maps: the match graph fell apart, and each
+// component is its own map (numbered by size, 0 = largest) rather than one map with a wrong join.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "datasets/capture.h"
+#include "mapping/pairs.h"
+#include "mapping/pose_table.h"
+#include "stitching/bundle.h"
+#include "stitching/regions.h"
+
+namespace mgps {
+
+struct LinkOptions {
+  // The small problem over pieces (robust loss, rejection of bad links).
+  BundleOptions bundle;
+
+  bool Check() const;
+};
+
+struct RegionPiece {
+  int region = 0;
+  int part = 0;
+  // map_from_region of this piece (a similarity: regions normalize their scale separately).
+  Sim2 map_from_region;
+  // Map (component) it ended in.
+  int map = 0;
+  size_t frames = 0;
+};
+
+struct LinkResult {
+  // Global poses in capture order: component = map, region = owner region, residual = RMS over
+  // the frame's kept correspondences in the global map.
+  std::vector<FramePose> poses;
+  std::vector<RegionPiece> pieces;
+  // Frames per map, map 0 the largest.
+  std::vector<size_t> map_sizes;
+  // Frames of the capture without a pose (matched nothing).
+  std::vector<FrameId> unposed;
+  int links = 0;
+  double seconds = 0.0;
+};
+
+// Links solved regions. Pairs rejected by any region's solve are left out of the residuals.
+LinkResult LinkRegions(const Capture& capture, const std::vector<RegionPoses>& regions,
+                       const std::vector<FramePair>& pairs, const LinkOptions& options);
+
+// Micro-GPS database.txt of one map: per frame its image path (relative to the capture folder)
+// and the row-major 3x3 map_from_frame [s R t; 0 0 1] (s = the frame's scale, ~1).
+void WriteMicroGpsDatabase(const std::string& path, const Capture& capture,
+                           const std::vector<FramePose>& poses, int map);
+
+// Reads WORK/regions/0..num_regions-1.poses and the pairs, writes WORK/poses.csv and
+// WORK/database.txt (map 0).
+LinkResult RunLinkStage(const Capture& capture, const std::string& work_dir, int num_regions,
+                        bool use_loops, const LinkOptions& options);
+
+std::string PosesPath(const std::string& work_dir);  // WORK/poses.csv
+
+}  // namespace mgps

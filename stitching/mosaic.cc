@@ -1,0 +1,388 @@
+#include "stitching/mosaic.h"
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <iostream>
+#include <list>
+#include <map>
+#include <mutex>
+#include <sstream>
+#include <unordered_map>
+
+#include <OpenImageIO/imageio.h>
+#include <opencv2/imgproc.hpp>
+
+#include "core/binary_io.h"
+#include "core/error.h"
+#include "core/image_io.h"
+#include "core/parallel.h"
+#include "stitching/bundle.h"
+#include "stitching/link.h"
+
+namespace mgps {
+namespace fs = std::filesystem;
+
+bool MosaicOptions::Check() const {
+  if (map < 0) {
+    std::cerr << "mosaic: map must be >= 0\n";
+    return false;
+  }
+  if (tile < 16 || tile % 16 != 0) {
+    std::cerr << "mosaic: tile must be a multiple of 16 (TIFF), >= 16\n";
+    return false;
+  }
+  if (levels < 0 || levels > 20) {
+    std::cerr << "mosaic: levels must be in [0, 20]\n";
+    return false;
+  }
+  if (!(preview_scale >= 0 && preview_scale <= 1)) {
+    std::cerr << "mosaic: preview-scale must be in [0, 1]\n";
+    return false;
+  }
+  if (preview_max_side < 16) {
+    std::cerr << "mosaic: preview-max-side must be >= 16\n";
+    return false;
+  }
+  if (!(feather_px > 0) || margin_px < 0 || cache_frames < 1 || threads < 0) {
+    std::cerr << "mosaic: feather-px must be positive, margin-px >= 0, cache-frames >= 1, threads >= 0\n";
+    return false;
+  }
+  return true;
+}
+
+// LRU cache of decoded frames with their 2x-reduced levels.
+struct MosaicRenderer::Cache {
+  using Levels = std::vector<cv::Mat>;
+  std::mutex mutex;
+  std::list<size_t> lru;  // most recent first
+  std::unordered_map<size_t, std::pair<std::shared_ptr<const Levels>, std::list<size_t>::iterator>> entries;
+  size_t loaded = 0;
+  size_t peak = 0;
+};
+
+MosaicRenderer::MosaicRenderer(const CameraModel& camera, std::vector<MosaicFrame> frames,
+                               const MosaicOptions& options)
+    : camera_(camera), frames_(std::move(frames)), options_(options), cache_(new Cache) {
+  if (!options_.Check()) throw UsageError("mosaic: invalid options (see message above)");
+  double bx0 = 1e300, by0 = 1e300, bx1 = -1e300, by1 = -1e300;
+  const double w = camera_.width, h = camera_.height;
+  for (const MosaicFrame& f : frames_) {
+    frame_from_map_.push_back(f.map_from_frame.Inverse());
+    double fx0 = 1e300, fy0 = 1e300, fx1 = -1e300, fy1 = -1e300;
+    // Ideal footprint: the undistorted image border, sampled along its edges.
+    for (int k = 0; k <= 16; ++k) {
+      const double a = k / 16.0;
+      for (const Eigen::Vector2d& d : {Eigen::Vector2d(a * w - 0.5, -0.5), Eigen::Vector2d(a * w - 0.5, h - 0.5),
+                                      Eigen::Vector2d(-0.5, a * h - 0.5), Eigen::Vector2d(w - 0.5, a * h - 0.5)}) {
+        const Eigen::Vector2d m = f.map_from_frame * camera_.Undistort(d);
+        fx0 = std::min(fx0, m.x());
+        fy0 = std::min(fy0, m.y());
+        fx1 = std::max(fx1, m.x());
+        fy1 = std::max(fy1, m.y());
+      }
+    }
+    bounds_.emplace_back(fx0 - 1, fy0 - 1, fx1 - fx0 + 2, fy1 - fy0 + 2);
+    bx0 = std::min(bx0, fx0);
+    by0 = std::min(by0, fy0);
+    bx1 = std::max(bx1, fx1);
+    by1 = std::max(by1, fy1);
+  }
+  if (frames_.empty()) return;
+  x0_ = static_cast<int>(std::floor(bx0)) - options_.margin_px;
+  y0_ = static_cast<int>(std::floor(by0)) - options_.margin_px;
+  width_ = static_cast<int>(std::ceil(bx1)) + options_.margin_px - x0_ + 1;
+  height_ = static_cast<int>(std::ceil(by1)) + options_.margin_px - y0_ + 1;
+}
+
+MosaicRenderer::~MosaicRenderer() = default;
+
+size_t MosaicRenderer::frames_loaded() const {
+  std::lock_guard<std::mutex> lock(cache_->mutex);
+  return cache_->loaded;
+}
+size_t MosaicRenderer::peak_cached() const {
+  std::lock_guard<std::mutex> lock(cache_->mutex);
+  return cache_->peak;
+}
+
+const cv::Mat& MosaicRenderer::Level(size_t frame, int level,
+                                     std::shared_ptr<const std::vector<cv::Mat>>* hold) const {
+  {
+    std::lock_guard<std::mutex> lock(cache_->mutex);
+    auto it = cache_->entries.find(frame);
+    if (it != cache_->entries.end() && static_cast<int>(it->second.first->size()) > level) {
+      cache_->lru.splice(cache_->lru.begin(), cache_->lru, it->second.second);
+      *hold = it->second.first;
+      return (**hold)[level];
+    }
+  }
+  cv::Mat image = ReadGrayImage(frames_[frame].image_path);
+  if (image.cols != camera_.width || image.rows != camera_.height)
+    throw FileError(frames_[frame].image_path, "image is " + std::to_string(image.cols) + "x" +
+                                                   std::to_string(image.rows) + ", the camera is " +
+                                                   std::to_string(camera_.width) + "x" +
+                                                   std::to_string(camera_.height));
+  if (image.depth() == CV_16U) image.convertTo(image, CV_8U, 1.0 / 257.0);
+  auto levels = std::make_shared<std::vector<cv::Mat>>();
+  levels->push_back(image);
+  while (static_cast<int>(levels->size()) <= level) {
+    cv::Mat down;
+    cv::pyrDown(levels->back(), down);
+    levels->push_back(down);
+  }
+  std::lock_guard<std::mutex> lock(cache_->mutex);
+  auto it = cache_->entries.find(frame);
+  if (it != cache_->entries.end()) {
+    cache_->lru.erase(it->second.second);
+    cache_->entries.erase(it);
+  }
+  cache_->lru.push_front(frame);
+  cache_->entries[frame] = {levels, cache_->lru.begin()};
+  ++cache_->loaded;
+  while (cache_->entries.size() > static_cast<size_t>(options_.cache_frames)) {
+    cache_->entries.erase(cache_->lru.back());
+    cache_->lru.pop_back();
+  }
+  cache_->peak = std::max(cache_->peak, cache_->entries.size());
+  *hold = levels;
+  return (**hold)[level];
+}
+
+cv::Mat MosaicRenderer::Render(double scale, const cv::Rect& rect, cv::Mat* coverage) const {
+  cv::Mat sum(rect.height, rect.width, CV_32F, cv::Scalar(0));
+  cv::Mat wsum(rect.height, rect.width, CV_32F, cv::Scalar(0));
+  // Map coordinates of output pixel (u, v): x0 + (u + 0.5) / scale - 0.5.
+  auto map_x = [&](double u) { return x0_ + (u + 0.5) / scale - 0.5; };
+  auto map_y = [&](double v) { return y0_ + (v + 0.5) / scale - 0.5; };
+  const cv::Rect2d area(map_x(rect.x - 1), map_y(rect.y - 1), (rect.width + 2) / scale, (rect.height + 2) / scale);
+  const int level = std::max(0, static_cast<int>(std::floor(std::log2(1.0 / scale) + 1e-9)));
+  const double f_src = std::ldexp(1.0, -level);
+  const double w = camera_.width, h = camera_.height;
+  const double feather = options_.feather_px;
+  const bool distort = camera_.HasDistortion();
+  for (size_t k = 0; k < frames_.size(); ++k) {
+    if ((bounds_[k] & area).area() <= 0) continue;
+    std::shared_ptr<const std::vector<cv::Mat>> hold;
+    const cv::Mat& img = Level(k, level, &hold);
+    const Sim2& fm = frame_from_map_[k];
+    const Eigen::Matrix2d a = fm.scale * Rigid2(fm.theta, 0, 0).R();
+    // Only the output pixels inside the frame's footprint box.
+    const cv::Rect2d& b = bounds_[k];
+    const int u0 = std::max(0, static_cast<int>(std::floor((b.x - x0_ + 0.5) * scale - 0.5)) - rect.x - 1);
+    const int u1 = std::min(rect.width, static_cast<int>(std::ceil((b.x + b.width - x0_ + 0.5) * scale - 0.5)) - rect.x + 2);
+    const int v0 = std::max(0, static_cast<int>(std::floor((b.y - y0_ + 0.5) * scale - 0.5)) - rect.y - 1);
+    const int v1 = std::min(rect.height, static_cast<int>(std::ceil((b.y + b.height - y0_ + 0.5) * scale - 0.5)) - rect.y + 2);
+    for (int v = v0; v < v1; ++v) {
+      float* s = sum.ptr<float>(v);
+      float* ws = wsum.ptr<float>(v);
+      const double my = map_y(rect.y + v);
+      for (int u = u0; u < u1; ++u) {
+        const Eigen::Vector2d p = a * Eigen::Vector2d(map_x(rect.x + u), my) + fm.t;
+        if (p.x() < -8 || p.y() < -8 || p.x() > w + 8 || p.y() > h + 8) continue;
+        const Eigen::Vector2d d = distort ? camera_.Distort(p) : p;
+        const double bx = std::min(d.x() + 0.5, w - 0.5 - d.x());
+        const double by = std::min(d.y() + 0.5, h - 0.5 - d.y());
+        if (bx <= 0 || by <= 0) continue;
+        const double weight = std::min(1.0, bx / feather) * std::min(1.0, by / feather);
+        // Bilinear sample at the level's pixel position, clamped at the border.
+        const double sx = std::clamp((d.x() + 0.5) * f_src - 0.5, 0.0, img.cols - 1.0);
+        const double sy = std::clamp((d.y() + 0.5) * f_src - 0.5, 0.0, img.rows - 1.0);
+        const int ix = std::min(static_cast<int>(sx), img.cols - 2 < 0 ? 0 : img.cols - 2);
+        const int iy = std::min(static_cast<int>(sy), img.rows - 2 < 0 ? 0 : img.rows - 2);
+        const double fx = sx - ix, fy = sy - iy;
+        const uchar* r0 = img.ptr<uchar>(iy);
+        const uchar* r1 = img.ptr<uchar>(std::min(iy + 1, img.rows - 1));
+        const int ix1 = std::min(ix + 1, img.cols - 1);
+        const double value = (1 - fy) * ((1 - fx) * r0[ix] + fx * r0[ix1]) + fy * ((1 - fx) * r1[ix] + fx * r1[ix1]);
+        s[u] += static_cast<float>(weight * value);
+        ws[u] += static_cast<float>(weight);
+      }
+    }
+  }
+  cv::Mat out(rect.height, rect.width, CV_8U, cv::Scalar(0));
+  if (coverage) *coverage = cv::Mat(rect.height, rect.width, CV_8U, cv::Scalar(0));
+  for (int v = 0; v < rect.height; ++v) {
+    const float* s = sum.ptr<float>(v);
+    const float* ws = wsum.ptr<float>(v);
+    uchar* o = out.ptr<uchar>(v);
+    for (int u = 0; u < rect.width; ++u) {
+      if (ws[u] <= 0) continue;
+      o[u] = cv::saturate_cast<uchar>(s[u] / ws[u]);
+      if (coverage) coverage->at<uchar>(v, u) = 255;
+    }
+  }
+  return out;
+}
+
+void WriteMosaicTiff(const MosaicRenderer& renderer, const std::string& path,
+                     const MosaicOptions& options, MosaicSummary* summary,
+                     const ProgressCallback& progress) {
+  const int tile = options.tile;
+  int levels = options.levels;
+  if (levels == 0) {
+    levels = 1;
+    while (std::max(renderer.width(), renderer.height()) > (tile << (levels - 1)) && levels < 20) ++levels;
+  }
+  size_t total_tiles = 0;
+  for (int l = 0; l < levels; ++l) {
+    const int lw = (renderer.width() + (1 << l) - 1) >> l, lh = (renderer.height() + (1 << l) - 1) >> l;
+    total_tiles += size_t((lw + tile - 1) / tile) * ((lh + tile - 1) / tile);
+  }
+  AtomicFile file(path);
+  auto out = OIIO::ImageOutput::create("tiff");
+  if (!out) throw FileError(path, "OpenImageIO has no TIFF writer: " + OIIO::geterror());
+  if (levels > 1 && !out->supports("multiimage")) throw FileError(path, "OpenImageIO TIFF writer lacks multiple images");
+  std::atomic<size_t> done{0};
+  for (int l = 0; l < levels; ++l) {
+    const double scale = std::ldexp(1.0, -l);
+    const int lw = (renderer.width() + (1 << l) - 1) >> l, lh = (renderer.height() + (1 << l) - 1) >> l;
+    OIIO::ImageSpec spec(lw, lh, 1, OIIO::TypeDesc::UINT8);
+    spec.tile_width = tile;
+    spec.tile_height = tile;
+    spec.attribute("tiff:bigtiff", 1);
+    spec.attribute("compression", "zip");
+    spec.attribute("Software", "mgps mosaic");
+    spec.attribute("mgps:map_origin", OIIO::string_view(std::to_string(renderer.x0()) + " " + std::to_string(renderer.y0())));
+    spec.attribute("mgps:scale", static_cast<float>(scale));
+    // Each level is its own TIFF directory; reduced ones carry NewSubfileType = REDUCEDIMAGE.
+    if (l > 0) spec.attribute("tiff:subfiletype", 1);
+    const auto mode = l == 0 ? OIIO::ImageOutput::Create : OIIO::ImageOutput::AppendSubimage;
+    if (!out->open(file.temp_path(), spec, mode))
+      throw FileError(path, "cannot open for writing: " + out->geterror());
+    const int tx = (lw + tile - 1) / tile, ty = (lh + tile - 1) / tile;
+    // A row of tiles at a time: rendered in parallel, written in order (memory: one row).
+    for (int row = 0; row < ty; ++row) {
+      std::vector<cv::Mat> tiles(tx);
+      ParallelFor(tx, options.threads, [&](size_t col) {
+        const cv::Rect r(static_cast<int>(col) * tile, row * tile, std::min(tile, lw - static_cast<int>(col) * tile),
+                         std::min(tile, lh - row * tile));
+        cv::Mat full(tile, tile, CV_8U, cv::Scalar(0));
+        renderer.Render(scale, r).copyTo(full(cv::Rect(0, 0, r.width, r.height)));
+        tiles[col] = full;
+        const size_t d = ++done;
+        if (progress) progress(d, total_tiles);
+      });
+      for (int col = 0; col < tx; ++col)
+        if (!out->write_tile(col * tile, row * tile, 0, OIIO::TypeDesc::UINT8, tiles[col].data))
+          throw FileError(path, "cannot write a tile: " + out->geterror());
+    }
+  }
+  if (!out->close()) throw FileError(path, "cannot finish the file: " + out->geterror());
+  file.Commit();
+  if (summary) {
+    summary->levels = levels;
+    summary->tiles = static_cast<int>(total_tiles);
+  }
+}
+
+std::vector<MosaicFrame> MosaicFramesOf(const Capture& capture, const std::vector<FramePose>& poses,
+                                        int map) {
+  std::unordered_map<FrameId, const FrameRecord*> record;
+  for (const FrameRecord& f : capture.frames) record[f.index] = &f;
+  std::vector<MosaicFrame> frames;
+  for (const FramePose& p : poses) {
+    if (p.component != map) continue;
+    auto it = record.find(p.index);
+    if (it == record.end()) throw UsageError("mosaic: frame " + std::to_string(p.index) + " of the poses is not in the capture");
+    frames.push_back({p.index, capture.ImagePath(*it->second), p.Similarity()});
+  }
+  return frames;
+}
+
+cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFrame>& frames,
+                      const CameraModel& camera, const std::vector<FramePair>& loops,
+                      const MosaicOptions& options, double* scale_used) {
+  const double scale = std::min(options.preview_scale,
+                                double(options.preview_max_side) / std::max(renderer.width(), renderer.height()));
+  const int pw = std::max(1, static_cast<int>(std::ceil(renderer.width() * scale)));
+  const int ph = std::max(1, static_cast<int>(std::ceil(renderer.height() * scale)));
+  // Rendered in bands so that the threads share the work.
+  cv::Mat gray(ph, pw, CV_8U);
+  const int band = 64;
+  ParallelFor((ph + band - 1) / band, options.threads, [&](size_t b) {
+    const cv::Rect r(0, static_cast<int>(b) * band, pw, std::min(band, ph - static_cast<int>(b) * band));
+    renderer.Render(scale, r).copyTo(gray(r));
+  });
+  if (scale_used) *scale_used = scale;
+  if (!options.outlines && !options.path && !options.loop_edges) return gray;
+  cv::Mat bgr;
+  cv::cvtColor(gray, bgr, cv::COLOR_GRAY2BGR);
+  auto to_preview = [&](const Eigen::Vector2d& m) {
+    return cv::Point2d((m.x() - renderer.x0() + 0.5) * scale - 0.5, (m.y() - renderer.y0() + 0.5) * scale - 0.5);
+  };
+  const double w = camera.width, h = camera.height;
+  const Eigen::Vector2d centre((w - 1) / 2, (h - 1) / 2);
+  const int thickness = std::max(1, static_cast<int>(std::round(std::max(pw, ph) / 1500.0)));
+  if (options.outlines) {
+    for (const MosaicFrame& f : frames) {
+      std::vector<cv::Point> poly;
+      for (const Eigen::Vector2d& c : {Eigen::Vector2d(0, 0), Eigen::Vector2d(w - 1, 0), Eigen::Vector2d(w - 1, h - 1),
+                                       Eigen::Vector2d(0, h - 1)})
+        poly.push_back(to_preview(f.map_from_frame * c));
+      cv::polylines(bgr, poly, true, cv::Scalar(255, 200, 0), thickness, cv::LINE_AA);
+    }
+  }
+  std::unordered_map<FrameId, const MosaicFrame*> by_id;
+  for (const MosaicFrame& f : frames) by_id[f.index] = &f;
+  if (options.loop_edges) {
+    for (const FramePair& p : loops) {
+      auto a = by_id.find(p.i), b = by_id.find(p.j);
+      if (a == by_id.end() || b == by_id.end()) continue;
+      const double rms = PairRms(p, a->second->map_from_frame, b->second->map_from_frame);
+      // green (<= 0.5 px) -> yellow (1 px) -> red (>= 2 px)
+      const double t = std::clamp((rms - 0.5) / 1.5, 0.0, 1.0);
+      const cv::Scalar colour(0, t < 0.33 ? 255 : 255 * (1 - (t - 0.33) / 0.67), std::min(255.0, 255 * t * 3));
+      cv::line(bgr, to_preview(a->second->map_from_frame * centre), to_preview(b->second->map_from_frame * centre),
+               colour, thickness, cv::LINE_AA);
+    }
+  }
+  if (options.path) {
+    std::vector<cv::Point> path;
+    for (const MosaicFrame& f : frames) path.push_back(to_preview(f.map_from_frame * centre));
+    cv::polylines(bgr, path, false, cv::Scalar(0, 0, 255), thickness, cv::LINE_AA);
+    for (const cv::Point& p : path) cv::circle(bgr, p, thickness + 1, cv::Scalar(0, 0, 255), cv::FILLED, cv::LINE_AA);
+  }
+  return bgr;
+}
+
+MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir,
+                             const MosaicOptions& options, const ProgressCallback& progress) {
+  if (!options.Check()) throw UsageError("mosaic: invalid options (see message above)");
+  const auto start = std::chrono::steady_clock::now();
+  const std::string poses_path = PosesPath(work_dir);
+  if (!fs::exists(poses_path)) throw FileError(poses_path, "no such file (run mgps link first)");
+  const std::vector<MosaicFrame> frames = MosaicFramesOf(capture, ReadPoseTable(poses_path), options.map);
+  if (frames.empty()) throw FileError(poses_path, "no frames in map " + std::to_string(options.map));
+  MosaicRenderer renderer(capture.info.camera, frames, options);
+  const fs::path dir = fs::path(work_dir) / "mosaic";
+  MosaicSummary summary;
+  summary.width = renderer.width();
+  summary.height = renderer.height();
+  summary.frames = frames.size();
+  if (options.tiff) WriteMosaicTiff(renderer, (dir / "mosaic.tif").string(), options, &summary, progress);
+  double scale = 0;
+  if (options.preview_scale > 0) {
+    std::vector<FramePair> loops;
+    if (options.loop_edges && fs::exists(LoopPairsPath(work_dir))) loops = ReadPairs(LoopPairsPath(work_dir)).pairs;
+    const cv::Mat preview = RenderPreview(renderer, frames, capture.info.camera, loops, options, &scale);
+    WriteImage((dir / "preview.png").string(), preview);
+    summary.preview_width = preview.cols;
+    summary.preview_height = preview.rows;
+  }
+  std::ostringstream t;
+  t << "# mgps mosaic of map " << options.map << ": mosaic pixel (u, v) at level L shows map pixel\n"
+    << "# (origin_x + (u + 0.5) * 2^L - 0.5, origin_y + (v + 0.5) * 2^L - 0.5)\n"
+    << "origin_x " << renderer.x0() << "\norigin_y " << renderer.y0() << "\nwidth " << renderer.width()
+    << "\nheight " << renderer.height() << "\nlevels " << summary.levels << "\ntile " << options.tile
+    << "\nframes " << frames.size() << "\npreview_scale " << scale << "\nmm_per_px "
+    << capture.info.camera.mm_per_px << "\n";
+  WriteFileAtomic((dir / "mosaic.txt").string(), t.str());
+  summary.peak_cached_frames = renderer.peak_cached();
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return summary;
+}
+
+}  // namespace mgps

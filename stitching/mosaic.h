@@ -1,0 +1,133 @@
+// The map as a picture (paper Fig. "Mosaic"): frames warped by their poses into map pixels and
+// blended, rendered tile by tile so memory stays bounded whatever the area (after OpenCV's
+// stitching Blender: prepare a rectangle, feed frames, blend).
+//
+// Each output pixel samples every frame that covers it bilinearly (through the lens distortion:
+// map pixel -> ideal frame pixel -> observed pixel) and blends them with feather weights that
+// fall to zero at the frame borders, so exposure and vignetting differences leave no seams.
+// Reduced levels sample 2x-reduced frame images (no aliasing). The tiled BigTIFF holds level 0
+// and its reductions by two as subimages (TIFF directories), the reduced ones flagged
+// NewSubfileType = FILETYPE_REDUCEDIMAGE ("tiff:subfiletype" 1 in OpenImageIO).
+#pragma once
+
+#include <cstddef>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "core/progress.h"
+#include "core/rigid2.h"
+#include "datasets/capture.h"
+#include "mapping/pairs.h"
+#include "mapping/pose_table.h"
+
+namespace mgps {
+
+struct MosaicOptions {
+  // Map (component of poses.csv) to render.
+  int map = 0;
+  // TIFF tile size, px (multiple of 16).
+  int tile = 256;
+  // Pyramid levels including the full-resolution one (0 = halve until it fits one tile).
+  int levels = 0;
+  // Write the tiled pyramidal BigTIFF (WORK/mosaic/mosaic.tif).
+  bool tiff = true;
+  // Preview PNG scale, output px per map px (WORK/mosaic/preview.png; 0 = no preview).
+  double preview_scale = 0.1;
+  // Largest preview side, px (the scale is reduced to fit).
+  int preview_max_side = 4096;
+  // Feather width: blending weight ramps from 0 at a frame border to 1 this far inside, px.
+  double feather_px = 64.0;
+  // Border around the frames' footprints, map px.
+  int margin_px = 8;
+  // Frames kept decoded at once (memory bound: about this many frames x 1.33 x frame bytes).
+  int cache_frames = 48;
+  // Preview overlays: frame outlines, the path through frame centres, loop-closure edges
+  // coloured by their residual (green <= 0.5 px, yellow 1 px, red >= 2 px).
+  bool outlines = false;
+  bool path = false;
+  bool loop_edges = false;
+  // Threads over tiles (0 = all).
+  int threads = 0;
+
+  bool Check() const;
+};
+
+// One frame to render: its image and where it lies.
+struct MosaicFrame {
+  FrameId index = 0;
+  std::string image_path;
+  // Map pixels from ideal frame pixels (rigid for estimated maps, similarity for ground truth).
+  Sim2 map_from_frame;
+};
+
+// The warping and blending engine, with a bounded frame cache. Thread-safe.
+class MosaicRenderer {
+ public:
+  MosaicRenderer(const CameraModel& camera, std::vector<MosaicFrame> frames,
+                 const MosaicOptions& options);
+  ~MosaicRenderer();
+
+  // Bounding box of all footprints plus the margin, map pixels: [x0, x0 + width) x [y0, ...).
+  int x0() const { return x0_; }
+  int y0() const { return y0_; }
+  int width() const { return width_; }
+  int height() const { return height_; }
+
+  // Renders an output rectangle at `scale` output px per map px: output pixel (u, v) shows map
+  // point (x0 + (u + 0.5) / scale - 0.5, y0 + ...), with u in [rect.x, rect.x + rect.width).
+  // Returns CV_8U; *coverage (optional, CV_8U) is 255 where some frame covers the pixel.
+  cv::Mat Render(double scale, const cv::Rect& rect, cv::Mat* coverage = nullptr) const;
+
+  // Frames decoded so far (for the memory-bound test) and the most held at once.
+  size_t frames_loaded() const;
+  size_t peak_cached() const;
+
+ private:
+  struct Cache;
+  const cv::Mat& Level(size_t frame, int level, std::shared_ptr<const std::vector<cv::Mat>>* hold) const;
+
+  CameraModel camera_;
+  std::vector<MosaicFrame> frames_;
+  std::vector<Sim2> frame_from_map_;
+  std::vector<cv::Rect2d> bounds_;  // footprint boxes, map px
+  MosaicOptions options_;
+  int x0_ = 0, y0_ = 0, width_ = 0, height_ = 0;
+  std::unique_ptr<Cache> cache_;
+};
+
+struct MosaicSummary {
+  int width = 0;
+  int height = 0;
+  int levels = 0;
+  int tiles = 0;
+  int preview_width = 0;
+  int preview_height = 0;
+  double seconds = 0.0;
+  size_t frames = 0;
+  size_t peak_cached_frames = 0;
+};
+
+// Writes the tiled pyramidal BigTIFF at `path` through OpenImageIO (atomically).
+// The TIFF's "mgps:map_origin" attribute gives the map pixel of its pixel (0, 0).
+void WriteMosaicTiff(const MosaicRenderer& renderer, const std::string& path,
+                     const MosaicOptions& options, MosaicSummary* summary,
+                     const ProgressCallback& progress = nullptr);
+
+// The preview image at options.preview_scale (BGR if overlays are on, else gray).
+cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFrame>& frames,
+                      const CameraModel& camera, const std::vector<FramePair>& loops,
+                      const MosaicOptions& options, double* scale_used = nullptr);
+
+// Frames of one map from poses.csv rows.
+std::vector<MosaicFrame> MosaicFramesOf(const Capture& capture, const std::vector<FramePose>& poses,
+                                        int map);
+
+// The stage: reads WORK/poses.csv (and WORK/graph/loops.pairs for edge overlays), writes
+// WORK/mosaic/mosaic.tif, WORK/mosaic/preview.png and WORK/mosaic/mosaic.txt (origin, sizes).
+MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir,
+                             const MosaicOptions& options, const ProgressCallback& progress = nullptr);
+
+}  // namespace mgps

@@ -1,0 +1,97 @@
+#include "stitching/optimize_stage.h"
+
+#include <filesystem>
+#include <iostream>
+#include <unordered_set>
+
+#include "core/error.h"
+#include "mapping/match_graph.h"
+#include "mapping/match_stage.h"
+
+namespace mgps {
+namespace fs = std::filesystem;
+
+bool OptimizeStageOptions::Check() const {
+  if (region < -1) {
+    std::cerr << "optimize: region must be -1 (all) or a region number\n";
+    return false;
+  }
+  if (region >= regions.regions) {
+    std::cerr << "optimize: region " << region << " does not exist with --regions " << regions.regions << "\n";
+    return false;
+  }
+  return regions.Check() && bundle.Check();
+}
+
+std::vector<FramePair> LoadAllPairs(const std::string& work_dir, bool use_loops) {
+  std::vector<FramePair> pairs = ReadPairs(SequentialPairsPath(work_dir)).pairs;
+  if (use_loops) {
+    const std::string path = LoopPairsPath(work_dir);
+    if (!fs::exists(path)) throw FileError(path, "no such file (run mgps loops, or pass --no-use-loops)");
+    for (FramePair& p : ReadPairs(path).pairs) pairs.push_back(std::move(p));
+  }
+  return pairs;
+}
+
+RegionSolve OptimizeRegion(const Region& region, int num_regions, const std::vector<FramePair>& pairs,
+                           const BundleOptions& options) {
+  std::unordered_set<FrameId> in(region.frames.begin(), region.frames.end());
+  std::vector<const FramePair*> mine;
+  for (const FramePair& p : pairs)
+    if (in.count(p.i) && in.count(p.j)) mine.push_back(&p);
+  const MatchGraph graph = MatchGraph::Build(region.frames, mine);
+  BundleSetup setup;
+  for (const FramePose& p : ChainPoses(graph)) setup.initial[p.index] = p.map_from_frame;
+  setup.pairs = mine;
+  RegionSolve solve;
+  solve.pairs = mine.size();
+  solve.bundle = SolveBundle(setup, options);
+  std::unordered_set<FrameId> core(region.core.begin(), region.core.end());
+  solve.poses.region = region.id;
+  solve.poses.num_regions = num_regions;
+  for (FrameId f : region.frames) {
+    auto it = solve.bundle.poses.find(f);
+    if (it == solve.bundle.poses.end()) continue;
+    FramePose p;
+    p.index = f;
+    p.map_from_frame = it->second;
+    p.scale = solve.bundle.scales.at(f);
+    p.component = solve.bundle.part.at(f);
+    p.region = region.id;
+    p.residual = solve.bundle.node_rms.at(f);
+    solve.poses.poses.push_back(p);
+    solve.poses.core.push_back(core.count(f) > 0);
+  }
+  for (size_t k = 0; k < mine.size(); ++k)
+    if (solve.bundle.rejected[k]) solve.poses.rejected_pairs.emplace_back(mine[k]->i, mine[k]->j);
+  return solve;
+}
+
+std::vector<RegionSolve> RunOptimizeStage(const Capture& capture, const std::string& work_dir,
+                                          const OptimizeStageOptions& options) {
+  if (!options.Check()) throw UsageError("optimize: invalid options (see message above)");
+  const std::vector<FramePair> pairs = LoadAllPairs(work_dir, options.use_loops);
+  const std::vector<FramePose> initial = ReadPoseTable(InitialPosesPath(work_dir));
+  const std::vector<Region> regions = PartitionRegions(capture, initial, options.regions);
+  std::vector<RegionSolve> out;
+  for (const Region& r : regions) {
+    if (options.region >= 0 && r.id != options.region) continue;
+    out.push_back(OptimizeRegion(r, options.regions.regions, pairs, options.bundle));
+    WriteRegionPoses(RegionPosesPath(work_dir, r.id), out.back().poses);
+  }
+  // Fewer regions than asked (a tiny capture): the missing ones are written empty so that the
+  // Make targets and `mgps link --regions N` still find every file.
+  for (int k = static_cast<int>(regions.size()); k < options.regions.regions; ++k) {
+    if (options.region >= 0 && k != options.region) continue;
+    RegionPoses empty;
+    empty.region = k;
+    empty.num_regions = options.regions.regions;
+    WriteRegionPoses(RegionPosesPath(work_dir, k), empty);
+    RegionSolve s;
+    s.poses = empty;
+    out.push_back(s);
+  }
+  return out;
+}
+
+}  // namespace mgps

@@ -1,0 +1,158 @@
+#include "stitching/stitching_commands.h"
+
+#include <cstdio>
+#include <string>
+
+#include "core/error.h"
+#include "core/log.h"
+#include "core/options.h"
+#include "stitching/ate.h"
+#include "stitching/link.h"
+#include "stitching/mosaic.h"
+#include "stitching/optimize_stage.h"
+
+namespace mgps {
+namespace {
+
+std::string Fixed(double v, int digits) {
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
+  return buf;
+}
+
+void AddBundleFlags(ArgParser* p, BundleOptions* o) {
+  p->Add("estimate-scale", &o->estimate_scale, "estimate a relative scale per frame (camera height)");
+  p->Add("scale-prior", &o->scale_prior, "prior on log(scale) = 0, fraction of the data's stiffness");
+  p->Add("loss", &o->loss, "robust loss: cauchy, huber or none");
+  p->Add("loss-scale", &o->loss_scale, "robust loss scale, px");
+  p->Add("max-pair-rms", &o->max_pair_rms, "pairs above this RMS after a solve may be rejected, px");
+  p->Add("rejection-rounds", &o->rejection_rounds, "pair rejection rounds at most");
+  p->Add("max-iterations", &o->max_iterations, "Ceres iterations per solve at most");
+  p->Add("function-tolerance", &o->function_tolerance, "Ceres function tolerance");
+  p->Add("threads", &o->threads, "Ceres threads (0 = all)");
+}
+
+}  // namespace
+
+int OptimizeCommand(int argc, const char* const* argv) {
+  OptimizeStageOptions o;
+  std::string capture_dir, work;
+  ArgParser p("mgps optimize --capture CAPTURE_DIR --work WORK_DIR [--regions N --region R] [options]",
+              "Region-wise bundle optimization (Ceres, one residual per inlier correspondence,\n"
+              "robust loss, SPARSE_NORMAL_CHOLESKY). The capture is cut into --regions regions by\n"
+              "sweeps; --region R optimizes one of them (one job each, make -j), -1 all in turn.\n"
+              "Writes WORK_DIR/regions/R.poses (+ .csv).");
+  p.AddRequired("capture", &capture_dir, "capture folder");
+  p.AddRequired("work", &work, "work folder");
+  p.Add("regions", &o.regions.regions, "number of regions");
+  p.Add("overlap-sweeps", &o.regions.overlap_sweeps, "sweeps shared with each neighbouring region");
+  p.Add("region", &o.region, "region to optimize (-1 = all)");
+  p.Add("use-loops", &o.use_loops, "use the loop-closure pairs");
+  AddBundleFlags(&p, &o.bundle);
+  if (!p.Parse(argc, argv)) return 0;
+  if (!o.Check()) throw UsageError("optimize: invalid options (see message above)");
+  const Capture capture = ReadCapture(capture_dir);
+  LogHeading("optimize " + (o.region < 0 ? std::string("all regions") : "region " + std::to_string(o.region)) +
+             " of " + std::to_string(o.regions.regions) + ", " + capture_dir);
+  const std::vector<RegionSolve> solves = RunOptimizeStage(capture, work, o);
+  for (const RegionSolve& s : solves) {
+    if (s.poses.poses.empty()) {
+      LogWarning("optimize: region " + std::to_string(s.poses.region) + " is empty");
+      continue;
+    }
+    if (s.bundle.num_parts > 1)
+      LogWarning("optimize: region " + std::to_string(s.poses.region) + " falls apart into " +
+                 std::to_string(s.bundle.num_parts) + " parts");
+    LogSummary("optimize: region " + std::to_string(s.poses.region) + ": " +
+               std::to_string(s.poses.poses.size()) + " frames, " + std::to_string(s.pairs) + " pairs (" +
+               std::to_string(s.bundle.num_rejected) + " rejected), " + std::to_string(s.bundle.residuals) +
+               " residuals, " + std::to_string(s.bundle.iterations) + " iterations, cost " +
+               Fixed(s.bundle.initial_cost, 1) + " -> " + Fixed(s.bundle.final_cost, 1) + ", " +
+               FormatDuration(s.bundle.solve_seconds) + " (" +
+               Fixed(s.poses.poses.size() / std::max(s.bundle.solve_seconds, 1e-9), 1) + " frames/s) -> " +
+               RegionPosesPath(work, s.poses.region));
+  }
+  return 0;
+}
+
+int LinkCommand(int argc, const char* const* argv) {
+  LinkOptions o;
+  int regions = 1;
+  bool use_loops = true;
+  std::string capture_dir, work;
+  ArgParser p("mgps link --capture CAPTURE_DIR --work WORK_DIR --regions N [options]",
+              "Links the optimized regions into global maps (map_from_region per region from\n"
+              "shared frames and crossing matches) and writes WORK_DIR/poses.csv\n"
+              "(index,x,y,theta,component,region,residual) and a Micro-GPS WORK_DIR/database.txt\n"
+              "of the largest map. With ground truth in the capture, prints the ATE.");
+  p.AddRequired("capture", &capture_dir, "capture folder");
+  p.AddRequired("work", &work, "work folder");
+  p.Add("regions", &regions, "number of regions given to mgps optimize");
+  p.Add("use-loops", &use_loops, "use the loop-closure pairs for crossing links and residuals");
+  AddBundleFlags(&p, &o.bundle);
+  if (!p.Parse(argc, argv)) return 0;
+  if (!o.Check()) throw UsageError("link: invalid options (see message above)");
+  const Capture capture = ReadCapture(capture_dir);
+  LogHeading("link " + std::to_string(regions) + " regions of " + capture_dir);
+  const LinkResult r = RunLinkStage(capture, work, regions, use_loops, o);
+  if (r.map_sizes.size() > 1) {
+    std::string sizes;
+    for (size_t m = 0; m < r.map_sizes.size(); ++m) sizes += (m ? ", " : "") + std::to_string(r.map_sizes[m]);
+    LogWarning("link: the match graph falls apart into " + std::to_string(r.map_sizes.size()) +
+               " maps (frames: " + sizes + "); each is its own map (component column)");
+  }
+  if (!r.unposed.empty())
+    LogWarning("link: " + std::to_string(r.unposed.size()) + " frames have no pose (matched nothing)");
+  std::string ate;
+  if (capture.HasTruth()) {
+    const AteResult a = ComputeCaptureAte(capture, r.poses, 0);
+    ate = ", map 0 ATE rmse " + Fixed(a.rmse_px, 3) + " px max " + Fixed(a.max_px, 3) + " px (" +
+          Fixed(a.rmse_px * capture.info.camera.mm_per_px, 3) + " mm rmse)";
+  }
+  LogSummary("link: " + std::to_string(r.poses.size()) + " frames in " + std::to_string(r.map_sizes.size()) +
+             " maps from " + std::to_string(r.pieces.size()) + " region pieces, " + std::to_string(r.links) +
+             " links, " + FormatDuration(r.seconds) + ate + " -> " + PosesPath(work));
+  return 0;
+}
+
+int MosaicCommand(int argc, const char* const* argv) {
+  MosaicOptions o;
+  std::string capture_dir, work;
+  ArgParser p("mgps mosaic --capture CAPTURE_DIR --work WORK_DIR [options]",
+              "Renders map --map of WORK_DIR/poses.csv as a tiled, multi-resolution BigTIFF\n"
+              "(WORK_DIR/mosaic/mosaic.tif, reduced levels as TIFF reduced-image directories) and a\n"
+              "PNG preview (WORK_DIR/mosaic/preview.png), tile by tile with bilinear sampling and\n"
+              "feather blending; memory stays bounded by --cache-frames whatever the area.");
+  p.AddRequired("capture", &capture_dir, "capture folder");
+  p.AddRequired("work", &work, "work folder");
+  p.Add("map", &o.map, "map (component) to render");
+  p.Add("tile", &o.tile, "TIFF tile size, px");
+  p.Add("levels", &o.levels, "pyramid levels (0 = until one tile)");
+  p.Add("tiff", &o.tiff, "write the BigTIFF");
+  p.Add("preview-scale", &o.preview_scale, "preview px per map px (0 = none)");
+  p.Add("preview-max-side", &o.preview_max_side, "largest preview side, px");
+  p.Add("feather-px", &o.feather_px, "blending ramp at frame borders, px");
+  p.Add("margin-px", &o.margin_px, "border around the footprints, px");
+  p.Add("cache-frames", &o.cache_frames, "decoded frames kept at once");
+  p.Add("outlines", &o.outlines, "preview: draw frame outlines");
+  p.Add("path", &o.path, "preview: draw the path");
+  p.Add("loop-edges", &o.loop_edges, "preview: draw loop-closure edges coloured by residual");
+  p.Add("threads", &o.threads, "threads (0 = all)");
+  if (!p.Parse(argc, argv)) return 0;
+  if (!o.Check()) throw UsageError("mosaic: invalid options (see message above)");
+  const Capture capture = ReadCapture(capture_dir);
+  LogHeading("mosaic of map " + std::to_string(o.map) + " of " + capture_dir);
+  Progress progress("tiles", 0);
+  const MosaicSummary s = RunMosaicStage(capture, work, o, progress.Callback());
+  progress.Finish();
+  LogSummary("mosaic: " + std::to_string(s.frames) + " frames -> " + std::to_string(s.width) + "x" +
+             std::to_string(s.height) + " px, " + std::to_string(s.levels) + " levels, " +
+             std::to_string(s.tiles) + " tiles, preview " + std::to_string(s.preview_width) + "x" +
+             std::to_string(s.preview_height) + ", " + FormatDuration(s.seconds) + " (" +
+             Fixed(double(s.width) * s.height / 1e6 / std::max(s.seconds, 1e-9), 2) +
+             " Mpx/s), at most " + std::to_string(s.peak_cached_frames) + " frames in memory -> " + work +
+             "/mosaic/");
+  return 0;
+}
+
+}  // namespace mgps

@@ -1,0 +1,194 @@
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include "datasets/feature_stage.h"
+#include "datasets/synth.h"
+#include "core/binary_io.h"
+#include "core/image_io.h"
+#include "eval/coherence.h"
+#include "eval/eval_stage.h"
+#include "eval/report.h"
+#include "eval/protocol.h"
+#include "eval/results.h"
+
+namespace mgps {
+namespace {
+namespace fs = std::filesystem;
+
+// A small synthetic map (features of every frame) and a test session over the same ground.
+class ProtocolTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    root_ = fs::temp_directory_path() / ("mgps_eval_protocol_" + std::to_string(::getpid()));
+    fs::remove_all(root_);
+    SynthOptions o;
+    o.width = 480;
+    o.height = 384;
+    o.area_width_m = 0.2;
+    o.area_height_m = 0.16;
+    o.threads = 2;
+    map_ = new Capture(GenerateCapture(o, (root_ / "db").string()));
+    o.session = "test";
+    o.test.frames = 4;
+    o.test.occluded_fraction = 0.0;
+    test_ = new Capture(GenerateCapture(o, (root_ / "test").string()));
+    FeatureStageOptions fo;
+    fo.threads = 2;
+    RunFeatureStage(*map_, (root_ / "work").string(), fo);
+  }
+  static void TearDownTestSuite() {
+    delete map_;
+    delete test_;
+    fs::remove_all(root_);
+  }
+  static fs::path root_;
+  static Capture* map_;
+  static Capture* test_;
+};
+fs::path ProtocolTest::root_;
+Capture* ProtocolTest::map_ = nullptr;
+Capture* ProtocolTest::test_ = nullptr;
+
+TEST_F(ProtocolTest, PassesTheTruePoseAndFlagsShiftedOnes) {
+  const std::unique_ptr<MapView> map = MapView::FromCapture(*map_, (root_ / "work").string(), "truth");
+  ASSERT_EQ(map->size(), map_->frames.size());
+  const ProtocolOptions options;
+  int checked = 0;
+  for (const FrameRecord& f : test_->frames) {
+    const FeatureSet query = ExtractFrameFeatures(test_->ImagePath(f), test_->info.camera, SiftOptions());
+    const Rigid2 truth = f.truth_map_from_frame;
+    const ProtocolVerdict good = VerifyPrediction(query, truth, *map, options);
+    if (good.map_image < 0) continue;  // a test frame near the edge may see too little map
+    ++checked;
+    EXPECT_TRUE(good.pass) << f.file << ": " << good.reason << " dt " << good.translation_px;
+    EXPECT_LT(good.translation_px, 3.0);
+    // Shifted by 40 px.
+    Rigid2 shifted = truth;
+    shifted.t += Eigen::Vector2d(40.0 * std::cos(0.3), 40.0 * std::sin(0.3));
+    const ProtocolVerdict moved = VerifyPrediction(query, shifted, *map, options);
+    EXPECT_FALSE(moved.pass) << f.file;
+    // Turned by 2 degrees about the frame centre.
+    const Eigen::Vector2d c(0.5 * (map->width() - 1), 0.5 * (map->height() - 1));
+    const Rigid2 turn_about_centre = Rigid2(0, (truth * c)) * Rigid2(2.0 * M_PI / 180.0, 0, 0) *
+                                     Rigid2(0, -(truth * c));
+    const ProtocolVerdict turned = VerifyPrediction(query, turn_about_centre * truth, *map, options);
+    EXPECT_FALSE(turned.pass) << f.file;
+    EXPECT_EQ(turned.reason, "rotation") << f.file;
+  }
+  EXPECT_GE(checked, 2);
+}
+
+// Results written by hand: the truth for most queries, one shifted by 40 px, one not localized;
+// then the eval stage and the report on them.
+TEST_F(ProtocolTest, EvalStageAndReportOnHandWrittenResults) {
+  const std::string results = (root_ / "results.csv").string();
+  {
+    std::ofstream out(results);
+    out << "image,localized,x_px,y_px,theta,reason,t_features_ms,t_projection_ms,t_search_ms,t_voting_ms,"
+           "t_ransac_ms,t_total_ms\n";
+    for (size_t i = 0; i < test_->frames.size(); ++i) {
+      const FrameRecord& f = test_->frames[i];
+      Rigid2 pose = f.truth_map_from_frame;
+      if (i == 1) pose.t.x() += 40.0;
+      if (i == 2) {
+        out << f.file << ",0,,,,too few inliers,10,1,5,1,1,18\n";
+      } else {
+        out << f.file << ",1," << pose.t.x() << "," << pose.t.y() << "," << pose.theta << ",,10,1,5,1,1,18\n";
+      }
+    }
+  }
+  EvalStageOptions o;
+  o.results = results;
+  o.capture = map_->dir;
+  o.work = (root_ / "work").string();
+  o.poses = "truth";
+  o.test_capture = test_->dir;
+  o.out_dir = (root_ / "eval").string();
+  o.dims = 16;
+  const EvalResult r = RunEvalStage(o);
+  ASSERT_EQ(r.queries.size(), test_->frames.size());
+  EXPECT_EQ(r.summary.localized, test_->frames.size() - 1);
+  EXPECT_TRUE(r.summary.has_truth);
+  EXPECT_EQ(r.summary.wrong_localized, 1u);  // the shifted one
+  EXPECT_FALSE(r.queries[1].truly_correct);
+  EXPECT_NEAR(r.queries[1].error_px, 40.0, 1.0);
+  EXPECT_FALSE(r.queries[2].outcome.localized);
+  EXPECT_EQ(r.summary.pass_wrong, 0u);  // the protocol caught the shifted pose
+  WriteEvalCsv((root_ / "eval" / "eval.csv").string(), r);
+  WriteEvalJson((root_ / "eval" / "eval.json").string(), r);
+
+  cv::Mat heat(60, 80, CV_8UC3, cv::Scalar(0, 0, 255));
+  WriteImage((root_ / "heat.png").string(), heat);
+  ReportOptions ro;
+  ro.eval_dir = (root_ / "eval").string();
+  ro.out_dir = (root_ / "report").string();
+  ro.heatmap = (root_ / "heat.png").string();
+  const std::string html_path = WriteReport(ro);
+  const std::string html = ReadFileBytes(html_path);
+  const std::string md = ReadFileBytes((root_ / "report" / "report.md").string());
+  for (const char* figure : {"poses.png", "errors.png", "sequence.png", "timing.png", "heatmap.png"}) {
+    EXPECT_TRUE(fs::exists(root_ / "report" / figure)) << figure;
+    EXPECT_GT(fs::file_size(root_ / "report" / figure), 100u) << figure;
+    EXPECT_NE(html.find(std::string("alt='") + figure + "'"), std::string::npos) << figure;
+    EXPECT_NE(md.find(std::string("](") + figure + ")"), std::string::npos) << figure;
+  }
+  // Self-contained: every image is embedded, none is referenced by file.
+  EXPECT_EQ(html.find("src='poses.png'"), std::string::npos);
+  EXPECT_NE(html.find("data:image/png;base64,"), std::string::npos);
+  EXPECT_TRUE(fs::exists(root_ / "report" / "report.json"));
+
+  SummaryOptions so;
+  so.evals = {(root_ / "eval" / "eval.json").string()};
+  so.out_dir = (root_ / "summary").string();
+  const std::string table = ReadFileBytes(WriteSummary(so));
+  EXPECT_NE(table.find("| asphalt |"), std::string::npos) << table;
+  EXPECT_NE(table.find("Rate-16"), std::string::npos);
+}
+
+TEST(Coherence, FlagsAJumpBetweenAgreeingNeighbours) {
+  std::vector<std::optional<Rigid2>> poses;
+  for (int i = 0; i < 10; ++i) poses.push_back(Rigid2(0.1, 200.0 * i, 50.0));
+  poses[5] = Rigid2(0.1, 5000, 4000);
+  poses[7] = std::nullopt;
+  const std::vector<Coherence> c = CheckCoherence(poses, Eigen::Vector2d(320, 256), CoherenceOptions());
+  EXPECT_EQ(c[5], Coherence::kJump);
+  EXPECT_EQ(c[4], Coherence::kCoherent);
+  EXPECT_EQ(c[6], Coherence::kCoherent);
+  EXPECT_EQ(c[7], Coherence::kUnknown);
+  EXPECT_EQ(c[8], Coherence::kCoherent);
+  int jumps = 0;
+  for (Coherence x : c) jumps += x == Coherence::kJump;
+  EXPECT_EQ(jumps, 1);
+}
+
+TEST(Results, ReadsLocateCsvByColumnName) {
+  const std::string path = (fs::temp_directory_path() / ("mgps_results_" + std::to_string(::getpid()) + ".csv")).string();
+  {
+    std::ofstream out(path);
+    out << "image,localized,x_px,y_px,theta,extra,reason,t_total_ms\n"
+        << "\"a,b.png\",1,10.5,-3,0.25,x,,12.5\n"
+        << "c.png,0,,,,y,too few inliers,9\n";
+  }
+  const std::vector<QueryOutcome> r = ReadResultsCsv(path);
+  ASSERT_EQ(r.size(), 2u);
+  EXPECT_EQ(r[0].image, "a,b.png");
+  EXPECT_TRUE(r[0].localized);
+  EXPECT_DOUBLE_EQ(r[0].map_from_frame.t.x(), 10.5);
+  EXPECT_DOUBLE_EQ(r[0].times_ms.total, 12.5);
+  EXPECT_FALSE(r[1].localized);
+  EXPECT_EQ(r[1].reason, "too few inliers");
+  {
+    std::ofstream out(path);
+    out << "image,x_px\nq.png,1\n";
+  }
+  EXPECT_THROW(ReadResultsCsv(path), std::runtime_error);
+  fs::remove(path);
+}
+
+}  // namespace
+}  // namespace mgps

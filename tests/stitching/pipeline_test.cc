@@ -1,0 +1,338 @@
+// End to end on a small synthetic capture: synth -> features -> match -> loops -> optimize ->
+// link, with the ATE bounds of issue 3 as assertions; corrupted loop pairs; four regions; the
+// mosaic against a ground-truth rendering; bad input (a gap, a noise frame, a wrong image size).
+//
+// The capture and its features are generated once into the build folder and shared by the test
+// processes (ctest runs each test on its own); every test writes to its own work folder.
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include <OpenImageIO/imageio.h>
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "core/binary_io.h"
+#include "core/error.h"
+#include "core/image_io.h"
+#include "datasets/feature_stage.h"
+#include "datasets/synth.h"
+#include "mapping/loop_closure.h"
+#include "mapping/match_stage.h"
+#include "stitching/ate.h"
+#include "stitching/link.h"
+#include "stitching/mosaic.h"
+#include "stitching/optimize_stage.h"
+
+namespace mgps {
+namespace {
+namespace fs = std::filesystem;
+
+SynthOptions SceneOptions() {
+  SynthOptions o;
+  o.texture = "asphalt";
+  o.area_width_m = 0.25;
+  o.area_height_m = 0.25;
+  o.seed = 11;
+  o.width = 400;
+  o.height = 320;
+  o.threads = 2;
+  return o;  // default camera effects and path jitter
+}
+
+// The shared capture with its features (WORK/features), made once.
+const std::string& SceneDir() {
+  static const std::string dir = [] {
+    const fs::path root = fs::path(MGPS_BINARY_DIR) / "test-data" / "stitching-scene-v1";
+    if (fs::exists(root / "ready")) return root.string();
+    const fs::path tmp = root.string() + ".tmp." + std::to_string(::getpid());
+    fs::remove_all(tmp);
+    const Capture c = GenerateCapture(SceneOptions(), (tmp / "capture").string());
+    FeatureStageOptions f;
+    f.threads = 2;
+    RunFeatureStage(c, (tmp / "work").string(), f);
+    WriteFileAtomic((tmp / "ready").string(), "ok\n");
+    std::error_code ec;
+    fs::rename(tmp, root, ec);  // another test process may have won the race
+    if (ec) fs::remove_all(tmp);
+    return root.string();
+  }();
+  return dir;
+}
+
+std::string CaptureDir() { return SceneDir() + "/capture"; }
+
+// A fresh work folder whose features/ links to the shared features, file by file.
+std::string NewWork(const std::string& name) {
+  const fs::path w = fs::temp_directory_path() / ("mgps_stitch_" + name + "_" + std::to_string(::getpid()));
+  fs::remove_all(w);
+  fs::create_directories(w / "features");
+  for (const auto& e : fs::directory_iterator(fs::path(SceneDir()) / "work" / "features"))
+    fs::create_symlink(e.path(), w / "features" / e.path().filename());
+  return w.string();
+}
+
+struct MapResult {
+  LinkResult link;
+  AteResult ate;
+  int corrupted = 0;
+  int rejected = 0;
+};
+
+// match -> loops -> [corrupt] -> optimize (all regions) -> link, through the library.
+MapResult BuildMap(const Capture& capture, const std::string& work, int regions, double corrupt = 0.0) {
+  MatchStageOptions match;
+  match.threads = 2;
+  RunMatchStage(capture, work, match);
+  LoopStageOptions loops;
+  loops.threads = 2;
+  RunLoopStage(capture, work, loops);
+  MapResult out;
+  if (corrupt > 0) {
+    // Wrong transforms on purpose: correspondences consistent with a transform 25-60 px and a
+    // few degrees off, as a repeated texture or a bad RANSAC would give.
+    PairsFile f = ReadPairs(LoopPairsPath(work));
+    std::mt19937_64 rng(3);
+    const int n = std::max(1, static_cast<int>(std::ceil(corrupt * f.pairs.size())));
+    std::vector<size_t> order(f.pairs.size());
+    for (size_t k = 0; k < order.size(); ++k) order[k] = k;
+    std::shuffle(order.begin(), order.end(), rng);
+    std::uniform_real_distribution<double> u(-1, 1);
+    for (int k = 0; k < n; ++k) {
+      FramePair& p = f.pairs[order[k]];
+      const Rigid2 wrong = Rigid2(0.05 * u(rng), 25 + 35 * std::abs(u(rng)), 40 * u(rng)) * p.j_from_i;
+      p.j_from_i = wrong;
+      for (Correspondence& c : p.correspondences) c.in_j = (wrong * c.in_i.cast<double>()).cast<float>();
+    }
+    WritePairs(LoopPairsPath(work), f);
+    out.corrupted = n;
+  }
+  OptimizeStageOptions opt;
+  opt.regions.regions = regions;
+  opt.bundle.threads = 2;
+  for (const RegionSolve& s : RunOptimizeStage(capture, work, opt)) out.rejected += s.bundle.num_rejected;
+  out.link = RunLinkStage(capture, work, regions, true, LinkOptions());
+  out.ate = ComputeCaptureAte(capture, out.link.poses, 0);
+  return out;
+}
+
+TEST(EndToEnd, SingleRegionMeetsTheAteBounds) {
+  const Capture capture = ReadCapture(CaptureDir());
+  const std::string work = NewWork("single");
+  const MapResult r = BuildMap(capture, work, 1);
+  ASSERT_EQ(r.link.map_sizes.size(), 1u) << "maps";
+  EXPECT_EQ(r.link.poses.size(), capture.frames.size());
+  EXPECT_EQ(r.ate.frames, capture.frames.size());
+  EXPECT_LE(r.ate.rmse_px, 1.0);
+  EXPECT_LE(r.ate.max_px, 3.0);
+  std::cout << "single region: " << capture.frames.size() << " frames, ATE rmse " << r.ate.rmse_px
+            << " px, max " << r.ate.max_px << " px\n";
+  // poses.csv starts index,x,y,theta; database.txt has two lines a frame.
+  const std::string poses = ReadFileBytes(PosesPath(work));
+  EXPECT_NE(poses.find("\nindex,x,y,theta,component,region,residual,scale\n"), std::string::npos);
+  EXPECT_EQ(ReadPoseTable(PosesPath(work)).size(), capture.frames.size());
+  std::ifstream db(work + "/database.txt");
+  size_t lines = 0;
+  for (std::string line; std::getline(db, line);) ++lines;
+  EXPECT_EQ(lines, 2 * capture.frames.size());
+}
+
+TEST(EndToEnd, FourRegionsLinkedStayWithinOnePointFiveOfOne) {
+  const Capture capture = ReadCapture(CaptureDir());
+  const MapResult one = BuildMap(capture, NewWork("one"), 1);
+  const MapResult four = BuildMap(capture, NewWork("four"), 4);
+  ASSERT_EQ(four.link.map_sizes.size(), 1u);
+  EXPECT_GE(four.link.pieces.size(), 4u);
+  EXPECT_LE(four.ate.rmse_px, 1.5 * one.ate.rmse_px);
+  std::cout << "ATE rmse 1 region " << one.ate.rmse_px << " px, 4 regions " << four.ate.rmse_px << " px\n";
+}
+
+TEST(EndToEnd, CorruptedLoopPairsAreRejected) {
+  const Capture capture = ReadCapture(CaptureDir());
+  const MapResult clean = BuildMap(capture, NewWork("clean"), 1);
+  const MapResult bad = BuildMap(capture, NewWork("corrupt"), 1, 0.05);
+  EXPECT_GE(bad.corrupted, 1);
+  EXPECT_GE(bad.rejected, bad.corrupted);
+  EXPECT_LE(bad.ate.rmse_px, 2.0 * clean.ate.rmse_px);
+  std::cout << "ATE rmse clean " << clean.ate.rmse_px << " px, with " << bad.corrupted
+            << " corrupted loop pairs " << bad.ate.rmse_px << " px (" << bad.rejected << " pairs rejected)\n";
+}
+
+TEST(EndToEnd, MosaicMatchesTheGroundTruthRendering) {
+  const Capture capture = ReadCapture(CaptureDir());
+  const std::string work = NewWork("mosaic");
+  const MapResult r = BuildMap(capture, work, 1);
+  // Estimated poses moved into the truth map frame, against the exact poses.
+  std::vector<MosaicFrame> est, tru, shifted;
+  for (const FramePose& p : r.link.poses) {
+    const FrameRecord& f = capture.frames[p.index];
+    ASSERT_EQ(f.index, p.index);
+    est.push_back({p.index, capture.ImagePath(f), Sim2(r.ate.truth_from_estimate) * p.Similarity()});
+    tru.push_back({p.index, capture.ImagePath(f), Sim2(f.truth_scale, f.truth_map_from_frame.theta, f.truth_map_from_frame.t)});
+    // A control with doubled features: every other frame 2 px off.
+    MosaicFrame s = tru.back();
+    if (p.index % 2) s.map_from_frame.t += Eigen::Vector2d(2.0, 0.0);
+    shifted.push_back(s);
+  }
+  MosaicOptions o;
+  o.threads = 2;
+  MosaicRenderer truth(capture.info.camera, tru, o);
+  MosaicRenderer mine(capture.info.camera, est, o);
+  MosaicRenderer control(capture.info.camera, shifted, o);
+  // Compare the same map rectangle at 100% zoom: the inner part of the truth mosaic.
+  const int cw = truth.width() / 2, ch = truth.height() / 2;
+  const cv::Rect rect(truth.width() / 4, truth.height() / 4, cw, ch);
+  auto render_at = [&](const MosaicRenderer& m, cv::Mat* cover) {
+    const cv::Rect moved(rect.x + truth.x0() - m.x0(), rect.y + truth.y0() - m.y0(), cw, ch);
+    return m.Render(1.0, moved, cover);
+  };
+  cv::Mat cover_t, cover_m, cover_c;
+  const cv::Mat a = render_at(truth, &cover_t), b = render_at(mine, &cover_m), c = render_at(control, &cover_c);
+  auto stats = [&](const cv::Mat& x, const cv::Mat& cover) {
+    cv::Mat diff, both;
+    cv::absdiff(a, x, diff);
+    cv::bitwise_and(cover_t, cover, both);
+    std::vector<int> hist(256, 0);
+    size_t n = 0;
+    double sum = 0;
+    for (int v = 0; v < diff.rows; ++v)
+      for (int u = 0; u < diff.cols; ++u)
+        if (both.at<uchar>(v, u)) {
+          ++hist[diff.at<uchar>(v, u)];
+          sum += diff.at<uchar>(v, u);
+          ++n;
+        }
+    size_t acc = 0;
+    int p99 = 0;
+    for (int k = 0; k < 256; ++k) {
+      acc += hist[k];
+      if (acc >= 0.99 * n) {
+        p99 = k;
+        break;
+      }
+    }
+    return std::make_pair(sum / std::max<size_t>(n, 1), p99);
+  };
+  const auto mine_stats = stats(b, cover_m), control_stats = stats(c, cover_c);
+  std::cout << "mosaic vs ground truth: mean |diff| " << mine_stats.first << ", p99 " << mine_stats.second
+            << "; control (2 px doubled) mean " << control_stats.first << ", p99 " << control_stats.second << "\n";
+  EXPECT_LT(mine_stats.first, 1.5);
+  EXPECT_LT(mine_stats.first, 0.25 * control_stats.first);
+  EXPECT_LT(mine_stats.second, control_stats.second);
+}
+
+TEST(BadInput, AGapSplitsTheMapIntoComponents) {
+  Capture capture = ReadCapture(CaptureDir());
+  // Keep the first 4 frames of sweep 0, then jump to sweep 3: nothing overlaps across the gap.
+  const int first_sweep = 4;
+  std::vector<size_t> sweep_start = {0};
+  for (size_t k = 1; k < capture.frames.size(); ++k)
+    if (AngleDistance(capture.frames[k].truth_map_from_frame.theta, capture.frames[k - 1].truth_map_from_frame.theta) > M_PI / 2)
+      sweep_start.push_back(k);
+  ASSERT_GE(sweep_start.size(), 5u);
+  capture.frames.erase(capture.frames.begin() + first_sweep, capture.frames.begin() + sweep_start[3]);
+  const std::string work = NewWork("gap");
+  const MapResult r = BuildMap(capture, work, 1);
+  EXPECT_EQ(r.link.map_sizes.size(), 2u);
+  std::set<int> components;
+  for (const FramePose& p : ReadPoseTable(PosesPath(work))) components.insert(p.component);
+  EXPECT_EQ(components, (std::set<int>{0, 1}));
+  EXPECT_EQ(r.link.map_sizes[1], static_cast<size_t>(first_sweep));
+}
+
+TEST(BadInput, ANoiseFrameIsReportedAndBridged) {
+  const Capture capture = ReadCapture(CaptureDir());
+  const std::string work = NewWork("noise");
+  const int bad = 3;
+  cv::Mat noise(capture.info.camera.height, capture.info.camera.width, CV_8U);
+  cv::RNG rng(5);
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 256);
+  const std::string feat = FeaturePath(work, capture.frames[bad]);
+  fs::remove(feat);
+  WriteFeatures(feat, ExtractSift(noise, SiftOptions()));
+  MatchStageOptions o;
+  o.threads = 2;
+  const MatchStageResult m = RunMatchStage(capture, work, o);
+  EXPECT_EQ(m.pairs.unmatched, std::vector<FrameId>{bad});
+  // With 50% overlap along a sweep the frames either side of the noise do not overlap: the
+  // chain falls apart, the second part is placed by extrapolation, and loops join it again.
+  EXPECT_EQ(m.initial_poses.size(), capture.frames.size() - 1);
+  for (const FramePose& p : m.initial_poses) EXPECT_EQ(p.component, m.initial_poses[0].component);
+  const MapResult r = BuildMap(capture, work, 1);
+  EXPECT_EQ(r.link.unposed, std::vector<FrameId>{bad});
+  EXPECT_LE(r.ate.rmse_px, 1.0);
+}
+
+TEST(BadInput, AnImageOfAnotherSizeIsAFileErrorNamingIt) {
+  const fs::path copy = fs::temp_directory_path() / ("mgps_stitch_size_" + std::to_string(::getpid()));
+  fs::remove_all(copy);
+  fs::copy(CaptureDir(), copy, fs::copy_options::recursive);
+  const Capture capture = ReadCapture(copy.string());
+  const std::string image = capture.ImagePath(capture.frames[2]);
+  WriteImage(image, cv::Mat(100, 120, CV_8U, cv::Scalar(128)));
+  try {
+    RunFeatureStage(capture, (copy / "work").string(), FeatureStageOptions());
+    FAIL() << "no error for a wrong-size image";
+  } catch (const FileError& e) {
+    EXPECT_EQ(e.path(), image);
+    EXPECT_NE(std::string(e.what()).find("120x100"), std::string::npos);
+  }
+  // The mosaic renderer refuses it too, naming the file.
+  std::vector<MosaicFrame> frames = {{2, image, Sim2()}};
+  MosaicRenderer renderer(capture.info.camera, frames, MosaicOptions());
+  EXPECT_THROW(renderer.Render(1.0, cv::Rect(0, 0, 64, 64)), FileError);
+  // A missing .feat names the file and the stage to run.
+  try {
+    LoadFrameFeatures((copy / "nowork").string(), capture.frames[0]);
+    FAIL();
+  } catch (const FileError& e) {
+    EXPECT_NE(std::string(e.what()).find("run mgps features"), std::string::npos);
+  }
+}
+
+int RunCommand(const std::string& command) {
+  const int status = std::system((command + " > /dev/null 2>&1").c_str());
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+TEST(CommandLine, StagesChainOnTheSameTwoFolders) {
+  const char* bin = std::getenv("MGPS_BIN");
+  if (!bin) GTEST_SKIP() << "MGPS_BIN not set (run under ctest)";
+  const std::string m = bin, work = NewWork("cli"), cap = CaptureDir();
+  const std::string io = " --capture " + cap + " --work " + work + " --quiet --threads 2";
+  ASSERT_EQ(RunCommand(m + " match" + io), 0);
+  ASSERT_EQ(RunCommand(m + " loops" + io), 0);
+  ASSERT_EQ(RunCommand(m + " optimize" + io + " --regions 2 --region 0"), 0);
+  ASSERT_EQ(RunCommand(m + " optimize" + io + " --regions 2 --region 1"), 0);
+  ASSERT_EQ(RunCommand(m + " link" + io + " --regions 2"), 0);
+  ASSERT_EQ(RunCommand(m + " mosaic" + io + " --outlines --path --loop-edges --preview-scale 0.25"), 0);
+  EXPECT_TRUE(fs::exists(work + "/poses.csv"));
+  EXPECT_TRUE(fs::exists(work + "/mosaic/preview.png"));
+  EXPECT_EQ(cv::imread(work + "/mosaic/preview.png").channels(), 3);
+  // The BigTIFF: tiled, several levels, each smaller by two.
+  auto in = OIIO::ImageInput::open(work + "/mosaic/mosaic.tif");
+  ASSERT_TRUE(in);
+  EXPECT_EQ(in->spec().tile_width, 256);
+  int levels = 0, last_width = 0;
+  while (in->seek_subimage(levels, 0)) {
+    if (levels > 0) {
+      EXPECT_EQ(in->spec().width, (last_width + 1) / 2);
+      EXPECT_EQ(in->spec().get_int_attribute("tiff:subfiletype", 0), 1);  // REDUCEDIMAGE
+    }
+    last_width = in->spec().width;
+    ++levels;
+  }
+  EXPECT_GE(levels, 2);
+  in->close();
+  EXPECT_EQ(ReadFileBytes(work + "/mosaic/mosaic.tif").substr(0, 4), std::string("II+\0", 4));  // BigTIFF
+  // Region mismatch and a missing region are clear errors.
+  EXPECT_EQ(RunCommand(m + " link" + io + " --regions 3"), 1);
+  EXPECT_EQ(RunCommand(m + " optimize" + io + " --regions 2 --region 5"), 2);
+}
+
+}  // namespace
+}  // namespace mgps
