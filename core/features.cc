@@ -9,6 +9,7 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "core/options.h"
 
 namespace mgps {
 namespace {
@@ -41,6 +42,15 @@ bool SiftOptions::Check() const {
   if (!(edge_threshold > 0)) return fail("edge_threshold must be positive");
   if (!(sigma > 0)) return fail("sigma must be positive");
   return true;
+}
+
+void AddSiftFlags(ArgParser* p, SiftOptions* s) {
+  p->Add("downscale", &s->downscale, "scale at which SIFT runs (keypoints at full resolution)");
+  p->Add("max-features", &s->max_features, "keep at most this many strongest features (0 = all)");
+  p->Add("octave-layers", &s->octave_layers, "SIFT layers per octave");
+  p->Add("contrast-threshold", &s->contrast_threshold, "SIFT contrast threshold");
+  p->Add("edge-threshold", &s->edge_threshold, "SIFT edge threshold");
+  p->Add("sigma", &s->sigma, "SIFT base sigma");
 }
 
 FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {

@@ -12,6 +12,8 @@
 
 namespace mgps {
 
+class ArgParser;
+
 // One keypoint in full-resolution frame pixels (pixel centres at integers, x right, y down).
 struct Keypoint {
   float x = 0.0f;
@@ -51,6 +53,10 @@ struct SiftOptions {
 
   bool Check() const;
 };
+
+// Binds the SIFT flags (--downscale, --max-features, --octave-layers, --contrast-threshold,
+// --edge-threshold, --sigma) of every stage that extracts features.
+void AddSiftFlags(ArgParser* parser, SiftOptions* options);
 
 // SIFT on an 8-bit (or 16-bit, scaled down) single-channel image. Deterministic.
 FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options);

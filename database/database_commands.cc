@@ -51,12 +51,6 @@ class LazyProgress {
   std::unique_ptr<Progress> progress_;
 };
 
-void AddSiftFlags(ArgParser* p, SiftOptions* s) {
-  p->Add("downscale", &s->downscale, "scale at which SIFT runs");
-  p->Add("max-features", &s->max_features, "keep at most this many features (0 = all)");
-  p->Add("contrast-threshold", &s->contrast_threshold, "SIFT contrast threshold");
-  p->Add("edge-threshold", &s->edge_threshold, "SIFT edge threshold");
-}
 
 }  // namespace
 

@@ -128,12 +128,7 @@ int FeaturesCommand(int argc, const char* const* argv) {
               "WORK_DIR/features/<frame>.feat. Frames whose .feat is up to date are skipped.");
   p.AddRequired("capture", &capture_dir, "capture folder");
   p.AddRequired("work", &work, "work folder");
-  p.Add("downscale", &o.sift.downscale, "scale at which SIFT runs");
-  p.Add("max-features", &o.sift.max_features, "keep at most this many features (0 = all)");
-  p.Add("octave-layers", &o.sift.octave_layers, "SIFT layers per octave");
-  p.Add("contrast-threshold", &o.sift.contrast_threshold, "SIFT contrast threshold");
-  p.Add("edge-threshold", &o.sift.edge_threshold, "SIFT edge threshold");
-  p.Add("sigma", &o.sift.sigma, "SIFT base sigma");
+  AddSiftFlags(&p, &o.sift);
   p.Add("threads", &o.threads, "threads over frames (0 = all)");
   p.Add("force", &o.force, "recompute every frame");
   if (!p.Parse(argc, argv)) return 0;
