@@ -349,53 +349,5 @@ MapDatabase ReadMapDatabase(const std::string& path) {
   return db;
 }
 
-std::vector<std::pair<FrameId, Rigid2>> ReadPosesCsv(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw FileError(path, "cannot open poses file (missing?)");
-  std::string line;
-  if (!std::getline(in, line)) throw FileError(path, "empty poses file");
-  auto split = [](const std::string& s) {
-    std::vector<std::string> cells;
-    std::stringstream ss(s);
-    std::string c;
-    while (std::getline(ss, c, ',')) {
-      while (!c.empty() && (c.back() == '\r' || c.back() == ' ')) c.pop_back();
-      while (!c.empty() && c.front() == ' ') c.erase(c.begin());
-      cells.push_back(c);
-    }
-    return cells;
-  };
-  const std::vector<std::string> header = split(line);
-  int ci = -1, cx = -1, cy = -1, ct = -1;
-  for (size_t i = 0; i < header.size(); ++i) {
-    if (header[i] == "index") ci = static_cast<int>(i);
-    if (header[i] == "x") cx = static_cast<int>(i);
-    if (header[i] == "y") cy = static_cast<int>(i);
-    if (header[i] == "theta") ct = static_cast<int>(i);
-  }
-  if (ci < 0 || cx < 0 || cy < 0 || ct < 0)
-    throw FileError(path, "line 1: header must name the columns index, x, y, theta");
-  std::vector<std::pair<FrameId, Rigid2>> poses;
-  int line_no = 1;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (line.empty() || line[0] == '#') continue;
-    const std::vector<std::string> cells = split(line);
-    const int need = std::max(std::max(ci, cx), std::max(cy, ct));
-    if (static_cast<int>(cells.size()) <= need)
-      throw FileError(path, "line " + std::to_string(line_no) + ": too few columns");
-    try {
-      size_t used = 0;
-      const int index = std::stoi(cells[ci], &used);
-      const double x = std::stod(cells[cx]), y = std::stod(cells[cy]), t = std::stod(cells[ct]);
-      if (!std::isfinite(x) || !std::isfinite(y) || !std::isfinite(t)) throw std::invalid_argument("nan");
-      poses.emplace_back(index, Rigid2(t, x, y));
-    } catch (const std::exception&) {
-      throw FileError(path, "line " + std::to_string(line_no) + ": bad number");
-    }
-  }
-  if (poses.empty()) throw FileError(path, "no poses");
-  return poses;
-}
 
 }  // namespace mgps

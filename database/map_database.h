@@ -135,8 +135,5 @@ void WriteMapDatabase(const std::string& path, const MapDatabase& db);
 // version-mismatched file, or inconsistent contents (counts, group offsets, image indices).
 MapDatabase ReadMapDatabase(const std::string& path);
 
-// Reads WORK/poses.csv-style poses (header with at least index,x,y,theta; extra columns are
-// ignored) as FrameId -> map_from_frame. Throws FileError naming file and line.
-std::vector<std::pair<FrameId, Rigid2>> ReadPosesCsv(const std::string& path);
 
 }  // namespace mgps

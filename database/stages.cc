@@ -17,6 +17,7 @@
 #include "core/image_io.h"
 #include "core/log.h"
 #include "core/parallel.h"
+#include "datasets/pose_table.h"
 #include "datasets/feature_stage.h"
 #include "datasets/microgps.h"
 
@@ -100,7 +101,18 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
           pose_of[f.index] = Sim2(f.truth_scale, f.truth_map_from_frame.theta, f.truth_map_from_frame.t);
       source = "truth (" + (capture.info.truth_source.empty() ? std::string("capture") : capture.info.truth_source) + ")";
     } else {
-      for (const auto& p : ReadPosesCsv(poses)) pose_of[p.first] = Sim2(p.second);
+      // One map: the largest component (0); the others have unrelated coordinates.
+      size_t other_maps = 0;
+      for (const FramePose& p : ReadPoseTable(poses)) {
+        if (p.component != 0) {
+          ++other_maps;
+          continue;
+        }
+        pose_of[p.index] = Sim2(p.scale, p.map_from_frame.theta, p.map_from_frame.t);
+      }
+      if (other_maps)
+        LogWarning("build-db: " + std::to_string(other_maps) + " frames of " + poses +
+                   " belong to smaller maps (components > 0) and are left out");
       source = "poses " + poses;
     }
     std::vector<const FrameRecord*> frames;

@@ -9,7 +9,7 @@
 #include "core/image_io.h"
 #include "datasets/feature_stage.h"
 #include "datasets/microgps.h"
-#include "mapping/pose_table.h"
+#include "datasets/pose_table.h"
 
 namespace mgps {
 namespace fs = std::filesystem;

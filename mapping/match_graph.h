@@ -6,7 +6,7 @@
 #include <vector>
 
 #include "mapping/pairs.h"
-#include "mapping/pose_table.h"
+#include "datasets/pose_table.h"
 
 namespace mgps {
 

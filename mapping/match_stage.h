@@ -13,7 +13,7 @@
 #include "datasets/capture.h"
 #include "mapping/frame_matcher.h"
 #include "mapping/pairs.h"
-#include "mapping/pose_table.h"
+#include "datasets/pose_table.h"
 
 namespace mgps {
 

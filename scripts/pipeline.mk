@@ -4,7 +4,8 @@
 #   make -f scripts/pipeline.mk MGPS=build/mgps TEXTURE=granite AREA=0.5x0.5 OUT=demo/granite
 #
 # synth (database, test) -> features -> match -> loops -> optimize -> link (poses.csv) -> mosaic
-#   -> build-db (map-DIMS.mgpsdb) -> locate (results-DIMS.csv) -> eval -> report
+#   -> build-db (RUN/map.mgpsdb) -> locate (RUN/results.csv) -> eval -> report
+# RUN = OUT/run-DIMS[-VARIANT]; REGIONS=4 cuts the map into regions optimized as parallel jobs.
 MGPS ?= build/mgps
 TEXTURE ?= asphalt
 AREA ?= 1.0x1.0
@@ -43,7 +44,7 @@ POSES_FLAG := $(if $(filter truth,$(POSES)),--poses truth,)
 BASIS_FLAG := $(if $(BASIS),--basis $(BASIS),)
 MAP_DEPS := $(if $(filter truth,$(POSES)),$(WORK)/features/settings.txt,$(WORK)/poses.csv)
 
-.PHONY: all capture features map database locate eval report
+.PHONY: all capture features database locate eval report
 all: report
 	@echo
 	@echo "mgps pipeline outputs ($(TEXTURE), $(AREA) m, seed $(SEED), $(DIMS) dims, $(POSES) poses):"
@@ -51,13 +52,13 @@ all: report
 	@echo "  test session     : $(TEST)/ (another day: other path, exposure, wear, leaves)"
 	@echo "  features         : $(WORK)/features/, $(TEST_WORK)/features/"
 	@echo "  map              : $(WORK)/poses.csv, mosaic $(WORK)/mosaic/preview.png and mosaic.tif"
+	@echo "                     (the map's poses are $(POSES); docs/mapping.md)"
 	@echo "  database         : $(DB)"
 	@echo "  localization     : $(RUN)/results.csv"
 	@echo "  report           : $(RUN)/report/report.html  <- open this"
 
 capture: $(DATABASE)/frames.csv $(TEST)/frames.csv
 features: $(WORK)/features/settings.txt $(TEST_WORK)/features/settings.txt
-map: $(WORK)/poses.csv $(WORK)/mosaic/preview.png
 database: $(DB)
 locate: $(RUN)/results.csv
 eval: $(RUN)/eval/eval.json
@@ -75,21 +76,10 @@ $(WORK)/features/settings.txt: $(DATABASE)/frames.csv
 $(TEST_WORK)/features/settings.txt: $(TEST)/frames.csv
 	$(MGPS) features --capture $(TEST) --work $(TEST_WORK) --threads $(THREADS)
 
-# Mapping (docs/mapping.md): one region here; scripts/mapping.mk runs regions as parallel jobs.
-$(WORK)/graph/sequential.pairs: $(WORK)/features/settings.txt
-	$(MGPS) match --capture $(DATABASE) --work $(WORK) --threads $(THREADS)
-
-$(WORK)/graph/loops.pairs: $(WORK)/graph/sequential.pairs
-	$(MGPS) loops --capture $(DATABASE) --work $(WORK) --threads $(THREADS)
-
-$(WORK)/regions/0.poses: $(WORK)/graph/loops.pairs
-	$(MGPS) optimize --capture $(DATABASE) --work $(WORK)
-
-$(WORK)/poses.csv: $(WORK)/regions/0.poses
-	$(MGPS) link --capture $(DATABASE) --work $(WORK)
-
-$(WORK)/mosaic/preview.png: $(WORK)/poses.csv
-	$(MGPS) mosaic --capture $(DATABASE) --work $(WORK) --threads $(THREADS) --outlines
+# Mapping and stitching (match, loops, optimize per region, link, mosaic): scripts/mapping.mk.
+CAPTURE := $(DATABASE)
+MAP_THREADS := $(THREADS)
+include $(dir $(lastword $(MAKEFILE_LIST)))mapping.mk
 
 $(DB): $(MAP_DEPS)
 	$(MGPS) build-db --capture $(DATABASE) --work $(WORK) $(POSES_FLAG) $(BASIS_FLAG) \
@@ -104,7 +94,7 @@ $(RUN)/eval/eval.json: $(RUN)/results.csv
 	  --test-capture $(TEST) --test-work $(TEST_WORK) --out $(RUN)/eval --dims $(DIMS) \
 	  --label $(TEXTURE) --variant "$(VARIANT)" --threads $(THREADS)
 
-$(RUN)/report/report.html: $(RUN)/eval/eval.json $(if $(filter mapped,$(POSES)),$(WORK)/mosaic/preview.png)
+$(RUN)/report/report.html: $(RUN)/eval/eval.json $(if $(filter mapped,$(POSES)),$(WORK)/mosaic/mosaic.tif)
 	$(MGPS) report --eval $(RUN)/eval --out $(RUN)/report \
 	  --heatmap "$$(ls $(RUN)/debug/*.png 2>/dev/null | head -n 1)" \
 	  --title "mgps $(TEXTURE), $(DIMS) dims$(if $(VARIANT), ($(VARIANT)))"

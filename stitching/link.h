@@ -13,7 +13,7 @@
 
 #include "datasets/capture.h"
 #include "mapping/pairs.h"
-#include "mapping/pose_table.h"
+#include "datasets/pose_table.h"
 #include "stitching/bundle.h"
 #include "stitching/regions.h"
 

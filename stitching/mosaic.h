@@ -21,7 +21,7 @@
 #include "core/rigid2.h"
 #include "datasets/capture.h"
 #include "mapping/pairs.h"
-#include "mapping/pose_table.h"
+#include "datasets/pose_table.h"
 
 namespace mgps {
 

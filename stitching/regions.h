@@ -11,7 +11,7 @@
 #include <vector>
 
 #include "datasets/capture.h"
-#include "mapping/pose_table.h"
+#include "datasets/pose_table.h"
 #include "stitching/bundle.h"
 
 namespace mgps {

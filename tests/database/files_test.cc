@@ -11,6 +11,7 @@
 #include "core/features.h"
 #include "database/map_database.h"
 #include "database/pca.h"
+#include "datasets/pose_table.h"
 #include "database/sampling.h"
 
 namespace mgps {
@@ -197,15 +198,16 @@ TEST_F(DatabaseFiles, BadFilesAreRejected) {
 }
 
 TEST_F(DatabaseFiles, PosesCsv) {
-  WriteFileAtomic(D("poses.csv"), "index,x,y,theta,region\n0,1.5,2.5,0.1,0\n3,-4,5,-3,1\n");
-  const auto p = ReadPosesCsv(D("poses.csv"));
+  WriteFileAtomic(D("poses.csv"), "index,x,y,theta,component\n0,1.5,2.5,0.1,0\n3,-4,5,-3,1\n");
+  const auto p = ReadPoseTable(D("poses.csv"));
   ASSERT_EQ(p.size(), 2u);
-  EXPECT_EQ(p[1].first, 3);
-  EXPECT_DOUBLE_EQ(p[1].second.t.x(), -4.0);
+  EXPECT_EQ(p[1].index, 3);
+  EXPECT_DOUBLE_EQ(p[1].map_from_frame.t.x(), -4.0);
+  EXPECT_EQ(p[1].component, 1);
   WriteFileAtomic(D("bad.csv"), "index,x,y\n0,1,2\n");
-  ExpectRejected([&] { ReadPosesCsv(D("bad.csv")); }, D("bad.csv"), "theta");
+  ExpectRejected([&] { ReadPoseTable(D("bad.csv")); }, D("bad.csv"), "theta");
   WriteFileAtomic(D("bad2.csv"), "index,x,y,theta\n0,1,zz,2\n");
-  ExpectRejected([&] { ReadPosesCsv(D("bad2.csv")); }, D("bad2.csv"), "line 2");
+  ExpectRejected([&] { ReadPoseTable(D("bad2.csv")); }, D("bad2.csv"), "line 2");
 }
 
 }  // namespace

@@ -14,7 +14,7 @@
 #include "mapping/loop_closure.h"
 #include "mapping/match_graph.h"
 #include "mapping/pairs.h"
-#include "mapping/pose_table.h"
+#include "datasets/pose_table.h"
 
 namespace mgps {
 namespace {

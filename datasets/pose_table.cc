@@ -1,4 +1,4 @@
-#include "mapping/pose_table.h"
+#include "datasets/pose_table.h"
 
 #include <cstdio>
 #include <cstdlib>
