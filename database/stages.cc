@@ -232,7 +232,11 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
       LogWarning("locate: the capture has " + Num(camera->mm_per_px, 4) + " mm/px, the map " +
                  Num(db.mm_per_px, 4) + ": feature scales will not match");
     for (const FrameRecord& f : capture.frames) queries.push_back({f.file, capture.ImagePath(f), &f});
-    summary.has_truth = capture.HasTruth();
+    // The truth is comparable only with a map built in the truth's frame; a mapped map has its
+    // own origin (mgps eval aligns the two).
+    summary.has_truth = capture.HasTruth() && db.source.rfind("truth", 0) == 0;
+    if (capture.HasTruth() && !summary.has_truth)
+      LogInfo("locate: the map's poses are not the truth's frame; compare with the truth through mgps eval");
   }
   summary.queries = queries.size();
 

@@ -17,6 +17,7 @@
 #include "core/parallel.h"
 #include "datasets/capture.h"
 #include "datasets/feature_stage.h"
+#include "stitching/ate.h"
 
 namespace mgps {
 namespace fs = std::filesystem;
@@ -60,6 +61,7 @@ EvalResult RunEvalStage(const EvalStageOptions& o, const ProgressCallback& progr
   // The map.
   std::unique_ptr<MapView> map;
   Capture map_capture;
+  Rigid2 map_from_truth;  // identity when the map is in the truth's frame
   if (!o.capture.empty()) {
     map_capture = ReadCapture(o.capture);
     std::string poses = o.poses;
@@ -70,6 +72,25 @@ EvalResult RunEvalStage(const EvalStageOptions& o, const ProgressCallback& progr
     }
     map = MapView::FromCapture(map_capture, o.work, poses);
     s.mm_per_px = map_capture.info.camera.mm_per_px;
+    // A mapped map has its own origin: align it to the truth once (SE(2) over the map frames,
+    // as the ATE does) so that query errors measure localization, not the map's gauge.
+    if (poses != "truth" && map_capture.info.truth_source == "synthetic" && map_capture.HasTruth()) {
+      std::map<FrameId, const FrameRecord*> by_id;
+      for (const FrameRecord& f : map_capture.frames) by_id[f.index] = &f;
+      std::vector<Sim2> estimate, truth;
+      for (size_t k = 0; k < map->size(); ++k) {
+        const FrameRecord* f = by_id.at(map->image(k).id);
+        const MapView::Image& m = map->image(k);
+        estimate.push_back(Sim2(m.scale, m.map_from_frame.theta, m.map_from_frame.t));
+        truth.push_back(Sim2(f->truth_scale, f->truth_map_from_frame.theta, f->truth_map_from_frame.t));
+      }
+      if (estimate.size() >= 2) {
+        const AteResult ate = ComputeAte(estimate, truth,
+                                         Eigen::Vector2d(0.5 * (map->width() - 1), 0.5 * (map->height() - 1)));
+        map_from_truth = ate.truth_from_estimate.Inverse();
+        s.map_ate_rmse_px = ate.rmse_px;
+      }
+    }
   } else {
     map = MapView::FromMicroGps(o.microgps, o.sift);
   }
@@ -128,10 +149,12 @@ EvalResult RunEvalStage(const EvalStageOptions& o, const ProgressCallback& progr
       const FrameRecord* f = sources[i].frame;
       if (f && f->has_truth && test.info.truth_source == "synthetic") {
         q.has_truth = true;
-        q.truth_map_from_frame = f->truth_map_from_frame;
+        // The truth in the map's frame; it may carry a scale (camera height): compare at the
+        // frame centre.
+        const Sim2 truth = Sim2(map_from_truth) *
+                           Sim2(f->truth_scale, f->truth_map_from_frame.theta, f->truth_map_from_frame.t);
+        q.truth_map_from_frame = truth.ToRigid();
         if (q.outcome.localized) {
-          // The truth may carry a scale (camera height); compare at the frame centre.
-          const Sim2 truth(f->truth_scale, f->truth_map_from_frame.theta, f->truth_map_from_frame.t);
           q.error_px = (q.outcome.map_from_frame * centre - truth * centre).norm();
           q.error_deg = AngleDistance(q.outcome.map_from_frame.theta, truth.theta) * 180.0 / M_PI;
           q.truly_correct = q.error_px <= o.truth_translation_px && q.error_deg <= o.truth_rotation_deg;
@@ -257,6 +280,7 @@ void WriteEvalJson(const std::string& path, const EvalResult& result) {
   j["frame_width"] = s.frame_width;
   j["frame_height"] = s.frame_height;
   j["has_truth"] = s.has_truth;
+  j["map_ate_rmse_px"] = s.map_ate_rmse_px;
   if (s.has_truth) {
     j["truth"] = {{"correct", s.truly_correct},
                   {"wrong_localized", s.wrong_localized},

@@ -61,6 +61,7 @@ struct QueryEvaluation {
   Coherence coherence = Coherence::kUnknown;
   // Truth (when the query has it): error of the prediction and whether it is correct.
   bool has_truth = false;
+  // The truth pose, in the map's frame (a mapped map is aligned to the truth first).
   Rigid2 truth_map_from_frame;
   double error_px = -1;
   double error_deg = -1;
@@ -86,6 +87,8 @@ struct EvalSummary {
   double median_error_px = -1;  // of truly correct queries
   double median_error_deg = -1;
   double mm_per_px = 0.16;
+  // ATE of the map against the truth after alignment (-1: the map is the truth's frame).
+  double map_ate_rmse_px = -1;
   StepTimes mean_times_ms;
   int frame_width = 0, frame_height = 0;
 };

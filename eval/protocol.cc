@@ -24,15 +24,15 @@ std::unique_ptr<MapView> MapView::FromCapture(const Capture& capture, const std:
                              const std::string& poses_csv) {
   std::vector<Image> images;
   std::vector<std::string> feature_paths;
-  auto add = [&](const FrameRecord& f, const Rigid2& pose) {
-    images.push_back({f.index, f.file, pose});
+  auto add = [&](const FrameRecord& f, const Rigid2& pose, double scale) {
+    images.push_back({f.index, f.file, pose, scale});
     feature_paths.push_back(FeaturePath(work_dir, f));
   };
   if (poses_csv == "truth") {
     if (!capture.HasTruth())
       throw FileError(capture.dir, "capture has no ground truth poses for the map");
     for (const FrameRecord& f : capture.frames)
-      add(f, Sim2(f.truth_scale, f.truth_map_from_frame.theta, f.truth_map_from_frame.t).ToRigid());
+      add(f, f.truth_map_from_frame, f.truth_scale);
   } else {
     std::map<FrameId, const FrameRecord*> by_id;
     for (const FrameRecord& f : capture.frames) by_id[f.index] = &f;
@@ -40,7 +40,7 @@ std::unique_ptr<MapView> MapView::FromCapture(const Capture& capture, const std:
       auto it = by_id.find(p.index);
       if (it == by_id.end())
         throw FileError(poses_csv, "frame " + std::to_string(p.index) + " is not in the capture");
-      add(*it->second, p.map_from_frame);
+      add(*it->second, p.map_from_frame, p.scale);
     }
   }
   for (const std::string& p : feature_paths)

@@ -26,6 +26,8 @@ class MapView {
     FrameId id = 0;
     std::string name;  // for reports
     Rigid2 map_from_frame;
+    // Scale of the frame in the map (camera height; mapping estimates it, 1 when unknown).
+    double scale = 1.0;
   };
   // load(k) returns the full features of image k (ideal pixels); called at most once per image.
   MapView(std::vector<Image> images, int width, int height,
