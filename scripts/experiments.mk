@@ -24,7 +24,7 @@ PIPE = $(MAKE) --no-print-directory -f scripts/pipeline.mk MGPS=$(MGPS) AREA=$(A
 empty :=
 space := $(empty) $(empty)
 comma := ,
-join = $(subst $(space),$(comma),$(strip $(1)))
+commas = $(subst $(space),$(comma),$(strip $(1)))
 
 T1 := $(EXP)/table1
 T2 := $(EXP)/table2
@@ -42,7 +42,7 @@ $(T1)/%/run-16/eval/eval.json: $(T1)/%/run-8/eval/eval.json
 	$(PIPE) TEXTURE=$* OUT=$(T1)/$* DIMS=16 report
 T1_EVALS := $(foreach t,$(TEXTURES),$(T1)/$(t)/run-8/eval/eval.json $(T1)/$(t)/run-16/eval/eval.json)
 $(T1)/summary.md: $(T1_EVALS)
-	$(MGPS) report --summary $(call join,$^) --out $(T1) \
+	$(MGPS) report --summary $(call commas,$^) --out $(T1) \
 	  --title "mgps on synthetic ground: success per texture (layout of the paper's Table 1)"
 
 # Table 2: a PCA basis trained on each texture and on the union, crossed with every texture's
@@ -50,7 +50,7 @@ $(T1)/summary.md: $(T1_EVALS)
 $(T2)/basis-%.pca: $(T1)/%/run-16/eval/eval.json
 	$(MGPS) pca --captures $(T1)/$*/database --out $@ --threads $(THREADS)
 $(T2)/basis-union.pca: $(foreach t,$(TEXTURES),$(T1)/$(t)/run-16/eval/eval.json)
-	$(MGPS) pca --captures $(call join,$(foreach t,$(TEXTURES),$(T1)/$(t)/database)) --out $@ --threads $(THREADS)
+	$(MGPS) pca --captures $(call commas,$(foreach t,$(TEXTURES),$(T1)/$(t)/database)) --out $@ --threads $(THREADS)
 BASES := $(TEXTURES) union
 define table2_cell
 $(T2)/cells/$(1)--$(2).stamp: $(T2)/basis-$(2).pca $(T1)/$(1)/run-16/eval/eval.json
@@ -60,7 +60,7 @@ endef
 $(foreach t,$(TEXTURES),$(foreach b,$(BASES),$(eval $(call table2_cell,$(t),$(b)))))
 T2_CELLS := $(foreach t,$(TEXTURES),$(foreach b,$(BASES),$(T2)/cells/$(t)--$(b).stamp))
 $(T2)/summary.md: $(T2_CELLS)
-	$(MGPS) report --summary $(call join,$(foreach t,$(TEXTURES),$(foreach b,$(BASES),$(T1)/$(t)/run-16-basis_$(b)/eval/eval.json))) \
+	$(MGPS) report --summary $(call commas,$(foreach t,$(TEXTURES),$(foreach b,$(BASES),$(T1)/$(t)/run-16-basis_$(b)/eval/eval.json))) \
 	  --matrix --out $(T2) --title "mgps: success (16 dims) per texture and PCA basis (layout of the paper's Table 2)"
 
 # Robustness: success against the occluded fraction and the motion blur length, on one map.
@@ -74,8 +74,8 @@ endef
 $(foreach o,$(OCCLUSIONS),$(eval $(call robust_cell,occluded,$(o),--occluded-fraction $(o))))
 $(foreach b,$(BLURS),$(eval $(call robust_cell,blur,$(b),--motion-blur-px $(b))))
 $(RB)/occlusion/summary.md: $(foreach o,$(OCCLUSIONS),$(RB)/cells/occluded-$(o).stamp)
-	$(MGPS) report --summary $(call join,$(foreach o,$(OCCLUSIONS),$(RB)/map/run-16-occluded_$(o)/eval/eval.json)) \
+	$(MGPS) report --summary $(call commas,$(foreach o,$(OCCLUSIONS),$(RB)/map/run-16-occluded_$(o)/eval/eval.json)) \
 	  --matrix --out $(RB)/occlusion --title "mgps: success against the occluded fraction of a frame"
 $(RB)/blur/summary.md: $(foreach b,$(BLURS),$(RB)/cells/blur-$(b).stamp)
-	$(MGPS) report --summary $(call join,$(foreach b,$(BLURS),$(RB)/map/run-16-blur_$(b)/eval/eval.json)) \
+	$(MGPS) report --summary $(call commas,$(foreach b,$(BLURS),$(RB)/map/run-16-blur_$(b)/eval/eval.json)) \
 	  --matrix --out $(RB)/blur --title "mgps: success against motion blur length (px)"

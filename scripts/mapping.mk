@@ -28,7 +28,7 @@ loops: $(WORK)/graph/loops.pairs
 optimize: $(REGION_POSES)
 link: $(WORK)/poses.csv
 
-$(WORK)/graph/sequential.pairs: $(WORK)/features/settings.txt $(MGPS)
+$(WORK)/graph/sequential.pairs: $(WORK)/features/settings.txt
 	$(MGPS) match $(MAP_IO) $(MATCH_FLAGS)
 
 $(WORK)/graph/loops.pairs: $(WORK)/graph/sequential.pairs

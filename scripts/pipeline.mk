@@ -64,10 +64,10 @@ locate: $(RUN)/results.csv
 eval: $(RUN)/eval/eval.json
 report: $(RUN)/report/report.html
 
-$(DATABASE)/frames.csv: $(MGPS)
+$(DATABASE)/frames.csv:
 	$(MGPS) synth $(SYNTH_FLAGS) --session database --out $(DATABASE)
 
-$(TEST)/frames.csv: $(MGPS)
+$(TEST)/frames.csv:
 	$(MGPS) synth $(SYNTH_FLAGS) --session test --test-frames $(TEST_FRAMES) $(TEST_FLAGS) --out $(TEST)
 
 $(WORK)/features/settings.txt: $(DATABASE)/frames.csv
