@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "datasets/feature_stage.h"
+#include "datasets/microgps.h"
 #include "datasets/synth.h"
 #include "core/binary_io.h"
 #include "core/image_io.h"
@@ -81,6 +82,28 @@ TEST_F(ProtocolTest, PassesTheTruePoseAndFlagsShiftedOnes) {
     EXPECT_EQ(turned.reason, "rotation") << f.file;
   }
   EXPECT_GE(checked, 2);
+}
+
+// The same check with the map given in the public Micro-GPS layout (database.txt + images).
+TEST_F(ProtocolTest, WorksOnAMicroGpsLayoutMap) {
+  ExportMicroGpsOptions e;
+  e.capture = map_->dir;
+  e.out = (root_ / "microgps").string();
+  ExportMicroGps(e);
+  const std::unique_ptr<MapView> map = MapView::FromMicroGps(e.out, SiftOptions());
+  ASSERT_EQ(map->size(), map_->frames.size());
+  int passed = 0;
+  for (const FrameRecord& f : test_->frames) {
+    // Micro-GPS images carry no calibration: the query features are taken as they are too.
+    FeatureSet query = ExtractSift(ReadGrayImage(test_->ImagePath(f)), SiftOptions());
+    const ProtocolVerdict v = VerifyPrediction(query, f.truth_map_from_frame, *map, ProtocolOptions());
+    if (v.map_image < 0) continue;
+    passed += v.pass;
+    Rigid2 shifted = f.truth_map_from_frame;
+    shifted.t.y() += 45.0;
+    EXPECT_FALSE(VerifyPrediction(query, shifted, *map, ProtocolOptions()).pass) << f.file;
+  }
+  EXPECT_GE(passed, 2);
 }
 
 // Results written by hand: the truth for most queries, one shifted by 40 px, one not localized;
