@@ -3,7 +3,9 @@
 #include <atomic>
 #include <cstdio>
 #include <iostream>
+#include <iomanip>
 #include <mutex>
+#include <sstream>
 
 namespace mgps {
 namespace {
@@ -46,6 +48,12 @@ std::string FormatDuration(double seconds) {
     std::snprintf(buf, sizeof(buf), "%dh%02dm", int(seconds) / 3600, (int(seconds) / 60) % 60);
   }
   return buf;
+}
+
+std::string FormatFixed(double v, int digits) {
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(digits) << v;
+  return s.str();
 }
 
 }  // namespace mgps

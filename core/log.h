@@ -19,4 +19,7 @@ void LogSummary(const std::string& text);
 // "1m23s", "4.2s".
 std::string FormatDuration(double seconds);
 
+// v with `digits` decimals ("%.*f"), for summaries, CSV and reports.
+std::string FormatFixed(double v, int digits);
+
 }  // namespace mgps

@@ -15,12 +15,6 @@
 namespace mgps {
 namespace {
 
-std::string Fixed(double v, int digits) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
-  return buf;
-}
-
 std::vector<std::string> SplitList(const std::string& text) {
   std::vector<std::string> out;
   std::stringstream ss(text);
@@ -80,8 +74,8 @@ int PcaCommand(int argc, const char* const* argv) {
   progress.Finish();
   WritePcaBasis(out, basis);
   LogSummary("pca: " + std::to_string(s.samples) + " descriptors from " + std::to_string(s.frames) +
-             " frames, variance kept by 8 / 16 dims " + Fixed(100 * s.variance_8, 1) + "% / " +
-             Fixed(100 * s.variance_16, 1) + "% -> " + out);
+             " frames, variance kept by 8 / 16 dims " + FormatFixed(100 * s.variance_8, 1) + "% / " +
+             FormatFixed(100 * s.variance_16, 1) + "% -> " + out);
   return 0;
 }
 
@@ -116,8 +110,8 @@ int BuildDbCommand(int argc, const char* const* argv) {
   const double kb = s.file_bytes / 1024.0;
   LogSummary("build-db: " + std::to_string(s.images) + " images, " + std::to_string(s.features) +
              " features (" + std::to_string(s.reused_feature_files) + " feature files reused), " +
-             Fixed(kb, 1) + " KiB = " + Fixed(kb / std::max<size_t>(s.images, 1), 2) + " KiB per image, " +
-             (s.area_m2 > 0 ? Fixed(kb / s.area_m2, 1) + " KiB per m^2 (" + Fixed(s.area_m2, 3) + " m^2)"
+             FormatFixed(kb, 1) + " KiB = " + FormatFixed(kb / std::max<size_t>(s.images, 1), 2) + " KiB per image, " +
+             (s.area_m2 > 0 ? FormatFixed(kb / s.area_m2, 1) + " KiB per m^2 (" + FormatFixed(s.area_m2, 3) + " m^2)"
                             : std::string("area unknown")) +
              ", " + FormatDuration(s.seconds) + " -> " + s.out);
   return 0;
@@ -164,16 +158,16 @@ int LocateCommand(int argc, const char* const* argv) {
   progress.Finish();
   const LocateTimings& t = s.mean;
   std::string line = "locate: " + std::to_string(s.localized) + " of " + std::to_string(s.queries) +
-                     " localized (" + Fixed(100.0 * s.localized / std::max<size_t>(s.queries, 1), 1) + "%)";
+                     " localized (" + FormatFixed(100.0 * s.localized / std::max<size_t>(s.queries, 1), 1) + "%)";
   if (s.has_truth)
     line += ", correct " + std::to_string(s.correct) + " (" +
-            Fixed(100.0 * s.correct / std::max<size_t>(s.queries, 1), 1) + "%), wrong localized " +
-            std::to_string(s.wrong_localized) + ", median error " + Fixed(s.median_error_px, 2) + " px";
-  line += "; db load " + Fixed(s.load_seconds * 1e3, 0) + " ms + index " + Fixed(s.index_seconds * 1e3, 0) +
-          " ms; per query ms: features " + Fixed(t.features * 1e3, 1) + ", projection " +
-          Fixed(t.projection * 1e3, 2) + ", search " + Fixed(t.search * 1e3, 1) + ", voting " +
-          Fixed(t.voting * 1e3, 2) + ", ransac " + Fixed(t.ransac * 1e3, 2) + ", total " + Fixed(t.total * 1e3, 1) +
-          "; wall " + Fixed(s.wall_seconds * 1e3 / std::max<size_t>(s.queries, 1), 1) + " ms/query";
+            FormatFixed(100.0 * s.correct / std::max<size_t>(s.queries, 1), 1) + "%), wrong localized " +
+            std::to_string(s.wrong_localized) + ", median error " + FormatFixed(s.median_error_px, 2) + " px";
+  line += "; db load " + FormatFixed(s.load_seconds * 1e3, 0) + " ms + index " + FormatFixed(s.index_seconds * 1e3, 0) +
+          " ms; per query ms: features " + FormatFixed(t.features * 1e3, 1) + ", projection " +
+          FormatFixed(t.projection * 1e3, 2) + ", search " + FormatFixed(t.search * 1e3, 1) + ", voting " +
+          FormatFixed(t.voting * 1e3, 2) + ", ransac " + FormatFixed(t.ransac * 1e3, 2) + ", total " + FormatFixed(t.total * 1e3, 1) +
+          "; wall " + FormatFixed(s.wall_seconds * 1e3 / std::max<size_t>(s.queries, 1), 1) + " ms/query";
   LogSummary(line + (o.out.empty() ? "" : " -> " + o.out));
   return 0;
 }

@@ -28,12 +28,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
-std::string Num(double v, int digits) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
-  return buf;
-}
-
 std::string CsvField(const std::string& s) {
   if (s.find_first_of(",\"\n") == std::string::npos) return s;
   std::string q = "\"";
@@ -229,8 +223,8 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
     width = camera->width;
     height = camera->height;
     if (std::abs(camera->mm_per_px - db.mm_per_px) > 1e-3 * db.mm_per_px)
-      LogWarning("locate: the capture has " + Num(camera->mm_per_px, 4) + " mm/px, the map " +
-                 Num(db.mm_per_px, 4) + ": feature scales will not match");
+      LogWarning("locate: the capture has " + FormatFixed(camera->mm_per_px, 4) + " mm/px, the map " +
+                 FormatFixed(db.mm_per_px, 4) + ": feature scales will not match");
     for (const FrameRecord& f : capture.frames) queries.push_back({f.file, capture.ImagePath(f), &f});
     // The truth is comparable only with a map built in the truth's frame; a mapped map has its
     // own origin (mgps eval aligns the two).
@@ -275,8 +269,8 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
     csv << CsvField(queries[i].shown) << "," << (r.localized ? 1 : 0);
     if (r.localized) {
       const Rigid2& m = r.map_from_frame;
-      csv << "," << Num(m.t.x(), 3) << "," << Num(m.t.y(), 3) << "," << Num(m.theta, 6) << ","
-          << Num(m.t.x() * db.mm_per_px, 3) << "," << Num(m.t.y() * db.mm_per_px, 3);
+      csv << "," << FormatFixed(m.t.x(), 3) << "," << FormatFixed(m.t.y(), 3) << "," << FormatFixed(m.theta, 6) << ","
+          << FormatFixed(m.t.x() * db.mm_per_px, 3) << "," << FormatFixed(m.t.y() * db.mm_per_px, 3);
       if (geo) {
         // Map x axis at azimuth az (clockwise from north), map y 90 degrees clockwise from it.
         const double az = db.geo_anchor->azimuth_deg * M_PI / 180.0;
@@ -287,7 +281,7 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
         geo->Reverse(east, north, 0.0, lat, lon, h);
         double heading = std::fmod(db.geo_anchor->azimuth_deg + m.theta * 180.0 / M_PI, 360.0);
         if (heading < 0) heading += 360.0;
-        csv << "," << Num(lat, 9) << "," << Num(lon, 9) << "," << Num(heading, 4);
+        csv << "," << FormatFixed(lat, 9) << "," << FormatFixed(lon, 9) << "," << FormatFixed(heading, 4);
       } else {
         csv << ",,,";
       }
@@ -295,10 +289,10 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
       csv << ",,,,,,,,";
     }
     csv << "," << r.features << "," << r.matches << "," << r.peak_votes << "," << r.second_peak_votes << ","
-        << r.inliers << "," << r.second_inliers << "," << Num(r.rms_px, 3) << "," << Num(r.confidence, 4) << ","
-        << Num(r.log10_nfa, 1) << "," << CsvField(r.reason);
+        << r.inliers << "," << r.second_inliers << "," << FormatFixed(r.rms_px, 3) << "," << FormatFixed(r.confidence, 4) << ","
+        << FormatFixed(r.log10_nfa, 1) << "," << CsvField(r.reason);
     const LocateTimings& t = r.timings;
-    for (double s : {t.features, t.projection, t.search, t.voting, t.ransac, t.total}) csv << "," << Num(s * 1e3, 2);
+    for (double s : {t.features, t.projection, t.search, t.voting, t.ransac, t.total}) csv << "," << FormatFixed(s * 1e3, 2);
     summary.mean.features += t.features;
     summary.mean.projection += t.projection;
     summary.mean.search += t.search;
@@ -313,7 +307,7 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
         PoseError(r.map_from_frame, Sim2(f.truth_scale, f.truth_map_from_frame.theta, f.truth_map_from_frame.t),
                   width, height, &e_px, &e_rad);
         const bool ok = e_px <= 30.0 && e_rad <= 1.5 * M_PI / 180.0;
-        csv << "," << Num(e_px, 3) << "," << Num(e_rad * 180.0 / M_PI, 4) << "," << (ok ? 1 : 0);
+        csv << "," << FormatFixed(e_px, 3) << "," << FormatFixed(e_rad * 180.0 / M_PI, 4) << "," << (ok ? 1 : 0);
         if (ok) {
           ++summary.correct;
           errors.push_back(e_px);

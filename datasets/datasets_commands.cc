@@ -33,12 +33,6 @@ void ParseArea(const std::string& text, double* w, double* h) {
   if (b.empty() || *end) throw UsageError("--area: bad height '" + b + "'");
 }
 
-std::string Fixed(double v, int digits) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
-  return buf;
-}
-
 }  // namespace
 
 int SynthCommand(int argc, const char* const* argv) {
@@ -115,7 +109,7 @@ int SynthCommand(int argc, const char* const* argv) {
   const double s = progress.elapsed_seconds();
   LogSummary("synth: wrote " + std::to_string(c.frames.size()) + " frames (" +
              std::to_string(o.width) + "x" + std::to_string(o.height) + ") to " + out + " in " +
-             FormatDuration(s) + " (" + Fixed(c.frames.size() / std::max(s, 1e-9), 2) + " frames/s)");
+             FormatDuration(s) + " (" + FormatFixed(c.frames.size() / std::max(s, 1e-9), 2) + " frames/s)");
   return 0;
 }
 
@@ -140,8 +134,8 @@ int FeaturesCommand(int argc, const char* const* argv) {
   progress.Finish();
   LogSummary("features: " + std::to_string(s.extracted) + " extracted, " +
              std::to_string(s.skipped) + " up to date, " +
-             (s.extracted ? Fixed(double(s.keypoints) / s.extracted, 0) : std::string("0")) +
-             " keypoints per frame, " + Fixed(s.extracted / std::max(s.seconds, 1e-9), 2) +
+             (s.extracted ? FormatFixed(double(s.keypoints) / s.extracted, 0) : std::string("0")) +
+             " keypoints per frame, " + FormatFixed(s.extracted / std::max(s.seconds, 1e-9), 2) +
              " frames/s -> " + (fs::path(work) / "features").string());
   return 0;
 }

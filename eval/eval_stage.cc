@@ -13,6 +13,7 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "core/log.h"
 #include "core/image_io.h"
 #include "core/parallel.h"
 #include "datasets/capture.h"
@@ -210,12 +211,6 @@ EvalResult RunEvalStage(const EvalStageOptions& o, const ProgressCallback& progr
 
 namespace {
 
-std::string Num(double v, int digits) {
-  std::ostringstream s;
-  s << std::fixed << std::setprecision(digits) << v;
-  return s.str();
-}
-
 const char* CoherenceName(Coherence c) {
   switch (c) {
     case Coherence::kCoherent: return "coherent";
@@ -234,31 +229,31 @@ void WriteEvalCsv(const std::string& path, const EvalResult& result) {
   for (const QueryEvaluation& q : result.queries) {
     csv << '"' << q.outcome.image << '"' << "," << (q.outcome.localized ? 1 : 0) << ",";
     if (q.outcome.localized) {
-      csv << Num(q.outcome.map_from_frame.t.x(), 3) << "," << Num(q.outcome.map_from_frame.t.y(), 3) << ","
-          << Num(q.outcome.map_from_frame.theta, 6) << ",";
+      csv << FormatFixed(q.outcome.map_from_frame.t.x(), 3) << "," << FormatFixed(q.outcome.map_from_frame.t.y(), 3) << ","
+          << FormatFixed(q.outcome.map_from_frame.theta, 6) << ",";
     } else {
       csv << ",,,";
     }
     if (q.protocol) {
       const ProtocolVerdict& v = *q.protocol;
-      csv << (v.pass ? 1 : 0) << "," << v.reason << "," << v.map_image << "," << Num(v.overlap, 3) << ","
-          << v.correspondences << "," << Num(v.translation_px, 3) << "," << Num(v.rotation_deg, 4) << ",";
+      csv << (v.pass ? 1 : 0) << "," << v.reason << "," << v.map_image << "," << FormatFixed(v.overlap, 3) << ","
+          << v.correspondences << "," << FormatFixed(v.translation_px, 3) << "," << FormatFixed(v.rotation_deg, 4) << ",";
     } else {
       csv << "0,not localized,,,,,,";
     }
     csv << CoherenceName(q.coherence) << ",";
     if (q.has_truth) {
-      csv << Num(q.truth_map_from_frame.t.x(), 3) << "," << Num(q.truth_map_from_frame.t.y(), 3) << ","
-          << Num(q.truth_map_from_frame.theta, 6) << ",";
+      csv << FormatFixed(q.truth_map_from_frame.t.x(), 3) << "," << FormatFixed(q.truth_map_from_frame.t.y(), 3) << ","
+          << FormatFixed(q.truth_map_from_frame.theta, 6) << ",";
       if (q.outcome.localized) {
-        csv << Num(q.error_px, 3) << "," << Num(q.error_deg, 4) << "," << (q.truly_correct ? 1 : 0);
+        csv << FormatFixed(q.error_px, 3) << "," << FormatFixed(q.error_deg, 4) << "," << (q.truly_correct ? 1 : 0);
       } else {
         csv << ",,0";
       }
     } else {
       csv << ",,,,,";
     }
-    csv << "," << Num(q.outcome.times_ms.total, 2) << "\n";
+    csv << "," << FormatFixed(q.outcome.times_ms.total, 2) << "\n";
   }
   WriteFileAtomic(path, csv.str());
 }

@@ -16,6 +16,7 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "core/log.h"
 #include "core/image_io.h"
 #include "eval/protocol.h"
 #include "eval/results.h"
@@ -111,13 +112,7 @@ json ReadJson(const std::string& path) {
   }
 }
 
-std::string Fixed(double v, int digits) {
-  std::ostringstream s;
-  s << std::fixed << std::setprecision(digits) << v;
-  return s.str();
-}
-
-std::string Percent(double fraction) { return Fixed(100.0 * fraction, 2) + "%"; }
+std::string Percent(double fraction) { return FormatFixed(100.0 * fraction, 2) + "%"; }
 
 // Runs a gnuplot script; the data files sit beside it.
 void RunGnuplot(const std::string& gnuplot, const std::string& script_path, const std::string& script) {
@@ -306,7 +301,7 @@ std::string WriteReport(const ReportOptions& o) {
     RunGnuplot(o.gnuplot, (out / "errors.gp").string(),
                std::string(kPlotHead) + "set output '" + (out / "errors.png").string() + "'\n" +
                    "set title 'Distribution of the " + what + " (successes)'\n"
-                   "set xlabel 'error, px (x " + Fixed(mm_per_px, 3) + " = mm)'\nset ylabel 'queries'\n"
+                   "set xlabel 'error, px (x " + FormatFixed(mm_per_px, 3) + " = mm)'\nset ylabel 'queries'\n"
                    "binwidth = 0.1\nbin(x) = binwidth * floor(x / binwidth) + binwidth / 2\n"
                    "set boxwidth binwidth * 0.9\nset style fill solid 0.7\nset xrange [0:*]\nset yrange [0:*]\n"
                    "plot '" + (out / "errors.dat").string() + "' using (bin($1)):(1.0) smooth frequency with boxes lc rgb '#3a7bd5' notitle\n");
@@ -326,7 +321,7 @@ std::string WriteReport(const ReportOptions& o) {
     WriteFileAtomic((out / "timing.dat").string(), timing.str());
     RunGnuplot(o.gnuplot, (out / "timing.gp").string(),
                std::string(kPlotHead) + "set output '" + (out / "timing.png").string() + "'\n" +
-                   "set title 'Mean time per query and step (total " + Fixed(t.value("total", 0.0), 1) + " ms)'\n"
+                   "set title 'Mean time per query and step (total " + FormatFixed(t.value("total", 0.0), 1) + " ms)'\n"
                    "set ylabel 'ms'\nset style fill solid 0.7\nset boxwidth 0.6\nset yrange [0:*]\n"
                    "plot '" + (out / "timing.dat").string() + "' using 0:2:xtic(1) with boxes lc rgb '#f0ad4e' notitle\n");
     figures.push_back({"timing.png", "Mean time per query of each localization step."});
@@ -345,16 +340,16 @@ std::string WriteReport(const ReportOptions& o) {
                                                  {"localized", std::to_string(localized)},
                                                  {"protocol success", std::to_string(pass) + " (" + Percent(n ? double(pass) / n : 0) + ")"},
                                                  {"temporal jumps", std::to_string(summary.value("jumps", 0))},
-                                                 {"mean time per query", Fixed(summary["mean_times_ms"].value("total", 0.0), 1) + " ms"}};
+                                                 {"mean time per query", FormatFixed(summary["mean_times_ms"].value("total", 0.0), 1) + " ms"}};
   std::vector<std::vector<std::string>> confusion;
   if (summary.value("has_truth", false)) {
     const json& tr = summary["truth"];
     const json& c = summary["confusion"];
     table.push_back({"truly correct (30 px, 1.5 deg)", std::to_string(tr.value("correct", 0)) + " (" + Percent(tr.value("success_rate", 0.0)) + ")"});
     table.push_back({"wrong poses claimed as localized", std::to_string(tr.value("wrong_localized", 0))});
-    table.push_back({"median error of successes", Fixed(tr.value("median_error_px", 0.0), 2) + " px = " +
-                                                      Fixed(tr.value("median_error_mm", 0.0), 3) + " mm, " +
-                                                      Fixed(tr.value("median_error_deg", 0.0), 3) + " deg"});
+    table.push_back({"median error of successes", FormatFixed(tr.value("median_error_px", 0.0), 2) + " px = " +
+                                                      FormatFixed(tr.value("median_error_mm", 0.0), 3) + " mm, " +
+                                                      FormatFixed(tr.value("median_error_deg", 0.0), 3) + " deg"});
     confusion = {{"protocol \\ truth", "correct", "wrong"},
                  {"pass", std::to_string(c.value("pass_correct", 0)), std::to_string(c.value("pass_wrong", 0))},
                  {"fail", std::to_string(c.value("fail_correct", 0)), std::to_string(c.value("fail_wrong", 0))}};
@@ -471,8 +466,8 @@ std::string WriteSummary(const SummaryOptions& o) {
     const std::string wrong = (m.count(8) ? std::to_string(m.at(8).wrong) : "-") + " / " +
                               (m.count(16) ? std::to_string(m.at(16).wrong) : "-");
     rows.push_back({label, std::to_string(any.queries), rate(m, 8, false), rate(m, 16, false), rate(m, 8, true),
-                    rate(m, 16, true), wrong, c16.median_mm < 0 ? "-" : Fixed(c16.median_mm, 3),
-                    c16.time_ms < 0 ? "-" : Fixed(c16.time_ms, 1)});
+                    rate(m, 16, true), wrong, c16.median_mm < 0 ? "-" : FormatFixed(c16.median_mm, 3),
+                    c16.time_ms < 0 ? "-" : FormatFixed(c16.time_ms, 1)});
   }
   fs::create_directories(o.out_dir);
   const std::string note =

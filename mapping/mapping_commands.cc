@@ -13,12 +13,6 @@
 namespace mgps {
 namespace {
 
-std::string Fixed(double v, int digits) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
-  return buf;
-}
-
 void AddPairFlags(ArgParser* p, FrameMatchOptions* o) {
   p->Add("ratio", &o->match.ratio, "Lowe ratio test threshold");
   p->Add("ransac-threshold", &o->ransac.threshold, "RANSAC inlier threshold, px");
@@ -74,8 +68,8 @@ int MatchCommand(int argc, const char* const* argv) {
   LogSummary("match: " + std::to_string(r.pairs.pairs.size()) + " of " + std::to_string(r.tried) +
              " pairs accepted, " + std::to_string(r.pairs.unmatched.size()) + " unmatched frames, " +
              std::to_string(r.components) + " components, " +
-             Fixed(capture.frames.size() / std::max(r.seconds, 1e-9), 1) + " frames/s (" +
-             Fixed(r.tried / std::max(r.seconds, 1e-9), 1) + " pairs/s) -> " + SequentialPairsPath(work));
+             FormatFixed(capture.frames.size() / std::max(r.seconds, 1e-9), 1) + " frames/s (" +
+             FormatFixed(r.tried / std::max(r.seconds, 1e-9), 1) + " pairs/s) -> " + SequentialPairsPath(work));
   return 0;
 }
 
@@ -104,7 +98,7 @@ int LoopsCommand(int argc, const char* const* argv) {
   const LoopStageResult r = RunLoopStage(capture, work, o, progress.Callback());
   progress.Finish();
   LogSummary("loops: " + std::to_string(r.loops.pairs.size()) + " of " + std::to_string(r.candidates) +
-             " candidates verified, " + Fixed(r.candidates / std::max(r.seconds, 1e-9), 1) +
+             " candidates verified, " + FormatFixed(r.candidates / std::max(r.seconds, 1e-9), 1) +
              " candidates/s -> " + LoopPairsPath(work));
   return 0;
 }

@@ -14,12 +14,6 @@
 namespace mgps {
 namespace {
 
-std::string Fixed(double v, int digits) {
-  char buf[64];
-  std::snprintf(buf, sizeof(buf), "%.*f", digits, v);
-  return buf;
-}
-
 void AddBundleFlags(ArgParser* p, BundleOptions* o) {
   p->Add("estimate-scale", &o->estimate_scale, "estimate a relative scale per frame (camera height)");
   p->Add("scale-prior", &o->scale_prior, "prior on log(scale) = 0, fraction of the data's stiffness");
@@ -67,9 +61,9 @@ int OptimizeCommand(int argc, const char* const* argv) {
                std::to_string(s.poses.poses.size()) + " frames, " + std::to_string(s.pairs) + " pairs (" +
                std::to_string(s.bundle.num_rejected) + " rejected), " + std::to_string(s.bundle.residuals) +
                " residuals, " + std::to_string(s.bundle.iterations) + " iterations, cost " +
-               Fixed(s.bundle.initial_cost, 1) + " -> " + Fixed(s.bundle.final_cost, 1) + ", " +
+               FormatFixed(s.bundle.initial_cost, 1) + " -> " + FormatFixed(s.bundle.final_cost, 1) + ", " +
                FormatDuration(s.bundle.solve_seconds) + " (" +
-               Fixed(s.poses.poses.size() / std::max(s.bundle.solve_seconds, 1e-9), 1) + " frames/s) -> " +
+               FormatFixed(s.poses.poses.size() / std::max(s.bundle.solve_seconds, 1e-9), 1) + " frames/s) -> " +
                RegionPosesPath(work, s.poses.region));
   }
   return 0;
@@ -106,8 +100,8 @@ int LinkCommand(int argc, const char* const* argv) {
   std::string ate;
   if (capture.HasTruth()) {
     const AteResult a = ComputeCaptureAte(capture, r.poses, 0);
-    ate = ", map 0 ATE rmse " + Fixed(a.rmse_px, 3) + " px max " + Fixed(a.max_px, 3) + " px (" +
-          Fixed(a.rmse_px * capture.info.camera.mm_per_px, 3) + " mm rmse)";
+    ate = ", map 0 ATE rmse " + FormatFixed(a.rmse_px, 3) + " px max " + FormatFixed(a.max_px, 3) + " px (" +
+          FormatFixed(a.rmse_px * capture.info.camera.mm_per_px, 3) + " mm rmse)";
   }
   LogSummary("link: " + std::to_string(r.poses.size()) + " frames in " + std::to_string(r.map_sizes.size()) +
              " maps from " + std::to_string(r.pieces.size()) + " region pieces, " + std::to_string(r.links) +
@@ -149,7 +143,7 @@ int MosaicCommand(int argc, const char* const* argv) {
              std::to_string(s.height) + " px, " + std::to_string(s.levels) + " levels, " +
              std::to_string(s.tiles) + " tiles, preview " + std::to_string(s.preview_width) + "x" +
              std::to_string(s.preview_height) + ", " + FormatDuration(s.seconds) + " (" +
-             Fixed(double(s.width) * s.height / 1e6 / std::max(s.seconds, 1e-9), 2) +
+             FormatFixed(double(s.width) * s.height / 1e6 / std::max(s.seconds, 1e-9), 2) +
              " Mpx/s), at most " + std::to_string(s.peak_cached_frames) + " frames in memory -> " + work +
              "/mosaic/");
   return 0;
