@@ -27,6 +27,27 @@ Rigid2 FitRigid2(const std::vector<Eigen::Vector2d>& src, const std::vector<Eige
   return t;
 }
 
+Sim2 FitSim2(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst) {
+  const size_t n = src.size();
+  Eigen::Vector2d ms = Eigen::Vector2d::Zero(), md = Eigen::Vector2d::Zero();
+  for (size_t i = 0; i < n; ++i) {
+    ms += src[i];
+    md += dst[i];
+  }
+  ms /= static_cast<double>(n);
+  md /= static_cast<double>(n);
+  double sxx = 0, sxy = 0, var = 0;
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector2d a = src[i] - ms, b = dst[i] - md;
+    sxx += a.dot(b);
+    sxy += a.x() * b.y() - a.y() * b.x();
+    var += a.squaredNorm();
+  }
+  Sim2 t(var > 0 ? std::hypot(sxx, sxy) / var : 1.0, std::atan2(sxy, sxx), Eigen::Vector2d::Zero());
+  t.t = md - t * ms;
+  return t;
+}
+
 bool RansacOptions::Check() const {
   if (!(threshold > 0)) {
     std::cerr << "ransac: threshold must be positive\n";
@@ -38,6 +59,10 @@ bool RansacOptions::Check() const {
   }
   if (!(confidence > 0 && confidence < 1)) {
     std::cerr << "ransac: confidence must be in (0, 1)\n";
+    return false;
+  }
+  if (!(min_scale > 0 && max_scale >= min_scale)) {
+    std::cerr << "ransac: need 0 < min_scale <= max_scale\n";
     return false;
   }
   if (min_inliers < 2) {
@@ -111,6 +136,72 @@ RansacResult RansacRigid2(const std::vector<Eigen::Vector2d>& src,
   if (refined.size() >= best.size()) {
     best = std::move(refined);
     model = FitSubset(src, dst, best);
+  }
+  if (static_cast<int>(best.size()) < options.min_inliers) return result;
+  double sum2 = 0;
+  for (int i : best) sum2 += (model * src[i] - dst[i]).squaredNorm();
+  result.success = true;
+  result.model = model;
+  result.rms = std::sqrt(sum2 / best.size());
+  result.inliers = std::move(best);
+  return result;
+}
+
+RansacSim2Result RansacSim2(const std::vector<Eigen::Vector2d>& src,
+                            const std::vector<Eigen::Vector2d>& dst, const RansacOptions& options,
+                            const std::function<bool(int, const Sim2&)>& accept) {
+  RansacSim2Result result;
+  const int n = static_cast<int>(src.size());
+  if (n < 2 || n < options.min_inliers) return result;
+  const double threshold2 = options.threshold * options.threshold;
+  auto collect = [&](const Sim2& model) {
+    std::vector<int> inliers;
+    const Eigen::Matrix2d sr = model.scale * Rigid2(model.theta, 0, 0).R();
+    for (int i = 0; i < n; ++i)
+      if ((sr * src[i] + model.t - dst[i]).squaredNorm() <= threshold2 && (!accept || accept(i, model)))
+        inliers.push_back(i);
+    return inliers;
+  };
+  auto refit = [&](const std::vector<int>& idx) {
+    std::vector<Eigen::Vector2d> a, b;
+    for (int i : idx) {
+      a.push_back(src[i]);
+      b.push_back(dst[i]);
+    }
+    return FitSim2(a, b);
+  };
+  std::mt19937_64 rng(options.seed);
+  std::uniform_int_distribution<int> pick(0, n - 1);
+  std::vector<int> best;
+  int iterations = options.max_iterations;
+  for (int it = 0; it < iterations; ++it) {
+    const int i = pick(rng);
+    const int j = pick(rng);
+    if (i == j) continue;
+    const Eigen::Vector2d ds = src[j] - src[i], dd = dst[j] - dst[i];
+    // Short baselines give a noisy scale: a pair closer than 4 thresholds says little.
+    if (ds.squaredNorm() < 16.0 * threshold2) continue;
+    const double s = std::sqrt(dd.squaredNorm() / ds.squaredNorm());
+    if (s < options.min_scale || s > options.max_scale) continue;
+    Sim2 model(s, std::atan2(dd.y(), dd.x()) - std::atan2(ds.y(), ds.x()), Eigen::Vector2d::Zero());
+    model.t = dst[i] - model * src[i];
+    std::vector<int> inliers = collect(model);
+    if (inliers.size() > best.size()) {
+      best = std::move(inliers);
+      const double w = static_cast<double>(best.size()) / n;
+      const double p_fail = 1.0 - w * w;
+      if (p_fail <= 0) break;
+      const double needed = std::log(1.0 - options.confidence) / std::log(p_fail);
+      if (needed < iterations) iterations = std::max(it + 1, static_cast<int>(std::ceil(needed)));
+    }
+  }
+  if (static_cast<int>(best.size()) < std::max(2, options.min_inliers)) return result;
+  Sim2 model = refit(best);
+  for (int round = 0; round < 2; ++round) {
+    std::vector<int> refined = collect(model);
+    if (refined.size() < best.size() || refined.size() < 2) break;
+    best = std::move(refined);
+    model = refit(best);
   }
   if (static_cast<int>(best.size()) < options.min_inliers) return result;
   double sum2 = 0;

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <vector>
 
 #include <Eigen/Core>
@@ -14,6 +15,10 @@ namespace mgps {
 // Requires at least 2 correspondences.
 Rigid2 FitRigid2(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst);
 
+// The similarity minimising sum |dst_i - (s R src_i + t)|^2 (Umeyama 1991). Requires at least 2
+// correspondences that are not all at one point.
+Sim2 FitSim2(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst);
+
 struct RansacOptions {
   // Inlier threshold on |dst - T src|, in dst units (pixels).
   double threshold = 3.0;
@@ -25,6 +30,9 @@ struct RansacOptions {
   int min_inliers = 8;
   // Seed of the sampler (deterministic results).
   uint64_t seed = 0;
+  // Similarity RANSAC only: the scale of an acceptable model (dst units per src unit).
+  double min_scale = 0.8;
+  double max_scale = 1.25;
 
   bool Check() const;
 };
@@ -42,5 +50,20 @@ struct RansacResult {
 // 2-point RANSAC for dst = T src, then refit on the inliers (and re-collect them once).
 RansacResult RansacRigid2(const std::vector<Eigen::Vector2d>& src,
                           const std::vector<Eigen::Vector2d>& dst, const RansacOptions& options);
+
+struct RansacSim2Result {
+  bool success = false;
+  // dst_from_src, refit by least squares on the inliers.
+  Sim2 model;
+  std::vector<int> inliers;
+  double rms = 0.0;
+};
+
+// 2-point RANSAC for dst = s R src + t with s in [min_scale, max_scale], then refit on the
+// inliers (and re-collect them once). `accept(i, model)`, when given, must also hold for an
+// inlier (e.g. the feature orientation agrees with the model's rotation).
+RansacSim2Result RansacSim2(const std::vector<Eigen::Vector2d>& src,
+                            const std::vector<Eigen::Vector2d>& dst, const RansacOptions& options,
+                            const std::function<bool(int, const Sim2&)>& accept = nullptr);
 
 }  // namespace mgps

@@ -122,8 +122,11 @@ int LocateCommand(int argc, const char* const* argv) {
   LocateOptions& l = o.locate;
   ArgParser p("mgps locate --db MAP.mgpsdb (--image FILE | --list SEQ.test | --capture DIR) --out RESULTS.csv [options]",
               "Localizes each query frame in the map with no initial guess: SIFT, PCA projection,\n"
-              "1-NN in the feature's scale group, votes for the query origin on a grid, RANSAC on\n"
-              "the peak's matches. A query that cannot be localized is reported as such (empty\n"
+              "1-NN in the feature's scale groups, votes for the frame centre on a grid per frame\n"
+              "scale hypothesis (camera height), similarity RANSAC on each peak's matches with a\n"
+              "bounded perspective refit (camera tilt). The pose is the frame's rigid pose in the\n"
+              "map, with the estimated scale beside it. A query that cannot be localized is\n"
+              "reported as such (empty\n"
               "pose). Paths in a .test list are relative to the list's folder. With a capture that\n"
               "has ground truth, errors are added and the summary counts correct / wrong verdicts.");
   p.AddRequired("db", &o.db, "the .mgpsdb database");
@@ -138,6 +141,10 @@ int LocateCommand(int argc, const char* const* argv) {
   p.Add("flann-trees", &l.flann_trees, "kd-trees per scale group");
   p.Add("flann-checks", &l.flann_checks, "leaves checked per search");
   p.Add("scale-margin", &l.scale_margin, "also search the next scale group within this relative margin");
+  p.Add("max-scale-change", &l.max_scale_change, "largest relative frame scale change from the map's (0 = rigid)");
+  p.Add("scale-step", &l.scale_step, "spacing of the voting scale hypotheses (relative)");
+  p.Add("max-scale-ratio-error", &l.max_scale_ratio_error, "a match's SIFT scale ratio vs the frame scale, relative");
+  p.Add("max-perspective", &l.max_perspective, "perspective refit: largest centre-to-corner scale change (0 = off)");
   p.Add("cell-px", &l.cell_px, "voting cell, px");
   p.Add("candidate-peaks", &l.candidate_peaks, "vote peaks verified by RANSAC");
   p.Add("peak-neighbourhood", &l.peak_neighbourhood, "cells around a peak given to RANSAC");

@@ -9,6 +9,9 @@
 #include <mutex>
 #include <unordered_map>
 
+#include <Eigen/Geometry>
+#include <opencv2/calib3d.hpp>
+
 #include <flann/flann.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -37,6 +40,11 @@ double Log10PoissonTail(double lambda, int k) {
   return std::min(0.0, (log_p + std::log(sum)) / std::log(10.0));
 }
 
+// The grid cell of a coordinate; coordinates beyond any map (hostile input) are clamped.
+int64_t CellOf(double v, double cell) {
+  return static_cast<int64_t>(std::floor(std::clamp(v / cell, -1e9, 1e9)));
+}
+
 int64_t CellKey(int64_t i, int64_t j) {
   return static_cast<int64_t>((static_cast<uint64_t>(j) << 32) | (static_cast<uint64_t>(i) & 0xffffffffull));
 }
@@ -52,6 +60,10 @@ bool LocateOptions::Check() const {
   if (flann_checks < 1) return fail("flann_checks must be >= 1");
   if (!(scale_margin >= 0 && scale_margin < 1)) return fail("scale_margin must be in [0, 1)");
   if (!(cell_px > 0)) return fail("cell_px must be positive");
+  if (!(max_scale_change >= 0 && max_scale_change <= 0.5)) return fail("max_scale_change must be in [0, 0.5]");
+  if (!(scale_step > 0.001 && scale_step <= 0.5)) return fail("scale_step must be in (0.001, 0.5]");
+  if (!(max_scale_ratio_error > 0)) return fail("max_scale_ratio_error must be positive");
+  if (!(max_perspective >= 0 && max_perspective < 0.5)) return fail("max_perspective must be in [0, 0.5)");
   if (candidate_peaks < 1) return fail("candidate_peaks must be >= 1");
   if (peak_neighbourhood < 0 || peak_neighbourhood > 5) return fail("peak_neighbourhood must be in [0, 5]");
   if (!(ransac_threshold_px > 0)) return fail("ransac_threshold_px must be positive");
@@ -93,6 +105,12 @@ Localizer::Localizer(const MapDatabase& db, const LocateOptions& options) : db_(
   db.Bounds(&x0, &y0, &x1, &y1);
   map_area_px2_ = area_m2 > 0 ? area_m2 * 1e6 / (db.mm_per_px * db.mm_per_px)
                               : std::max(1.0, (x1 - x0) * (y1 - y0));
+  // Scale hypotheses 1 + k * step covering [1 - max_scale_change, 1 + max_scale_change].
+  const int k = options_.max_scale_change > 0
+                    ? static_cast<int>(std::ceil(options_.max_scale_change / options_.scale_step - 1e-9))
+                    : 0;
+  for (int i = -k; i <= k; ++i) scales_.push_back(1.0 + i * options_.max_scale_change / std::max(k, 1));
+  unit_scale_index_ = k;
   index_seconds_ = Since(t0);
 }
 
@@ -110,13 +128,337 @@ LocateResult Localizer::LocateImage(const std::string& path, const CameraModel* 
     }
   }
   const double t_features = Since(t0);
-  LocateResult r = Locate(f, votes);
+  LocateResult r = Locate(f, votes, image.size());
   r.timings.features = t_features;
   r.timings.total += t_features;
   return r;
 }
 
-LocateResult Localizer::Locate(const FeatureSet& query, VoteMap* votes) const {
+namespace {
+
+Eigen::Vector2d ApplyHomography(const Eigen::Matrix3d& h, const Eigen::Vector2d& p) {
+  const Eigen::Vector3d q = h * p.homogeneous();
+  return q.head<2>() / q.z();
+}
+
+Eigen::Matrix3d SimilarityMatrix(const Sim2& s) { return s.ToMatrix(); }
+
+// The largest relative scale change the homography's perspective row makes between the frame
+// centre and the frame's corners (0 for an affine map).
+double PerspectiveChange(const Eigen::Matrix3d& h, const Eigen::Vector2d& centre) {
+  const double wc = h.row(2).dot(centre.homogeneous());
+  double worst = 0;
+  for (double sx : {-1.0, 1.0})
+    for (double sy : {-1.0, 1.0}) {
+      const Eigen::Vector2d corner(centre.x() * (1 + sx), centre.y() * (1 + sy));
+      worst = std::max(worst, std::abs(h.row(2).dot(corner.homogeneous()) / wc - 1.0));
+    }
+  return worst;
+}
+
+// Least-squares homography dst ~ H src on >= 4 points (normalised DLT and refinement,
+// OpenCV's method 0); empty when degenerate.
+Eigen::Matrix3d FitHomography(const std::vector<Eigen::Vector2d>& src,
+                              const std::vector<Eigen::Vector2d>& dst, bool* ok) {
+  std::vector<cv::Point2d> a, b;
+  for (size_t i = 0; i < src.size(); ++i) {
+    a.emplace_back(src[i].x(), src[i].y());
+    b.emplace_back(dst[i].x(), dst[i].y());
+  }
+  const cv::Mat h = cv::findHomography(a, b, 0);
+  Eigen::Matrix3d out = Eigen::Matrix3d::Identity();
+  *ok = !h.empty() && std::abs(h.at<double>(2, 2)) > 1e-12;
+  if (!*ok) return out;
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) out(r, c) = h.at<double>(r, c) / h.at<double>(2, 2);
+  *ok = out.allFinite();
+  return out;
+}
+
+}  // namespace
+
+Rigid2 PoseHypothesis::RigidAt(const Eigen::Vector2d& centre, double* scale) const {
+  const Eigen::Vector2d m = ApplyHomography(map_from_frame, centre);
+  // Jacobian of the homography at the centre.
+  const Eigen::Vector3d q = map_from_frame * centre.homogeneous();
+  Eigen::Matrix2d j;
+  for (int r = 0; r < 2; ++r)
+    for (int c = 0; c < 2; ++c)
+      j(r, c) = (map_from_frame(r, c) * q.z() - q(r) * map_from_frame(2, c)) / (q.z() * q.z());
+  const double theta = std::atan2(j(1, 0) - j(0, 1), j(0, 0) + j(1, 1));
+  if (scale) *scale = std::sqrt(std::abs(j.determinant()));
+  Rigid2 rigid(theta, Eigen::Vector2d::Zero());
+  rigid.t = m - rigid.R() * centre;
+  return rigid;
+}
+
+cv::Mat Localizer::Project(const FeatureSet& query) const {
+  if (query.dim() != db_.basis.input_dim())
+    throw UsageError("locate: query descriptors have " + std::to_string(query.dim()) +
+                     " dimensions, the database basis expects " + std::to_string(db_.basis.input_dim()));
+  return db_.basis.Project(query.descriptors, db_.dims);
+}
+
+std::vector<FeatureMatch> Localizer::Search(const FeatureSet& query, const cv::Mat& projected) const {
+  const int n = static_cast<int>(query.size());
+  std::vector<int> match(n, -1);
+  std::vector<float> match_dist(n, std::numeric_limits<float>::max());
+  flann::SearchParams params(options_.flann_checks);
+  params.cores = 1;
+  // A feature's map scale is its query scale times the frame scale, which may differ from 1 by
+  // max_scale_change: search every group that range (widened by scale_margin) reaches.
+  const double lo = (1.0 - options_.max_scale_change) * (1.0 - options_.scale_margin);
+  const double hi = (1.0 + options_.max_scale_change) * (1.0 + options_.scale_margin);
+  std::vector<std::vector<int>> by_group(groups_.size());
+  for (int i = 0; i < n; ++i) {
+    const float s = query.keypoints[i].scale;
+    const int g0 = db_.GroupOfScale(static_cast<float>(s * lo));
+    const int g1 = db_.GroupOfScale(static_cast<float>(s * hi));
+    for (int g = g0; g <= g1; ++g) by_group[g].push_back(i);
+  }
+  for (size_t g = 0; g < groups_.size(); ++g) {
+    const Index& idx = *groups_[g];
+    if (!idx.index || by_group[g].empty()) continue;
+    const size_t m = by_group[g].size();
+    std::vector<float> q(m * db_.dims);
+    for (size_t j = 0; j < m; ++j) std::copy_n(projected.ptr<float>(by_group[g][j]), db_.dims, &q[j * db_.dims]);
+    std::vector<int> ind(m);
+    std::vector<float> dist(m);
+    flann::Matrix<float> qm(q.data(), m, db_.dims);
+    flann::Matrix<int> im(ind.data(), m, 1);
+    flann::Matrix<float> dm(dist.data(), m, 1);
+    idx.index->knnSearch(qm, im, dm, 1, params);
+    for (size_t j = 0; j < m; ++j) {
+      const int i = by_group[g][j];
+      if (ind[j] >= 0 && ind[j] < idx.size && dist[j] < match_dist[i]) {
+        match[i] = idx.begin + ind[j];
+        match_dist[i] = dist[j];
+      }
+    }
+  }
+  std::vector<FeatureMatch> out;
+  out.reserve(n);
+  for (int i = 0; i < n; ++i)
+    if (match[i] >= 0) out.push_back({i, match[i], match_dist[i]});
+  return out;
+}
+
+namespace {
+
+struct MatchGeometry {
+  double rotation;     // map_from_frame rotation the match implies
+  double scale_ratio;  // map feature scale / query feature scale
+};
+
+MatchGeometry GeometryOf(const Keypoint& k, const DatabaseFeature& d) {
+  return {WrapAngle(d.angle - k.angle), k.scale > 0 ? d.scale / k.scale : 0.0};
+}
+
+// Where the match puts the frame centre at frame scale s.
+Eigen::Vector2d CentreVote(const Keypoint& k, const DatabaseFeature& d, double rotation, double s,
+                           const Eigen::Vector2d& centre) {
+  return Eigen::Vector2d(d.x, d.y) + s * Rigid2(rotation, 0, 0).R() * (centre - Eigen::Vector2d(k.x, k.y));
+}
+
+bool RatioAgrees(double ratio, double scale, double tolerance) {
+  return ratio > 0 && std::abs(std::log(ratio / scale)) <= std::log1p(tolerance);
+}
+
+
+}  // namespace
+
+VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<FeatureMatch>& matches,
+                           const Eigen::Vector2d& centre, VoteMap* votes) const {
+  const int ns = static_cast<int>(scales_.size());
+  // One grid per scale hypothesis.
+  std::vector<std::unordered_map<int64_t, int>> grids(ns);
+  for (auto& g : grids) g.reserve(matches.size() + 1);
+  for (const FeatureMatch& m : matches) {
+    const Keypoint& k = query.keypoints[m.query];
+    const DatabaseFeature& d = db_.features[m.db];
+    const MatchGeometry g = GeometryOf(k, d);
+    for (int h = 0; h < ns; ++h) {
+      if (!RatioAgrees(g.scale_ratio, scales_[h], options_.max_scale_ratio_error)) continue;
+      const Eigen::Vector2d c = CentreVote(k, d, g.rotation, scales_[h], centre);
+      ++grids[h][CellKey(CellOf(c.x(), options_.cell_px), CellOf(c.y(), options_.cell_px))];
+    }
+  }
+  struct Cell {
+    int votes;
+    int h;
+    int64_t key;
+  };
+  std::vector<Cell> cells;
+  for (int h = 0; h < ns; ++h)
+    for (const auto& c : grids[h]) cells.push_back({c.second, h, c.first});
+  // Peaks by decreasing count; ties go to the scale nearest 1, then the cell (deterministic).
+  std::sort(cells.begin(), cells.end(), [&](const Cell& a, const Cell& b) {
+    if (a.votes != b.votes) return a.votes > b.votes;
+    const double da = std::abs(scales_[a.h] - 1.0), dbs = std::abs(scales_[b.h] - 1.0);
+    if (da != dbs) return da < dbs;
+    return a.h != b.h ? a.h < b.h : a.key < b.key;
+  });
+  VoteResult out;
+  const int nb = options_.peak_neighbourhood;
+  for (const Cell& c : cells) {
+    const int64_t cj = c.key >> 32;
+    const int64_t ci = static_cast<int32_t>(c.key & 0xffffffffll);
+    bool near = false;
+    for (const VotePeak& p : out.peaks) near |= std::abs(p.i - ci) <= 2 * nb && std::abs(p.j - cj) <= 2 * nb;
+    if (near) continue;
+    if (!out.peaks.empty() && out.second_peak_votes == 0) out.second_peak_votes = c.votes;
+    if (static_cast<int>(out.peaks.size()) < options_.candidate_peaks) out.peaks.push_back({ci, cj, c.h, c.votes});
+    if (static_cast<int>(out.peaks.size()) >= options_.candidate_peaks && out.second_peak_votes > 0) break;
+  }
+  if (votes) {
+    const int h = out.peaks.empty() ? unit_scale_index_ : out.peaks[0].scale_index;
+    for (const FeatureMatch& m : matches) {
+      const Keypoint& k = query.keypoints[m.query];
+      const DatabaseFeature& d = db_.features[m.db];
+      votes->centres.emplace_back(CentreVote(k, d, GeometryOf(k, d).rotation, scales_[h], centre).cast<float>());
+    }
+    if (!out.peaks.empty())
+      votes->peak = Eigen::Vector2d((out.peaks[0].i + 0.5) * options_.cell_px, (out.peaks[0].j + 0.5) * options_.cell_px);
+  }
+  return out;
+}
+
+PoseHypothesis Localizer::Verify(const FeatureSet& query, const std::vector<FeatureMatch>& matches,
+                                 const VotePeak& peak, const Eigen::Vector2d& centre, uint64_t seed) const {
+  PoseHypothesis h;
+  const int nb = options_.peak_neighbourhood;
+  const double s_peak = scales_[peak.scale_index];
+  // The matches whose vote at the peak's scale lands in the peak's neighbourhood.
+  std::vector<int> member;
+  std::vector<Eigen::Vector2d> src, dst;
+  std::vector<MatchGeometry> geo;
+  for (size_t m = 0; m < matches.size(); ++m) {
+    const Keypoint& k = query.keypoints[matches[m].query];
+    const DatabaseFeature& d = db_.features[matches[m].db];
+    const MatchGeometry g = GeometryOf(k, d);
+    const Eigen::Vector2d c = CentreVote(k, d, g.rotation, s_peak, centre);
+    if (std::abs(CellOf(c.x(), options_.cell_px) - peak.i) > nb || std::abs(CellOf(c.y(), options_.cell_px) - peak.j) > nb)
+      continue;
+    member.push_back(static_cast<int>(m));
+    src.emplace_back(k.x, k.y);
+    dst.emplace_back(d.x, d.y);
+    geo.push_back(g);
+  }
+  if (src.size() < 2) return h;
+  const double max_angle = options_.max_angle_error_deg * M_PI / 180.0;
+  // An inlier's orientation and SIFT scale ratio must agree with the model.
+  auto agrees = [&](int i, double theta, double scale) {
+    return AngleDistance(geo[i].rotation, theta) <= max_angle &&
+           RatioAgrees(geo[i].scale_ratio, scale, options_.max_scale_ratio_error);
+  };
+  RansacOptions ro;
+  ro.threshold = options_.ransac_threshold_px;
+  ro.max_iterations = options_.ransac_iterations;
+  ro.min_inliers = 2;
+  ro.seed = seed;
+  // The scale range of the hypotheses, plus half a step each side.
+  ro.min_scale = scales_.front() - 0.5 * options_.scale_step;
+  ro.max_scale = scales_.back() + 0.5 * options_.scale_step;
+  const RansacSim2Result rr =
+      RansacSim2(src, dst, ro, [&](int i, const Sim2& model) { return agrees(i, model.theta, model.scale); });
+  if (!rr.success) return h;
+  Eigen::Matrix3d model = SimilarityMatrix(rr.model);
+  std::vector<int> inliers = rr.inliers;
+  bool perspective = false;
+  const double thr2 = options_.ransac_threshold_px * options_.ransac_threshold_px;
+  if (options_.max_perspective > 0 && inliers.size() >= 8) {
+    // Perspective refit: a homography on the inliers, re-collecting them twice; kept when it
+    // stays a plausible tilt and explains at least as many matches.
+    std::vector<int> current = inliers;
+    for (int round = 0; round < 2; ++round) {
+      std::vector<Eigen::Vector2d> a, b;
+      for (int i : current) {
+        a.push_back(src[i]);
+        b.push_back(dst[i]);
+      }
+      bool ok = false;
+      const Eigen::Matrix3d hm = FitHomography(a, b, &ok);
+      if (!ok || PerspectiveChange(hm, centre) > options_.max_perspective) break;
+      PoseHypothesis probe;
+      probe.map_from_frame = hm;
+      double scale = 1;
+      const Rigid2 rigid = probe.RigidAt(centre, &scale);
+      if (scale < ro.min_scale || scale > ro.max_scale) break;
+      std::vector<int> next;
+      for (int i = 0; i < static_cast<int>(src.size()); ++i)
+        if ((ApplyHomography(hm, src[i]) - dst[i]).squaredNorm() <= thr2 && agrees(i, rigid.theta, scale)) next.push_back(i);
+      if (next.size() < inliers.size()) break;
+      model = hm;
+      inliers = next;
+      perspective = true;
+      current = std::move(next);
+    }
+  }
+  double sum2 = 0;
+  for (int i : inliers) sum2 += (ApplyHomography(model, src[i]) - dst[i]).squaredNorm();
+  h.ok = true;
+  h.map_from_frame = model;
+  h.perspective = perspective;
+  h.rms_px = std::sqrt(sum2 / inliers.size());
+  for (int i : inliers) h.inliers.push_back(member[i]);
+  return h;
+}
+
+void Localizer::Decide(const std::vector<PoseHypothesis>& hyps, const Eigen::Vector2d& centre,
+                       LocateResult* result) const {
+  size_t best = 0;
+  for (size_t i = 1; i < hyps.size(); ++i)
+    if (hyps[i].inliers.size() > hyps[best].inliers.size()) best = i;
+  if (hyps.empty() || !hyps[best].ok) {
+    result->reason = result->matches < 2 ? "no matches" : "no consistent matches";
+    return;
+  }
+  const PoseHypothesis& h = hyps[best];
+  double scale = 1;
+  const Rigid2 pose = h.RigidAt(centre, &scale);
+  // The best competing hypothesis: another pose (its frame centre 30 px away or 1.5 deg off).
+  int second = 0;
+  for (size_t i = 0; i < hyps.size(); ++i) {
+    if (i == best || !hyps[i].ok) continue;
+    const Rigid2 other = hyps[i].RigidAt(centre);
+    const bool same = (other * centre - pose * centre).norm() < 30.0 &&
+                      AngleDistance(other.theta, pose.theta) < 1.5 * M_PI / 180.0;
+    if (!same) second = std::max(second, static_cast<int>(hyps[i].inliers.size()));
+  }
+  const int inliers = static_cast<int>(h.inliers.size());
+  result->map_from_frame = pose;
+  result->scale = scale;
+  result->perspective = h.perspective;
+  result->inliers = inliers;
+  result->second_inliers = second;
+  result->rms_px = h.rms_px;
+  // Chance model: a wrong match's db feature lies anywhere on the map, so it falls within r of
+  // where a given hypothesis puts its query feature with probability pi r^2 / area; there are
+  // about area / (pi r^2) distinct positions times 2 pi / angle tolerance rotations times the
+  // scale hypotheses to test.
+  const double max_angle = options_.max_angle_error_deg * M_PI / 180.0;
+  const double r = options_.ransac_threshold_px;
+  const double disc = M_PI * r * r;
+  const double lambda = result->matches * disc / map_area_px2_ * (max_angle / M_PI);
+  const double log10_tests = std::log10(map_area_px2_ / disc) + std::log10(M_PI / max_angle) +
+                             std::log10(static_cast<double>(scales_.size()));
+  result->log10_nfa = log10_tests + Log10PoissonTail(lambda, inliers);
+  const double nfa = std::pow(10.0, std::min(0.0, result->log10_nfa));
+  result->confidence = (1.0 - nfa) * (1.0 - static_cast<double>(second) / inliers);
+  if (inliers < options_.min_inliers) {
+    result->reason = "too few inliers (" + std::to_string(inliers) + " < " + std::to_string(options_.min_inliers) + ")";
+  } else if (h.rms_px > options_.max_rms_px) {
+    result->reason = "inlier RMS too large";
+  } else if (inliers < options_.min_distinctness * second) {
+    result->reason = "ambiguous: a competing pose has " + std::to_string(second) + " inliers";
+  } else if (result->log10_nfa > options_.max_log10_nfa) {
+    result->reason = "not significant";
+  } else {
+    result->localized = true;
+  }
+}
+
+LocateResult Localizer::Locate(const FeatureSet& query, VoteMap* votes, cv::Size frame_size) const {
   LocateResult result;
   const auto t_start = Clock::now();
   result.features = static_cast<int>(query.size());
@@ -125,212 +467,47 @@ LocateResult Localizer::Locate(const FeatureSet& query, VoteMap* votes) const {
     result.timings.total = Since(t_start);
     return result;
   }
-  if (query.dim() != db_.basis.input_dim())
-    throw UsageError("locate: query descriptors have " + std::to_string(query.dim()) +
-                     " dimensions, the database basis expects " + std::to_string(db_.basis.input_dim()));
-
-  // 1. Projection.
+  const Eigen::Vector2d centre = FrameCentre(query, frame_size);
   auto t0 = Clock::now();
-  cv::Mat projected = db_.basis.Project(query.descriptors, db_.dims);
+  const cv::Mat projected = Project(query);
   result.timings.projection = Since(t0);
 
-  // 2. 1-NN in the scale group of each feature (and the neighbour group near a cut).
   t0 = Clock::now();
-  const int n = static_cast<int>(query.size());
-  std::vector<int> match(n, -1);
-  std::vector<float> match_dist(n, std::numeric_limits<float>::max());
-  {
-    flann::SearchParams params(options_.flann_checks);
-    params.cores = 1;
-    std::vector<std::vector<int>> by_group(groups_.size());
-    for (int i = 0; i < n; ++i) {
-      const float s = query.keypoints[i].scale;
-      const int g = db_.GroupOfScale(s);
-      by_group[g].push_back(i);
-      if (options_.scale_margin > 0) {
-        if (g > 0 && s <= db_.group_cuts[g - 1] * (1 + options_.scale_margin)) by_group[g - 1].push_back(i);
-        if (g + 1 < db_.num_groups() && s >= db_.group_cuts[g] * (1 - options_.scale_margin))
-          by_group[g + 1].push_back(i);
-      }
-    }
-    for (size_t g = 0; g < groups_.size(); ++g) {
-      const Index& idx = *groups_[g];
-      if (!idx.index || by_group[g].empty()) continue;
-      const size_t m = by_group[g].size();
-      std::vector<float> q(m * db_.dims);
-      for (size_t j = 0; j < m; ++j)
-        std::copy_n(projected.ptr<float>(by_group[g][j]), db_.dims, &q[j * db_.dims]);
-      std::vector<int> ind(m);
-      std::vector<float> dist(m);
-      flann::Matrix<float> qm(q.data(), m, db_.dims);
-      flann::Matrix<int> im(ind.data(), m, 1);
-      flann::Matrix<float> dm(dist.data(), m, 1);
-      idx.index->knnSearch(qm, im, dm, 1, params);
-      for (size_t j = 0; j < m; ++j) {
-        const int i = by_group[g][j];
-        if (ind[j] >= 0 && dist[j] < match_dist[i]) {
-          match[i] = idx.begin + ind[j];
-          match_dist[i] = dist[j];
-        }
-      }
-    }
-  }
+  const std::vector<FeatureMatch> matches = Search(query, projected);
   result.timings.search = Since(t0);
+  result.matches = static_cast<int>(matches.size());
 
-  // 3. Precise voting: each match votes for the query origin in the map.
   t0 = Clock::now();
-  struct Vote {
-    int query;
-    int db;
-    int64_t i, j;
-  };
-  std::vector<Vote> vote_list;
-  vote_list.reserve(n);
-  std::unordered_map<int64_t, int> counts;
-  counts.reserve(2 * n);
-  for (int i = 0; i < n; ++i) {
-    if (match[i] < 0) continue;
-    const Keypoint& k = query.keypoints[i];
-    const DatabaseFeature& d = db_.features[match[i]];
-    const Rigid2 map_from_feature_db(d.angle, d.x, d.y);
-    const Rigid2 frame_from_feature_q(k.angle, k.x, k.y);
-    const Rigid2 map_from_frame = map_from_feature_db * frame_from_feature_q.Inverse();
-    const int64_t ci = static_cast<int64_t>(std::floor(map_from_frame.t.x() / options_.cell_px));
-    const int64_t cj = static_cast<int64_t>(std::floor(map_from_frame.t.y() / options_.cell_px));
-    vote_list.push_back({i, match[i], ci, cj});
-    ++counts[CellKey(ci, cj)];
-    if (votes) votes->origins.emplace_back(map_from_frame.t.cast<float>());
-  }
-  result.matches = static_cast<int>(vote_list.size());
-  // Peaks: cells by decreasing count (ties by key for determinism), distinct ones only.
-  std::vector<std::pair<int, int64_t>> cells;
-  cells.reserve(counts.size());
-  for (const auto& c : counts) cells.emplace_back(c.second, c.first);
-  std::sort(cells.begin(), cells.end(), [](const auto& a, const auto& b) {
-    return a.first != b.first ? a.first > b.first : a.second < b.second;
-  });
-  struct Peak {
-    int64_t i, j;
-    int votes;
-  };
-  std::vector<Peak> peaks;
-  const int nb = options_.peak_neighbourhood;
-  int second_peak = 0;
-  for (const auto& c : cells) {
-    const int64_t cj = c.second >> 32;
-    const int64_t ci = static_cast<int32_t>(c.second & 0xffffffffll);
-    bool near = false;
-    for (const Peak& p : peaks) near |= std::abs(p.i - ci) <= 2 * nb && std::abs(p.j - cj) <= 2 * nb;
-    if (near) continue;
-    if (!peaks.empty() && second_peak == 0) second_peak = c.first;
-    if (static_cast<int>(peaks.size()) < options_.candidate_peaks) peaks.push_back({ci, cj, c.first});
-    if (static_cast<int>(peaks.size()) >= options_.candidate_peaks && second_peak > 0) break;
-  }
-  result.peak_votes = peaks.empty() ? 0 : peaks[0].votes;
-  result.second_peak_votes = second_peak;
+  const VoteResult vr = Vote(query, matches, centre, votes);
+  result.peak_votes = vr.peaks.empty() ? 0 : vr.peaks[0].votes;
+  result.second_peak_votes = vr.second_peak_votes;
   result.timings.voting = Since(t0);
 
-  // 4. RANSAC on the matches of each peak's neighbourhood; keep the best.
   t0 = Clock::now();
-  struct Hypothesis {
-    bool ok = false;
-    Rigid2 model;
-    int inliers = 0;
-    double rms = 0;
-    size_t peak = 0;
-  };
-  std::vector<Hypothesis> hyps;
-  const double max_angle = options_.max_angle_error_deg * M_PI / 180.0;
-  for (size_t p = 0; p < peaks.size(); ++p) {
-    std::vector<Eigen::Vector2d> src, dst;
-    std::vector<double> rot;  // rotation each match implies
-    for (const Vote& v : vote_list) {
-      if (std::abs(v.i - peaks[p].i) > nb || std::abs(v.j - peaks[p].j) > nb) continue;
-      const Keypoint& k = query.keypoints[v.query];
-      const DatabaseFeature& d = db_.features[v.db];
-      src.emplace_back(k.x, k.y);
-      dst.emplace_back(d.x, d.y);
-      rot.push_back(d.angle - k.angle);
-    }
-    Hypothesis h;
-    h.peak = p;
-    if (src.size() >= 2) {
-      RansacOptions ro;
-      ro.threshold = options_.ransac_threshold_px;
-      ro.max_iterations = options_.ransac_iterations;
-      ro.min_inliers = 2;
-      ro.seed = options_.seed + p;
-      const RansacResult rr = RansacRigid2(src, dst, ro);
-      if (rr.success) {
-        // Keep inliers whose feature orientation agrees with the fitted rotation, then refit.
-        std::vector<Eigen::Vector2d> a, b;
-        for (int i : rr.inliers) {
-          if (AngleDistance(rot[i], rr.model.theta) > max_angle) continue;
-          a.push_back(src[i]);
-          b.push_back(dst[i]);
-        }
-        if (a.size() >= 2) {
-          h.model = FitRigid2(a, b);
-          double sum2 = 0;
-          for (size_t i = 0; i < a.size(); ++i) sum2 += (h.model * a[i] - b[i]).squaredNorm();
-          h.ok = true;
-          h.inliers = static_cast<int>(a.size());
-          h.rms = std::sqrt(sum2 / a.size());
-        }
-      }
-    }
-    hyps.push_back(h);
+  std::vector<PoseHypothesis> hyps;
+  for (size_t p = 0; p < vr.peaks.size(); ++p) {
+    hyps.push_back(Verify(query, matches, vr.peaks[p], centre, options_.seed + p));
+    hyps.back().peak = p;
   }
-  size_t best = 0;
-  for (size_t i = 1; i < hyps.size(); ++i)
-    if (hyps[i].inliers > hyps[best].inliers) best = i;
-  // The best competing hypothesis: another pose (its frame centre 30 px away or 1.5 deg off).
-  const Eigen::Vector2d centre(std::max(0, db_.frame_width - 1) * 0.5, std::max(0, db_.frame_height - 1) * 0.5);
-  int second = 0;
-  for (size_t i = 0; i < hyps.size(); ++i) {
-    if (i == best || !hyps[i].ok || !hyps[best].ok) continue;
-    const bool same = (hyps[i].model * centre - hyps[best].model * centre).norm() < 30.0 &&
-                      AngleDistance(hyps[i].model.theta, hyps[best].model.theta) < 1.5 * M_PI / 180.0;
-    if (!same) second = std::max(second, hyps[i].inliers);
-  }
-
-  // 5. Verdict.
-  if (!hyps.empty() && hyps[best].ok) {
-    const Hypothesis& h = hyps[best];
-    result.map_from_frame = h.model;
-    result.inliers = h.inliers;
-    result.second_inliers = second;
-    result.rms_px = h.rms;
-    // Chance model: a wrong match's db feature lies anywhere on the map, so it falls within r of
-    // where a given hypothesis puts its query feature with probability pi r^2 / area; there are
-    // about area / (pi r^2) distinct positions times 2 pi / angle tolerance rotations to test.
-    const double r = options_.ransac_threshold_px;
-    const double disc = M_PI * r * r;
-    const double lambda = result.matches * disc / map_area_px2_ * (max_angle / M_PI);
-    const double log10_tests = std::log10(map_area_px2_ / disc) + std::log10(M_PI / max_angle);
-    result.log10_nfa = log10_tests + Log10PoissonTail(lambda, h.inliers);
-    const double nfa = std::pow(10.0, std::min(0.0, result.log10_nfa));
-    result.confidence = (1.0 - nfa) * (1.0 - static_cast<double>(second) / h.inliers);
-    if (h.inliers < options_.min_inliers) {
-      result.reason = "too few inliers (" + std::to_string(h.inliers) + " < " + std::to_string(options_.min_inliers) + ")";
-    } else if (h.rms > options_.max_rms_px) {
-      result.reason = "inlier RMS too large";
-    } else if (h.inliers < options_.min_distinctness * second) {
-      result.reason = "ambiguous: a competing pose has " + std::to_string(second) + " inliers";
-    } else if (result.log10_nfa > options_.max_log10_nfa) {
-      result.reason = "not significant";
-    } else {
-      result.localized = true;
-    }
-  } else {
-    result.reason = result.matches < 2 ? "no matches" : "no consistent matches";
-  }
-  if (votes && !peaks.empty())
-    votes->peak = Eigen::Vector2d((peaks[hyps.empty() ? 0 : hyps[best].peak].i + 0.5) * options_.cell_px,
-                                  (peaks[hyps.empty() ? 0 : hyps[best].peak].j + 0.5) * options_.cell_px);
+  Decide(hyps, centre, &result);
   result.timings.ransac = Since(t0);
   result.timings.total = Since(t_start);
   return result;
+}
+
+Eigen::Vector2d Localizer::FrameCentre(const FeatureSet& query, cv::Size frame_size) const {
+  int w = frame_size.width, h = frame_size.height;
+  if (w <= 0 || h <= 0) {
+    w = db_.frame_width;
+    h = db_.frame_height;
+  }
+  if (w > 0 && h > 0) return Eigen::Vector2d((w - 1) * 0.5, (h - 1) * 0.5);
+  Eigen::Vector2d lo(1e300, 1e300), hi(-1e300, -1e300);
+  for (const Keypoint& k : query.keypoints) {
+    lo = lo.cwiseMin(Eigen::Vector2d(k.x, k.y));
+    hi = hi.cwiseMax(Eigen::Vector2d(k.x, k.y));
+  }
+  return 0.5 * (lo + hi);
 }
 
 cv::Mat RenderVoteHeatMap(const MapDatabase& db, const VoteMap& votes, double cell_px, int min_side) {
@@ -341,7 +518,7 @@ cv::Mat RenderVoteHeatMap(const MapDatabase& db, const VoteMap& votes, double ce
   const int nx = std::max(1, static_cast<int>(std::ceil((x1 - x0) / cell_px)));
   const int ny = std::max(1, static_cast<int>(std::ceil((y1 - y0) / cell_px)));
   cv::Mat counts(ny, nx, CV_32F, cv::Scalar(0));
-  for (const Eigen::Vector2f& o : votes.origins) {
+  for (const Eigen::Vector2f& o : votes.centres) {
     const int i = static_cast<int>(std::floor((o.x() - x0) / cell_px));
     const int j = static_cast<int>(std::floor((o.y() - y0) / cell_px));
     if (i >= 0 && j >= 0 && i < nx && j < ny) counts.at<float>(j, i) += 1.0f;

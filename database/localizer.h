@@ -1,13 +1,19 @@
 // Localization of a single frame in the map with no initial guess (paper, "Localization" and
-// "Precise Voting"):
-//   1. SIFT of the query, projected with the database's PCA basis;
-//   2. 1-NN of each feature in the FLANN kd-tree of its scale group;
-//   3. each match proposes map_from_frame = map_from_feature_db * inverse(frame_from_feature_q)
-//      and votes for where the query's origin lands, on a grid of cell_px cells;
-//   4. the matches of the strongest peaks go through 2-point rigid RANSAC, refit on inliers;
-//   5. a verdict: localized only when the best hypothesis is significant (enough inliers, small
-//      inlier RMS, orientations consistent, unlikely by chance) and distinct from the best
-//      competing hypothesis. A query that fails says why; it never reports a guess.
+// "Precise Voting"), as named steps that tests can run one at a time:
+//   Project: SIFT descriptors of the query onto the database's PCA basis;
+//   Search:  1-NN of each feature in the FLANN kd-tree of its scale group (and the neighbouring
+//            group when its scale, times any camera-height change allowed, may fall there);
+//   Vote:    each match proposes map_from_frame = map_from_feature_db * frame_from_feature_q^-1
+//            for each hypothesised frame scale s (the camera height relative to the map's),
+//            and votes for where the query's CENTRE lands, on a grid of cell_px cells per scale;
+//   Verify:  the matches of each strong peak go through 2-point similarity RANSAC (x, y, theta,
+//            s), refit on inliers, and, for a tilted camera, a bounded homography refit;
+//   Decide:  localized only when the best hypothesis is significant (enough inliers, small
+//            residual RMS under its own model, orientations and SIFT scales consistent, unlikely
+//            by chance) and distinct from the best competing hypothesis. A query that fails says
+//            why; it never reports a guess.
+// The reported pose is rigid (what the map's poses mean): the rotation and position of the
+// frame centre, with the estimated scale reported beside it (docs/database.md).
 #pragma once
 
 #include <memory>
@@ -30,8 +36,23 @@ struct LocateOptions {
   int flann_checks = 64;
   // Also search the neighbouring scale group when the query scale is within this relative
   // distance of a group cut (0 = only the feature's own group, as the paper; 0.15 finds ~15%
-  // more true matches on feature-poor ground, measured in docs/database.md).
+  // more true matches on feature-poor ground, measured in docs/database.md). The allowed
+  // camera-height change max_scale_change widens it further.
   double scale_margin = 0.15;
+  // Largest relative change of the frame scale (camera height) from the map's: hypotheses
+  // cover [1 - max_scale_change, 1 + max_scale_change] (0 = the paper's rigid model).
+  double max_scale_change = 0.10;
+  // Spacing of the scale hypotheses of the voting (relative).
+  double scale_step = 0.025;
+  // A match votes only for scales within this relative distance of its own SIFT scale ratio
+  // (map feature scale / query feature scale), and an inlier's ratio must agree with the
+  // model's scale as well.
+  double max_scale_ratio_error = 0.4;
+  // Perspective refit: a homography on the similarity's inliers, kept when it explains at least
+  // as many matches; its perspective may change the scale by at most this fraction between the
+  // frame centre and a corner (a 2.5 deg tilt of a 1280x1024 camera at the paper's height is
+  // 0.022). 0 = similarity only.
+  double max_perspective = 0.05;
   // Voting grid cell, map px (paper: 50).
   double cell_px = 50.0;
   // Distinct vote peaks verified by RANSAC; the best verified one wins.
@@ -47,9 +68,8 @@ struct LocateOptions {
   double max_angle_error_deg = 20.0;
   // Verdict: at least this many inliers.
   int min_inliers = 6;
-  // Verdict: inlier RMS residual at most this, px (chance inliers spread over the r = 5 px disc
-  // have RMS r / sqrt 2 = 3.5 px; true ones 0.5-3 px, the most on big frames whose camera height
-  // differs a little from the map's: a rigid fit leaves that scale in the residuals).
+  // Verdict: inlier RMS residual of the fitted model at most this, px (chance inliers spread over
+  // the r = 5 px disc have RMS r / sqrt 2 = 3.5 px; true ones 0.3-2 px).
   double max_rms_px = 3.5;
   // Verdict: inliers at least this multiple of the best competing hypothesis' inliers.
   double min_distinctness = 2.0;
@@ -86,6 +106,10 @@ struct LocateResult {
   int inliers = 0;
   // Inliers of the best competing (different pose) hypothesis.
   int second_inliers = 0;
+  // Estimated frame scale relative to the map (camera height / map camera height), 1 = same.
+  double scale = 1.0;
+  // The perspective refit explained the matches better than the similarity.
+  bool perspective = false;
   double rms_px = 0;
   double log10_nfa = 0;
   // In [0, 1]: (1 - min(1, NFA)) * (1 - second_inliers / inliers).
@@ -93,11 +117,49 @@ struct LocateResult {
   LocateTimings timings;
 };
 
-// The vote origins of one query, for heat maps (paper Fig. 6).
+// The votes of one query, for heat maps (paper Fig. 6): where each match puts the frame centre
+// at the winning scale hypothesis.
 struct VoteMap {
-  std::vector<Eigen::Vector2f> origins;
+  std::vector<Eigen::Vector2f> centres;
   // Cell of the winning peak's centre, map px.
   Eigen::Vector2d peak = Eigen::Vector2d::Zero();
+};
+
+// A query feature and its nearest map feature.
+struct FeatureMatch {
+  int query = 0;
+  int db = 0;
+  float distance = 0;
+};
+
+// A cell of the voting grid (scale hypothesis `scale_index`) that drew many votes.
+struct VotePeak {
+  int64_t i = 0, j = 0;
+  int scale_index = 0;
+  int votes = 0;
+};
+
+struct VoteResult {
+  // Distinct peaks (no two within 2 * peak_neighbourhood cells), strongest first.
+  std::vector<VotePeak> peaks;
+  // Votes of the strongest cell away from the first peak.
+  int second_peak_votes = 0;
+};
+
+// A verified pose: map_from_frame as a homography (a similarity unless the perspective refit
+// won), with the matches it explains.
+struct PoseHypothesis {
+  bool ok = false;
+  Eigen::Matrix3d map_from_frame = Eigen::Matrix3d::Identity();
+  bool perspective = false;
+  // Indices into the match list.
+  std::vector<int> inliers;
+  double rms_px = 0;
+  // Index of the peak it came from.
+  size_t peak = 0;
+  // The rigid pose and scale at the frame centre c: map_from_frame(c) = rigid(c), the rigid
+  // rotation that of the homography's Jacobian at c.
+  Rigid2 RigidAt(const Eigen::Vector2d& centre, double* scale = nullptr) const;
 };
 
 class Localizer {
@@ -109,13 +171,30 @@ class Localizer {
   Localizer(const Localizer&) = delete;
   Localizer& operator=(const Localizer&) = delete;
 
-  // Localizes query features (ideal pixels). Thread-safe. votes, when given, gets the votes.
-  LocateResult Locate(const FeatureSet& query, VoteMap* votes = nullptr) const;
+  // Localizes query features (ideal pixels) of a frame of the given size (empty: the map's
+  // frame size, or the keypoints' extent when unknown). Thread-safe. votes, when given, gets
+  // the votes.
+  LocateResult Locate(const FeatureSet& query, VoteMap* votes = nullptr,
+                      cv::Size frame_size = cv::Size()) const;
   // Reads the image, extracts SIFT (undistorting with camera when given) and localizes.
   // Throws FileError for an unreadable image.
   LocateResult LocateImage(const std::string& path, const CameraModel* camera,
                            VoteMap* votes = nullptr) const;
 
+  // The steps of Locate, each usable alone (see the file comment).
+  cv::Mat Project(const FeatureSet& query) const;
+  std::vector<FeatureMatch> Search(const FeatureSet& query, const cv::Mat& projected) const;
+  // Votes for the frame centre `centre` (query px) at every scale hypothesis.
+  VoteResult Vote(const FeatureSet& query, const std::vector<FeatureMatch>& matches,
+                  const Eigen::Vector2d& centre, VoteMap* votes = nullptr) const;
+  PoseHypothesis Verify(const FeatureSet& query, const std::vector<FeatureMatch>& matches,
+                        const VotePeak& peak, const Eigen::Vector2d& centre, uint64_t seed) const;
+  // Fills the verdict fields of result from the hypotheses (one per peak).
+  void Decide(const std::vector<PoseHypothesis>& hypotheses, const Eigen::Vector2d& centre,
+              LocateResult* result) const;
+
+  // The frame scales the voting hypothesises.
+  const std::vector<double>& scale_hypotheses() const { return scales_; }
   const MapDatabase& database() const { return db_; }
   // Seconds spent building the indices.
   double index_seconds() const { return index_seconds_; }
@@ -125,6 +204,9 @@ class Localizer {
   const MapDatabase& db_;
   LocateOptions options_;
   std::vector<std::unique_ptr<Index>> groups_;
+  std::vector<double> scales_;
+  int unit_scale_index_ = 0;
+  Eigen::Vector2d FrameCentre(const FeatureSet& query, cv::Size frame_size) const;
   double map_area_px2_ = 1.0;
   double index_seconds_ = 0.0;
 };

@@ -258,7 +258,7 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
     geo = std::make_unique<GeographicLib::LocalCartesian>(db.geo_anchor->latitude_deg, db.geo_anchor->longitude_deg,
                                                           db.geo_anchor->height_m);
   std::ostringstream csv;
-  csv << "image,localized,x_px,y_px,theta,x_mm,y_mm,lat,lon,heading_deg,features,matches,peak_votes,"
+  csv << "image,localized,x_px,y_px,theta,scale,x_mm,y_mm,lat,lon,heading_deg,features,matches,peak_votes,"
          "second_peak_votes,inliers,second_inliers,rms_px,confidence,log10_nfa,reason,t_features_ms,"
          "t_projection_ms,t_search_ms,t_voting_ms,t_ransac_ms,t_total_ms";
   if (summary.has_truth) csv << ",err_px,err_deg,correct";
@@ -270,6 +270,7 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
     if (r.localized) {
       const Rigid2& m = r.map_from_frame;
       csv << "," << FormatFixed(m.t.x(), 3) << "," << FormatFixed(m.t.y(), 3) << "," << FormatFixed(m.theta, 6) << ","
+          << FormatFixed(r.scale, 5) << ","
           << FormatFixed(m.t.x() * db.mm_per_px, 3) << "," << FormatFixed(m.t.y() * db.mm_per_px, 3);
       if (geo) {
         // Map x axis at azimuth az (clockwise from north), map y 90 degrees clockwise from it.
@@ -286,7 +287,7 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
         csv << ",,,";
       }
     } else {
-      csv << ",,,,,,,,";
+      csv << ",,,,,,,,,";
     }
     csv << "," << r.features << "," << r.matches << "," << r.peak_votes << "," << r.second_peak_votes << ","
         << r.inliers << "," << r.second_inliers << "," << FormatFixed(r.rms_px, 3) << "," << FormatFixed(r.confidence, 4) << ","

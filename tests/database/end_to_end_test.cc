@@ -6,6 +6,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <sstream>
 
 #include <unistd.h>
@@ -104,6 +105,12 @@ TEST_F(EndToEnd, LocatesTheTestSessionWithoutWrongVerdicts) {
     std::ifstream g(o.out);
     std::string line;
     std::getline(g, line);
+    std::map<std::string, size_t> column;
+    {
+      std::stringstream ss(line);
+      for (std::string c; std::getline(ss, c, ',');) column[c] = column.size();
+    }
+    ASSERT_TRUE(column.count("lat") && column.count("lon") && column.count("heading_deg"));
     bool checked = false;
     while (std::getline(g, line) && !checked) {
       std::vector<std::string> cells;
@@ -111,9 +118,9 @@ TEST_F(EndToEnd, LocatesTheTestSessionWithoutWrongVerdicts) {
       for (std::string c; std::getline(ss, c, ',');) cells.push_back(c);
       if (cells[1] != "1") continue;
       // Within a metre of the anchor (the map is 16 cm across).
-      EXPECT_NEAR(std::stod(cells[7]), 40.3461, 1e-5);
-      EXPECT_NEAR(std::stod(cells[8]), -74.6551, 1e-5);
-      const double heading = std::stod(cells[9]);
+      EXPECT_NEAR(std::stod(cells[column["lat"]]), 40.3461, 1e-5);
+      EXPECT_NEAR(std::stod(cells[column["lon"]]), -74.6551, 1e-5);
+      const double heading = std::stod(cells[column["heading_deg"]]);
       EXPECT_GE(heading, 0.0);
       EXPECT_LT(heading, 360.0);
       checked = true;

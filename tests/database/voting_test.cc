@@ -112,21 +112,23 @@ TEST(Voting, RecoversAKnownPose) {
   EXPECT_NEAR(r.map_from_frame.t.y(), truth.t.y(), 1.0);
   EXPECT_NEAR(AngleDistance(r.map_from_frame.theta, truth.theta), 0.0, 0.01);
   EXPECT_GE(r.inliers, 25);
-  // The true origin sits on a cell corner: its votes split over 4 cells, and the peak's
-  // neighbourhood still brings them all to RANSAC.
+  // The votes split over the cells near the true centre, and the peak's neighbourhood still
+  // brings them all to RANSAC.
   EXPECT_GE(r.peak_votes, 8);
+  EXPECT_NEAR(r.scale, 1.0, 0.002);
   EXPECT_LT(r.second_peak_votes, 10);
   EXPECT_GT(r.confidence, 0.5);
-  EXPECT_EQ(votes.origins.size(), static_cast<size_t>(r.matches));
-  EXPECT_LT((votes.peak - truth.t).norm(), 2 * 50.0);
+  EXPECT_EQ(votes.centres.size(), static_cast<size_t>(r.matches));
+  const Eigen::Vector2d centre(639 * 0.5, 511 * 0.5);
+  EXPECT_LT((votes.peak - truth * centre).norm(), 2 * 50.0);
   const cv::Mat heat = RenderVoteHeatMap(m.db, votes, 50.0);
   EXPECT_EQ(heat.type(), CV_8UC3);
   EXPECT_GE(std::max(heat.cols, heat.rows), 600);
 }
 
-// Appends matches that all vote for `origin` but with random rotations: a strong vote peak
-// that no single rigid motion explains.
-void AddFalsePeak(const SyntheticMap& m, const Eigen::Vector2d& origin, int count, uint64_t seed,
+// Appends matches that all vote for the frame centre at `centre_in_map` but with random
+// rotations: a strong vote peak that no single rigid motion explains.
+void AddFalsePeak(const SyntheticMap& m, const Eigen::Vector2d& centre_in_map, int count, uint64_t seed,
                   MapDatabase* db, FeatureSet* q) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> px(0, 639), py(0, 511), ang(-M_PI, M_PI), jitter(-8, 8);
@@ -137,7 +139,8 @@ void AddFalsePeak(const SyntheticMap& m, const Eigen::Vector2d& origin, int coun
     k.angle = static_cast<float>(ang(rng));
     k.scale = 10.0f;
     const double phi = ang(rng);
-    const Rigid2 fake(phi, origin + Eigen::Vector2d(jitter(rng), jitter(rng)));
+    Rigid2 fake(phi, Eigen::Vector2d::Zero());
+    fake.t = centre_in_map + Eigen::Vector2d(jitter(rng), jitter(rng)) - fake.R() * Eigen::Vector2d(319.5, 255.5);
     const Eigen::Vector2d p = fake * Eigen::Vector2d(k.x, k.y);
     DatabaseFeature d;
     d.x = static_cast<float>(p.x());
