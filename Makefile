@@ -4,7 +4,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 MGPS := $(abspath $(BUILD))/mgps
 
-.PHONY: all deps configure build test demo clean help paper-table1 paper-table2 robustness
+.PHONY: all deps configure build test demo clean help paper-table1 paper-table2 robustness robustness-hard
 
 all: build
 
@@ -12,7 +12,7 @@ help:
 	@echo "make demo   - install deps, build, generate + process the synthetic demo capture"
 	@echo "make test   - install deps, build, run every test (ctest)"
 	@echo "make build  - configure and build into $(BUILD)/"
-	@echo "make paper-table1 | paper-table2 | robustness - the paper's experiments (docs/evaluation.md)"
+	@echo "make paper-table1 | paper-table2 | robustness | robustness-hard - the paper's experiments (docs/evaluation.md)"
 
 deps:
 	bash scripts/install-deps.sh
@@ -30,7 +30,7 @@ demo: build
 	$(MAKE) -f scripts/pipeline.mk MGPS=$(MGPS) all
 
 # The paper's experiments (docs/evaluation.md); pass AREA=, TEST_FRAMES=, POSES=truth to scale.
-paper-table1 paper-table2 robustness: build
+paper-table1 paper-table2 robustness robustness-hard: build
 	$(MAKE) -f scripts/experiments.mk MGPS=$(MGPS) $@
 
 clean:

@@ -39,6 +39,9 @@ bool SiftOptions::Check() const {
   if (max_features < 0) return fail("max_features must be >= 0");
   if (octave_layers < 1) return fail("octave_layers must be >= 1");
   if (!(contrast_threshold > 0)) return fail("contrast_threshold must be positive");
+  if (!(min_features_per_mpx >= 0 && min_features_per_mpx <= 1e6))
+    return fail("min_features_per_mpx must be in [0, 1e6]");
+  if (!(min_contrast_threshold > 0)) return fail("min_contrast_threshold must be positive");
   if (!(edge_threshold > 0)) return fail("edge_threshold must be positive");
   if (!(sigma > 0)) return fail("sigma must be positive");
   return true;
@@ -49,6 +52,9 @@ void AddSiftFlags(ArgParser* p, SiftOptions* s) {
   p->Add("max-features", &s->max_features, "keep at most this many strongest features (0 = all)");
   p->Add("octave-layers", &s->octave_layers, "SIFT layers per octave");
   p->Add("contrast-threshold", &s->contrast_threshold, "SIFT contrast threshold");
+  p->Add("min-features-per-mpx", &s->min_features_per_mpx,
+         "adaptive contrast: lower the threshold of a frame with fewer keypoints per megapixel (0 = off)");
+  p->Add("min-contrast-threshold", &s->min_contrast_threshold, "adaptive contrast: lowest threshold");
   p->Add("edge-threshold", &s->edge_threshold, "SIFT edge threshold");
   p->Add("sigma", &s->sigma, "SIFT base sigma");
 }
@@ -73,6 +79,30 @@ FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {
   std::vector<cv::KeyPoint> kps;
   cv::Mat desc;
   sift->detectAndCompute(small, cv::noArray(), kps, desc);
+  // Adaptive contrast: a frame short of keypoints is detected again at the lowest threshold
+  // and keeps its strongest keypoints up to the target (a second pass only on smooth ground).
+  const size_t target = static_cast<size_t>(
+      std::ceil(options.min_features_per_mpx * 1e-6 * image8.cols * image8.rows));
+  const size_t wanted = options.max_features > 0 ? std::min<size_t>(target, options.max_features) : target;
+  if (kps.size() < wanted && options.min_contrast_threshold < options.contrast_threshold) {
+    auto low = cv::SIFT::create(0, options.octave_layers, options.min_contrast_threshold,
+                                options.edge_threshold, options.sigma);
+    std::vector<cv::KeyPoint> all;
+    low->detect(small, all);
+    // Strongest first; ties broken by position and size so the choice is deterministic.
+    std::stable_sort(all.begin(), all.end(), [](const cv::KeyPoint& a, const cv::KeyPoint& b) {
+      if (a.response != b.response) return a.response > b.response;
+      if (a.pt.y != b.pt.y) return a.pt.y < b.pt.y;
+      if (a.pt.x != b.pt.x) return a.pt.x < b.pt.x;
+      return a.size < b.size;
+    });
+    if (all.size() > wanted) all.resize(wanted);
+    if (all.size() > kps.size()) {
+      kps = std::move(all);
+      desc.release();
+      low->compute(small, kps, desc);
+    }
+  }
 
   FeatureSet out;
   out.keypoints.reserve(kps.size());

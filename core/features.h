@@ -46,6 +46,16 @@ struct SiftOptions {
   int octave_layers = 3;
   // DoG contrast threshold (OpenCV default 0.04).
   double contrast_threshold = 0.04;
+  // Adaptive contrast for smooth ground: when a frame has fewer keypoints than this many per
+  // megapixel of the full-resolution frame, the threshold is lowered for that frame, down to
+  // min_contrast_threshold, keeping the strongest keypoints until the count is reached. The
+  // same rule serves map images and queries; a frame that has enough keypoints is unchanged.
+  // 0 = off (a fixed threshold).
+  double min_features_per_mpx = 1000;
+  // The lowest contrast threshold the adaptive rule goes to (SiftGPU's keypoints reach about
+  // half of OpenCV's default; below a quarter of it noise keypoints dominate). At or above
+  // contrast_threshold the rule is off.
+  double min_contrast_threshold = 0.01;
   // Edge response threshold (OpenCV default 10).
   double edge_threshold = 10.0;
   // Gaussian sigma of the base octave (Lowe: 1.6).

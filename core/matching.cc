@@ -38,7 +38,7 @@ std::vector<FeatureMatch> MatchDescriptors(const cv::Mat& a, const cv::Mat& b,
 }
 
 PairFit FitFramePair(const FeatureSet& a, const FeatureSet& b, const MatchOptions& match_options,
-                     const RansacOptions& ransac_options) {
+                     const RansacOptions& ransac_options, bool similarity, const Eigen::Vector2d& centre) {
   PairFit fit;
   fit.matches = MatchDescriptors(a.descriptors, b.descriptors, match_options);
   std::vector<Eigen::Vector2d> src, dst;
@@ -50,7 +50,17 @@ PairFit FitFramePair(const FeatureSet& a, const FeatureSet& b, const MatchOption
     src.emplace_back(ka.x, ka.y);
     dst.emplace_back(kb.x, kb.y);
   }
-  fit.ransac = RansacRigid2(src, dst, ransac_options);
+  if (!similarity) {
+    fit.ransac = RansacRigid2(src, dst, ransac_options);
+    fit.similarity = Sim2(fit.ransac.model);
+    return fit;
+  }
+  const RansacSim2Result r = RansacSim2(src, dst, ransac_options);
+  fit.ransac.success = r.success;
+  fit.ransac.inliers = r.inliers;
+  fit.ransac.rms = r.rms;
+  fit.similarity = r.model;
+  fit.ransac.model = RigidAtPoint(r.model, centre);
   return fit;
 }
 

@@ -32,11 +32,17 @@ std::vector<FeatureMatch> MatchDescriptors(const cv::Mat& a, const cv::Mat& b,
 // The relative pose of two frames from their features: matches, then 2-point RANSAC on the
 // keypoint positions. Returns b_from_a (a keypoint of frame a lands in frame b). Keypoints are
 // taken as given (undistort them first if the camera has distortion).
+// With similarity, the RANSAC fits b_from_a = s R a + t (scale within the options' bounds, for
+// frames whose camera height differs) into `similarity`, and ransac.model is that similarity's
+// rigid part at a's frame centre `centre` (the rigid pose that puts the centre where it
+// belongs, turned as it is).
 struct PairFit {
   RansacResult ransac;
+  Sim2 similarity;
   std::vector<FeatureMatch> matches;  // all ratio-test matches; ransac.inliers index into them
 };
 PairFit FitFramePair(const FeatureSet& a, const FeatureSet& b, const MatchOptions& match_options,
-                     const RansacOptions& ransac_options);
+                     const RansacOptions& ransac_options, bool similarity = false,
+                     const Eigen::Vector2d& centre = Eigen::Vector2d::Zero());
 
 }  // namespace mgps

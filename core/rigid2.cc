@@ -58,4 +58,10 @@ Eigen::Vector2d Sim2::operator*(const Eigen::Vector2d& p) const {
   return scale * (Eigen::Rotation2Dd(theta).toRotationMatrix() * p) + t;
 }
 
+Rigid2 RigidAtPoint(const Sim2& s, const Eigen::Vector2d& p) {
+  Rigid2 r(s.theta, Eigen::Vector2d::Zero());
+  r.t = s * p - r.R() * p;
+  return r;
+}
+
 }  // namespace mgps

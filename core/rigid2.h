@@ -48,6 +48,9 @@ struct Sim2 {
   Rigid2 ToRigid() const { return Rigid2(theta, t); }
 };
 
+// The rigid transform that agrees with s at the point p (same image of p, same rotation).
+Rigid2 RigidAtPoint(const Sim2& s, const Eigen::Vector2d& p);
+
 // Smallest absolute angle difference |wrap(a - b)| in radians.
 double AngleDistance(double a, double b);
 

@@ -140,6 +140,7 @@ int LocateCommand(int argc, const char* const* argv) {
   p.Add("threads", &o.threads, "threads over queries (0 = all)");
   p.Add("flann-trees", &l.flann_trees, "kd-trees per scale group");
   p.Add("flann-checks", &l.flann_checks, "leaves checked per search");
+  p.Add("neighbours", &l.neighbours, "map features matched per query feature (nearest first)");
   p.Add("scale-margin", &l.scale_margin, "also search the next scale group within this relative margin");
   p.Add("max-scale-change", &l.max_scale_change, "largest relative frame scale change from the map's (0 = rigid)");
   p.Add("scale-step", &l.scale_step, "spacing of the voting scale hypotheses (relative)");
@@ -153,7 +154,8 @@ int LocateCommand(int argc, const char* const* argv) {
   p.Add("max-angle-error-deg", &l.max_angle_error_deg, "inlier orientation tolerance, degrees");
   p.Add("min-inliers", &l.min_inliers, "verdict: minimum inliers");
   p.Add("max-rms", &l.max_rms_px, "verdict: maximum inlier RMS, px");
-  p.Add("min-distinctness", &l.min_distinctness, "verdict: inliers / competing inliers at least");
+  p.Add("min-distinctness", &l.min_distinctness, "verdict: own inliers / a competing pose's own inliers at least");
+  p.Add("max-log10-split", &l.max_log10_split, "verdict: log10 chance of so lopsided a split on a repeated ground");
   p.Add("max-log10-nfa", &l.max_log10_nfa, "verdict: log10 expected chance hypotheses at most");
   p.Add("seed", &l.seed, "RANSAC seed");
   AddSiftFlags(&p, &l.sift);

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <iterator>
 #include <iostream>
 #include <limits>
 #include <mutex>
@@ -49,6 +50,17 @@ int64_t CellKey(int64_t i, int64_t j) {
   return static_cast<int64_t>((static_cast<uint64_t>(j) << 32) | (static_cast<uint64_t>(i) & 0xffffffffull));
 }
 
+// log10 P(X >= k) for X ~ Binomial(n, 1/2).
+double Log10HalfBinomialTail(int n, int k) {
+  if (k <= 0) return 0.0;
+  if (k > n) return -300.0;
+  double sum = 0;
+  const double log_half_n = n * std::log(0.5);
+  for (int i = k; i <= n; ++i)
+    sum += std::exp(std::lgamma(n + 1.0) - std::lgamma(i + 1.0) - std::lgamma(n - i + 1.0) + log_half_n);
+  return sum > 0 ? std::min(0.0, std::log10(sum)) : -300.0;
+}
+
 }  // namespace
 
 bool LocateOptions::Check() const {
@@ -58,6 +70,7 @@ bool LocateOptions::Check() const {
   };
   if (flann_trees < 1) return fail("flann_trees must be >= 1");
   if (flann_checks < 1) return fail("flann_checks must be >= 1");
+  if (neighbours < 1 || neighbours > 8) return fail("neighbours must be in [1, 8]");
   if (!(scale_margin >= 0 && scale_margin < 1)) return fail("scale_margin must be in [0, 1)");
   if (!(cell_px > 0)) return fail("cell_px must be positive");
   if (!(max_scale_change >= 0 && max_scale_change <= 0.5)) return fail("max_scale_change must be in [0, 0.5]");
@@ -72,6 +85,7 @@ bool LocateOptions::Check() const {
   if (min_inliers < 3) return fail("min_inliers must be >= 3");
   if (!(max_rms_px > 0)) return fail("max_rms_px must be positive");
   if (!(min_distinctness >= 1)) return fail("min_distinctness must be >= 1");
+  if (!(max_log10_split <= 0)) return fail("max_log10_split must be <= 0");
   return sift.Check();
 }
 
@@ -199,10 +213,11 @@ cv::Mat Localizer::Project(const FeatureSet& query) const {
   return db_.basis.Project(query.descriptors, db_.dims);
 }
 
-std::vector<FeatureMatch> Localizer::Search(const FeatureSet& query, const cv::Mat& projected) const {
+std::vector<MapMatch> Localizer::Search(const FeatureSet& query, const cv::Mat& projected) const {
   const int n = static_cast<int>(query.size());
-  std::vector<int> match(n, -1);
-  std::vector<float> match_dist(n, std::numeric_limits<float>::max());
+  const int k = options_.neighbours;
+  // The k nearest map features of each query feature over the groups it is searched in.
+  std::vector<std::vector<MapMatch>> best(n);
   flann::SearchParams params(options_.flann_checks);
   params.cores = 1;
   // A feature's map scale is its query scale times the frame scale, which may differ from 1 by
@@ -220,26 +235,35 @@ std::vector<FeatureMatch> Localizer::Search(const FeatureSet& query, const cv::M
     const Index& idx = *groups_[g];
     if (!idx.index || by_group[g].empty()) continue;
     const size_t m = by_group[g].size();
+    const int kk = std::min(k, idx.size);
     std::vector<float> q(m * db_.dims);
     for (size_t j = 0; j < m; ++j) std::copy_n(projected.ptr<float>(by_group[g][j]), db_.dims, &q[j * db_.dims]);
-    std::vector<int> ind(m);
-    std::vector<float> dist(m);
+    std::vector<int> ind(m * kk, -1);
+    std::vector<float> dist(m * kk, std::numeric_limits<float>::max());
     flann::Matrix<float> qm(q.data(), m, db_.dims);
-    flann::Matrix<int> im(ind.data(), m, 1);
-    flann::Matrix<float> dm(dist.data(), m, 1);
-    idx.index->knnSearch(qm, im, dm, 1, params);
+    flann::Matrix<int> im(ind.data(), m, kk);
+    flann::Matrix<float> dm(dist.data(), m, kk);
+    idx.index->knnSearch(qm, im, dm, kk, params);
     for (size_t j = 0; j < m; ++j) {
       const int i = by_group[g][j];
-      if (ind[j] >= 0 && ind[j] < idx.size && dist[j] < match_dist[i]) {
-        match[i] = idx.begin + ind[j];
-        match_dist[i] = dist[j];
+      for (int r = 0; r < kk; ++r) {
+        const int at = ind[j * kk + r];
+        const float d = dist[j * kk + r];
+        // FLANN leaves unset slots (and overflowing distances) when it finds fewer neighbours.
+        if (at < 0 || at >= idx.size || !std::isfinite(d)) continue;
+        best[i].push_back({i, idx.begin + at, d});
       }
     }
   }
-  std::vector<FeatureMatch> out;
-  out.reserve(n);
-  for (int i = 0; i < n; ++i)
-    if (match[i] >= 0) out.push_back({i, match[i], match_dist[i]});
+  std::vector<MapMatch> out;
+  out.reserve(static_cast<size_t>(n) * k);
+  for (int i = 0; i < n; ++i) {
+    std::vector<MapMatch>& b = best[i];
+    std::sort(b.begin(), b.end(), [](const MapMatch& x, const MapMatch& y) {
+      return x.distance != y.distance ? x.distance < y.distance : x.db < y.db;
+    });
+    for (size_t r = 0; r < b.size() && static_cast<int>(r) < k; ++r) out.push_back(b[r]);
+  }
   return out;
 }
 
@@ -267,13 +291,13 @@ bool RatioAgrees(double ratio, double scale, double tolerance) {
 
 }  // namespace
 
-VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<FeatureMatch>& matches,
+VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<MapMatch>& matches,
                            const Eigen::Vector2d& centre, VoteMap* votes) const {
   const int ns = static_cast<int>(scales_.size());
   // One grid per scale hypothesis.
   std::vector<std::unordered_map<int64_t, int>> grids(ns);
   for (auto& g : grids) g.reserve(matches.size() + 1);
-  for (const FeatureMatch& m : matches) {
+  for (const MapMatch& m : matches) {
     const Keypoint& k = query.keypoints[m.query];
     const DatabaseFeature& d = db_.features[m.db];
     const MatchGeometry g = GeometryOf(k, d);
@@ -312,7 +336,7 @@ VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<FeatureMat
   }
   if (votes) {
     const int h = out.peaks.empty() ? unit_scale_index_ : out.peaks[0].scale_index;
-    for (const FeatureMatch& m : matches) {
+    for (const MapMatch& m : matches) {
       const Keypoint& k = query.keypoints[m.query];
       const DatabaseFeature& d = db_.features[m.db];
       votes->centres.emplace_back(CentreVote(k, d, GeometryOf(k, d).rotation, scales_[h], centre).cast<float>());
@@ -323,7 +347,7 @@ VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<FeatureMat
   return out;
 }
 
-PoseHypothesis Localizer::Verify(const FeatureSet& query, const std::vector<FeatureMatch>& matches,
+PoseHypothesis Localizer::Verify(const FeatureSet& query, const std::vector<MapMatch>& matches,
                                  const VotePeak& peak, const Eigen::Vector2d& centre, uint64_t seed) const {
   PoseHypothesis h;
   const int nb = options_.peak_neighbourhood;
@@ -394,6 +418,15 @@ PoseHypothesis Localizer::Verify(const FeatureSet& query, const std::vector<Feat
       current = std::move(next);
     }
   }
+  // A query feature counts once, though several of its neighbours (the same ground point in
+  // overlapping map images) may fit.
+  {
+    std::vector<int> unique;
+    std::unordered_map<int, int> seen;
+    for (int i : inliers)
+      if (seen.emplace(matches[member[i]].query, i).second) unique.push_back(i);
+    inliers = std::move(unique);
+  }
   double sum2 = 0;
   for (int i : inliers) sum2 += (ApplyHomography(model, src[i]) - dst[i]).squaredNorm();
   h.ok = true;
@@ -404,8 +437,8 @@ PoseHypothesis Localizer::Verify(const FeatureSet& query, const std::vector<Feat
   return h;
 }
 
-void Localizer::Decide(const std::vector<PoseHypothesis>& hyps, const Eigen::Vector2d& centre,
-                       LocateResult* result) const {
+void Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector<PoseHypothesis>& hyps,
+                       const Eigen::Vector2d& centre, LocateResult* result) const {
   size_t best = 0;
   for (size_t i = 1; i < hyps.size(); ++i)
     if (hyps[i].inliers.size() > hyps[best].inliers.size()) best = i;
@@ -417,13 +450,35 @@ void Localizer::Decide(const std::vector<PoseHypothesis>& hyps, const Eigen::Vec
   double scale = 1;
   const Rigid2 pose = h.RigidAt(centre, &scale);
   // The best competing hypothesis: another pose (its frame centre 30 px away or 1.5 deg off).
-  int second = 0;
+  // Distinctness weighs the evidence each explains alone: a query feature that is an inlier of
+  // both (through its first and second neighbour) lies on a pattern the map holds twice and
+  // speaks for neither. A query wholly on a repeat has no evidence of its own.
+  auto queries_of = [&](const PoseHypothesis& x) {
+    std::vector<int> q;
+    for (int m : x.inliers) q.push_back(matches[m].query);
+    std::sort(q.begin(), q.end());
+    return q;
+  };
+  const std::vector<int> best_queries = queries_of(hyps[best]);
+  int second = 0, own = static_cast<int>(best_queries.size()), second_own = 0;
   for (size_t i = 0; i < hyps.size(); ++i) {
     if (i == best || !hyps[i].ok) continue;
     const Rigid2 other = hyps[i].RigidAt(centre);
     const bool same = (other * centre - pose * centre).norm() < 30.0 &&
                       AngleDistance(other.theta, pose.theta) < 1.5 * M_PI / 180.0;
-    if (!same) second = std::max(second, static_cast<int>(hyps[i].inliers.size()));
+    if (same) continue;
+    const std::vector<int> q = queries_of(hyps[i]);
+    std::vector<int> shared;
+    std::set_intersection(best_queries.begin(), best_queries.end(), q.begin(), q.end(), std::back_inserter(shared));
+    const int best_alone = static_cast<int>(best_queries.size() - shared.size());
+    const int other_alone = static_cast<int>(q.size() - shared.size());
+    // The competitor that leaves the winner the least evidence of its own decides.
+    if (best_alone - options_.min_distinctness * other_alone < own - options_.min_distinctness * second_own ||
+        second == 0) {
+      own = best_alone;
+      second_own = other_alone;
+      second = static_cast<int>(q.size());
+    }
   }
   const int inliers = static_cast<int>(h.inliers.size());
   result->map_from_frame = pose;
@@ -449,8 +504,10 @@ void Localizer::Decide(const std::vector<PoseHypothesis>& hyps, const Eigen::Vec
     result->reason = "too few inliers (" + std::to_string(inliers) + " < " + std::to_string(options_.min_inliers) + ")";
   } else if (h.rms_px > options_.max_rms_px) {
     result->reason = "inlier RMS too large";
-  } else if (inliers < options_.min_distinctness * second) {
-    result->reason = "ambiguous: a competing pose has " + std::to_string(second) + " inliers";
+  } else if (own < options_.min_inliers || own < options_.min_distinctness * second_own ||
+             Log10HalfBinomialTail(own + second_own, own) > options_.max_log10_split) {
+    result->reason = "ambiguous: a competing pose has " + std::to_string(second) + " inliers (" +
+                     std::to_string(second_own) + " of its own vs " + std::to_string(own) + ")";
   } else if (result->log10_nfa > options_.max_log10_nfa) {
     result->reason = "not significant";
   } else {
@@ -473,7 +530,7 @@ LocateResult Localizer::Locate(const FeatureSet& query, VoteMap* votes, cv::Size
   result.timings.projection = Since(t0);
 
   t0 = Clock::now();
-  const std::vector<FeatureMatch> matches = Search(query, projected);
+  const std::vector<MapMatch> matches = Search(query, projected);
   result.timings.search = Since(t0);
   result.matches = static_cast<int>(matches.size());
 
@@ -489,7 +546,7 @@ LocateResult Localizer::Locate(const FeatureSet& query, VoteMap* votes, cv::Size
     hyps.push_back(Verify(query, matches, vr.peaks[p], centre, options_.seed + p));
     hyps.back().peak = p;
   }
-  Decide(hyps, centre, &result);
+  Decide(matches, hyps, centre, &result);
   result.timings.ransac = Since(t0);
   result.timings.total = Since(t_start);
   return result;

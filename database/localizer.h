@@ -34,6 +34,11 @@ struct LocateOptions {
   int flann_trees = 4;
   // FLANN leaves checked per search (paper: 64).
   int flann_checks = 64;
+  // Map features matched to each query feature, nearest first (paper: 1). With 2, a ground
+  // pattern that the map holds twice gives both copies the same support, so the verdict's
+  // distinctness test sees the repeat; the nearest neighbour in few PCA dimensions is often
+  // not the true one, and the second brings it back.
+  int neighbours = 2;
   // Also search the neighbouring scale group when the query scale is within this relative
   // distance of a group cut (0 = only the feature's own group, as the paper; 0.15 finds ~15%
   // more true matches on feature-poor ground, measured in docs/database.md). The allowed
@@ -71,8 +76,12 @@ struct LocateOptions {
   // Verdict: inlier RMS residual of the fitted model at most this, px (chance inliers spread over
   // the r = 5 px disc have RMS r / sqrt 2 = 3.5 px; true ones 0.3-2 px).
   double max_rms_px = 3.5;
-  // Verdict: inliers at least this multiple of the best competing hypothesis' inliers.
-  double min_distinctness = 2.0;
+  // Verdict: the inliers that only the best hypothesis explains must be at least this multiple
+  // of those that only the best competing (other) pose explains ...
+  double min_distinctness = 1.5;
+  // ... and so lopsided that a ground repeated in the map (which splits the evidence evenly
+  // between its copies) gives such a split with log10 probability at most this (binomial, 1/2).
+  double max_log10_split = -2.0;
   // Verdict: log10 of the expected number of chance hypotheses this good at most this.
   double max_log10_nfa = -6.0;
   // Seed of RANSAC (deterministic results).
@@ -126,7 +135,7 @@ struct VoteMap {
 };
 
 // A query feature and its nearest map feature.
-struct FeatureMatch {
+struct MapMatch {
   int query = 0;
   int db = 0;
   float distance = 0;
@@ -183,15 +192,15 @@ class Localizer {
 
   // The steps of Locate, each usable alone (see the file comment).
   cv::Mat Project(const FeatureSet& query) const;
-  std::vector<FeatureMatch> Search(const FeatureSet& query, const cv::Mat& projected) const;
+  std::vector<MapMatch> Search(const FeatureSet& query, const cv::Mat& projected) const;
   // Votes for the frame centre `centre` (query px) at every scale hypothesis.
-  VoteResult Vote(const FeatureSet& query, const std::vector<FeatureMatch>& matches,
+  VoteResult Vote(const FeatureSet& query, const std::vector<MapMatch>& matches,
                   const Eigen::Vector2d& centre, VoteMap* votes = nullptr) const;
-  PoseHypothesis Verify(const FeatureSet& query, const std::vector<FeatureMatch>& matches,
+  PoseHypothesis Verify(const FeatureSet& query, const std::vector<MapMatch>& matches,
                         const VotePeak& peak, const Eigen::Vector2d& centre, uint64_t seed) const;
   // Fills the verdict fields of result from the hypotheses (one per peak).
-  void Decide(const std::vector<PoseHypothesis>& hypotheses, const Eigen::Vector2d& centre,
-              LocateResult* result) const;
+  void Decide(const std::vector<MapMatch>& matches, const std::vector<PoseHypothesis>& hypotheses,
+              const Eigen::Vector2d& centre, LocateResult* result) const;
 
   // The frame scales the voting hypothesises.
   const std::vector<double>& scale_hypotheses() const { return scales_; }

@@ -1,8 +1,11 @@
 #include "datasets/capture.h"
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
+#include <map>
 #include <set>
 #include <sstream>
 
@@ -67,7 +70,63 @@ CameraModel CameraFromJson(const json& j, const std::string& path) {
   return c;
 }
 
+// Column positions of a frames.csv, bound by header name (-1 = absent).
+struct FramesColumns {
+  int index = -1, file = -1, timestamp = -1, gt_x = -1, gt_y = -1, gt_theta = -1, gt_scale = -1,
+      occluded = -1;
+  std::vector<int> conditions;  // parallel to ConditionColumns()
+
+  static FramesColumns FromHeader(const std::vector<std::string>& names, const std::string& where) {
+    std::map<std::string, int> at;
+    for (size_t i = 0; i < names.size(); ++i) at.emplace(names[i], static_cast<int>(i));
+    auto find = [&](const std::string& name) {
+      auto it = at.find(name);
+      return it == at.end() ? -1 : it->second;
+    };
+    FramesColumns c;
+    c.index = find("index");
+    c.file = find("file");
+    c.timestamp = find("timestamp_us");
+    if (c.index < 0 || c.file < 0 || c.timestamp < 0)
+      throw FileError(where, "header must name index, file and timestamp_us");
+    c.gt_x = find("gt_x");
+    c.gt_y = find("gt_y");
+    c.gt_theta = find("gt_theta");
+    c.gt_scale = find("gt_scale");
+    c.occluded = find("occluded");
+    for (const ConditionColumn& k : ConditionColumns()) c.conditions.push_back(find(k.name));
+    return c;
+  }
+};
+
 }  // namespace
+
+bool FrameConditions::Any() const {
+  for (const ConditionColumn& c : ConditionColumns())
+    if (!std::isnan(this->*c.field)) return true;
+  return false;
+}
+
+const std::vector<ConditionColumn>& ConditionColumns() {
+  static const std::vector<ConditionColumn> columns = {
+      {"tilt_deg", &FrameConditions::tilt_deg},
+      {"tilt_dir_deg", &FrameConditions::tilt_dir_deg},
+      {"light", &FrameConditions::light},
+      {"light_x", &FrameConditions::light_x},
+      {"light_y", &FrameConditions::light_y},
+      {"sun", &FrameConditions::sun},
+      {"sun_dir_deg", &FrameConditions::sun_dir_deg},
+      {"shadow", &FrameConditions::shadow},
+      {"gain", &FrameConditions::gain},
+      {"gamma", &FrameConditions::gamma},
+      {"noise_sigma", &FrameConditions::noise_sigma},
+      {"motion_blur_px", &FrameConditions::motion_blur_px},
+      {"defocus_px", &FrameConditions::defocus_px},
+      {"jpeg_quality", &FrameConditions::jpeg_quality},
+      {"occluder_fraction", &FrameConditions::occluder_fraction},
+  };
+  return columns;
+}
 
 std::string Capture::ImagePath(const FrameRecord& frame) const {
   return (fs::path(dir) / frame.file).string();
@@ -121,26 +180,46 @@ Capture ReadCapture(const std::string& dir) {
   std::string line;
   int line_no = 0;
   std::set<FrameId> seen;
+  // Without a header line the columns are the writer's, in order.
+  FramesColumns col = FramesColumns::FromHeader(SplitCsv(kFramesHeader), csv_path);
+  bool have_header = false;
   while (std::getline(in, line)) {
     ++line_no;
     if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (line.empty() || line[0] == '#' || line.rfind("index,", 0) == 0) continue;
+    if (line.empty() || line[0] == '#') continue;
     const std::string where = csv_path + ":" + std::to_string(line_no);
     const std::vector<std::string> c = SplitCsv(line);
-    if (c.size() < 3) throw FileError(where, "expected at least index,file,timestamp_us");
-    FrameRecord f;
-    f.index = static_cast<FrameId>(ParseDouble(c[0], where, "index"));
-    f.file = c[1];
-    if (f.file.empty()) throw FileError(where, "empty file name");
-    f.timestamp_us = static_cast<int64_t>(ParseDouble(c[2], where, "timestamp_us"));
-    if (c.size() >= 6 && !c[3].empty()) {
-      f.has_truth = true;
-      f.truth_map_from_frame = Rigid2(ParseDouble(c[5], where, "gt_theta"),
-                                      ParseDouble(c[3], where, "gt_x"),
-                                      ParseDouble(c[4], where, "gt_y"));
-      if (c.size() >= 7 && !c[6].empty()) f.truth_scale = ParseDouble(c[6], where, "gt_scale");
+    // The header: the first line, when it names the index column (columns in any order).
+    if (!have_header && capture.frames.empty() && std::find(c.begin(), c.end(), "index") != c.end()) {
+      col = FramesColumns::FromHeader(c, where);
+      have_header = true;
+      continue;
     }
-    if (c.size() >= 8 && !c[7].empty()) f.occluded = ParseDouble(c[7], where, "occluded");
+    if (line.rfind("index,", 0) == 0) continue;  // a repeated header
+    auto cell = [&](int k) -> const std::string& {
+      static const std::string empty;
+      return k >= 0 && k < static_cast<int>(c.size()) ? c[k] : empty;
+    };
+    if (static_cast<int>(c.size()) <= std::max({col.index, col.file, col.timestamp}))
+      throw FileError(where, "expected at least index,file,timestamp_us");
+    FrameRecord f;
+    f.index = static_cast<FrameId>(ParseDouble(cell(col.index), where, "index"));
+    f.file = cell(col.file);
+    if (f.file.empty()) throw FileError(where, "empty file name");
+    f.timestamp_us = static_cast<int64_t>(ParseDouble(cell(col.timestamp), where, "timestamp_us"));
+    if (!cell(col.gt_x).empty()) {
+      f.has_truth = true;
+      f.truth_map_from_frame = Rigid2(ParseDouble(cell(col.gt_theta), where, "gt_theta"),
+                                      ParseDouble(cell(col.gt_x), where, "gt_x"),
+                                      ParseDouble(cell(col.gt_y), where, "gt_y"));
+      if (!cell(col.gt_scale).empty()) f.truth_scale = ParseDouble(cell(col.gt_scale), where, "gt_scale");
+    }
+    if (!cell(col.occluded).empty()) f.occluded = ParseDouble(cell(col.occluded), where, "occluded");
+    const std::vector<ConditionColumn>& names = ConditionColumns();
+    for (size_t k = 0; k < names.size(); ++k) {
+      const std::string& v = cell(col.conditions[k]);
+      if (!v.empty()) f.conditions.*names[k].field = ParseDouble(v, where, names[k].name);
+    }
     if (!seen.insert(f.index).second)
       throw FileError(where, "duplicate frame index " + std::to_string(f.index));
     capture.frames.push_back(f);
@@ -177,8 +256,13 @@ void WriteCapture(const Capture& capture) {
   }
   WriteFileAtomic((fs::path(capture.dir) / "capture.json").string(), j.dump(2) + "\n");
 
+  bool conditions = false;
+  for (const FrameRecord& f : capture.frames) conditions |= f.conditions.Any();
   std::ostringstream csv;
-  csv << kFramesHeader << "\n" << std::setprecision(10);
+  csv << kFramesHeader;
+  if (conditions)
+    for (const ConditionColumn& k : ConditionColumns()) csv << "," << k.name;
+  csv << "\n" << std::setprecision(10);
   for (const FrameRecord& f : capture.frames) {
     csv << f.index << "," << f.file << "," << f.timestamp_us << ",";
     if (f.has_truth) {
@@ -189,6 +273,13 @@ void WriteCapture(const Capture& capture) {
     }
     csv << ",";
     if (f.occluded >= 0) csv << f.occluded;
+    if (conditions) {
+      for (const ConditionColumn& k : ConditionColumns()) {
+        csv << ",";
+        const double v = f.conditions.*k.field;
+        if (!std::isnan(v)) csv << v;
+      }
+    }
     csv << "\n";
   }
   WriteFileAtomic((fs::path(capture.dir) / "frames.csv").string(), csv.str());

@@ -1,13 +1,15 @@
 // The capture folder: what a camera recorded, with its calibration and optional ground truth.
 //
 //   CAPTURE_DIR/capture.json   name, texture, session, camera, optional geo anchor
-//   CAPTURE_DIR/frames.csv     index,file,timestamp_us,gt_x,gt_y,gt_theta,gt_scale[,occluded]
+//   CAPTURE_DIR/frames.csv     index,file,timestamp_us,gt_x,gt_y,gt_theta,gt_scale[,occluded
+//                              [,tilt_deg,...,occluder_fraction]]  (columns bound by header name)
 //   CAPTURE_DIR/<file>         the images (PNG, PGM, TIFF, JPEG; 8 or 16 bit gray)
 // Ground truth is map_from_frame in map pixels (frame ideal pixel p lands at s R p + t); empty
 // cells when unknown. docs/formats.md documents every field.
 #pragma once
 
 #include <cstdint>
+#include <limits>
 #include <optional>
 #include <string>
 #include <vector>
@@ -28,6 +30,50 @@ struct GeoAnchor {
   double azimuth_deg = 90.0;
 };
 
+// Imaging conditions of a synthetic test frame (`mgps synth` hard-day conditions, synth.h), as
+// recorded in frames.csv. NaN = not recorded (older files, other sources) or not applicable
+// (e.g. the direction of a tilt of 0). docs/formats.md defines every column.
+struct FrameConditions {
+  static constexpr double kUnknown = std::numeric_limits<double>::quiet_NaN();
+  // Tilt of the optical axis from the vertical, degrees, and the direction it leans towards
+  // (degrees from the frame's x axis towards its y axis, ideal pixel axes).
+  double tilt_deg = kUnknown;
+  double tilt_dir_deg = kUnknown;
+  // Off-centre cart light: brightness lost at the farthest frame corner (0 = none) and the
+  // light's centre, frame pixels.
+  double light = kUnknown;
+  double light_x = kUnknown;
+  double light_y = kUnknown;
+  // Sun gradient: brightness difference end to end across the frame (0 = none) and the
+  // direction it brightens towards (degrees, frame axes).
+  double sun = kUnknown;
+  double sun_dir_deg = kUnknown;
+  // Soft shadow: darkening inside it (0 = none).
+  double shadow = kUnknown;
+  // Per-frame gain and gamma factors (1 = none; on top of the test day's exposure and gamma).
+  double gain = kUnknown;
+  double gamma = kUnknown;
+  // Read-noise standard deviation of the frame, 8-bit levels.
+  double noise_sigma = kUnknown;
+  // Motion blur length and defocus disc radius, px (0 = only the camera's baseline effects).
+  double motion_blur_px = kUnknown;
+  double defocus_px = kUnknown;
+  // JPEG quality the frame went through (0 = none; the file keeps its own format).
+  double jpeg_quality = kUnknown;
+  // Fraction of the frame under per-frame dirt and leaf occluders (part of `occluded`).
+  double occluder_fraction = kUnknown;
+
+  // True when any condition is recorded.
+  bool Any() const;
+};
+
+// The frames.csv columns of FrameConditions, in file order (after `occluded`).
+struct ConditionColumn {
+  const char* name;
+  double FrameConditions::*field;
+};
+const std::vector<ConditionColumn>& ConditionColumns();
+
 struct FrameRecord {
   FrameId index = 0;
   // Image path relative to the capture folder.
@@ -40,6 +86,8 @@ struct FrameRecord {
   double truth_scale = 1.0;
   // Fraction of the frame covered by occluders (synthetic test sessions), -1 if unknown.
   double occluded = -1.0;
+  // Imaging conditions (synthetic hard-day test sessions); all unknown otherwise.
+  FrameConditions conditions;
 };
 
 struct CaptureInfo {
@@ -64,12 +112,16 @@ struct Capture {
   bool HasTruth() const;
 };
 
-// Reads capture.json and frames.csv. Throws FileError naming the file and line for a missing
-// folder or file, malformed JSON or CSV, bad camera values, no frames, duplicate indices, or
-// frame images that do not exist.
+// Reads capture.json and frames.csv. frames.csv columns are bound by the names of its header
+// line (a file without one is read in the order of the writer's columns); columns it does not
+// know are ignored. Throws FileError naming the file and line for a missing folder or file,
+// malformed JSON or CSV, a header without index/file/timestamp_us, bad camera values, no
+// frames, duplicate indices, or frame images that do not exist.
 Capture ReadCapture(const std::string& dir);
 
-// Writes capture.json and frames.csv atomically (images are written by the caller).
+// Writes capture.json and frames.csv atomically (images are written by the caller). The
+// condition columns are written only when some frame has conditions recorded, so captures
+// without them keep the 8-column layout.
 void WriteCapture(const Capture& capture);
 
 }  // namespace mgps

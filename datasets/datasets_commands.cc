@@ -93,7 +93,75 @@ int SynthCommand(int argc, const char* const* argv) {
   p.Add("dirt-per-m2", &o.test.wear_options.dirt_per_m2, "test session: dirt stains per m^2");
   p.Add("occluded-fraction", &o.test.occluded_fraction, "test session: mean frame fraction under leaves");
   p.Add("leaf-length-mm", &o.test.leaf_length_mm, "test session: leaf length, mm");
+  // A hard day (test sessions): every condition below; --hard-day switches on those not given.
+  HardDayOptions& h = o.test.hard;
+  bool hard_day = false;
+  p.Add("hard-day", &hard_day, "test session: switch every hard-day condition below on (a --no-X keeps X off)");
+  p.Add("run-height", &h.run_height, "hard day: camera height per straight run (1 +- range) and per-frame jitter");
+  p.Add("run-height-range", &h.run_height_range, "hard day: half range of the per-run height scale");
+  p.Add("frame-height-jitter-min", &h.frame_height_jitter_min, "hard day: per-frame height jitter std, lowest (relative)");
+  p.Add("frame-height-jitter-max", &h.frame_height_jitter_max, "hard day: per-frame height jitter std, highest (relative)");
+  p.Add("tilt", &h.tilt, "hard day: tilted camera in true perspective (mounting tilt + rocking)");
+  p.Add("tilt-mount-deg", &h.tilt_mount_deg, "hard day: largest mounting tilt (fixed per session), degrees");
+  p.Add("tilt-rock-deg", &h.tilt_rock_deg, "hard day: largest rocking tilt per frame, degrees");
+  p.Add("cart-light", &h.cart_light, "hard day: off-centre cart light falloff, random per frame");
+  p.Add("cart-light-min", &h.cart_light_min, "hard day: cart light: least brightness lost at the farthest corner");
+  p.Add("cart-light-max", &h.cart_light_max, "hard day: cart light: most brightness lost at the farthest corner");
+  p.Add("cart-light-offset", &h.cart_light_offset, "hard day: cart light: largest centre offset, half-diagonals");
+  p.Add("sun", &h.sun, "hard day: linear sun gradient across the frame, random direction");
+  p.Add("sun-min", &h.sun_min, "hard day: sun gradient: least brightness difference end to end");
+  p.Add("sun-max", &h.sun_max, "hard day: sun gradient: most brightness difference end to end");
+  p.Add("shadows", &h.shadows, "hard day: soft-edged shadows (half-plane or blob)");
+  p.Add("shadow-probability", &h.shadow_probability, "hard day: fraction of frames with a shadow");
+  p.Add("shadow-min", &h.shadow_min, "hard day: least darkening in a shadow");
+  p.Add("shadow-max", &h.shadow_max, "hard day: most darkening in a shadow");
+  p.Add("frame-gain", &h.frame_gain, "hard day: per-frame gain");
+  p.Add("frame-gain-min", &h.frame_gain_min, "hard day: lowest per-frame gain");
+  p.Add("frame-gain-max", &h.frame_gain_max, "hard day: highest per-frame gain");
+  p.Add("frame-gamma", &h.frame_gamma, "hard day: per-frame gamma (times --test-gamma)");
+  p.Add("frame-gamma-min", &h.frame_gamma_min, "hard day: lowest per-frame gamma");
+  p.Add("frame-gamma-max", &h.frame_gamma_max, "hard day: highest per-frame gamma");
+  p.Add("frame-noise", &h.frame_noise, "hard day: per-frame read noise (replaces --read-noise)");
+  p.Add("frame-noise-min", &h.frame_noise_min, "hard day: lowest read noise, 8-bit levels (std)");
+  p.Add("frame-noise-max", &h.frame_noise_max, "hard day: highest read noise, 8-bit levels (std)");
+  p.Add("frame-motion-blur", &h.frame_motion_blur, "hard day: motion blur bursts along the motion");
+  p.Add("frame-motion-blur-probability", &h.frame_motion_blur_probability, "hard day: fraction of frames blurred");
+  p.Add("frame-motion-blur-min-px", &h.frame_motion_blur_min_px, "hard day: shortest burst blur, px");
+  p.Add("frame-motion-blur-max-px", &h.frame_motion_blur_max_px, "hard day: longest burst blur, px");
+  p.Add("frame-defocus", &h.frame_defocus, "hard day: defocused frames (disc kernel)");
+  p.Add("frame-defocus-probability", &h.frame_defocus_probability, "hard day: fraction of frames defocused");
+  p.Add("frame-defocus-min-px", &h.frame_defocus_min_px, "hard day: smallest defocus disc radius, px");
+  p.Add("frame-defocus-max-px", &h.frame_defocus_max_px, "hard day: largest defocus disc radius, px");
+  p.Add("jpeg", &h.jpeg, "hard day: JPEG compression artefacts (the file stays --image-format)");
+  p.Add("jpeg-probability", &h.jpeg_probability, "hard day: fraction of frames through JPEG");
+  p.Add("jpeg-quality-min", &h.jpeg_quality_min, "hard day: lowest JPEG quality");
+  p.Add("jpeg-quality-max", &h.jpeg_quality_max, "hard day: highest JPEG quality");
+  p.Add("occluders", &h.occluders, "hard day: per-frame dirt and leaves in image space");
+  p.Add("occluder-probability", &h.occluder_probability, "hard day: fraction of frames with occluders");
+  p.Add("occluder-min", &h.occluder_min, "hard day: least frame fraction covered by occluders");
+  p.Add("occluder-max", &h.occluder_max, "hard day: most frame fraction covered by occluders");
   if (!p.Parse(argc, argv)) return 0;
+  if (hard_day) {
+    // The preset: every condition on, unless its own flag was given.
+    HardDayOptions all = h;
+    all.EnableAll();
+    using Switch = bool HardDayOptions::*;
+    const std::pair<const char*, Switch> switches[] = {
+        {"run-height", &HardDayOptions::run_height},
+        {"tilt", &HardDayOptions::tilt},
+        {"cart-light", &HardDayOptions::cart_light},
+        {"sun", &HardDayOptions::sun},
+        {"shadows", &HardDayOptions::shadows},
+        {"frame-gain", &HardDayOptions::frame_gain},
+        {"frame-gamma", &HardDayOptions::frame_gamma},
+        {"frame-noise", &HardDayOptions::frame_noise},
+        {"frame-motion-blur", &HardDayOptions::frame_motion_blur},
+        {"frame-defocus", &HardDayOptions::frame_defocus},
+        {"jpeg", &HardDayOptions::jpeg},
+        {"occluders", &HardDayOptions::occluders}};
+    for (const auto& [name, field] : switches)
+      if (!p.WasSet(name)) h.*field = all.*field;
+  }
   ParseArea(area, &o.area_width_m, &o.area_height_m);
   if (!all_effects) {
     o.effects.distortion = o.effects.vignetting = o.effects.exposure = false;

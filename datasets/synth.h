@@ -4,7 +4,10 @@
 // A database session follows zig-zag sweeps along x, the camera turned round on return sweeps,
 // with small heading, position and height jitter. A test session ("another day") follows a
 // different path that crosses the sweeps with any heading, under other exposure and gamma, on
-// worn ground (new scratches, dirt) with leaves covering part of the view.
+// worn ground (new scratches, dirt) with leaves covering part of the view. A test session can
+// also have a "hard day" (HardDayOptions): camera height changing per run, a tilted camera seen
+// in true perspective, uneven light, shadows, per-frame gain, gamma and noise, blur bursts,
+// JPEG artefacts and per-frame occluders, each recorded per frame in frames.csv.
 #pragma once
 
 #include <cstdint>
@@ -48,6 +51,82 @@ struct CameraEffectsOptions {
   bool Check() const;
 };
 
+// The conditions of a hard day (test sessions only). Each is switchable and off by default, so a
+// capture without them is what it was before they existed; `mgps synth --hard-day` switches all
+// on with these ranges. "probability" is the chance that a frame has the condition. Every draw
+// is a pure function of the seed and the frame (or run) index, so captures do not depend on the
+// thread count, and switching one condition does not change the draws of another.
+struct HardDayOptions {
+  // Camera height per straight run of the path: a scale uniform in 1 +- run_height_range, with
+  // per-frame jitter of relative std drawn per run in [min, max] (replaces --height-jitter).
+  bool run_height = false;
+  double run_height_range = 0.04;
+  double frame_height_jitter_min = 0.004;
+  double frame_height_jitter_max = 0.006;
+  // Tilted camera rendered in true perspective: a mounting tilt fixed for the session (angle
+  // uniform in [0, tilt_mount_deg], random direction in the frame) plus rocking per frame
+  // (uniform over a disc of radius tilt_rock_deg), degrees.
+  bool tilt = false;
+  double tilt_mount_deg = 1.5;
+  double tilt_rock_deg = 0.5;
+  // Off-centre cart light: brightness falls off quadratically from a centre offset from the
+  // image centre by up to cart_light_offset half-diagonals, losing [min, max] of it at the
+  // farthest corner; random per frame.
+  bool cart_light = false;
+  double cart_light_min = 0.1;
+  double cart_light_max = 0.3;
+  double cart_light_offset = 0.4;
+  // Sun gradient: a linear brightness ramp across the frame, random direction, [min, max]
+  // brightness difference end to end.
+  bool sun = false;
+  double sun_min = 0.1;
+  double sun_max = 0.3;
+  // Soft shadows (a half-plane or an elliptic blob with a blurred edge) darkening [min, max].
+  bool shadows = false;
+  double shadow_probability = 0.25;
+  double shadow_min = 0.3;
+  double shadow_max = 0.6;
+  // Per-frame gain and gamma factors, uniform in [min, max].
+  bool frame_gain = false;
+  double frame_gain_min = 0.7;
+  double frame_gain_max = 1.3;
+  bool frame_gamma = false;
+  double frame_gamma_min = 0.8;
+  double frame_gamma_max = 1.2;
+  // Per-frame read noise, std in 8-bit levels uniform in [min, max] (replaces --read-noise).
+  bool frame_noise = false;
+  double frame_noise_min = 2.0;
+  double frame_noise_max = 6.0;
+  // Motion blur bursts along the motion, length in px (replaces --motion-blur-px on the frame).
+  bool frame_motion_blur = false;
+  double frame_motion_blur_probability = 0.45;
+  double frame_motion_blur_min_px = 3.0;
+  double frame_motion_blur_max_px = 11.0;
+  // Defocus with a disc kernel of radius in px (replaces --defocus-sigma-px on the frame).
+  bool frame_defocus = false;
+  double frame_defocus_probability = 0.2;
+  double frame_defocus_min_px = 1.0;
+  double frame_defocus_max_px = 3.5;
+  // JPEG compression at a quality uniform in [min, max] (encoded and decoded in memory; the
+  // file keeps --image-format).
+  bool jpeg = false;
+  double jpeg_probability = 0.4;
+  int jpeg_quality_min = 30;
+  int jpeg_quality_max = 85;
+  // Dirt and leaves in image space (on the ground right under the camera) covering [min, max]
+  // of the frame.
+  bool occluders = false;
+  double occluder_probability = 0.3;
+  double occluder_min = 0.05;
+  double occluder_max = 0.3;
+
+  // Switches every condition on (the --hard-day preset with the ranges above).
+  void EnableAll();
+  // True when any condition is on.
+  bool Any() const;
+  bool Check() const;
+};
+
 // What differs on a test day.
 struct TestDayOptions {
   // Number of test frames.
@@ -64,6 +143,8 @@ struct TestDayOptions {
   double occluded_fraction = 0.05;
   // Leaf length, mm.
   double leaf_length_mm = 45.0;
+  // Hard-day conditions (all off by default).
+  HardDayOptions hard;
 
   bool Check() const;
 };
@@ -108,16 +189,69 @@ struct SynthOptions {
   bool Check() const;
 };
 
+// The hard-day conditions of one planned frame (HardDayOptions), as the renderer applies them.
+// Neutral values mean "condition absent".
+struct HardDayFrame {
+  // Tilt of the optical axis from the vertical (radians) and the direction it leans towards
+  // (radians from the frame's x axis towards its y axis).
+  double tilt = 0.0;
+  double tilt_dir = 0.0;
+  // Cart light: brightness lost at the farthest corner (0 = none), centre in frame pixels.
+  double light = 0.0;
+  Eigen::Vector2d light_centre_px = Eigen::Vector2d::Zero();
+  // Sun ramp: brightness difference end to end (0 = none), direction of brightening (radians).
+  double sun = 0.0;
+  double sun_dir = 0.0;
+  // Soft shadow: darkening (0 = none) over a half-plane (shadow_blob false: the pixels p with
+  // (p - shadow_point) . (cos, sin)(shadow_angle) < 0) or an ellipse centred at shadow_point of
+  // radii shadow_radii turned by shadow_angle; the edge is blurred over shadow_edge_px.
+  double shadow = 0.0;
+  bool shadow_blob = false;
+  Eigen::Vector2d shadow_point = Eigen::Vector2d::Zero();
+  double shadow_angle = 0.0;
+  Eigen::Vector2d shadow_radii = Eigen::Vector2d::Ones();
+  double shadow_edge_px = 1.0;
+  // Gain and gamma factors (1 = none).
+  double gain = 1.0;
+  double gamma = 1.0;
+  // Read-noise std, 8-bit levels (< 0: the camera effects' --read-noise).
+  double noise_sigma = -1.0;
+  // Motion blur length and defocus disc radius, px (0: the camera effects' own).
+  double motion_blur_px = 0.0;
+  double defocus_px = 0.0;
+  // JPEG quality (0 = none).
+  int jpeg_quality = 0;
+  // Target fraction of the frame under image-space occluders (0 = none) and their seed.
+  double occluder_target = 0.0;
+  uint64_t occluder_seed = 0;
+};
+
 // One planned frame: where the camera is and how it moves.
 struct PlannedFrame {
   // Map pixels from ideal frame pixels: p_map = scale R p + t (map pixel = mm / mm_per_px).
+  // With a tilted camera (hard.tilt > 0) the frame is a perspective view and this similarity is
+  // its truth at the image centre: the centre ray hits the ground at map_from_frame * centre,
+  // the frame's x axis there points along theta, and scale is the camera height over the
+  // nominal height (docs/synthetic.md).
   Sim2 map_from_frame;
   // Unit direction of motion in the map.
   Eigen::Vector2d motion_in_map = Eigen::Vector2d::UnitX();
   int64_t timestamp_us = 0;
   // Gain of the frame (1 = nominal exposure).
   double exposure = 1.0;
+  // Hard-day conditions (test sessions with any HardDayOptions condition on).
+  bool has_hard_day = false;
+  HardDayFrame hard;
 };
+
+// The conditions of a planned frame as recorded in frames.csv (occluder_fraction is set by
+// RenderFrame, which measures it). All unknown when the frame has no hard-day conditions.
+FrameConditions RecordedConditions(const SynthOptions& options, const PlannedFrame& frame);
+
+// Ground mm of an ideal frame pixel of a planned frame, by ray casting through the tilted
+// camera (exact perspective; the similarity map_from_frame when the camera is not tilted).
+Eigen::Vector2d GroundOfPixel(const SynthOptions& options, const CameraModel& camera,
+                              const PlannedFrame& frame, const Eigen::Vector2d& ideal_px);
 
 // A leaf on the ground (synth.cc).
 struct SynthLeaf;
@@ -162,10 +296,13 @@ CameraModel SynthCamera(const SynthOptions& options);
 // The frames of a session (no rendering). Deterministic for the options.
 std::vector<PlannedFrame> PlanSession(const SynthOptions& options);
 
-// Renders one frame. frame_seed drives noise; *occluded gets the covered fraction.
+// Renders one frame. frame_seed drives noise; *occluded gets the covered fraction (leaves on
+// the ground and image-space occluders); *conditions, when given, gets the frame's recorded
+// conditions (RecordedConditions with the measured occluder fraction).
 cv::Mat RenderFrame(const SynthGround& ground, const CameraModel& camera,
                     const SynthOptions& options, bool test_day, const PlannedFrame& frame,
-                    uint64_t frame_seed, double* occluded = nullptr);
+                    uint64_t frame_seed, double* occluded = nullptr,
+                    FrameConditions* conditions = nullptr);
 
 // Generates the whole capture folder (images, capture.json, frames.csv) in out_dir.
 // Rerunning overwrites it; each file is written atomically.

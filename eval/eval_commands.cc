@@ -71,6 +71,11 @@ int EvalCommand(int argc, const char* const* argv) {
             "), " + std::to_string(s.wrong_localized) + " wrong but localized, protocol/truth agree on " +
             std::to_string(s.pass_correct + s.fail_wrong) + "/" + std::to_string(s.localized);
   }
+  if (!s.conditions.empty()) {
+    line += "; per condition (correct/frames):";
+    for (const ConditionSuccess& c : s.conditions)
+      line += " " + c.name + " " + std::to_string(c.correct) + "/" + std::to_string(c.frames);
+  }
   LogSummary(line + " -> " + json);
   return 0;
 }

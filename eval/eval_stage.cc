@@ -206,6 +206,21 @@ EvalResult RunEvalStage(const EvalStageOptions& o, const ProgressCallback& progr
   }
   s.median_error_px = Median(errors_px);
   s.median_error_deg = Median(errors_deg);
+
+  bool conditions = false;
+  for (const QuerySource& q : sources) conditions |= q.frame && q.frame->conditions.Any();
+  if (conditions) {
+    std::vector<const FrameRecord*> frames;
+    std::vector<bool> correct, pass;
+    for (size_t i = 0; i < result.queries.size(); ++i) {
+      const QueryEvaluation& q = result.queries[i];
+      const bool passed = q.protocol && q.protocol->pass;
+      frames.push_back(sources[i].frame);
+      pass.push_back(passed);
+      correct.push_back(s.has_truth ? q.truly_correct : passed);
+    }
+    s.conditions = TallyConditions(frames, correct, pass);
+  }
   return result;
 }
 
@@ -287,6 +302,18 @@ void WriteEvalJson(const std::string& path, const EvalResult& result) {
                       {"pass_wrong", s.pass_wrong},
                       {"fail_correct", s.fail_correct},
                       {"fail_wrong", s.fail_wrong}};
+  }
+  if (!s.conditions.empty()) {
+    // "correct" is truly correct with truth, else passing the protocol (conditions.h).
+    nlohmann::json c = nlohmann::json::array();
+    for (const ConditionSuccess& k : s.conditions)
+      c.push_back({{"name", k.name},
+                   {"title", k.title},
+                   {"frames", k.frames},
+                   {"correct", k.correct},
+                   {"protocol_pass", k.protocol_pass},
+                   {"success_rate", k.success_rate()}});
+    j["conditions"] = c;
   }
   const StepTimes& t = s.mean_times_ms;
   j["mean_times_ms"] = {{"features", t.features}, {"projection", t.projection}, {"search", t.search},

@@ -11,6 +11,7 @@
 
 #include "core/progress.h"
 #include "eval/coherence.h"
+#include "eval/conditions.h"
 #include "eval/protocol.h"
 #include "eval/results.h"
 
@@ -91,6 +92,9 @@ struct EvalSummary {
   double map_ate_rmse_px = -1;
   StepTimes mean_times_ms;
   int frame_width = 0, frame_height = 0;
+  // Success per hard-day condition (conditions.h); empty unless the test capture's frames.csv
+  // records conditions.
+  std::vector<ConditionSuccess> conditions;
 };
 
 struct EvalResult {

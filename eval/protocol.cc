@@ -138,14 +138,15 @@ ProtocolVerdict VerifyPrediction(const FeatureSet& query, const Rigid2& predicte
   const std::shared_ptr<const FeatureSet> image = map.Features(v.map_image);
   RansacOptions ransac = options.ransac;
   ransac.min_inliers = std::min(ransac.min_inliers, options.min_correspondences);
-  const PairFit fit = FitFramePair(query, *image, options.match, ransac);
+  const Eigen::Vector2d centre(0.5 * (map.width() - 1), 0.5 * (map.height() - 1));
+  const PairFit fit = FitFramePair(query, *image, options.match, ransac, options.similarity, centre);
   v.correspondences = fit.ransac.success ? static_cast<int>(fit.ransac.inliers.size()) : 0;
   if (v.correspondences < options.min_correspondences) {
     v.reason = "too few correspondences";
     return v;
   }
-  v.fitted = map.image(v.map_image).map_from_frame * fit.ransac.model;
-  const Eigen::Vector2d centre(0.5 * (map.width() - 1), 0.5 * (map.height() - 1));
+  const MapView::Image& m = map.image(v.map_image);
+  v.fitted = RigidAtPoint(Sim2(m.scale, m.map_from_frame.theta, m.map_from_frame.t) * fit.similarity, centre);
   PoseDifference(v.fitted, predicted, centre, &v.translation_px, &v.rotation_deg);
   if (v.translation_px > options.max_translation_px) {
     v.reason = "translation";

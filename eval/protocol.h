@@ -68,6 +68,9 @@ struct ProtocolOptions {
   // Minimum shared footprint of query and map image to attempt the check.
   double min_overlap = 0.05;
   MatchOptions match;
+  // Fit a similarity (the query's camera height may differ from the map image's by the scale
+  // bounds of `ransac`) and compare its rigid pose at the frame centre, as locate reports it.
+  bool similarity = true;
   RansacOptions ransac;
 
   bool Check() const;

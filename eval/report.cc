@@ -18,6 +18,7 @@
 #include "core/error.h"
 #include "core/log.h"
 #include "core/image_io.h"
+#include "eval/conditions.h"
 #include "eval/protocol.h"
 #include "eval/results.h"
 #include "stitching/mosaic.h"
@@ -242,6 +243,58 @@ std::string MarkdownTable(const std::vector<std::vector<std::string>>& rows) {
   return m;
 }
 
+const char* kConditionNote =
+    "success = correct against the truth (or passing the protocol without truth); a frame "
+    "counts under every condition it had: height = camera height 2% or more off nominal, tilt = "
+    "1 deg or more, clean = none of the others";
+
+// Rows = runs with per-condition success in eval.json, columns = conditions, cells =
+// "success (frames)". Only the header when no run has conditions.
+std::vector<std::vector<std::string>> ConditionTable(const std::vector<std::string>& evals) {
+  std::vector<std::vector<std::string>> rows(1);
+  rows[0].push_back("run");
+  for (const auto& [name, title] : ConditionNames()) rows[0].push_back(title);
+  for (const std::string& path : evals) {
+    const json j = ReadJson(path);
+    if (!j.contains("conditions")) continue;
+    std::string run = j.value("label", std::string("?"));
+    if (j.value("dims", 0) > 0) run += ", " + std::to_string(j.value("dims", 0)) + " dims";
+    if (!j.value("variant", std::string()).empty()) run += ", " + j.value("variant", std::string());
+    std::vector<std::string> row = {run};
+    for (const auto& [name, title] : ConditionNames()) {
+      std::string cell = "-";
+      for (const json& c : j["conditions"]) {
+        if (c.value("name", std::string()) != name) continue;
+        const size_t frames = c.value("frames", size_t(0));
+        cell = (frames ? Percent(c.value("success_rate", 0.0)) : std::string("-")) + " (" + std::to_string(frames) + ")";
+      }
+      row.push_back(cell);
+    }
+    rows.push_back(row);
+  }
+  return rows;
+}
+
+// Appends the per-condition table of the runs that have one to a summary's markdown and HTML
+// (before </body>), and writes it as summary_conditions.json.
+void AppendConditionTable(const SummaryOptions& o, std::string* md, std::string* html) {
+  const std::vector<std::vector<std::string>> rows = ConditionTable(o.evals);
+  if (rows.size() < 2) return;
+  const std::string title = "Success per condition";
+  const std::string note = std::string("Cells: success (frames); ") + kConditionNote + ".";
+  *md += "\n## " + title + "\n\n" + MarkdownTable(rows) + "\n" + note + "\n";
+  const size_t end = html->rfind("</body>");
+  html->insert(end == std::string::npos ? html->size() : end,
+               "<h2>" + title + "</h2>\n" + HtmlTable(rows) + "<p>" + HtmlEscape(note) + "</p>\n");
+  json j = json::array();
+  for (size_t r = 1; r < rows.size(); ++r) {
+    json row;
+    for (size_t c = 0; c < rows[0].size(); ++c) row[rows[0][c]] = rows[r][c];
+    j.push_back(row);
+  }
+  WriteFileAtomic((fs::path(o.out_dir) / "summary_conditions.json").string(), j.dump(2) + "\n");
+}
+
 const char* kHtmlStyle =
     "<style>body{font-family:sans-serif;max-width:1000px;margin:2em auto;color:#222}"
     "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:4px 10px;"
@@ -363,6 +416,18 @@ std::string WriteReport(const ReportOptions& o) {
     md += note + "\n\n" + MarkdownTable(confusion) + "\n";
     html += "<p>" + note + "</p>\n" + HtmlTable(confusion);
   }
+  if (summary.contains("conditions")) {
+    std::vector<std::vector<std::string>> by_condition = {{"condition", "frames", "correct", "success"}};
+    for (const json& c : summary["conditions"]) {
+      const size_t frames = c.value("frames", size_t(0));
+      by_condition.push_back({c.value("title", std::string("?")), std::to_string(frames),
+                              std::to_string(c.value("correct", size_t(0))),
+                              frames ? Percent(c.value("success_rate", 0.0)) : std::string("-")});
+    }
+    const std::string note = std::string("Success per hard-day condition of the test frames (") + kConditionNote + "):";
+    md += note + "\n\n" + MarkdownTable(by_condition) + "\n";
+    html += "<p>" + HtmlEscape(note) + "</p>\n" + HtmlTable(by_condition);
+  }
   json figures_json = json::array();
   for (const Figure& f : figures) {
     md += "![" + f.caption + "](" + f.file + ")\n\n" + f.caption + "\n\n";
@@ -410,11 +475,13 @@ std::string WriteSummaryMatrix(const SummaryOptions& o) {
   const std::string note = "Cells: success by the paper's protocol (in brackets: against the synthetic truth).";
   fs::create_directories(o.out_dir);
   const fs::path out(o.out_dir);
-  WriteFileAtomic((out / "summary.md").string(), "# " + o.title + "\n\n" + MarkdownTable(rows) + "\n" + note + "\n");
-  WriteFileAtomic((out / "summary.html").string(),
-                  "<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>" + HtmlEscape(o.title) + "</title>\n" +
-                      kHtmlStyle + "</head><body>\n<h1>" + HtmlEscape(o.title) + "</h1>\n" + HtmlTable(rows) + "<p>" +
-                      HtmlEscape(note) + "</p></body></html>\n");
+  std::string md = "# " + o.title + "\n\n" + MarkdownTable(rows) + "\n" + note + "\n";
+  std::string html = "<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>" + HtmlEscape(o.title) + "</title>\n" +
+                     kHtmlStyle + "</head><body>\n<h1>" + HtmlEscape(o.title) + "</h1>\n" + HtmlTable(rows) + "<p>" +
+                     HtmlEscape(note) + "</p></body></html>\n";
+  AppendConditionTable(o, &md, &html);
+  WriteFileAtomic((out / "summary.md").string(), md);
+  WriteFileAtomic((out / "summary.html").string(), html);
   json j = json::array();
   for (size_t r = 1; r < rows.size(); ++r) {
     json row;
@@ -474,10 +541,11 @@ std::string WriteSummary(const SummaryOptions& o) {
       "Rate: the paper's protocol (match with the map image, 30 px / 1.5 deg). Truth: against the "
       "synthetic ground truth (same thresholds). Wrong localized: poses claimed as localized that "
       "are wrong by the truth.";
-  const std::string md = "# " + o.title + "\n\n" + MarkdownTable(rows) + "\n" + note + "\n";
-  const std::string html = "<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>" + HtmlEscape(o.title) +
-                           "</title>\n" + kHtmlStyle + "</head><body>\n<h1>" + HtmlEscape(o.title) + "</h1>\n" +
-                           HtmlTable(rows) + "<p>" + HtmlEscape(note) + "</p></body></html>\n";
+  std::string md = "# " + o.title + "\n\n" + MarkdownTable(rows) + "\n" + note + "\n";
+  std::string html = "<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>" + HtmlEscape(o.title) +
+                     "</title>\n" + kHtmlStyle + "</head><body>\n<h1>" + HtmlEscape(o.title) + "</h1>\n" +
+                     HtmlTable(rows) + "<p>" + HtmlEscape(note) + "</p></body></html>\n";
+  AppendConditionTable(o, &md, &html);
   json j = json::array();
   for (size_t r = 1; r < rows.size(); ++r) {
     json row;

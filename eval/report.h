@@ -8,7 +8,10 @@
 // Charts are drawn by gnuplot (Debian's gnuplot-nox); the mosaic by stitching's renderer.
 //
 // A summary across runs (`mgps report --summary`) lays them out as the paper's Table 1: texture,
-// frames, success with 8 and 16 dims, plus median error and time per query.
+// frames, success with 8 and 16 dims, plus median error and time per query. Runs whose eval.json
+// has a per-condition breakdown (hard-day test sessions, eval/conditions.h) add a second table,
+// one row per run and one column per condition (also summary_conditions.json); a run's report
+// shows its own breakdown.
 #pragma once
 
 #include <string>
@@ -56,7 +59,8 @@ struct SummaryOptions {
   bool Check() const;
 };
 
-// Writes the cross-run summary; returns the path of summary.md.
+// Writes the cross-run summary (summary.md/.html/.json, and summary_conditions.json when a run
+// has conditions); returns the path of summary.md.
 std::string WriteSummary(const SummaryOptions& options);
 
 }  // namespace mgps

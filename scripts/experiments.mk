@@ -30,10 +30,11 @@ T1 := $(EXP)/table1
 T2 := $(EXP)/table2
 RB := $(EXP)/robustness
 
-.PHONY: paper-table1 paper-table2 robustness
+.PHONY: paper-table1 paper-table2 robustness robustness-hard
 paper-table1: $(T1)/summary.md
 paper-table2: $(T2)/summary.md
 robustness: $(RB)/occlusion/summary.md $(RB)/blur/summary.md
+robustness-hard: $(EXP)/robustness-hard/summary.md
 
 # Table 1: every texture, a database and a test session on another day, 8 and 16 dims.
 $(T1)/%/run-8/eval/eval.json:
@@ -79,3 +80,54 @@ $(RB)/occlusion/summary.md: $(foreach o,$(OCCLUSIONS),$(RB)/cells/occluded-$(o).
 $(RB)/blur/summary.md: $(foreach b,$(BLURS),$(RB)/cells/blur-$(b).stamp)
 	$(MGPS) report --summary $(call commas,$(foreach b,$(BLURS),$(RB)/map/run-16-blur_$(b)/eval/eval.json)) \
 	  --matrix --out $(RB)/blur --title "mgps: success against motion blur length (px)"
+
+# Robustness on a hard day (docs/evaluation.md): every texture family and two photographs of real
+# ground (mgps synth --photo), each mapped with the truth poses, then a test session with every
+# hard-day condition (mgps synth --hard-day: height per run, perspective tilt, cart light, sun,
+# shadows, gain, gamma, noise, motion blur, defocus, JPEG, occluders), located and evaluated at 8
+# and 16 dims. The summary has the Table 1 layout plus the success per condition.
+#   make -f scripts/experiments.mk MGPS=build/mgps robustness-hard
+#   make -f scripts/experiments.mk MGPS=build/mgps TEXTURES=asphalt TEST_FRAMES=10 AREA=0.2x0.2 \
+#     HARD_WIDTH=320 HARD_HEIGHT=240 HARD_PHOTOS= robustness-hard      (a quick try)
+# Its size: AREA= and TEST_FRAMES= when given, else 0.33 m x 0.33 m (a photo's extent: 2048 px at
+# 0.16 mm) and 200 test frames; 640x480 frames at 0.16 mm per pixel, so a map is 6 x 7 = 42
+# frames (sized for roughly 20-30 minutes on 2 cores: two runs took 41 s at 60 test frames).
+# The seed fixes the session's mounting tilt: 11 gives about 0.7 deg, so frames fall on both sides
+# of the 1 deg tilt column and some are clean (seed 7, about 1.3 deg, tilts nearly every frame).
+PHOTO_DIR ?= ../shared/data
+HARD_PHOTOS ?= $(PHOTO_DIR)/asphalt_cc0_2k.jpg $(PHOTO_DIR)/pavers_cc0_2k.jpg
+PHOTO_MM_PER_PX ?= 0.16
+given = $(filter command% environment%,$(origin $(1)))
+HARD_AREA ?= $(if $(call given,AREA),$(AREA),0.33x0.33)
+HARD_TEST_FRAMES ?= $(if $(call given,TEST_FRAMES),$(TEST_FRAMES),200)
+HARD_WIDTH ?= 640
+HARD_HEIGHT ?= 480
+HARD_MM_PER_PX ?= 0.16
+HARD_SEED ?= 11
+# Extra flags of the hard-day test sessions (e.g. --no-jpeg, --tilt-mount-deg 3).
+HARD_FLAGS ?=
+HD := $(EXP)/robustness-hard
+# Runs: the texture families by name, the photos as photo-<file stem>.
+hard_photo_set = photo-$(basename $(notdir $(1)))
+HARD_SETS := $(TEXTURES) $(foreach p,$(HARD_PHOTOS),$(call hard_photo_set,$(p)))
+HARD_SYNTH = $(MGPS) synth --area $(HARD_AREA) --seed $(HARD_SEED) --width $(HARD_WIDTH) \
+             --height $(HARD_HEIGHT) --mm-per-px $(HARD_MM_PER_PX) --threads $(THREADS)
+# The captures are made here (pipeline.mk's synth cannot take a photo); pipeline.mk does the rest.
+HARD_PIPE = $(MAKE) --no-print-directory -f scripts/pipeline.mk MGPS=$(MGPS) POSES=truth THREADS=$(THREADS)
+define hard_run
+$(HD)/$(1)/database/frames.csv:
+	$$(HARD_SYNTH) $(2) --session database --out $(HD)/$(1)/database
+$(HD)/$(1)/test/frames.csv:
+	$$(HARD_SYNTH) $(2) --session test --test-frames $$(HARD_TEST_FRAMES) --hard-day $$(HARD_FLAGS) \
+	  --out $(HD)/$(1)/test
+$(HD)/$(1)/run-8/eval/eval.json: $(HD)/$(1)/database/frames.csv $(HD)/$(1)/test/frames.csv
+	$$(HARD_PIPE) TEXTURE=$(1) OUT=$(HD)/$(1) DIMS=8 eval
+$(HD)/$(1)/run-16/eval/eval.json: $(HD)/$(1)/run-8/eval/eval.json
+	$$(HARD_PIPE) TEXTURE=$(1) OUT=$(HD)/$(1) DIMS=16 eval
+endef
+$(foreach t,$(TEXTURES),$(eval $(call hard_run,$(t),--texture $(t))))
+$(foreach p,$(HARD_PHOTOS),$(eval $(call hard_run,$(call hard_photo_set,$(p)),--photo $(p) --photo-mm-per-px $(PHOTO_MM_PER_PX))))
+HARD_EVALS := $(foreach s,$(HARD_SETS),$(HD)/$(s)/run-8/eval/eval.json $(HD)/$(s)/run-16/eval/eval.json)
+$(HD)/summary.md: $(HARD_EVALS)
+	$(MGPS) report --summary $(call commas,$^) --out $(HD) \
+	  --title "mgps on a hard day: success per texture, and per condition"

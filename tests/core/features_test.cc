@@ -108,3 +108,55 @@ TEST(Sift, BlankImageHasNoFeatures) {
 
 }  // namespace
 }  // namespace mgps
+
+namespace mgps {
+namespace {
+
+// The same blobby texture at 1/contrast of its range around mid-gray (smooth, faint ground).
+cv::Mat Faint(const cv::Mat& image, double contrast) {
+  cv::Mat out;
+  image.convertTo(out, CV_8U, contrast, 128.0 * (1.0 - contrast));
+  return out;
+}
+
+TEST(Sift, AdaptiveContrastFindsKeypointsOnFaintGround) {
+  const cv::Mat faint = Faint(Blobs(640, 480, 5), 0.06);
+  SiftOptions fixed;
+  fixed.min_features_per_mpx = 0;
+  SiftOptions adaptive;  // the defaults
+  const FeatureSet few = ExtractSift(faint, fixed);
+  const FeatureSet many = ExtractSift(faint, adaptive);
+  EXPECT_LT(few.size(), 100u) << "the faint test image is not faint enough";
+  EXPECT_GE(many.size(), 100u);
+  // The rule reaches its target and stops there: strongest keypoints only.
+  EXPECT_LE(many.size(), static_cast<size_t>(std::ceil(adaptive.min_features_per_mpx * 640 * 480 * 1e-6)));
+  ASSERT_EQ(many.descriptors.rows, static_cast<int>(many.size()));
+  for (int r = 0; r < many.descriptors.rows; ++r) EXPECT_NEAR(cv::norm(many.descriptors.row(r)), 1.0, 1e-4);
+  // The keypoints found at the fixed threshold are among the adaptive ones, descriptors alike.
+  size_t found = 0;
+  for (size_t i = 0; i < few.size(); ++i)
+    for (size_t j = 0; j < many.size(); ++j)
+      if (std::abs(few.keypoints[i].x - many.keypoints[j].x) < 1e-3 && std::abs(few.keypoints[i].y - many.keypoints[j].y) < 1e-3 &&
+          std::abs(few.keypoints[i].scale - many.keypoints[j].scale) < 1e-3) {
+        EXPECT_LT(cv::norm(few.descriptors.row(static_cast<int>(i)) - many.descriptors.row(static_cast<int>(j))), 1e-3);
+        ++found;
+        break;
+      }
+  EXPECT_GE(found, few.size() * 9 / 10);
+}
+
+TEST(Sift, AdaptiveContrastLeavesRichGroundAlone) {
+  const cv::Mat rich = Blobs(640, 480, 6);
+  SiftOptions fixed;
+  fixed.min_features_per_mpx = 0;
+  const FeatureSet a = ExtractSift(rich, fixed);
+  const FeatureSet b = ExtractSift(rich, SiftOptions());
+  ASSERT_GE(a.size(), static_cast<size_t>(SiftOptions().min_features_per_mpx * 640 * 480 * 1e-6));
+  // Enough keypoints at the normal threshold: the same features, no explosion.
+  ASSERT_EQ(a.size(), b.size());
+  for (size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a.keypoints[i].x, b.keypoints[i].x);
+  EXPECT_EQ(cv::norm(a.descriptors - b.descriptors), 0.0);
+}
+
+}  // namespace
+}  // namespace mgps

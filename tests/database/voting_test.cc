@@ -31,7 +31,12 @@ struct SyntheticMap {
   cv::Mat full;  // the 128-d descriptors before projection
 };
 
-SyntheticMap MakeMap(int n, uint64_t seed) {
+// repeat_from / repeat_size / repeat_shift (px): the features inside that block are copied,
+// descriptors and all, to the block shifted by repeat_shift (whose own features are removed), a
+// ground pattern the map holds twice.
+SyntheticMap MakeMap(int n, uint64_t seed, const Eigen::Vector2d& repeat_from = Eigen::Vector2d::Zero(),
+                     const Eigen::Vector2d& repeat_size = Eigen::Vector2d::Zero(),
+                     const Eigen::Vector2d& repeat_shift = Eigen::Vector2d::Zero()) {
   std::mt19937_64 rng(seed);
   std::uniform_real_distribution<double> pos(0.0, 2000.0 / 0.16), ang(-M_PI, M_PI), scale(4.0, 40.0);
   SyntheticMap m;
@@ -45,11 +50,35 @@ SyntheticMap MakeMap(int n, uint64_t seed) {
     k.angle = static_cast<float>(ang(rng));
     k.scale = static_cast<float>(scale(rng));
   }
+  const PcaBasis basis = TrainPca(m.full.rowRange(0, 4000), 32);
+  if (repeat_size.x() > 0) {
+    auto inside = [&](const Keypoint& k, const Eigen::Vector2d& at) {
+      return k.x >= at.x() && k.y >= at.y() && k.x < at.x() + repeat_size.x() && k.y < at.y() + repeat_size.y();
+    };
+    std::vector<Keypoint> kept, copies;
+    cv::Mat kept_rows, copy_rows;
+    for (int i = 0; i < n; ++i) {
+      if (inside(kps[i], repeat_from + repeat_shift)) continue;
+      kept.push_back(kps[i]);
+      kept_rows.push_back(m.full.row(i));
+      if (inside(kps[i], repeat_from)) {
+        Keypoint c = kps[i];
+        c.x += static_cast<float>(repeat_shift.x());
+        c.y += static_cast<float>(repeat_shift.y());
+        copies.push_back(c);
+        copy_rows.push_back(m.full.row(i));
+      }
+    }
+    kept.insert(kept.end(), copies.begin(), copies.end());
+    kept_rows.push_back(copy_rows);
+    kps = kept;
+    m.full = kept_rows;
+    n = static_cast<int>(kps.size());
+  }
   BuildDbOptions o;
   o.features_per_image = n;
   o.dims = 16;
   o.threads = 1;
-  const PcaBasis basis = TrainPca(m.full.rowRange(0, 4000), 32);
   FeatureSet f;
   f.keypoints = kps;
   f.descriptors = m.full;
@@ -186,6 +215,29 @@ TEST(Voting, RansacRejectsAWrongPeak) {
     const LocateResult r = localizer.Locate(q);
     ASSERT_TRUE(r.localized) << r.reason;
     EXPECT_LT((r.map_from_frame.t - truth.t).norm(), 1.0);
+  }
+}
+
+TEST(Voting, ARepeatedGroundIsNotLocalizedOnTheRepeat) {
+  // A 1000 x 900 px block of ground that the map also holds 5000 px to the right.
+  const Eigen::Vector2d block(3000.0, 3000.0), size(1000.0, 900.0), shift(5000.0, 0.0);
+  const SyntheticMap m = MakeMap(27000, 11, block, size, shift);
+  const Rigid2 on_repeat(0.3, 3200.0, 3100.0);  // the 640 x 512 frame lies inside the block
+  // With one neighbour the exact copies tie and one copy takes every match; two neighbours
+  // (the default) show both copies to the verdict.
+  for (int neighbours : {2, 3}) {
+    LocateOptions o;
+    o.neighbours = neighbours;
+    const Localizer localizer(m.db, o);
+    const LocateResult r = localizer.Locate(MakeQuery(m, on_repeat, 40, 400, 12));
+    EXPECT_FALSE(r.localized) << neighbours << " neighbours: claimed " << r.map_from_frame.t.transpose();
+    EXPECT_EQ(r.reason.rfind("ambiguous", 0), 0u) << r.reason;
+    EXPECT_GE(r.second_inliers, 10) << "the copy should be found as the competing pose";
+    // A frame half on the block and half off it has evidence of its own: localized, right.
+    const Rigid2 half_on(0.3, 3700.0, 3100.0);
+    const LocateResult h = localizer.Locate(MakeQuery(m, half_on, 40, 400, 13));
+    ASSERT_TRUE(h.localized) << neighbours << " neighbours: " << h.reason;
+    EXPECT_LT((h.map_from_frame.t - half_on.t).norm(), 1.0);
   }
 }
 

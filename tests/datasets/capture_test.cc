@@ -1,3 +1,4 @@
+#include <cmath>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -79,6 +80,88 @@ TEST_F(CaptureFiles, RoundTrip) {
     EXPECT_NEAR(r.frames[i].truth_map_from_frame.t.y(), -3.5 * i, 1e-9);
     EXPECT_NEAR(r.frames[i].truth_scale, 1.0 + 0.001 * i, 1e-9);
   }
+}
+
+TEST_F(CaptureFiles, ConditionColumnsRoundTripByName) {
+  Capture c = MakeCapture(dir_ / "cap", 3);
+  // Without conditions the file keeps its 8 columns.
+  {
+    std::ifstream in(dir_ / "cap" / "frames.csv");
+    std::string header;
+    std::getline(in, header);
+    EXPECT_EQ(header, "index,file,timestamp_us,gt_x,gt_y,gt_theta,gt_scale,occluded");
+  }
+  c.frames[0].occluded = 0.25;
+  c.frames[0].conditions.tilt_deg = 1.25;
+  c.frames[0].conditions.tilt_dir_deg = -30;
+  c.frames[0].conditions.gain = 0.8;
+  c.frames[0].conditions.jpeg_quality = 42;
+  c.frames[0].conditions.occluder_fraction = 0.125;
+  c.frames[1].conditions.motion_blur_px = 7.5;
+  c.frames[1].conditions.light_x = 10.5;
+  WriteCapture(c);
+  {
+    std::ifstream in(dir_ / "cap" / "frames.csv");
+    std::string header;
+    std::getline(in, header);
+    std::string expected = "index,file,timestamp_us,gt_x,gt_y,gt_theta,gt_scale,occluded";
+    for (const ConditionColumn& k : ConditionColumns()) expected += std::string(",") + k.name;
+    EXPECT_EQ(header, expected);
+  }
+  const Capture r = ReadCapture(c.dir);
+  ASSERT_EQ(r.frames.size(), 3u);
+  for (size_t i = 0; i < 3; ++i) {
+    for (const ConditionColumn& k : ConditionColumns()) {
+      const double want = c.frames[i].conditions.*k.field, got = r.frames[i].conditions.*k.field;
+      if (std::isnan(want)) {
+        EXPECT_TRUE(std::isnan(got)) << k.name << " of frame " << i;
+      } else {
+        EXPECT_DOUBLE_EQ(got, want) << k.name << " of frame " << i;
+      }
+    }
+  }
+  EXPECT_DOUBLE_EQ(r.frames[0].occluded, 0.25);
+  EXPECT_TRUE(r.frames[0].conditions.Any());
+  EXPECT_FALSE(r.frames[2].conditions.Any());
+  EXPECT_NEAR(r.frames[2].truth_map_from_frame.t.x(), 20.0, 1e-9);
+
+  // Columns are bound by name: another order, unknown columns, some columns missing.
+  std::ofstream(dir_ / "cap" / "frames.csv")
+      << "# a comment\n"
+      << "file,extra,index,gt_theta,gt_y,gt_x,timestamp_us,defocus_px,occluded,tilt_deg\n"
+      << "frames/f0.png,zz,0,0.5,-2,3,100,2.5,,1.5\n"
+      << "frames/f1.png,yy,1,,,,200,,0.1,\n";
+  const Capture o = ReadCapture(c.dir);
+  ASSERT_EQ(o.frames.size(), 2u);
+  EXPECT_EQ(o.frames[0].file, "frames/f0.png");
+  EXPECT_EQ(o.frames[0].timestamp_us, 100);
+  EXPECT_TRUE(o.frames[0].has_truth);
+  EXPECT_DOUBLE_EQ(o.frames[0].truth_map_from_frame.t.x(), 3.0);
+  EXPECT_DOUBLE_EQ(o.frames[0].truth_map_from_frame.t.y(), -2.0);
+  EXPECT_DOUBLE_EQ(o.frames[0].truth_map_from_frame.theta, 0.5);
+  EXPECT_DOUBLE_EQ(o.frames[0].truth_scale, 1.0);
+  EXPECT_DOUBLE_EQ(o.frames[0].conditions.defocus_px, 2.5);
+  EXPECT_DOUBLE_EQ(o.frames[0].conditions.tilt_deg, 1.5);
+  EXPECT_TRUE(std::isnan(o.frames[0].conditions.gain));
+  EXPECT_LT(o.frames[0].occluded, 0);
+  EXPECT_FALSE(o.frames[1].has_truth);
+  EXPECT_DOUBLE_EQ(o.frames[1].occluded, 0.1);
+  EXPECT_FALSE(o.frames[1].conditions.Any());
+
+  // An old file: no condition columns, and a file with no header line at all.
+  std::ofstream(dir_ / "cap" / "frames.csv")
+      << "index,file,timestamp_us,gt_x,gt_y,gt_theta,gt_scale,occluded\n0,frames/f0.png,0,1,2,0.1,1.01,0.3\n";
+  const Capture old = ReadCapture(c.dir);
+  EXPECT_DOUBLE_EQ(old.frames[0].truth_scale, 1.01);
+  EXPECT_DOUBLE_EQ(old.frames[0].occluded, 0.3);
+  EXPECT_FALSE(old.frames[0].conditions.Any());
+  std::ofstream(dir_ / "cap" / "frames.csv") << "0,frames/f0.png,5,1,2,0.1\n";
+  const Capture bare = ReadCapture(c.dir);
+  EXPECT_EQ(bare.frames[0].timestamp_us, 5);
+  EXPECT_DOUBLE_EQ(bare.frames[0].truth_map_from_frame.t.y(), 2.0);
+  // A header without the required columns is rejected.
+  std::ofstream(dir_ / "cap" / "frames.csv") << "index,path,timestamp_us\n0,frames/f0.png,0\n";
+  ExpectFileError(c.dir, "index, file and timestamp_us");
 }
 
 TEST_F(CaptureFiles, BadCapturesAreRejectedWithTheFileNamed) {

@@ -1,6 +1,7 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <map>
 
 #include <unistd.h>
 
@@ -12,6 +13,7 @@
 #include "core/binary_io.h"
 #include "core/image_io.h"
 #include "eval/coherence.h"
+#include "eval/conditions.h"
 #include "eval/eval_stage.h"
 #include "eval/report.h"
 #include "eval/protocol.h"
@@ -171,6 +173,144 @@ TEST_F(ProtocolTest, EvalStageAndReportOnHandWrittenResults) {
   const std::string table = ReadFileBytes(WriteSummary(so));
   EXPECT_NE(table.find("| asphalt |"), std::string::npos) << table;
   EXPECT_NE(table.find("Rate-16"), std::string::npos);
+}
+
+// The per-condition breakdown on hand-made results: the test capture gets hand-set conditions
+// (frames.csv condition columns), the results one correct, one shifted, one missed and one
+// correct query.
+TEST_F(ProtocolTest, EvalBreaksSuccessDownByCondition) {
+  ASSERT_EQ(test_->frames.size(), 4u);
+  Capture test = *test_;
+  test.dir = (root_ / "test-conditions").string();
+  fs::create_directories(root_ / "test-conditions");
+  fs::copy(root_ / "test" / "frames", root_ / "test-conditions" / "frames", fs::copy_options::recursive);
+  for (FrameRecord& f : test.frames) {
+    FrameConditions& c = f.conditions;
+    c.tilt_deg = 0.4;
+    c.motion_blur_px = c.defocus_px = c.jpeg_quality = c.occluder_fraction = c.shadow = 0;
+    f.truth_scale = 1.0;
+  }
+  test.frames[0].conditions.tilt_deg = 1.2;   // tilt and JPEG, correct
+  test.frames[0].conditions.jpeg_quality = 40;
+  test.frames[1].conditions.motion_blur_px = 6;  // blurred, shifted (wrong)
+  test.frames[1].conditions.tilt_deg = 1.0;
+  test.frames[2].conditions.shadow = 0.4;     // shadow and occluders, not localized
+  test.frames[2].conditions.occluder_fraction = 0.2;
+  test.frames[3].truth_scale = 0.98;          // height change only, correct
+  WriteCapture(test);
+
+  const std::string results = (root_ / "results-conditions.csv").string();
+  const Eigen::Vector2d centre(0.5 * (test.info.camera.width - 1), 0.5 * (test.info.camera.height - 1));
+  {
+    std::ofstream out(results);
+    out << "image,localized,x_px,y_px,theta\n";
+    for (size_t i = 0; i < test.frames.size(); ++i) {
+      const FrameRecord& f = test.frames[i];
+      // The rigid pose that puts the frame centre where the (scaled) truth puts it.
+      const Sim2 truth(f.truth_scale, f.truth_map_from_frame.theta, f.truth_map_from_frame.t);
+      Rigid2 pose(truth.theta, truth * centre - Rigid2(truth.theta, 0, 0) * centre);
+      if (i == 1) pose.t.x() += 40.0;
+      if (i == 2) {
+        out << f.file << ",0,,,\n";
+      } else {
+        out << f.file << ",1," << pose.t.x() << "," << pose.t.y() << "," << pose.theta << "\n";
+      }
+    }
+  }
+  EvalStageOptions o;
+  o.results = results;
+  o.capture = map_->dir;
+  o.work = (root_ / "work").string();
+  o.poses = "truth";
+  o.test_capture = test.dir;
+  o.out_dir = (root_ / "eval-conditions").string();
+  o.dims = 8;
+  o.variant = "hard day";
+  const EvalResult r = RunEvalStage(o);
+  ASSERT_TRUE(r.queries[0].truly_correct);
+  ASSERT_FALSE(r.queries[1].truly_correct);
+  ASSERT_TRUE(r.queries[3].truly_correct);
+  std::map<std::string, ConditionSuccess> by_name;
+  for (const ConditionSuccess& c : r.summary.conditions) by_name[c.name] = c;
+  ASSERT_EQ(by_name.size(), ConditionNames().size());
+  auto expect = [&](const std::string& name, size_t frames, size_t correct) {
+    EXPECT_EQ(by_name[name].frames, frames) << name;
+    EXPECT_EQ(by_name[name].correct, correct) << name;
+  };
+  expect("tilt", 2, 1);  // 1.2 and 1.0 deg; 0.4 is not tilted
+  expect("jpeg", 1, 1);
+  expect("motion_blur", 1, 0);
+  expect("shadow", 1, 0);
+  expect("occluders", 1, 0);
+  expect("defocus", 0, 0);
+  expect("height", 1, 1);
+  expect("clean", 0, 0);  // every frame had something
+  EXPECT_EQ(by_name["jpeg"].protocol_pass, 1u);
+  WriteEvalJson((root_ / "eval-conditions" / "eval.json").string(), r);
+  WriteEvalCsv((root_ / "eval-conditions" / "eval.csv").string(), r);
+  const std::string json = ReadFileBytes((root_ / "eval-conditions" / "eval.json").string());
+  EXPECT_NE(json.find("\"conditions\""), std::string::npos);
+  EXPECT_NE(json.find("\"motion_blur\""), std::string::npos);
+
+  // The report shows the breakdown; the summary has one row per run, one column per condition.
+  ReportOptions ro;
+  ro.eval_dir = (root_ / "eval-conditions").string();
+  ro.out_dir = (root_ / "report-conditions").string();
+  WriteReport(ro);
+  const std::string md = ReadFileBytes((root_ / "report-conditions" / "report.md").string());
+  EXPECT_NE(md.find("| tilt >= 1 deg | 2 | 1 | 50.00% |"), std::string::npos) << md;
+  SummaryOptions so;
+  so.evals = {(root_ / "eval-conditions" / "eval.json").string()};
+  so.out_dir = (root_ / "summary-conditions").string();
+  const std::string table = ReadFileBytes(WriteSummary(so));
+  EXPECT_NE(table.find("| run | clean | height >= 2% | tilt >= 1 deg | motion blur | defocus | occluders | shadow | JPEG |"),
+            std::string::npos) << table;
+  EXPECT_NE(table.find("| asphalt, 8 dims, hard day | - (0) | 100.00% (1) | 50.00% (2) | 0.00% (1) | - (0) |"),
+            std::string::npos) << table;
+  EXPECT_TRUE(fs::exists(root_ / "summary-conditions" / "summary_conditions.json"));
+  so.matrix = true;
+  EXPECT_NE(ReadFileBytes(WriteSummary(so)).find("Success per condition"), std::string::npos);
+  // Runs without conditions add no such table.
+  EvalResult plain = r;
+  plain.summary.conditions.clear();
+  fs::create_directories(root_ / "eval-plain");
+  WriteEvalJson((root_ / "eval-plain" / "eval.json").string(), plain);
+  EXPECT_EQ(ReadFileBytes((root_ / "eval-plain" / "eval.json").string()).find("\"conditions\""), std::string::npos);
+  so.evals = {(root_ / "eval-plain" / "eval.json").string()};
+  so.matrix = false;
+  so.out_dir = (root_ / "summary-plain").string();
+  EXPECT_EQ(ReadFileBytes(WriteSummary(so)).find("Success per condition"), std::string::npos);
+  EXPECT_FALSE(fs::exists(root_ / "summary-plain" / "summary_conditions.json"));
+}
+
+TEST(Conditions, TallyCountsEveryConditionAFrameHad) {
+  std::vector<FrameRecord> frames(5);
+  for (FrameRecord& f : frames) f.has_truth = true;
+  frames[0].conditions.defocus_px = 2;
+  frames[0].truth_scale = 1.03;
+  frames[1].conditions.tilt_deg = 0.99;  // below the threshold: clean
+  frames[2].truth_scale = 0.985;         // 1.5%: clean
+  frames[3].conditions.occluder_fraction = 0.1;
+  frames[3].conditions.shadow = 0.5;
+  std::vector<const FrameRecord*> ptrs;
+  for (const FrameRecord& f : frames) ptrs.push_back(&f);
+  ptrs.push_back(nullptr);  // a query with no frame record: clean
+  const std::vector<bool> correct = {true, false, true, false, true, true};
+  const std::vector<bool> pass = {true, true, true, false, false, true};
+  std::map<std::string, ConditionSuccess> t;
+  for (const ConditionSuccess& c : TallyConditions(ptrs, correct, pass)) t[c.name] = c;
+  EXPECT_EQ(t["clean"].frames, 4u);  // frames 1, 2, 4 and the unknown one
+  EXPECT_EQ(t["clean"].correct, 3u);
+  EXPECT_EQ(t["clean"].protocol_pass, 3u);
+  EXPECT_DOUBLE_EQ(t["clean"].success_rate(), 0.75);
+  EXPECT_EQ(t["defocus"].frames, 1u);
+  EXPECT_EQ(t["height"].frames, 1u);
+  EXPECT_EQ(t["height"].correct, 1u);
+  EXPECT_EQ(t["occluders"].frames, 1u);
+  EXPECT_EQ(t["occluders"].correct, 0u);
+  EXPECT_EQ(t["shadow"].frames, 1u);
+  EXPECT_EQ(t["tilt"].frames, 0u);
+  EXPECT_DOUBLE_EQ(t["tilt"].success_rate(), 0.0);
 }
 
 TEST(Coherence, FlagsAJumpBetweenAgreeingNeighbours) {
