@@ -1,5 +1,6 @@
 #include "core/rigid_fit.h"
 
+#include <algorithm>
 #include <cmath>
 #include <iostream>
 #include <random>
@@ -86,6 +87,17 @@ std::vector<int> CollectInliers(const std::vector<Eigen::Vector2d>& src,
   return inliers;
 }
 
+// Lowers *iterations to what the confidence needs now that `inliers` of n fit; false when a
+// sample cannot fail any more.
+bool KeepSampling(size_t inliers, int n, double confidence, int it, int* iterations) {
+  const double w = static_cast<double>(inliers) / n;
+  const double p_fail = 1.0 - w * w;
+  if (p_fail <= 0) return false;
+  const double needed = std::log(1.0 - confidence) / std::log(p_fail);
+  if (needed < *iterations) *iterations = std::max(it + 1, static_cast<int>(std::ceil(needed)));
+  return true;
+}
+
 Rigid2 FitSubset(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst,
                  const std::vector<int>& idx) {
   std::vector<Eigen::Vector2d> a, b;
@@ -123,11 +135,7 @@ RansacResult RansacRigid2(const std::vector<Eigen::Vector2d>& src,
     std::vector<int> inliers = CollectInliers(src, dst, model, threshold2);
     if (inliers.size() > best.size()) {
       best = std::move(inliers);
-      const double w = static_cast<double>(best.size()) / n;
-      const double p_fail = 1.0 - w * w;
-      if (p_fail <= 0) break;
-      const double needed = std::log(1.0 - options.confidence) / std::log(p_fail);
-      if (needed < iterations) iterations = std::max(it + 1, static_cast<int>(std::ceil(needed)));
+      if (!KeepSampling(best.size(), n, options.confidence, it, &iterations)) break;
     }
   }
   if (static_cast<int>(best.size()) < std::max(2, options.min_inliers)) return result;
@@ -188,11 +196,7 @@ RansacSim2Result RansacSim2(const std::vector<Eigen::Vector2d>& src,
     std::vector<int> inliers = collect(model);
     if (inliers.size() > best.size()) {
       best = std::move(inliers);
-      const double w = static_cast<double>(best.size()) / n;
-      const double p_fail = 1.0 - w * w;
-      if (p_fail <= 0) break;
-      const double needed = std::log(1.0 - options.confidence) / std::log(p_fail);
-      if (needed < iterations) iterations = std::max(it + 1, static_cast<int>(std::ceil(needed)));
+      if (!KeepSampling(best.size(), n, options.confidence, it, &iterations)) break;
     }
   }
   if (static_cast<int>(best.size()) < std::max(2, options.min_inliers)) return result;

@@ -96,6 +96,7 @@ int BuildDbCommand(int argc, const char* const* argv) {
   p.Add("mm-per-px", &o.mm_per_px, "Micro-GPS ground mm per pixel");
   p.Add("dims", &o.db.dims, "PCA dimensions (8 or 16)");
   p.Add("features-per-image", &o.db.features_per_image, "features sampled per map image");
+  p.Add("sampling", &o.db.sampling, "random (the paper), strongest (by response) or persistent (detected again by overlapping map images first), spread over the frame");
   p.Add("scale-groups", &o.db.scale_groups, "scale groups (one kd-tree each)");
   p.Add("encoding", &o.db.encoding, "descriptor storage: float32 or uint8");
   p.Add("seed", &o.db.seed, "sampling seed");
@@ -154,7 +155,8 @@ int LocateCommand(int argc, const char* const* argv) {
   p.Add("max-angle-error-deg", &l.max_angle_error_deg, "inlier orientation tolerance, degrees");
   p.Add("min-inliers", &l.min_inliers, "verdict: minimum inliers");
   p.Add("max-rms", &l.max_rms_px, "verdict: maximum inlier RMS, px");
-  p.Add("min-distinctness", &l.min_distinctness, "verdict: own inliers / a competing pose's own inliers at least");
+  p.Add("min-distinctness", &l.min_distinctness, "verdict: inliers / a chance competitor's inliers at least");
+  p.Add("min-own-distinctness", &l.min_own_distinctness, "verdict: own inliers / a supported competitor's own inliers at least");
   p.Add("max-log10-split", &l.max_log10_split, "verdict: log10 chance of so lopsided a split on a repeated ground");
   p.Add("max-log10-nfa", &l.max_log10_nfa, "verdict: log10 expected chance hypotheses at most");
   p.Add("seed", &l.seed, "RANSAC seed");

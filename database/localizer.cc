@@ -85,6 +85,7 @@ bool LocateOptions::Check() const {
   if (min_inliers < 3) return fail("min_inliers must be >= 3");
   if (!(max_rms_px > 0)) return fail("max_rms_px must be positive");
   if (!(min_distinctness >= 1)) return fail("min_distinctness must be >= 1");
+  if (!(min_own_distinctness >= 1)) return fail("min_own_distinctness must be >= 1");
   if (!(max_log10_split <= 0)) return fail("max_log10_split must be <= 0");
   return sift.Check();
 }
@@ -473,7 +474,7 @@ void Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector<P
     const int best_alone = static_cast<int>(best_queries.size() - shared.size());
     const int other_alone = static_cast<int>(q.size() - shared.size());
     // The competitor that leaves the winner the least evidence of its own decides.
-    if (best_alone - options_.min_distinctness * other_alone < own - options_.min_distinctness * second_own ||
+    if (best_alone - options_.min_own_distinctness * other_alone < own - options_.min_own_distinctness * second_own ||
         second == 0) {
       own = best_alone;
       second_own = other_alone;
@@ -504,8 +505,13 @@ void Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector<P
     result->reason = "too few inliers (" + std::to_string(inliers) + " < " + std::to_string(options_.min_inliers) + ")";
   } else if (h.rms_px > options_.max_rms_px) {
     result->reason = "inlier RMS too large";
-  } else if (own < options_.min_inliers || own < options_.min_distinctness * second_own ||
-             Log10HalfBinomialTail(own + second_own, own) > options_.max_log10_split) {
+  } else if (second >= options_.min_inliers
+                 // A competitor with a verdict-worthy support: is the winner's own evidence more
+                 // than a repeat's even split?
+                 ? (own < options_.min_inliers || own < options_.min_own_distinctness * second_own ||
+                    Log10HalfBinomialTail(own + second_own, own) > options_.max_log10_split)
+                 // A chance competitor: the winner must just outweigh it.
+                 : inliers < options_.min_distinctness * second) {
     result->reason = "ambiguous: a competing pose has " + std::to_string(second) + " inliers (" +
                      std::to_string(second_own) + " of its own vs " + std::to_string(own) + ")";
   } else if (result->log10_nfa > options_.max_log10_nfa) {

@@ -76,9 +76,13 @@ struct LocateOptions {
   // Verdict: inlier RMS residual of the fitted model at most this, px (chance inliers spread over
   // the r = 5 px disc have RMS r / sqrt 2 = 3.5 px; true ones 0.3-2 px).
   double max_rms_px = 3.5;
-  // Verdict: the inliers that only the best hypothesis explains must be at least this multiple
-  // of those that only the best competing (other) pose explains ...
-  double min_distinctness = 1.5;
+  // Verdict against a chance competitor (fewer than min_inliers): the winner's inliers at least
+  // this multiple of the best competing (other) pose's.
+  double min_distinctness = 2.0;
+  // Verdict against a supported competitor (a pattern the map may hold twice): the inliers only
+  // the winner explains at least min_inliers and this multiple of those only the competitor
+  // explains ...
+  double min_own_distinctness = 1.5;
   // ... and so lopsided that a ground repeated in the map (which splits the evidence evenly
   // between its copies) gives such a split with log10 probability at most this (binomial, 1/2).
   double max_log10_split = -2.0;

@@ -12,6 +12,7 @@
 #include "core/binary_io.h"
 #include "core/error.h"
 #include "core/parallel.h"
+#include "database/persistence.h"
 #include "database/sampling.h"
 
 namespace mgps {
@@ -97,6 +98,9 @@ bool BuildDbOptions::Check() const {
     return false;
   };
   if (features_per_image < 1) return fail("features_per_image must be >= 1");
+  if (sampling != "random" && sampling != "strongest" && sampling != "persistent")
+    return fail("sampling must be random, strongest or persistent");
+  if (!persistence.Check()) return false;
   if (dims < 1 || dims > 128) return fail("dims must be in [1, 128]");
   if (scale_groups < 1 || scale_groups > 1000) return fail("scale_groups must be in [1, 1000]");
   if (encoding != "float32" && encoding != "float" && encoding != "uint8" && encoding != "u8")
@@ -124,14 +128,29 @@ MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const F
     cv::Mat descriptors;
   };
   std::vector<PerImage> per_image(sources.size());
+  std::vector<std::vector<int>> redetections;
+  if (options.sampling == "persistent") redetections = CountRedetections(sources, load, options.persistence, options.threads);
   std::atomic<size_t> done{0};
   ParallelFor(sources.size(), options.threads, [&](size_t i) {
     const FeatureSet f = load(i);
     if (f.size() && f.dim() != basis.input_dim())
       throw FileError(sources[i].path, "descriptors have " + std::to_string(f.dim()) +
                                            " dimensions, the basis expects " + std::to_string(basis.input_dim()));
-    const std::vector<int> keep =
-        SampleIndices(static_cast<int>(f.size()), options.features_per_image, ItemSeed(options.seed, i));
+    std::vector<int> keep;
+    if (options.sampling != "random") {
+      // Strongest first; "persistent": features detected again by more overlapping map images
+      // first (responses are < 1, so a redetection outweighs any response).
+      std::vector<float> x, y, strength;
+      for (size_t k = 0; k < f.size(); ++k) {
+        x.push_back(f.keypoints[k].x);
+        y.push_back(f.keypoints[k].y);
+        const int seen = redetections.empty() || k >= redetections[i].size() ? 0 : redetections[i][k];
+        strength.push_back(static_cast<float>(seen) + f.keypoints[k].response);
+      }
+      keep = StrongestSpread(x, y, strength, options.features_per_image);
+    } else {
+      keep = SampleIndices(static_cast<int>(f.size()), options.features_per_image, ItemSeed(options.seed, i));
+    }
     cv::Mat picked(static_cast<int>(keep.size()), basis.input_dim(), CV_32F);
     PerImage& out = per_image[i];
     const Sim2& m = sources[i].map_from_frame;

@@ -31,6 +31,7 @@
 #include "core/progress.h"
 #include "core/rigid2.h"
 #include "database/pca.h"
+#include "database/persistence.h"
 #include "datasets/capture.h"
 
 namespace mgps {
@@ -97,8 +98,14 @@ struct MapDatabase {
 };
 
 struct BuildDbOptions {
-  // Features sampled at random per map image (paper: 50).
+  // Features kept per map image (paper: 50).
   int features_per_image = 50;
+  // How they are chosen: "random" (the paper: a seeded uniform sample), "strongest" (by detector
+  // response, spread over a 4 x 4 grid of the frame) or "persistent" (those the overlapping map
+  // images detect again first, then by response, spread the same way; persistence.h).
+  std::string sampling = "random";
+  // What "persistent" counts as a redetection.
+  PersistenceOptions persistence;
   // PCA dimensions kept (paper: 8 or 16).
   int dims = 16;
   // Scale groups cut at scale quantiles (paper: 10).

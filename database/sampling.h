@@ -16,4 +16,11 @@ uint64_t ItemSeed(uint64_t seed, uint64_t index);
 // k <= 0 or k >= n.
 std::vector<int> SampleIndices(int n, int k, uint64_t seed);
 
+// k indices of points (x, y, strength) spread over their bounding box and strongest first: the
+// box is cut into cells x cells; round after round every cell gives its strongest remaining
+// point (cells in order of that point's strength) until k are taken. Sorted ascending; all of
+// them when k <= 0 or k >= n. Deterministic (ties by index).
+std::vector<int> StrongestSpread(const std::vector<float>& x, const std::vector<float>& y,
+                                 const std::vector<float>& strength, int k, int cells = 4);
+
 }  // namespace mgps

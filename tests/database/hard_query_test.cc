@@ -1,0 +1,131 @@
+// Queries from a camera whose height and tilt differ from the mapping day's, rendered over a
+// small synthetic map: the scale-aware localizer finds them within 1 px at the frame centre
+// and reports the frame scale.
+#include <filesystem>
+#include <iostream>
+#include <string>
+
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
+#include "core/image_io.h"
+#include "database/stages.h"
+#include "datasets/feature_stage.h"
+#include "datasets/synth.h"
+
+namespace mgps {
+namespace {
+namespace fs = std::filesystem;
+
+SynthOptions MapOptions() {
+  SynthOptions o;
+  o.texture = "asphalt";
+  o.width = 480;
+  o.height = 384;
+  o.area_width_m = 0.24;
+  o.area_height_m = 0.2;
+  o.seed = 5;
+  o.threads = 2;
+  return o;
+}
+
+class HardQuery : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(fs::temp_directory_path() / ("mgps_hard_query_" + std::to_string(::getpid())));
+    fs::remove_all(*dir_);
+    GenerateCapture(MapOptions(), D("db"));
+    FeatureStageOptions f;
+    f.threads = 2;
+    RunFeatureStage(ReadCapture(D("db")), D("work"), f);
+    BuildDbStageOptions b;
+    b.capture = D("db");
+    b.work = D("work");
+    b.poses = "truth";
+    b.db.threads = 2;
+    b.db.dims = 8;
+    RunBuildDbStage(b);
+    db_ = new MapDatabase(ReadMapDatabase(D("work/map.mgpsdb")));
+  }
+  static void TearDownTestSuite() {
+    delete db_;
+    fs::remove_all(*dir_);
+    delete dir_;
+  }
+  static std::string D(const std::string& name) { return (*dir_ / name).string(); }
+
+  // Renders a test-day frame centred at centre_mm, turned by theta, at frame scale `scale`
+  // (camera height over the map's), tilted by tilt_deg towards tilt_dir_deg, and localizes it.
+  static void Check(double scale, double tilt_deg, double tilt_dir_deg, const Eigen::Vector2d& centre_mm,
+                    double theta) {
+    SynthOptions o = MapOptions();
+    o.session = "test";
+    o.test.wear = false;
+    o.test.occluded_fraction = 0;
+    o.test.hard.tilt = tilt_deg > 0;
+    const CameraModel camera = SynthCamera(o);
+    const SynthGround ground(o, true);
+    PlannedFrame f;
+    f.map_from_frame = Sim2(scale, theta, Eigen::Vector2d::Zero());
+    const Eigen::Vector2d centre(camera.cx, camera.cy);
+    f.map_from_frame.t = centre_mm / o.mm_per_px - f.map_from_frame * centre;
+    f.has_hard_day = tilt_deg > 0;
+    f.hard.tilt = tilt_deg * M_PI / 180.0;
+    f.hard.tilt_dir = tilt_dir_deg * M_PI / 180.0;
+    const std::string path = D("query.png");
+    WriteImage(path, RenderFrame(ground, camera, o, true, f, 17));
+    const Localizer localizer(*db_, LocateOptions());
+    const LocateResult r = localizer.LocateImage(path, &camera);
+    const std::string what = "scale " + std::to_string(scale) + ", tilt " + std::to_string(tilt_deg);
+    ASSERT_TRUE(r.localized) << what << ": " << r.reason;
+    double error_px = 0, error_rad = 0;
+    PoseError(r.map_from_frame, f.map_from_frame, o.width, o.height, &error_px, &error_rad);
+    EXPECT_LT(error_px, 1.0) << what;
+    EXPECT_LT(error_rad, 0.2 * M_PI / 180.0) << what;
+    EXPECT_NEAR(r.scale, scale, 0.01) << what;
+    if (tilt_deg > 0) {
+      EXPECT_TRUE(r.perspective) << what;
+    }
+    std::cout << what << ": error " << error_px << " px, scale " << r.scale << ", inliers " << r.inliers << "\n";
+  }
+
+  static fs::path* dir_;
+  static MapDatabase* db_;
+};
+fs::path* HardQuery::dir_ = nullptr;
+MapDatabase* HardQuery::db_ = nullptr;
+
+TEST_F(HardQuery, LowerCameraScale092) { Check(0.92, 0, 0, Eigen::Vector2d(110, 95), 0.8); }
+TEST_F(HardQuery, HigherCameraScale108) { Check(1.08, 0, 0, Eigen::Vector2d(130, 105), -2.1); }
+TEST_F(HardQuery, TiltedCamera25Deg) {
+  Check(1.0, 2.5, 35, Eigen::Vector2d(120, 100), 1.3);
+  Check(1.03, 2.5, 200, Eigen::Vector2d(100, 90), -0.4);
+}
+
+// The paper's rigid model (max_scale_change 0) loses a frame 8 % off the map's scale.
+TEST_F(HardQuery, RigidModelDoesNotCoverScale) {
+  SynthOptions o = MapOptions();
+  o.session = "test";
+  o.test.wear = false;
+  o.test.occluded_fraction = 0;
+  const CameraModel camera = SynthCamera(o);
+  const SynthGround ground(o, true);
+  PlannedFrame f;
+  f.map_from_frame = Sim2(1.08, 0.5, Eigen::Vector2d::Zero());
+  f.map_from_frame.t = Eigen::Vector2d(120, 100) / o.mm_per_px - f.map_from_frame * Eigen::Vector2d(camera.cx, camera.cy);
+  const std::string path = D("query_rigid.png");
+  WriteImage(path, RenderFrame(ground, camera, o, true, f, 19));
+  LocateOptions rigid;
+  rigid.max_scale_change = 0;
+  rigid.max_perspective = 0;
+  const LocateResult r = Localizer(*db_, rigid).LocateImage(path, &camera);
+  double error_px = 0, error_rad = 0;
+  if (r.localized) PoseError(r.map_from_frame, f.map_from_frame, o.width, o.height, &error_px, &error_rad);
+  std::cout << "rigid model at scale 1.08: " << (r.localized ? "localized" : r.reason) << ", error " << error_px << " px\n";
+  // Either not localized, or (if the centre features carry it) clearly less precise.
+  EXPECT_TRUE(!r.localized || error_px > 0.3) << error_px;
+}
+
+}  // namespace
+}  // namespace mgps
