@@ -42,6 +42,7 @@ bool SiftOptions::Check() const {
   if (!(min_features_per_mpx >= 0 && min_features_per_mpx <= 1e6))
     return fail("min_features_per_mpx must be in [0, 1e6]");
   if (!(min_contrast_threshold > 0)) return fail("min_contrast_threshold must be positive");
+  if (!(adaptive_fill >= 1 && adaptive_fill <= 100)) return fail("adaptive_fill must be in [1, 100]");
   if (!(edge_threshold > 0)) return fail("edge_threshold must be positive");
   if (!(sigma > 0)) return fail("sigma must be positive");
   return true;
@@ -54,6 +55,7 @@ void AddSiftFlags(ArgParser* p, SiftOptions* s) {
   p->Add("contrast-threshold", &s->contrast_threshold, "SIFT contrast threshold");
   p->Add("min-features-per-mpx", &s->min_features_per_mpx,
          "adaptive contrast: lower the threshold of a frame with fewer keypoints per megapixel (0 = off)");
+  p->Add("adaptive-fill", &s->adaptive_fill, "adaptive contrast: fill such a frame to this multiple of that count");
   p->Add("min-contrast-threshold", &s->min_contrast_threshold, "adaptive contrast: lowest threshold");
   p->Add("edge-threshold", &s->edge_threshold, "SIFT edge threshold");
   p->Add("sigma", &s->sigma, "SIFT base sigma");
@@ -81,10 +83,11 @@ FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {
   sift->detectAndCompute(small, cv::noArray(), kps, desc);
   // Adaptive contrast: a frame short of keypoints is detected again at the lowest threshold
   // and keeps its strongest keypoints up to the target (a second pass only on smooth ground).
-  const size_t target = static_cast<size_t>(
-      std::ceil(options.min_features_per_mpx * 1e-6 * image8.cols * image8.rows));
-  const size_t wanted = options.max_features > 0 ? std::min<size_t>(target, options.max_features) : target;
-  if (kps.size() < wanted && options.min_contrast_threshold < options.contrast_threshold) {
+  const double mpx = 1e-6 * image8.cols * image8.rows;
+  const size_t trigger = static_cast<size_t>(std::ceil(options.min_features_per_mpx * mpx));
+  size_t wanted = static_cast<size_t>(std::ceil(options.min_features_per_mpx * options.adaptive_fill * mpx));
+  if (options.max_features > 0) wanted = std::min<size_t>(wanted, options.max_features);
+  if (kps.size() < trigger && kps.size() < wanted && options.min_contrast_threshold < options.contrast_threshold) {
     auto low = cv::SIFT::create(0, options.octave_layers, options.min_contrast_threshold,
                                 options.edge_threshold, options.sigma);
     std::vector<cv::KeyPoint> all;

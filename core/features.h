@@ -46,12 +46,14 @@ struct SiftOptions {
   int octave_layers = 3;
   // DoG contrast threshold (OpenCV default 0.04).
   double contrast_threshold = 0.04;
-  // Adaptive contrast for smooth ground: when a frame has fewer keypoints than this many per
-  // megapixel of the full-resolution frame, the threshold is lowered for that frame, down to
-  // min_contrast_threshold, keeping the strongest keypoints until the count is reached. The
-  // same rule serves map images and queries; a frame that has enough keypoints is unchanged.
+  // Adaptive contrast for smooth ground: a frame with fewer keypoints than this many per
+  // megapixel of the full-resolution frame is detected again at min_contrast_threshold and keeps
+  // its strongest keypoints up to adaptive_fill times this count. The same rule serves map
+  // images and queries; a frame above the trigger is unchanged (and costs nothing more).
   // 0 = off (a fixed threshold).
-  double min_features_per_mpx = 1000;
+  double min_features_per_mpx = 500;
+  // How far a triggered frame is filled, as a multiple of min_features_per_mpx (>= 1).
+  double adaptive_fill = 2.0;
   // The lowest contrast threshold the adaptive rule goes to (SiftGPU's keypoints reach about
   // half of OpenCV's default; below a quarter of it noise keypoints dominate). At or above
   // contrast_threshold the rule is off.

@@ -382,8 +382,9 @@ PoseHypothesis Localizer::Verify(const FeatureSet& query, const std::vector<MapM
   ro.min_inliers = 2;
   ro.seed = seed;
   // The scale range of the hypotheses, plus half a step each side.
-  ro.min_scale = scales_.front() - 0.5 * options_.scale_step;
-  ro.max_scale = scales_.back() + 0.5 * options_.scale_step;
+  const double half_step = 0.5 * (scales_.size() > 1 ? scales_[1] - scales_[0] : options_.scale_step);
+  ro.min_scale = scales_.front() - half_step;
+  ro.max_scale = scales_.back() + half_step;
   const RansacSim2Result rr =
       RansacSim2(src, dst, ro, [&](int i, const Sim2& model) { return agrees(i, model.theta, model.scale); });
   if (!rr.success) return h;

@@ -55,7 +55,8 @@ std::string SettingsText(const SiftOptions& s, const CameraModel& c) {
   t.precision(12);
   t << "mgps features v3\ndownscale " << s.downscale << "\nmax_features " << s.max_features
     << "\noctave_layers " << s.octave_layers << "\ncontrast_threshold " << s.contrast_threshold
-    << "\nmin_features_per_mpx " << s.min_features_per_mpx << "\nmin_contrast_threshold " << s.min_contrast_threshold
+    << "\nmin_features_per_mpx " << s.min_features_per_mpx << "\nadaptive_fill " << s.adaptive_fill
+    << "\nmin_contrast_threshold " << s.min_contrast_threshold
     << "\nedge_threshold " << s.edge_threshold << "\nsigma " << s.sigma << "\ncamera " << c.width
     << " " << c.height << " " << c.fx << " " << c.fy << " " << c.cx << " " << c.cy << " " << c.k1
     << " " << c.k2 << " " << c.p1 << " " << c.p2 << " " << c.k3 << "\n";

@@ -129,7 +129,8 @@ TEST(Sift, AdaptiveContrastFindsKeypointsOnFaintGround) {
   EXPECT_LT(few.size(), 100u) << "the faint test image is not faint enough";
   EXPECT_GE(many.size(), 100u);
   // The rule reaches its target and stops there: strongest keypoints only.
-  EXPECT_LE(many.size(), static_cast<size_t>(std::ceil(adaptive.min_features_per_mpx * 640 * 480 * 1e-6)));
+  EXPECT_LE(many.size(),
+            static_cast<size_t>(std::ceil(adaptive.min_features_per_mpx * adaptive.adaptive_fill * 640 * 480 * 1e-6)));
   ASSERT_EQ(many.descriptors.rows, static_cast<int>(many.size()));
   for (int r = 0; r < many.descriptors.rows; ++r) EXPECT_NEAR(cv::norm(many.descriptors.row(r)), 1.0, 1e-4);
   // The keypoints found at the fixed threshold are among the adaptive ones, descriptors alike.
