@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <iostream>
+#include <sstream>
 
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
@@ -59,6 +60,29 @@ void AddSiftFlags(ArgParser* p, SiftOptions* s) {
   p->Add("min-contrast-threshold", &s->min_contrast_threshold, "adaptive contrast: lowest threshold");
   p->Add("edge-threshold", &s->edge_threshold, "SIFT edge threshold");
   p->Add("sigma", &s->sigma, "SIFT base sigma");
+}
+
+const std::vector<std::string>& SiftFlagNames() {
+  static const std::vector<std::string> names = {"downscale", "max-features", "octave-layers", "contrast-threshold",
+                                                 "min-features-per-mpx", "adaptive-fill", "min-contrast-threshold",
+                                                 "edge-threshold", "sigma"};
+  return names;
+}
+
+bool SameSiftSettings(const SiftOptions& a, const SiftOptions& b) {
+  return a.downscale == b.downscale && a.max_features == b.max_features && a.octave_layers == b.octave_layers &&
+         a.contrast_threshold == b.contrast_threshold && a.min_features_per_mpx == b.min_features_per_mpx &&
+         a.adaptive_fill == b.adaptive_fill && a.min_contrast_threshold == b.min_contrast_threshold &&
+         a.edge_threshold == b.edge_threshold && a.sigma == b.sigma;
+}
+
+std::string DescribeSift(const SiftOptions& s) {
+  std::ostringstream t;
+  t << "downscale " << s.downscale << ", max-features " << s.max_features << ", octave-layers " << s.octave_layers
+    << ", contrast-threshold " << s.contrast_threshold << ", min-features-per-mpx " << s.min_features_per_mpx
+    << ", adaptive-fill " << s.adaptive_fill << ", min-contrast-threshold " << s.min_contrast_threshold
+    << ", edge-threshold " << s.edge_threshold << ", sigma " << s.sigma;
+  return t.str();
 }
 
 FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {

@@ -70,6 +70,13 @@ struct SiftOptions {
 // --edge-threshold, --sigma) of every stage that extracts features.
 void AddSiftFlags(ArgParser* parser, SiftOptions* options);
 
+// The names of the flags AddSiftFlags binds (to ask ArgParser::WasSet whether any was given).
+const std::vector<std::string>& SiftFlagNames();
+// True when a and b extract the same features.
+bool SameSiftSettings(const SiftOptions& a, const SiftOptions& b);
+// One line naming every setting, e.g. "downscale 0.5, contrast-threshold 0.04, ...".
+std::string DescribeSift(const SiftOptions& s);
+
 // SIFT on an 8-bit (or 16-bit, scaled down) single-channel image. Deterministic.
 FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options);
 

@@ -96,7 +96,7 @@ int BuildDbCommand(int argc, const char* const* argv) {
   p.Add("mm-per-px", &o.mm_per_px, "Micro-GPS ground mm per pixel");
   p.Add("dims", &o.db.dims, "PCA dimensions (8 or 16)");
   p.Add("features-per-image", &o.db.features_per_image, "features sampled per map image");
-  p.Add("sampling", &o.db.sampling, "random (the paper), strongest (by response) or persistent (detected again by overlapping map images first), spread over the frame");
+  p.Add("sampling", &o.db.sampling, "random (the paper), strongest (by response, spread) or persistent (redetected by overlapping images first)");
   p.Add("scale-groups", &o.db.scale_groups, "scale groups (one kd-tree each)");
   p.Add("encoding", &o.db.encoding, "descriptor storage: float32 or uint8");
   p.Add("seed", &o.db.seed, "sampling seed");
@@ -123,13 +123,13 @@ int LocateCommand(int argc, const char* const* argv) {
   LocateOptions& l = o.locate;
   ArgParser p("mgps locate --db MAP.mgpsdb (--image FILE | --list SEQ.test | --capture DIR) --out RESULTS.csv [options]",
               "Localizes each query frame in the map with no initial guess: SIFT, PCA projection,\n"
-              "1-NN in the feature's scale groups, votes for the frame centre on a grid per frame\n"
-              "scale hypothesis (camera height), similarity RANSAC on each peak's matches with a\n"
-              "bounded perspective refit (camera tilt). The pose is the frame's rigid pose in the\n"
-              "map, with the estimated scale beside it. A query that cannot be localized is\n"
-              "reported as such (empty\n"
-              "pose). Paths in a .test list are relative to the list's folder. With a capture that\n"
-              "has ground truth, errors are added and the summary counts correct / wrong verdicts.");
+              "nearest neighbours in the feature's scale groups, votes for the frame centre on a\n"
+              "grid per frame scale hypothesis (camera height), similarity RANSAC on each peak's\n"
+              "matches with a bounded perspective refit (camera tilt). The pose is the frame's\n"
+              "rigid pose in the map, with the estimated scale beside it. A query that cannot be\n"
+              "localized is reported as such (empty pose). Paths in a .test list are relative to\n"
+              "the list's folder. With a capture that has ground truth, errors are added and the\n"
+              "summary counts correct / wrong verdicts.");
   p.AddRequired("db", &o.db, "the .mgpsdb database");
   p.Add("image", &o.image, "one query image");
   p.Add("list", &o.list, "a .test list of query images");
@@ -162,6 +162,7 @@ int LocateCommand(int argc, const char* const* argv) {
   p.Add("seed", &l.seed, "RANSAC seed");
   AddSiftFlags(&p, &l.sift);
   if (!p.Parse(argc, argv)) return 0;
+  for (const std::string& flag : SiftFlagNames()) o.sift_given |= p.WasSet(flag);
   if (!o.Check()) throw UsageError("locate: invalid options (see message above)");
   LogHeading("locate in " + o.db);
   LazyProgress progress("queries");

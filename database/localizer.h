@@ -1,8 +1,8 @@
 // Localization of a single frame in the map with no initial guess (paper, "Localization" and
 // "Precise Voting"), as named steps that tests can run one at a time:
 //   Project: SIFT descriptors of the query onto the database's PCA basis;
-//   Search:  1-NN of each feature in the FLANN kd-tree of its scale group (and the neighbouring
-//            group when its scale, times any camera-height change allowed, may fall there);
+//   Search:  the `neighbours` nearest map features of each query feature in the FLANN kd-trees
+//            of the scale groups its scale, times any camera-height change allowed, can reach;
 //   Vote:    each match proposes map_from_frame = map_from_feature_db * frame_from_feature_q^-1
 //            for each hypothesised frame scale s (the camera height relative to the map's),
 //            and votes for where the query's CENTRE lands, on a grid of cell_px cells per scale;
@@ -138,7 +138,7 @@ struct VoteMap {
   Eigen::Vector2d peak = Eigen::Vector2d::Zero();
 };
 
-// A query feature and its nearest map feature.
+// A query feature and one of its nearest map features.
 struct MapMatch {
   int query = 0;
   int db = 0;

@@ -19,7 +19,8 @@ namespace mgps {
 namespace {
 
 constexpr char kDbMagic[8] = {'M', 'G', 'P', 'S', 'M', 'P', 'D', 'B'};
-constexpr uint32_t kDbVersion = 1;
+constexpr uint32_t kDbVersion = 2;
+constexpr uint32_t kDbOldestVersion = 1;
 
 void PutString(ByteWriter* w, const std::string& s) {
   w->Put<uint32_t>(static_cast<uint32_t>(s.size()));
@@ -122,6 +123,7 @@ MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const F
   db.features_per_image = options.features_per_image;
   db.seed = options.seed;
   db.basis = basis.Truncated(options.dims);
+  db.sift = options.sift;
 
   struct PerImage {
     std::vector<DatabaseFeature> features;
@@ -243,6 +245,14 @@ void WriteMapDatabase(const std::string& path, const MapDatabase& db) {
   PutString(&w, db.name);
   PutString(&w, db.texture);
   PutString(&w, db.source);
+  w.Put<uint8_t>(db.sift ? 1 : 0);
+  const SiftOptions sift = db.sift.value_or(SiftOptions());
+  w.Put<double>(sift.downscale);
+  w.Put<int32_t>(sift.max_features);
+  w.Put<int32_t>(sift.octave_layers);
+  for (double v : {sift.contrast_threshold, sift.min_features_per_mpx, sift.adaptive_fill, sift.min_contrast_threshold,
+                   sift.edge_threshold, sift.sigma})
+    w.Put<double>(v);
   const uint32_t d = static_cast<uint32_t>(db.basis.input_dim());
   CV_Assert(db.basis.max_dims() == db.dims);
   w.Put<uint32_t>(d);
@@ -285,7 +295,8 @@ void WriteMapDatabase(const std::string& path, const MapDatabase& db) {
 }
 
 MapDatabase ReadMapDatabase(const std::string& path) {
-  const std::string payload = ReadBinaryFile(path, kDbMagic, kDbVersion, kDbVersion);
+  uint32_t version = 0;
+  const std::string payload = ReadBinaryFile(path, kDbMagic, kDbOldestVersion, kDbVersion, &version);
   ByteReader r(path, payload.data(), payload.size());
   MapDatabase db;
   db.dims = static_cast<int>(r.Get<uint32_t>());
@@ -316,6 +327,22 @@ MapDatabase ReadMapDatabase(const std::string& path) {
   db.name = GetString(&r);
   db.texture = GetString(&r);
   db.source = GetString(&r);
+  if (version >= 2) {
+    const uint8_t has_sift = r.Get<uint8_t>();
+    SiftOptions s;
+    s.downscale = r.Get<double>();
+    s.max_features = r.Get<int32_t>();
+    s.octave_layers = r.Get<int32_t>();
+    for (double* v : {&s.contrast_threshold, &s.min_features_per_mpx, &s.adaptive_fill, &s.min_contrast_threshold,
+                      &s.edge_threshold, &s.sigma})
+      *v = r.Get<double>();
+    if (has_sift > 1) throw FileError(path, "bad SIFT settings flag");
+    if (has_sift) {
+      if (!std::isfinite(s.downscale) || !std::isfinite(s.contrast_threshold) || !s.Check())
+        throw FileError(path, "invalid SIFT settings");
+      db.sift = s;
+    }
+  }
   const uint32_t d = r.Get<uint32_t>();
   if (d < static_cast<uint32_t>(db.dims) || d > 4096) throw FileError(path, "bad basis input dimension " + std::to_string(d));
   db.basis.mean = cv::Mat(1, static_cast<int>(d), CV_32F);

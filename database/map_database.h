@@ -2,12 +2,16 @@
 // random sample of its SIFT features, projected onto k principal components, each stored with
 // its pose in the map; features split into scale groups cut at scale quantiles.
 //
-// `.mgpsdb` file: the common header (magic "MGPSMPDB", version 1), then (little endian)
+// `.mgpsdb` file: the common header (magic "MGPSMPDB", version 2; version 1 is read too), then
+// (little endian)
 //   uint32 dims k, uint32 encoding (0 = float32, 1 = uint8), uint32 images, uint32 features,
 //   uint32 scale groups G, uint32 features_per_image, uint64 seed,
 //   int32 frame width, int32 frame height, double mm_per_px,
 //   uint8 has_geo, double latitude_deg, longitude_deg, height_m, azimuth_deg,
 //   string name, string texture, string source (each uint32 length + bytes),
+//   version 2: uint8 has_sift, double downscale, int32 max_features, int32 octave_layers,
+//     double contrast_threshold, min_features_per_mpx, adaptive_fill, min_contrast_threshold,
+//     edge_threshold, sigma (the SIFT settings of the features),
 //   float mean[D], float components[k][D] with uint32 D first (the projection used to build it,
 //     so `locate` always projects queries with the same basis),
 //   float group_cuts[G - 1] (scale upper bounds of groups 0..G-2), uint32 group_begin[G + 1],
@@ -74,6 +78,9 @@ struct MapDatabase {
   std::string texture;
   // Where the poses came from ("truth", "poses.csv", "microgps database.txt").
   std::string source;
+  // The SIFT settings of its features (queries must be extracted alike); unknown for version 1
+  // files.
+  std::optional<SiftOptions> sift;
   // The projection (truncated to dims).
   PcaBasis basis;
   // Upper scale bound of groups 0..G-2 (group G-1 is open-ended).

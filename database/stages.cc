@@ -119,6 +119,14 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
     if (sources.size() < capture.frames.size())
       LogWarning("build-db: " + std::to_string(capture.frames.size() - sources.size()) +
                  " frames have no pose and are left out");
+    if (!o.work.empty()) {
+      // Reused .feat files must have been made with this stage's SIFT settings.
+      const std::string settings = FeatureSettingsPath(o.work);
+      if (fs::exists(settings) && ReadFileBytes(settings) != FeatureSettingsText(o.db.sift, capture.info.camera))
+        throw UsageError("build-db: " + settings + " records other SIFT settings or another camera than this build-db's (" +
+                         DescribeSift(o.db.sift) + "); run `mgps features` again with these settings, or give build-db "
+                         "the ones the features were made with");
+    }
     loader = [&, frames](size_t i) {
       const FrameRecord& f = *frames[i];
       if (!o.work.empty()) {
@@ -195,7 +203,15 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
   auto t0 = Clock::now();
   const MapDatabase db = ReadMapDatabase(o.db);
   summary.load_seconds = Since(t0);
-  const Localizer localizer(db, o.locate);
+  LocateOptions locate = o.locate;
+  if (db.sift) {
+    // Queries are extracted as the map's features were.
+    if (o.sift_given && !SameSiftSettings(o.locate.sift, *db.sift))
+      throw UsageError("locate: the SIFT flags (" + DescribeSift(o.locate.sift) + ") differ from those " + o.db +
+                       " was built with (" + DescribeSift(*db.sift) + "); leave them out, locate uses the database's");
+    locate.sift = *db.sift;
+  }
+  const Localizer localizer(db, locate);
   summary.index_seconds = localizer.index_seconds();
 
   struct Query {

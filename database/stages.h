@@ -62,6 +62,9 @@ struct LocateStageOptions {
   int debug_max = 10;
   // Threads over queries (0 = all).
   int threads = 0;
+  // SIFT settings were given explicitly (flags): they must equal the database's, which are used
+  // otherwise (a database of version 1 records none: then locate.sift is used as it is).
+  bool sift_given = false;
   LocateOptions locate;
 
   bool Check() const;

@@ -48,9 +48,11 @@ FeatureSet ExtractFrameFeatures(const std::string& image_path, const CameraModel
   return features;
 }
 
-namespace {
+std::string FeatureSettingsPath(const std::string& work_dir) {
+  return (fs::path(work_dir) / "features" / "settings.txt").string();
+}
 
-std::string SettingsText(const SiftOptions& s, const CameraModel& c) {
+std::string FeatureSettingsText(const SiftOptions& s, const CameraModel& c) {
   std::ostringstream t;
   t.precision(12);
   t << "mgps features v3\ndownscale " << s.downscale << "\nmax_features " << s.max_features
@@ -63,15 +65,14 @@ std::string SettingsText(const SiftOptions& s, const CameraModel& c) {
   return t.str();
 }
 
-}  // namespace
 
 FeatureStageSummary RunFeatureStage(const Capture& capture, const std::string& work_dir,
                                     const FeatureStageOptions& options,
                                     const ProgressCallback& progress) {
   if (!options.Check()) throw UsageError("features: invalid options (see message above)");
   const auto start = std::chrono::steady_clock::now();
-  const std::string settings_path = (fs::path(work_dir) / "features" / "settings.txt").string();
-  const std::string settings = SettingsText(options.sift, capture.info.camera);
+  const std::string settings_path = FeatureSettingsPath(work_dir);
+  const std::string settings = FeatureSettingsText(options.sift, capture.info.camera);
   bool same_settings = false;
   if (fs::exists(settings_path)) same_settings = ReadFileBytes(settings_path) == settings;
 

@@ -13,6 +13,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/error.h"
 #include "core/image_io.h"
 #include "database/pca.h"
 #include "database/stages.h"
@@ -70,6 +71,36 @@ class EndToEnd : public ::testing::Test {
   static fs::path* dir_;
 };
 fs::path* EndToEnd::dir_ = nullptr;
+
+TEST_F(EndToEnd, SiftSettingsComeFromTheDatabase) {
+  // locate refuses SIFT flags that differ from the map's, and takes the map's otherwise.
+  LocateStageOptions o;
+  o.db = D("work/map.mgpsdb");
+  o.image = D("test/frames/frame000000.png");
+  o.out = D("one.csv");
+  o.locate.sift.contrast_threshold = 0.02;
+  o.sift_given = true;
+  try {
+    RunLocateStage(o);
+    ADD_FAILURE() << "conflicting SIFT flags were accepted";
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("contrast-threshold 0.02"), std::string::npos) << e.what();
+  }
+  o.sift_given = false;  // the same options, not given as flags: the database's settings win
+  EXPECT_EQ(RunLocateStage(o).queries, 1u);
+  o.locate.sift = SiftOptions();
+  o.sift_given = true;  // given, but equal to the database's
+  EXPECT_EQ(RunLocateStage(o).queries, 1u);
+  // build-db refuses .feat files made with other settings than its own.
+  BuildDbStageOptions b;
+  b.capture = D("db");
+  b.work = D("work");
+  b.poses = "truth";
+  b.out = D("other.mgpsdb");
+  b.db.sift.contrast_threshold = 0.03;
+  EXPECT_THROW(RunBuildDbStage(b), UsageError);
+  EXPECT_FALSE(fs::exists(b.out));
+}
 
 TEST_F(EndToEnd, LocatesTheTestSessionWithoutWrongVerdicts) {
   LocateStageOptions o;

@@ -4,6 +4,10 @@
 #include <fstream>
 #include <random>
 
+#include <cstring>
+
+#include <cmath>
+
 #include <gtest/gtest.h>
 
 #include "core/binary_io.h"
@@ -91,6 +95,46 @@ void ExpectSame(const MapDatabase& a, const MapDatabase& b) {
   EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_INF), 0.0);
   EXPECT_EQ(cv::norm(a.basis.components, b.basis.components, cv::NORM_INF), 0.0);
   EXPECT_EQ(cv::norm(a.basis.mean, b.basis.mean, cv::NORM_INF), 0.0);
+  ASSERT_EQ(a.sift.has_value(), b.sift.has_value());
+  if (a.sift) {
+    EXPECT_TRUE(SameSiftSettings(*a.sift, *b.sift)) << DescribeSift(*a.sift) << " vs " << DescribeSift(*b.sift);
+  }
+}
+
+TEST_F(DatabaseFiles, SiftSettingsTravelWithTheDatabase) {
+  MapDatabase db = SmallDatabase("float32");
+  ASSERT_TRUE(db.sift.has_value());
+  db.sift->contrast_threshold = 0.03;
+  db.sift->min_features_per_mpx = 700;
+  WriteMapDatabase(D("s.mgpsdb"), db);
+  const MapDatabase back = ReadMapDatabase(D("s.mgpsdb"));
+  ASSERT_TRUE(back.sift.has_value());
+  EXPECT_EQ(back.sift->contrast_threshold, 0.03);
+  EXPECT_EQ(back.sift->min_features_per_mpx, 700);
+  ExpectSame(db, back);
+  // A version 1 file (no settings block) still reads, with the settings unknown: the same
+  // payload without the 65-byte block that follows the three strings.
+  uint32_t version = 0;
+  std::string payload = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 2, &version);
+  EXPECT_EQ(version, 2u);
+  size_t at = 81;  // counts, seed, frame size, mm per px, geo anchor
+  for (int i = 0; i < 3; ++i) {
+    uint32_t len = 0;
+    std::memcpy(&len, payload.data() + at, 4);
+    at += 4 + len;
+  }
+  payload.erase(at, 65);
+  WriteBinaryFile(D("v1.mgpsdb"), "MGPSMPDB", 1, payload);
+  const MapDatabase old = ReadMapDatabase(D("v1.mgpsdb"));
+  EXPECT_FALSE(old.sift.has_value());
+  EXPECT_EQ(old.features.size(), db.features.size());
+  EXPECT_EQ(cv::norm(old.descriptors, db.descriptors, cv::NORM_INF), 0.0);
+  // A settings block that fails its checks is refused.
+  std::string bad = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 2);
+  const double nan = std::nan("");
+  std::memcpy(&bad[at + 1], &nan, sizeof(double));  // downscale
+  WriteBinaryFile(D("bad.mgpsdb"), "MGPSMPDB", 2, bad);
+  EXPECT_THROW(ReadMapDatabase(D("bad.mgpsdb")), FileError);
 }
 
 TEST_F(DatabaseFiles, BuildSamplesGroupsAndIsDeterministic) {
