@@ -104,8 +104,10 @@ FeatureStageSummary RunFeatureStage(const Capture& capture, const std::string& w
     throw;
   }
   cv::setNumThreads(cv_threads);
-  WriteFileAtomic(settings_path, settings);
   summary.skipped = skipped;
+  // Touched only when something changed, so a rerun that did nothing leaves later stages (and
+  // Make targets depending on settings.txt) up to date.
+  if (!same_settings || skipped < capture.frames.size()) WriteFileAtomic(settings_path, settings);
   summary.extracted = capture.frames.size() - summary.skipped;
   summary.keypoints = keypoints;
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -70,10 +70,13 @@ $(DATABASE)/frames.csv:
 $(TEST)/frames.csv:
 	$(MGPS) synth $(SYNTH_FLAGS) --session test --test-frames $(TEST_FRAMES) $(TEST_FLAGS) --out $(TEST)
 
-$(WORK)/features/settings.txt: $(DATABASE)/frames.csv
+# Always asked (FORCE): the stage itself skips up-to-date frames and rewrites settings.txt only
+# when it extracted something or the SIFT settings changed, so a rerun after a settings change
+# (a new mgps with other defaults) redoes exactly what is stale.
+$(WORK)/features/settings.txt: $(DATABASE)/frames.csv FORCE
 	$(MGPS) features --capture $(DATABASE) --work $(WORK) --threads $(THREADS)
 
-$(TEST_WORK)/features/settings.txt: $(TEST)/frames.csv
+$(TEST_WORK)/features/settings.txt: $(TEST)/frames.csv FORCE
 	$(MGPS) features --capture $(TEST) --work $(TEST_WORK) --threads $(THREADS)
 
 # Mapping and stitching (match, loops, optimize per region, link, mosaic): scripts/mapping.mk.
@@ -98,3 +101,6 @@ $(RUN)/report/report.html: $(RUN)/eval/eval.json $(if $(filter mapped,$(POSES)),
 	$(MGPS) report --eval $(RUN)/eval --out $(RUN)/report \
 	  --heatmap "$$(ls $(RUN)/debug/*.png 2>/dev/null | head -n 1)" \
 	  --title "mgps $(TEXTURE), $(DIMS) dims$(if $(VARIANT), ($(VARIANT)))"
+
+.PHONY: FORCE
+FORCE:
