@@ -7,45 +7,47 @@
 
 namespace mgps {
 
-Rigid2 FitRigid2(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst) {
+namespace {
+
+// Centroids and the sums of dot and cross products (and src spread) of the centred points: all
+// that the least-squares rotation, scale and translation need.
+struct PairMoments {
+  Eigen::Vector2d src_mean = Eigen::Vector2d::Zero(), dst_mean = Eigen::Vector2d::Zero();
+  double dot = 0, cross = 0, src_spread = 0;
+};
+
+PairMoments Moments(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst) {
+  PairMoments m;
   const size_t n = src.size();
-  Eigen::Vector2d ms = Eigen::Vector2d::Zero(), md = Eigen::Vector2d::Zero();
   for (size_t i = 0; i < n; ++i) {
-    ms += src[i];
-    md += dst[i];
+    m.src_mean += src[i];
+    m.dst_mean += dst[i];
   }
-  ms /= static_cast<double>(n);
-  md /= static_cast<double>(n);
-  double sxx = 0, sxy = 0;  // sum of dot and cross products of centred points
+  m.src_mean /= static_cast<double>(n);
+  m.dst_mean /= static_cast<double>(n);
   for (size_t i = 0; i < n; ++i) {
-    const Eigen::Vector2d a = src[i] - ms, b = dst[i] - md;
-    sxx += a.dot(b);
-    sxy += a.x() * b.y() - a.y() * b.x();
+    const Eigen::Vector2d a = src[i] - m.src_mean, b = dst[i] - m.dst_mean;
+    m.dot += a.dot(b);
+    m.cross += a.x() * b.y() - a.y() * b.x();
+    m.src_spread += a.squaredNorm();
   }
-  const double theta = std::atan2(sxy, sxx);
-  Rigid2 t(theta, Eigen::Vector2d::Zero());
-  t.t = md - t.R() * ms;
+  return m;
+}
+
+}  // namespace
+
+Rigid2 FitRigid2(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst) {
+  const PairMoments m = Moments(src, dst);
+  Rigid2 t(std::atan2(m.cross, m.dot), Eigen::Vector2d::Zero());
+  t.t = m.dst_mean - t.R() * m.src_mean;
   return t;
 }
 
 Sim2 FitSim2(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst) {
-  const size_t n = src.size();
-  Eigen::Vector2d ms = Eigen::Vector2d::Zero(), md = Eigen::Vector2d::Zero();
-  for (size_t i = 0; i < n; ++i) {
-    ms += src[i];
-    md += dst[i];
-  }
-  ms /= static_cast<double>(n);
-  md /= static_cast<double>(n);
-  double sxx = 0, sxy = 0, var = 0;
-  for (size_t i = 0; i < n; ++i) {
-    const Eigen::Vector2d a = src[i] - ms, b = dst[i] - md;
-    sxx += a.dot(b);
-    sxy += a.x() * b.y() - a.y() * b.x();
-    var += a.squaredNorm();
-  }
-  Sim2 t(var > 0 ? std::hypot(sxx, sxy) / var : 1.0, std::atan2(sxy, sxx), Eigen::Vector2d::Zero());
-  t.t = md - t * ms;
+  const PairMoments m = Moments(src, dst);
+  Sim2 t(m.src_spread > 0 ? std::hypot(m.dot, m.cross) / m.src_spread : 1.0, std::atan2(m.cross, m.dot),
+         Eigen::Vector2d::Zero());
+  t.t = m.dst_mean - t * m.src_mean;
   return t;
 }
 

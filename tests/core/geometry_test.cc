@@ -156,5 +156,60 @@ TEST(RigidFit, RansacRejectsPureNoise) {
   EXPECT_FALSE(RansacRigid2(src, dst, o).success);
 }
 
+TEST(SimFit, LeastSquaresRecoversExactSimilarity) {
+  const Sim2 truth(1.07, -0.9, Eigen::Vector2d(30, 12));
+  std::vector<Eigen::Vector2d> src, dst;
+  for (int i = 0; i < 10; ++i) {
+    src.emplace_back(i * 9.0, (i * i) % 17);
+    dst.push_back(truth * src.back());
+  }
+  const Sim2 fit = FitSim2(src, dst);
+  EXPECT_NEAR(fit.scale, truth.scale, 1e-12);
+  EXPECT_NEAR(AngleDistance(fit.theta, truth.theta), 0.0, 1e-12);
+  EXPECT_NEAR((fit.t - truth.t).norm(), 0.0, 1e-9);
+  // The rigid pose that agrees with it at a point: same image of the point, same rotation.
+  const Eigen::Vector2d p(320, 240);
+  const Rigid2 rigid = RigidAtPoint(fit, p);
+  EXPECT_NEAR((rigid * p - truth * p).norm(), 0.0, 1e-9);
+  EXPECT_NEAR(AngleDistance(rigid.theta, truth.theta), 0.0, 1e-12);
+}
+
+TEST(SimFit, RansacFindsTheScaleWithinItsBoundsOnly) {
+  std::mt19937_64 rng(4);
+  std::uniform_real_distribution<double> u(0, 1000);
+  std::normal_distribution<double> noise(0, 0.3);
+  const Sim2 truth(0.93, 1.2, Eigen::Vector2d(-50, 400));
+  std::vector<Eigen::Vector2d> src, dst;
+  for (int i = 0; i < 300; ++i) {
+    src.emplace_back(u(rng), u(rng));
+    dst.push_back(i % 4 == 0 ? truth * src.back() + Eigen::Vector2d(noise(rng), noise(rng))
+                             : Eigen::Vector2d(u(rng), u(rng)));
+  }
+  RansacOptions o;
+  o.threshold = 3;
+  o.seed = 2;
+  o.min_scale = 0.9;
+  o.max_scale = 1.1;
+  const RansacSim2Result r = RansacSim2(src, dst, o);
+  ASSERT_TRUE(r.success);
+  EXPECT_NEAR(r.model.scale, truth.scale, 1e-3);
+  EXPECT_NEAR((r.model.t - truth.t).norm(), 0.0, 1.0);
+  EXPECT_GE(r.inliers.size(), 70u);
+  EXPECT_EQ(RansacSim2(src, dst, o).inliers, r.inliers);  // deterministic
+  // A rigid RANSAC cannot explain a 7 % scale over a 1000 px field at 3 px.
+  EXPECT_LT(RansacRigid2(src, dst, o).inliers.size(), r.inliers.size() / 2);
+  // Outside the bounds the true model is never proposed.
+  o.min_scale = 0.97;
+  o.max_scale = 1.03;
+  const RansacSim2Result bounded = RansacSim2(src, dst, o);
+  EXPECT_LT(bounded.inliers.size(), r.inliers.size() / 2);
+  // An acceptance test applies to every inlier: here, only even indices may be inliers.
+  o.min_scale = 0.9;
+  o.max_scale = 1.1;
+  const RansacSim2Result even = RansacSim2(src, dst, o, [](int i, const Sim2&) { return i % 2 == 0; });
+  ASSERT_TRUE(even.success);
+  for (int i : even.inliers) EXPECT_EQ(i % 2, 0);
+}
+
 }  // namespace
 }  // namespace mgps
