@@ -42,7 +42,7 @@ add_executable(mgps tools/mgps.cc)
 add_subdirectory(core)
 add_subdirectory(datasets)
 target_link_libraries(mgps PRIVATE mgps_datasets)
-# Modules in layer order (DESIGN.md section 2); each appears with its CMakeLists.txt.
+# Modules in layer order (docs/design.md section 2); each appears with its CMakeLists.txt.
 set(MGPS_OPTIONAL_MODULES mapping stitching database eval)
 foreach(module ${MGPS_OPTIONAL_MODULES})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)

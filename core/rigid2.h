@@ -1,5 +1,5 @@
 // 2D rigid and similarity transforms. Names say direction: map_from_frame * point_in_frame
-// gives point_in_map. A frame pixel p lands at R(theta) p + t (DESIGN.md section 3).
+// gives point_in_map. A frame pixel p lands at R(theta) p + t (docs/design.md section 3).
 #pragma once
 
 #include <Eigen/Core>

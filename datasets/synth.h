@@ -1,4 +1,4 @@
-// The synthetic capture generator (DESIGN.md section 6): a camera moved over procedural ground,
+// The synthetic capture generator (docs/design.md section 6): a camera moved over procedural ground,
 // rendered frame by frame with exact ground truth.
 //
 // A database session follows zig-zag sweeps along x, the camera turned round on return sweeps,

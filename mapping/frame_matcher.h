@@ -19,7 +19,7 @@ struct FrameMatchOptions {
   // Frames with at least this many features are matched through a FLANN kd-tree instead of
   // brute force (0 = always brute force); the tree is built with a fixed seed (deterministic).
   int kdtree_min_features = 1500;
-  // FLANN kd-trees and leaf checks (DESIGN.md: 4 trees, 64 checks for the database; matching
+  // FLANN kd-trees and leaf checks (as the database: 4 trees, 64 checks; matching
   // frames wants more checks).
   int kdtree_trees = 4;
   int kdtree_checks = 64;

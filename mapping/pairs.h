@@ -1,4 +1,4 @@
-// Verified frame pairs and their `.pairs` file (DESIGN.md section 4, docs/mapping.md).
+// Verified frame pairs and their `.pairs` file (docs/design.md section 4, docs/mapping.md).
 //
 // A pair (i, j) holds j_from_i, the rigid transform that moves an ideal pixel of frame i into
 // frame j, fitted by RANSAC and refit on its inliers, and those inlier correspondences.

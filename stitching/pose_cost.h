@@ -1,4 +1,4 @@
-// The Ceres pieces of the map optimization (paper section "Image Stitching"; DESIGN.md 5):
+// The Ceres pieces of the map optimization (paper section "Image Stitching"; docs/design.md section 5):
 // one residual per inlier correspondence and an angle manifold, after Ceres'
 // examples/slam/pose_graph_2d.
 #pragma once

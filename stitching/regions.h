@@ -1,5 +1,5 @@
 // Regions: a capture cut into overlapping parts that are optimized independently (separate jobs,
-// `make -j`) and then linked (link.h). DESIGN.md section 5, "Regions".
+// `make -j`) and then linked (link.h). docs/mapping.md, "Regions".
 //
 // Zig-zag captures are cut by sweeps: a new sweep starts where the chained heading turns by more
 // than 90 degrees. Each region owns a run of consecutive sweeps (its core) and also takes
