@@ -129,7 +129,8 @@ int LocateCommand(int argc, const char* const* argv) {
               "rigid pose in the map, with the estimated scale beside it. A query that cannot be\n"
               "localized is reported as such (empty pose). Paths in a .test list are relative to\n"
               "the list's folder. With a capture that has ground truth, errors are added and the\n"
-              "summary counts correct / wrong verdicts.");
+              "summary counts correct / wrong verdicts. Queries are extracted with the SIFT\n"
+              "settings the database records; a SIFT flag that differs from them is refused.");
   p.AddRequired("db", &o.db, "the .mgpsdb database");
   p.Add("image", &o.image, "one query image");
   p.Add("list", &o.list, "a .test list of query images");
