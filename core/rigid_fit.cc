@@ -100,8 +100,10 @@ bool KeepSampling(size_t inliers, int n, double confidence, int it, int* iterati
   return true;
 }
 
-Rigid2 FitSubset(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst,
-                 const std::vector<int>& idx) {
+// fit (FitRigid2 or FitSim2) on the correspondences idx.
+template <class Fit>
+auto FitSubset(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst,
+               const std::vector<int>& idx, Fit fit) {
   std::vector<Eigen::Vector2d> a, b;
   a.reserve(idx.size());
   b.reserve(idx.size());
@@ -109,7 +111,7 @@ Rigid2 FitSubset(const std::vector<Eigen::Vector2d>& src, const std::vector<Eige
     a.push_back(src[i]);
     b.push_back(dst[i]);
   }
-  return FitRigid2(a, b);
+  return fit(a, b);
 }
 
 }  // namespace
@@ -141,11 +143,11 @@ RansacResult RansacRigid2(const std::vector<Eigen::Vector2d>& src,
     }
   }
   if (static_cast<int>(best.size()) < std::max(2, options.min_inliers)) return result;
-  Rigid2 model = FitSubset(src, dst, best);
+  Rigid2 model = FitSubset(src, dst, best, FitRigid2);
   std::vector<int> refined = CollectInliers(src, dst, model, threshold2);
   if (refined.size() >= best.size()) {
     best = std::move(refined);
-    model = FitSubset(src, dst, best);
+    model = FitSubset(src, dst, best, FitRigid2);
   }
   if (static_cast<int>(best.size()) < options.min_inliers) return result;
   double sum2 = 0;
@@ -172,14 +174,6 @@ RansacSim2Result RansacSim2(const std::vector<Eigen::Vector2d>& src,
         inliers.push_back(i);
     return inliers;
   };
-  auto refit = [&](const std::vector<int>& idx) {
-    std::vector<Eigen::Vector2d> a, b;
-    for (int i : idx) {
-      a.push_back(src[i]);
-      b.push_back(dst[i]);
-    }
-    return FitSim2(a, b);
-  };
   std::mt19937_64 rng(options.seed);
   std::uniform_int_distribution<int> pick(0, n - 1);
   std::vector<int> best;
@@ -202,12 +196,12 @@ RansacSim2Result RansacSim2(const std::vector<Eigen::Vector2d>& src,
     }
   }
   if (static_cast<int>(best.size()) < std::max(2, options.min_inliers)) return result;
-  Sim2 model = refit(best);
+  Sim2 model = FitSubset(src, dst, best, FitSim2);
   for (int round = 0; round < 2; ++round) {
     std::vector<int> refined = collect(model);
     if (refined.size() < best.size() || refined.size() < 2) break;
     best = std::move(refined);
-    model = refit(best);
+    model = FitSubset(src, dst, best, FitSim2);
   }
   if (static_cast<int>(best.size()) < options.min_inliers) return result;
   double sum2 = 0;
