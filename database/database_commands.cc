@@ -82,9 +82,10 @@ int PcaCommand(int argc, const char* const* argv) {
 int BuildDbCommand(int argc, const char* const* argv) {
   BuildDbStageOptions o;
   ArgParser p("mgps build-db (--capture CAPTURE_DIR --work WORK_DIR | --microgps DATASET_DIR --out MAP.mgpsdb) [options]",
-              "Builds the localization database: a seeded random sample of --features-per-image SIFT\n"
-              "features per map image, projected to --dims PCA dimensions, stored with its map pose,\n"
-              "split into --scale-groups groups at scale quantiles. Capture poses come from\n"
+              "Builds the localization database: a seeded random sample of the SIFT features of each\n"
+              "map image (as many as --bytes-per-image holds, or --features-per-image), projected to\n"
+              "--dims PCA dimensions, stored (--encoding) with its map pose, split into --scale-groups\n"
+              "groups at scale quantiles; then flags the features of patterns the map holds twice. Capture poses come from\n"
               "WORK_DIR/poses.csv (mapping) or, with --poses truth, the capture's ground truth;\n"
               "Micro-GPS poses from its database.txt. Features in WORK_DIR/features are reused.");
   p.Add("capture", &o.capture, "map capture folder");
@@ -95,26 +96,37 @@ int BuildDbCommand(int argc, const char* const* argv) {
   p.Add("basis", &o.basis, "PCA basis .pca (default: the universal basis)");
   p.Add("mm-per-px", &o.mm_per_px, "Micro-GPS ground mm per pixel");
   p.Add("dims", &o.db.dims, "PCA dimensions (8 or 16)");
-  p.Add("features-per-image", &o.db.features_per_image, "features sampled per map image");
+  p.Add("features-per-image", &o.db.features_per_image, "features sampled per map image (0 = as many as --bytes-per-image holds)");
+  p.Add("bytes-per-image", &o.db.bytes_per_image, "storage budget per map image that sets the feature count");
   p.Add("sampling", &o.db.sampling, "random (the paper), strongest (by response, spread) or persistent (redetected by overlapping images first)");
   p.Add("scale-groups", &o.db.scale_groups, "scale groups (one kd-tree each)");
   p.Add("encoding", &o.db.encoding, "descriptor storage: float32 or uint8");
   p.Add("seed", &o.db.seed, "sampling seed");
   p.Add("threads", &o.db.threads, "threads over map images (0 = all)");
+  p.Add("check-repeats", &o.check_repeats,
+        "flag features of patterns the map holds twice (each map image localized without its own footprint)");
   AddSiftFlags(&p, &o.db.sift);
   if (!p.Parse(argc, argv)) return 0;
   if (!o.Check()) throw UsageError("build-db: invalid options (see message above)");
   LogHeading("build-db from " + (o.capture.empty() ? o.microgps : o.capture));
-  LazyProgress progress("images");
-  const BuildDbStageSummary s = RunBuildDbStage(o, progress.Callback());
+  LazyProgress progress("images"), repeat_progress("repeat check");
+  const BuildDbStageSummary s = RunBuildDbStage(o, progress.Callback(), [&](size_t done, size_t total) {
+    progress.Finish();
+    repeat_progress.Callback()(done, total);
+  });
   progress.Finish();
+  repeat_progress.Finish();
   const double kb = s.file_bytes / 1024.0;
   LogSummary("build-db: " + std::to_string(s.images) + " images, " + std::to_string(s.features) +
              " features (" + std::to_string(s.reused_feature_files) + " feature files reused), " +
              FormatFixed(kb, 1) + " KiB = " + FormatFixed(kb / std::max<size_t>(s.images, 1), 2) + " KiB per image, " +
              (s.area_m2 > 0 ? FormatFixed(kb / s.area_m2, 1) + " KiB per m^2 (" + FormatFixed(s.area_m2, 3) + " m^2)"
                             : std::string("area unknown")) +
-             ", " + FormatDuration(s.seconds) + " -> " + s.out);
+             ", " + FormatDuration(s.seconds) +
+             (o.check_repeats ? ", " + std::to_string(s.repeats.images_repeated) + " images show a pattern the map holds twice (" +
+                                    std::to_string(s.repeats.features_repeated) + " features flagged)"
+                              : std::string()) +
+             " -> " + s.out);
   return 0;
 }
 

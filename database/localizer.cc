@@ -70,7 +70,7 @@ bool LocateOptions::Check() const {
   };
   if (flann_trees < 1) return fail("flann_trees must be >= 1");
   if (flann_checks < 1) return fail("flann_checks must be >= 1");
-  if (neighbours < 1 || neighbours > 8) return fail("neighbours must be in [1, 8]");
+  if (neighbours < 1 || neighbours > 64) return fail("neighbours must be in [1, 64]");
   if (!(scale_margin >= 0 && scale_margin < 1)) return fail("scale_margin must be in [0, 1)");
   if (!(cell_px > 0)) return fail("cell_px must be positive");
   if (!(max_scale_change >= 0 && max_scale_change <= 0.5)) return fail("max_scale_change must be in [0, 0.5]");
@@ -439,14 +439,14 @@ PoseHypothesis Localizer::Verify(const FeatureSet& query, const std::vector<MapM
   return h;
 }
 
-void Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector<PoseHypothesis>& hyps,
-                       const Eigen::Vector2d& centre, LocateResult* result) const {
+size_t Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector<PoseHypothesis>& hyps,
+                         const Eigen::Vector2d& centre, LocateResult* result) const {
   size_t best = 0;
   for (size_t i = 1; i < hyps.size(); ++i)
     if (hyps[i].inliers.size() > hyps[best].inliers.size()) best = i;
   if (hyps.empty() || !hyps[best].ok) {
     result->reason = result->matches < 2 ? "no matches" : "no consistent matches";
-    return;
+    return 0;
   }
   const PoseHypothesis& h = hyps[best];
   double scale = 1;
@@ -483,6 +483,9 @@ void Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector<P
     }
   }
   const int inliers = static_cast<int>(h.inliers.size());
+  int repeated = 0;
+  if (!db_.repeated.empty())
+    for (int m : h.inliers) repeated += db_.repeated[matches[m].db] != 0;
   result->map_from_frame = pose;
   result->scale = scale;
   result->perspective = h.perspective;
@@ -506,6 +509,9 @@ void Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector<P
     result->reason = "too few inliers (" + std::to_string(inliers) + " < " + std::to_string(options_.min_inliers) + ")";
   } else if (h.rms_px > options_.max_rms_px) {
     result->reason = "inlier RMS too large";
+  } else if (inliers - repeated < options_.min_inliers) {
+    result->reason = "ambiguous: " + std::to_string(repeated) + " of " + std::to_string(inliers) +
+                     " inliers lie on a pattern the map holds twice";
   } else if (second >= options_.min_inliers
                  // A competitor with a verdict-worthy support: is the winner's own evidence more
                  // than a repeat's even split?
@@ -520,6 +526,7 @@ void Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector<P
   } else {
     result->localized = true;
   }
+  return best;
 }
 
 LocateResult Localizer::Locate(const FeatureSet& query, VoteMap* votes, cv::Size frame_size) const {
@@ -541,22 +548,30 @@ LocateResult Localizer::Locate(const FeatureSet& query, VoteMap* votes, cv::Size
   result.timings.search = Since(t0);
   result.matches = static_cast<int>(matches.size());
 
-  t0 = Clock::now();
-  const VoteResult vr = Vote(query, matches, centre, votes);
-  result.peak_votes = vr.peaks.empty() ? 0 : vr.peaks[0].votes;
-  result.second_peak_votes = vr.second_peak_votes;
-  result.timings.voting = Since(t0);
+  Solve(query, matches, centre, votes, &result);
+  result.timings.total = Since(t_start);
+  return result;
+}
 
+std::vector<int> Localizer::Solve(const FeatureSet& query, const std::vector<MapMatch>& matches,
+                                  const Eigen::Vector2d& centre, VoteMap* votes, LocateResult* result) const {
+  auto t0 = Clock::now();
+  const VoteResult vr = Vote(query, matches, centre, votes);
+  result->peak_votes = vr.peaks.empty() ? 0 : vr.peaks[0].votes;
+  result->second_peak_votes = vr.second_peak_votes;
+  result->timings.voting = Since(t0);
   t0 = Clock::now();
   std::vector<PoseHypothesis> hyps;
   for (size_t p = 0; p < vr.peaks.size(); ++p) {
     hyps.push_back(Verify(query, matches, vr.peaks[p], centre, options_.seed + p));
     hyps.back().peak = p;
   }
-  Decide(matches, hyps, centre, &result);
-  result.timings.ransac = Since(t0);
-  result.timings.total = Since(t_start);
-  return result;
+  const size_t best = Decide(matches, hyps, centre, result);
+  result->timings.ransac = Since(t0);
+  std::vector<int> out;
+  if (result->localized)
+    for (int m : hyps[best].inliers) out.push_back(matches[m].db);
+  return out;
 }
 
 Eigen::Vector2d Localizer::FrameCentre(const FeatureSet& query, cv::Size frame_size) const {

@@ -37,8 +37,10 @@ struct LocateOptions {
   // Map features matched to each query feature, nearest first (paper: 1). With 2, a ground
   // pattern that the map holds twice gives both copies the same support, so the verdict's
   // distinctness test sees the repeat; the nearest neighbour in few PCA dimensions is often
-  // not the true one, and the second brings it back.
-  int neighbours = 2;
+  // not the true one, and the second brings it back. 8 recover far more on degraded queries
+  // (motion blur, defocus, noise: 52 -> 82 % of a hard day on tiles, docs/evaluation.md) for
+  // about 2 ms of voting and RANSAC per query; the chance model scales with the match count.
+  int neighbours = 8;
   // Also search the neighbouring scale group when the query scale is within this relative
   // distance of a group cut (0 = only the feature's own group, as the paper; 0.15 finds ~15%
   // more true matches on feature-poor ground, measured in docs/database.md). The allowed
@@ -60,8 +62,9 @@ struct LocateOptions {
   double max_perspective = 0.05;
   // Voting grid cell, map px (paper: 50).
   double cell_px = 50.0;
-  // Distinct vote peaks verified by RANSAC; the best verified one wins.
-  int candidate_peaks = 3;
+  // Distinct vote peaks verified by RANSAC; the best verified one wins (8 neighbours give more
+  // chance peaks, so the true one may rank lower).
+  int candidate_peaks = 8;
   // Cells around a peak whose matches go to RANSAC (1 = the 3 x 3 block: origins on a cell
   // border split their votes).
   int peak_neighbourhood = 1;
@@ -73,9 +76,10 @@ struct LocateOptions {
   double max_angle_error_deg = 20.0;
   // Verdict: at least this many inliers.
   int min_inliers = 6;
-  // Verdict: inlier RMS residual of the fitted model at most this, px (chance inliers spread over
-  // the r = 5 px disc have RMS r / sqrt 2 = 3.5 px; true ones 0.3-2 px).
-  double max_rms_px = 3.5;
+  // Verdict: inlier RMS residual of the fitted model at most this, px. Chance inliers spread over
+  // the r = 5 px disc have RMS r / sqrt 2 = 3.5 px, so 3.5 would pass them; true ones are 0.3-2 px
+  // (of 9,742 correct hard-day poses 2 were above 2.5; a 6-inlier chance pose on wood had 2.8).
+  double max_rms_px = 2.5;
   // Verdict against a chance competitor (fewer than min_inliers): the winner's inliers at least
   // this multiple of the best competing (other) pose's.
   double min_distinctness = 2.0;
@@ -202,9 +206,20 @@ class Localizer {
                   const Eigen::Vector2d& centre, VoteMap* votes = nullptr) const;
   PoseHypothesis Verify(const FeatureSet& query, const std::vector<MapMatch>& matches,
                         const VotePeak& peak, const Eigen::Vector2d& centre, uint64_t seed) const;
-  // Fills the verdict fields of result from the hypotheses (one per peak).
-  void Decide(const std::vector<MapMatch>& matches, const std::vector<PoseHypothesis>& hypotheses,
-              const Eigen::Vector2d& centre, LocateResult* result) const;
+  // Fills the verdict fields of result from the hypotheses (one per peak); returns the index of
+  // the winning hypothesis (0 when there is none). Inliers on features the database flags
+  // repeated (repeats.h) are no evidence: a winner left with fewer than min_inliers others is
+  // "ambiguous".
+  size_t Decide(const std::vector<MapMatch>& matches, const std::vector<PoseHypothesis>& hypotheses,
+                const Eigen::Vector2d& centre, LocateResult* result) const;
+  // Vote, Verify each peak and Decide: Locate after its Search, on any set of matches (timings
+  // of voting and ransac into result). Returns the map features (database indices) of the
+  // winner's inliers when it is localized, else nothing.
+  std::vector<int> Solve(const FeatureSet& query, const std::vector<MapMatch>& matches, const Eigen::Vector2d& centre,
+                         VoteMap* votes, LocateResult* result) const;
+  // The frame centre in query px for a frame of frame_size (empty: the map's frame size, or
+  // the middle of the keypoints' extent when unknown).
+  Eigen::Vector2d FrameCentre(const FeatureSet& query, cv::Size frame_size) const;
 
   // The frame scales the voting hypothesises.
   const std::vector<double>& scale_hypotheses() const { return scales_; }
@@ -219,7 +234,6 @@ class Localizer {
   std::vector<std::unique_ptr<Index>> groups_;
   std::vector<double> scales_;
   int unit_scale_index_ = 0;
-  Eigen::Vector2d FrameCentre(const FeatureSet& query, cv::Size frame_size) const;
   double map_area_px2_ = 1.0;
   double index_seconds_ = 0.0;
 };

@@ -19,7 +19,7 @@ namespace mgps {
 namespace {
 
 constexpr char kDbMagic[8] = {'M', 'G', 'P', 'S', 'M', 'P', 'D', 'B'};
-constexpr uint32_t kDbVersion = 2;
+constexpr uint32_t kDbVersion = 3;
 constexpr uint32_t kDbOldestVersion = 1;
 
 void PutString(ByteWriter* w, const std::string& s) {
@@ -98,7 +98,8 @@ bool BuildDbOptions::Check() const {
     std::cerr << "build-db: " << what << "\n";
     return false;
   };
-  if (features_per_image < 1) return fail("features_per_image must be >= 1");
+  if (features_per_image < 0) return fail("features_per_image must be >= 0 (0 = by bytes_per_image)");
+  if (features_per_image == 0 && bytes_per_image < 64) return fail("bytes_per_image must be >= 64");
   if (sampling != "random" && sampling != "strongest" && sampling != "persistent")
     return fail("sampling must be random, strongest or persistent");
   if (!persistence.Check()) return false;
@@ -108,6 +109,13 @@ bool BuildDbOptions::Check() const {
     return fail("encoding must be float32 or uint8");
   if (threads < 0) return fail("threads must be >= 0");
   return sift.Check();
+}
+
+int BuildDbOptions::FeaturesPerImage() const {
+  if (features_per_image > 0) return features_per_image;
+  const bool u8 = ParseDescriptorEncoding(encoding) == DescriptorEncoding::kUint8;
+  const int per_feature = 5 * 4 + dims * (u8 ? 1 : 4);  // x, y, angle, scale, image + descriptor
+  return std::max(1, bytes_per_image / per_feature);
 }
 
 MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const FeatureLoader& load,
@@ -120,7 +128,7 @@ MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const F
   MapDatabase db;
   db.dims = options.dims;
   db.encoding = ParseDescriptorEncoding(options.encoding);
-  db.features_per_image = options.features_per_image;
+  db.features_per_image = options.FeaturesPerImage();
   db.seed = options.seed;
   db.basis = basis.Truncated(options.dims);
   db.sift = options.sift;
@@ -149,9 +157,9 @@ MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const F
         const int seen = redetections.empty() || k >= redetections[i].size() ? 0 : redetections[i][k];
         strength.push_back(static_cast<float>(seen) + f.keypoints[k].response);
       }
-      keep = StrongestSpread(x, y, strength, options.features_per_image);
+      keep = StrongestSpread(x, y, strength, db.features_per_image);
     } else {
-      keep = SampleIndices(static_cast<int>(f.size()), options.features_per_image, ItemSeed(options.seed, i));
+      keep = SampleIndices(static_cast<int>(f.size()), db.features_per_image, ItemSeed(options.seed, i));
     }
     cv::Mat picked(static_cast<int>(keep.size()), basis.input_dim(), CV_32F);
     PerImage& out = per_image[i];
@@ -274,6 +282,15 @@ void WriteMapDatabase(const std::string& path, const MapDatabase& db) {
     w.Put<float>(f.scale);
     w.Put<uint32_t>(f.image);
   }
+  CV_Assert(db.repeated.empty() || db.repeated.size() == n);
+  // Repeat flags: checked or not, then one bit per feature (bit i % 8 of byte i / 8).
+  w.Put<uint8_t>(db.repeated.empty() ? 0 : 1);
+  if (!db.repeated.empty()) {
+    std::vector<uint8_t> bits((n + 7) / 8, 0);
+    for (uint32_t i = 0; i < n; ++i)
+      if (db.repeated[i]) bits[i / 8] |= static_cast<uint8_t>(1u << (i % 8));
+    w.PutBytes(bits.data(), bits.size());
+  }
   if (db.encoding == DescriptorEncoding::kUint8) {
     CV_Assert(static_cast<int>(db.quant_offset.size()) == db.dims);
     w.PutBytes(db.quant_offset.data(), db.dims * sizeof(float));
@@ -373,6 +390,18 @@ MapDatabase ReadMapDatabase(const std::string& path) {
     f.image = r.Get<uint32_t>();
     if (f.image >= num_images) throw FileError(path, "feature refers to image " + std::to_string(f.image) +
                                                          " of " + std::to_string(num_images));
+  }
+  if (version >= 3) {
+    const uint8_t checked = r.Get<uint8_t>();
+    if (checked > 1) throw FileError(path, "bad repeat-check flag " + std::to_string(checked));
+    if (checked) {
+      std::vector<uint8_t> bits((n + 7) / 8, 0);
+      r.GetBytes(bits.data(), bits.size());
+      db.repeated.assign(n, 0);
+      for (uint32_t i = 0; i < n; ++i) db.repeated[i] = (bits[i / 8] >> (i % 8)) & 1u;
+      if (n % 8 && (bits.back() >> (n % 8)))
+        throw FileError(path, "repeat flags set beyond the last feature");
+    }
   }
   db.descriptors = cv::Mat(static_cast<int>(n), db.dims, CV_32F);
   if (db.encoding == DescriptorEncoding::kUint8) {

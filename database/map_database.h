@@ -2,7 +2,8 @@
 // random sample of its SIFT features, projected onto k principal components, each stored with
 // its pose in the map; features split into scale groups cut at scale quantiles.
 //
-// `.mgpsdb` file: the common header (magic "MGPSMPDB", version 2; version 1 is read too), then
+// `.mgpsdb` file: the common header (magic "MGPSMPDB", version 3; versions 1 and 2 are read
+// too), then
 // (little endian)
 //   uint32 dims k, uint32 encoding (0 = float32, 1 = uint8), uint32 images, uint32 features,
 //   uint32 scale groups G, uint32 features_per_image, uint64 seed,
@@ -17,6 +18,8 @@
 //   float group_cuts[G - 1] (scale upper bounds of groups 0..G-2), uint32 group_begin[G + 1],
 //   images x {string path, double x, y, theta, scale}                 (map_from_frame, px)
 //   features x {float x, y, angle, scale, uint32 image}               (map_from_feature, px)
+//   version 3: uint8 repeats_checked; when 1, uint8 bits[ceil(features / 8)]: bit i % 8 of
+//     byte i / 8 is set when feature i lies on a pattern the map holds twice (repeats.h),
 //   encoding 1: float offset[k], float step[k]; descriptors features x k uint8 (v = offset+step*q)
 //   encoding 0: descriptors features x k float32.
 // Features are ordered by scale group: group g owns [group_begin[g], group_begin[g + 1]).
@@ -94,6 +97,9 @@ struct MapDatabase {
   // uint8 decoding: value = offset[d] + step[d] * q (empty for float32).
   std::vector<float> quant_offset;
   std::vector<float> quant_step;
+  // Per feature: nonzero where the map holds the feature's pattern twice (repeats.h); empty
+  // when unchecked (files before version 3). The file stores one bit per feature.
+  std::vector<uint8_t> repeated;
 
   int num_groups() const { return static_cast<int>(group_begin.size()) - 1; }
   // The group whose scale range holds s.
@@ -105,8 +111,13 @@ struct MapDatabase {
 };
 
 struct BuildDbOptions {
-  // Features kept per map image (paper: 50).
-  int features_per_image = 50;
+  // Features kept per map image (the paper: 50); 0 = as many as bytes_per_image holds.
+  int features_per_image = 0;
+  // The per-image storage budget that sets the feature count when features_per_image is 0:
+  // 4 KiB, what the paper's 50 features of 16 float32 dims and their poses take. A feature is
+  // its pose (20 bytes) and its descriptor (dims bytes as uint8, 4 dims as float32), so the
+  // budget holds 146 uint8 features of 8 dims, 113 of 16, 48 float32 ones of 16.
+  int bytes_per_image = 4096;
   // How they are chosen: "random" (the paper: a seeded uniform sample), "strongest" (by detector
   // response, spread over a 4 x 4 grid of the frame) or "persistent" (those the overlapping map
   // images detect again first, then by response, spread the same way; persistence.h).
@@ -117,8 +128,9 @@ struct BuildDbOptions {
   int dims = 16;
   // Scale groups cut at scale quantiles (paper: 10).
   int scale_groups = 10;
-  // Descriptor storage in the file: float32 or uint8 (per-dimension 8-bit quantization).
-  std::string encoding = "float32";
+  // Descriptor storage in the file: uint8 (per-dimension 8-bit quantization) or float32. At
+  // the same bytes uint8 stores about 3 times the features, which localize more (docs).
+  std::string encoding = "uint8";
   // Seed of the per-image feature sampling.
   uint64_t seed = 7;
   // Threads over map images (0 = all).
@@ -127,6 +139,8 @@ struct BuildDbOptions {
   SiftOptions sift;
 
   bool Check() const;
+  // features_per_image, or what bytes_per_image holds (at least 1).
+  int FeaturesPerImage() const;
 };
 
 // One map image to put in the database; `features` (ideal pixels of the frame) are loaded by

@@ -53,10 +53,12 @@ bool BuildDbStageOptions::Check() const {
   if (!capture.empty() && work.empty() && out.empty()) return fail("--capture needs --work (or --out)");
   if (!microgps.empty() && out.empty()) return fail("--microgps needs --out");
   if (!(mm_per_px > 0)) return fail("mm_per_px must be positive");
+  if (check_repeats && !repeats.Check()) return false;
   return db.Check();
 }
 
-BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const ProgressCallback& progress) {
+BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const ProgressCallback& progress,
+                                    const ProgressCallback& repeat_progress) {
   if (!o.Check()) throw UsageError("build-db: invalid options (see message above)");
   const auto t0 = Clock::now();
   const std::string basis_path = o.basis.empty() ? UniversalBasisPath() : o.basis;
@@ -166,11 +168,18 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
   db.name = name;
   db.texture = texture;
   db.source = source;
+  summary.reused_feature_files = reused;  // the build's loads (the repeat check loads again)
+  if (o.check_repeats) {
+    SingleThreadedOpenCv cv_threads;
+    RepeatCheckOptions ro = o.repeats;
+    ro.threads = o.db.threads;
+    ro.locate.sift = o.db.sift;
+    summary.repeats = MarkRepeats(&db, loader, ro, repeat_progress);
+  }
   summary.out = !o.out.empty() ? o.out : (fs::path(o.work) / "map.mgpsdb").string();
   WriteMapDatabase(summary.out, db);
   summary.images = db.images.size();
   summary.features = db.features.size();
-  summary.reused_feature_files = reused;
   summary.file_bytes = static_cast<size_t>(fs::file_size(summary.out));
   summary.area_m2 = db.CoveredAreaM2();
   summary.seconds = Since(t0);

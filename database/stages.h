@@ -8,6 +8,7 @@
 #include "core/progress.h"
 #include "database/localizer.h"
 #include "database/map_database.h"
+#include "database/repeats.h"
 
 namespace mgps {
 
@@ -27,6 +28,10 @@ struct BuildDbStageOptions {
   // Ground mm per pixel of a Micro-GPS dataset (its 30 px = 4.8 mm).
   double mm_per_px = 0.16;
   BuildDbOptions db;
+  // Flag the features of patterns the map holds twice (repeats.h), so that locate does not
+  // count them as evidence. Costs about one localization per map image.
+  bool check_repeats = true;
+  RepeatCheckOptions repeats;
 
   bool Check() const;
 };
@@ -39,12 +44,15 @@ struct BuildDbStageSummary {
   size_t file_bytes = 0;
   double area_m2 = 0;
   double seconds = 0;
+  // The repeat check (when run).
+  RepeatCheckSummary repeats;
 };
 
 // Builds and writes the database. Throws FileError / UsageError with a clear message (e.g. no
 // poses.csv yet: suggests --poses truth).
-BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& options,
-                                    const ProgressCallback& progress = nullptr);
+// progress counts map images while building, repeat_progress while checking repeats.
+BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& options, const ProgressCallback& progress = nullptr,
+                                    const ProgressCallback& repeat_progress = nullptr);
 
 struct LocateStageOptions {
   // The .mgpsdb file.

@@ -53,6 +53,7 @@ MapDatabase SmallDatabase(const std::string& encoding) {
   for (int i = 0; i < 3; ++i) sources.push_back({"frames/f" + std::to_string(i) + ".png", Sim2(1.002, 0.3 * i, Eigen::Vector2d(100.0 * i, -50.0 * i))});
   BuildDbOptions o;
   o.encoding = encoding;
+  o.features_per_image = 50;
   o.threads = 2;
   MapDatabase db = BuildMapDatabase(sources, [&](size_t i) {
     FeatureSet f;
@@ -113,10 +114,14 @@ TEST_F(DatabaseFiles, SiftSettingsTravelWithTheDatabase) {
   EXPECT_EQ(back.sift->min_features_per_mpx, 700);
   ExpectSame(db, back);
   // A version 1 file (no settings block) still reads, with the settings unknown: the same
-  // payload without the 65-byte block that follows the three strings.
+  // payload without the repeat-check byte (version 3, before the descriptors) and without the
+  // 65-byte block that follows the three strings.
   uint32_t version = 0;
-  std::string payload = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 2, &version);
-  EXPECT_EQ(version, 2u);
+  std::string payload = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 3, &version);
+  EXPECT_EQ(version, 3u);
+  const size_t repeat_byte = payload.size() - db.descriptors.total() * sizeof(float) - 1;
+  ASSERT_EQ(payload[repeat_byte], 0);
+  payload.erase(repeat_byte, 1);
   size_t at = 81;  // counts, seed, frame size, mm per px, geo anchor
   for (int i = 0; i < 3; ++i) {
     uint32_t len = 0;
@@ -130,11 +135,62 @@ TEST_F(DatabaseFiles, SiftSettingsTravelWithTheDatabase) {
   EXPECT_EQ(old.features.size(), db.features.size());
   EXPECT_EQ(cv::norm(old.descriptors, db.descriptors, cv::NORM_INF), 0.0);
   // A settings block that fails its checks is refused.
-  std::string bad = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 2);
+  std::string bad = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 3);
   const double nan = std::nan("");
   std::memcpy(&bad[at + 1], &nan, sizeof(double));  // downscale
-  WriteBinaryFile(D("bad.mgpsdb"), "MGPSMPDB", 2, bad);
+  WriteBinaryFile(D("bad.mgpsdb"), "MGPSMPDB", 3, bad);
   EXPECT_THROW(ReadMapDatabase(D("bad.mgpsdb")), FileError);
+}
+
+TEST_F(DatabaseFiles, RepeatFlagsRoundTripAndAreChecked) {
+  MapDatabase db = SmallDatabase("uint8");
+  const size_t n = db.features.size();
+  ASSERT_GT(n % 8, 0u);  // a partly used last byte
+  db.repeated.assign(n, 0);
+  for (size_t i = 0; i < n; i += 7) db.repeated[i] = 1;
+  db.repeated[n - 1] = 1;
+  WriteMapDatabase(D("r.mgpsdb"), db);
+  const MapDatabase back = ReadMapDatabase(D("r.mgpsdb"));
+  EXPECT_EQ(back.repeated, db.repeated);
+  // Unchecked stays unchecked (no flags at all, not all-clear).
+  db.repeated.clear();
+  WriteMapDatabase(D("u.mgpsdb"), db);
+  EXPECT_TRUE(ReadMapDatabase(D("u.mgpsdb")).repeated.empty());
+  // A flag beyond the last feature, a bad checked byte, or a cut bit block is refused.
+  const std::string payload = ReadBinaryFile(D("r.mgpsdb"), "MGPSMPDB", 3, 3);
+  const size_t bits = (n + 7) / 8;
+  const size_t tail = 2 * db.dims * sizeof(float) + n * db.dims;  // uint8 codes and their scales
+  const size_t last = payload.size() - tail - 1, flag = last - bits;
+  ASSERT_EQ(payload[flag], 1);
+  std::string beyond = payload;
+  beyond[last] = static_cast<char>(0xff);
+  WriteBinaryFile(D("beyond.mgpsdb"), "MGPSMPDB", 3, beyond);
+  EXPECT_THROW(ReadMapDatabase(D("beyond.mgpsdb")), FileError);
+  std::string two = payload;
+  two[flag] = 2;
+  WriteBinaryFile(D("two.mgpsdb"), "MGPSMPDB", 3, two);
+  EXPECT_THROW(ReadMapDatabase(D("two.mgpsdb")), FileError);
+  std::string cut = payload;
+  cut.erase(flag + 1, 1);
+  WriteBinaryFile(D("cut.mgpsdb"), "MGPSMPDB", 3, cut);
+  EXPECT_THROW(ReadMapDatabase(D("cut.mgpsdb")), FileError);
+}
+
+TEST(BuildDbOptions, TheByteBudgetSetsTheFeatureCount) {
+  BuildDbOptions o;
+  EXPECT_EQ(o.features_per_image, 0);
+  o.dims = 8;
+  o.encoding = "uint8";
+  EXPECT_EQ(o.FeaturesPerImage(), 4096 / 28);
+  o.dims = 16;
+  EXPECT_EQ(o.FeaturesPerImage(), 4096 / 36);
+  o.encoding = "float32";
+  EXPECT_EQ(o.FeaturesPerImage(), 4096 / 84);  // about the paper's 50
+  o.features_per_image = 50;
+  EXPECT_EQ(o.FeaturesPerImage(), 50);
+  o.features_per_image = 0;
+  o.bytes_per_image = 10;
+  EXPECT_FALSE(o.Check());
 }
 
 TEST_F(DatabaseFiles, BuildSamplesGroupsAndIsDeterministic) {
