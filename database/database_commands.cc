@@ -85,9 +85,10 @@ int BuildDbCommand(int argc, const char* const* argv) {
               "Builds the localization database: a seeded random sample of the SIFT features of each\n"
               "map image (as many as --bytes-per-image holds, or --features-per-image), projected to\n"
               "--dims PCA dimensions, stored (--encoding) with its map pose, split into --scale-groups\n"
-              "groups at scale quantiles; then flags the features of patterns the map holds twice. Capture poses come from\n"
-              "WORK_DIR/poses.csv (mapping) or, with --poses truth, the capture's ground truth;\n"
-              "Micro-GPS poses from its database.txt. Features in WORK_DIR/features are reused.");
+              "groups at scale quantiles; then flags the features of patterns the map holds twice\n"
+              "(--check-repeats). Capture poses come from WORK_DIR/poses.csv (mapping) or, with\n"
+              "--poses truth, the capture's ground truth; Micro-GPS poses from its database.txt.\n"
+              "Features in WORK_DIR/features are reused.");
   p.Add("capture", &o.capture, "map capture folder");
   p.Add("work", &o.work, "work folder (features/, poses.csv; writes map.mgpsdb)");
   p.Add("microgps", &o.microgps, "Micro-GPS dataset root (database.txt)");

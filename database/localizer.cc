@@ -439,14 +439,14 @@ PoseHypothesis Localizer::Verify(const FeatureSet& query, const std::vector<MapM
   return h;
 }
 
-size_t Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector<PoseHypothesis>& hyps,
-                         const Eigen::Vector2d& centre, LocateResult* result) const {
+void Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector<PoseHypothesis>& hyps,
+                       const Eigen::Vector2d& centre, LocateResult* result) const {
   size_t best = 0;
   for (size_t i = 1; i < hyps.size(); ++i)
     if (hyps[i].inliers.size() > hyps[best].inliers.size()) best = i;
   if (hyps.empty() || !hyps[best].ok) {
     result->reason = result->matches < 2 ? "no matches" : "no consistent matches";
-    return 0;
+    return;
   }
   const PoseHypothesis& h = hyps[best];
   double scale = 1;
@@ -526,7 +526,6 @@ size_t Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector
   } else {
     result->localized = true;
   }
-  return best;
 }
 
 LocateResult Localizer::Locate(const FeatureSet& query, VoteMap* votes, cv::Size frame_size) const {
@@ -553,8 +552,8 @@ LocateResult Localizer::Locate(const FeatureSet& query, VoteMap* votes, cv::Size
   return result;
 }
 
-std::vector<int> Localizer::Solve(const FeatureSet& query, const std::vector<MapMatch>& matches,
-                                  const Eigen::Vector2d& centre, VoteMap* votes, LocateResult* result) const {
+void Localizer::Solve(const FeatureSet& query, const std::vector<MapMatch>& matches, const Eigen::Vector2d& centre,
+                      VoteMap* votes, LocateResult* result) const {
   auto t0 = Clock::now();
   const VoteResult vr = Vote(query, matches, centre, votes);
   result->peak_votes = vr.peaks.empty() ? 0 : vr.peaks[0].votes;
@@ -566,12 +565,8 @@ std::vector<int> Localizer::Solve(const FeatureSet& query, const std::vector<Map
     hyps.push_back(Verify(query, matches, vr.peaks[p], centre, options_.seed + p));
     hyps.back().peak = p;
   }
-  const size_t best = Decide(matches, hyps, centre, result);
+  Decide(matches, hyps, centre, result);
   result->timings.ransac = Since(t0);
-  std::vector<int> out;
-  if (result->localized)
-    for (int m : hyps[best].inliers) out.push_back(matches[m].db);
-  return out;
 }
 
 Eigen::Vector2d Localizer::FrameCentre(const FeatureSet& query, cv::Size frame_size) const {

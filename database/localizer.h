@@ -206,17 +206,15 @@ class Localizer {
                   const Eigen::Vector2d& centre, VoteMap* votes = nullptr) const;
   PoseHypothesis Verify(const FeatureSet& query, const std::vector<MapMatch>& matches,
                         const VotePeak& peak, const Eigen::Vector2d& centre, uint64_t seed) const;
-  // Fills the verdict fields of result from the hypotheses (one per peak); returns the index of
-  // the winning hypothesis (0 when there is none). Inliers on features the database flags
-  // repeated (repeats.h) are no evidence: a winner left with fewer than min_inliers others is
-  // "ambiguous".
-  size_t Decide(const std::vector<MapMatch>& matches, const std::vector<PoseHypothesis>& hypotheses,
-                const Eigen::Vector2d& centre, LocateResult* result) const;
-  // Vote, Verify each peak and Decide: Locate after its Search, on any set of matches (timings
-  // of voting and ransac into result). Returns the map features (database indices) of the
-  // winner's inliers when it is localized, else nothing.
-  std::vector<int> Solve(const FeatureSet& query, const std::vector<MapMatch>& matches, const Eigen::Vector2d& centre,
-                         VoteMap* votes, LocateResult* result) const;
+  // Fills the verdict fields of result from the hypotheses (one per peak). Inliers on features
+  // the database flags repeated (repeats.h) are no evidence: a winner left with fewer than
+  // min_inliers others is "ambiguous".
+  void Decide(const std::vector<MapMatch>& matches, const std::vector<PoseHypothesis>& hypotheses,
+              const Eigen::Vector2d& centre, LocateResult* result) const;
+  // Vote, Verify each peak and Decide: Locate after its Search, on any set of matches (the
+  // verdict and the timings of voting and ransac go into result).
+  void Solve(const FeatureSet& query, const std::vector<MapMatch>& matches, const Eigen::Vector2d& centre,
+             VoteMap* votes, LocateResult* result) const;
   // The frame centre in query px for a frame of frame_size (empty: the map's frame size, or
   // the middle of the keypoints' extent when unknown).
   Eigen::Vector2d FrameCentre(const FeatureSet& query, cv::Size frame_size) const;
