@@ -153,8 +153,7 @@ int LocateCommand(int argc, const char* const* argv) {
   p.Add("debug-dir", &o.debug_dir, "write voting heat maps here");
   p.Add("debug-max", &o.debug_max, "heat maps for at most this many queries");
   p.Add("threads", &o.threads, "threads over queries (0 = all)");
-  p.Add("flann-trees", &l.flann_trees, "kd-trees per scale group");
-  p.Add("flann-checks", &l.flann_checks, "leaves checked per search");
+  p.Add("kdtree-leaf-size", &l.kdtree_leaf_size, "points per leaf of the exact kd-tree of each scale group");
   p.Add("neighbours", &l.neighbours, "map features matched per query feature (nearest first)");
   p.Add("scale-margin", &l.scale_margin, "also search the next scale group within this relative margin");
   p.Add("max-scale-change", &l.max_scale_change, "largest relative frame scale change from the map's (0 = rigid)");

@@ -7,7 +7,6 @@
 #include <iterator>
 #include <iostream>
 #include <limits>
-#include <mutex>
 #include <unordered_map>
 
 #include <Eigen/Geometry>
@@ -68,8 +67,7 @@ bool LocateOptions::Check() const {
     std::cerr << "locate: " << what << "\n";
     return false;
   };
-  if (flann_trees < 1) return fail("flann_trees must be >= 1");
-  if (flann_checks < 1) return fail("flann_checks must be >= 1");
+  if (kdtree_leaf_size < 1 || kdtree_leaf_size > 10000) return fail("kdtree_leaf_size must be in [1, 10000]");
   if (neighbours < 1 || neighbours > 64) return fail("neighbours must be in [1, 64]");
   if (!(scale_margin >= 0 && scale_margin < 1)) return fail("scale_margin must be in [0, 1)");
   if (!(cell_px > 0)) return fail("cell_px must be positive");
@@ -100,17 +98,14 @@ Localizer::Localizer(const MapDatabase& db, const LocateOptions& options) : db_(
   if (!options_.Check()) throw UsageError("locate: invalid options (see message above)");
   const auto t0 = Clock::now();
   CV_Assert(db.descriptors.isContinuous() && db.descriptors.type() == CV_32F);
-  // FLANN's randomized trees draw from std::rand: seed it per group for reproducible indices.
-  static std::mutex rand_mutex;
-  std::lock_guard<std::mutex> lock(rand_mutex);
   for (int g = 0; g < db.num_groups(); ++g) {
     auto idx = std::make_unique<Index>();
     idx->begin = static_cast<int>(db.group_begin[g]);
     idx->size = static_cast<int>(db.group_begin[g + 1] - db.group_begin[g]);
     if (idx->size > 0) {
       flann::Matrix<float> data(const_cast<float*>(db.descriptors.ptr<float>(idx->begin)), idx->size, db.dims);
-      std::srand(static_cast<unsigned>(db.seed + 7919u * g));
-      idx->index = std::make_unique<flann::Index<flann::L2<float>>>(data, flann::KDTreeIndexParams(options_.flann_trees));
+      idx->index = std::make_unique<flann::Index<flann::L2<float>>>(
+          data, flann::KDTreeSingleIndexParams(options_.kdtree_leaf_size));
       idx->index->buildIndex();
     }
     groups_.push_back(std::move(idx));
@@ -219,7 +214,7 @@ std::vector<MapMatch> Localizer::Search(const FeatureSet& query, const cv::Mat& 
   const int k = options_.neighbours;
   // The k nearest map features of each query feature over the groups it is searched in.
   std::vector<std::vector<MapMatch>> best(n);
-  flann::SearchParams params(options_.flann_checks);
+  flann::SearchParams params;  // eps 0: exact
   params.cores = 1;
   // A feature's map scale is its query scale times the frame scale, which may differ from 1 by
   // max_scale_change: search every group that range (widened by scale_margin) reaches.

@@ -1,7 +1,7 @@
 // Localization of a single frame in the map with no initial guess (paper, "Localization" and
 // "Precise Voting"), as named steps that tests can run one at a time:
 //   Project: SIFT descriptors of the query onto the database's PCA basis;
-//   Search:  the `neighbours` nearest map features of each query feature in the FLANN kd-trees
+//   Search:  the `neighbours` nearest map features of each query feature in the exact kd-trees
 //            of the scale groups its scale, times any camera-height change allowed, can reach;
 //   Vote:    each match proposes map_from_frame = map_from_feature_db * frame_from_feature_q^-1
 //            for each hypothesised frame scale s (the camera height relative to the map's),
@@ -30,10 +30,12 @@
 namespace mgps {
 
 struct LocateOptions {
-  // FLANN randomized kd-trees per scale group (paper: 4).
-  int flann_trees = 4;
-  // FLANN leaves checked per search (paper: 64).
-  int flann_checks = 64;
+  // Points per leaf of each scale group's kd-tree. The search is exact (FLANN's single kd-tree):
+  // the paper's 4 randomized trees with 64 checks are approximate, and Debian's FLANN shuffles
+  // them with std::random_device, so that two runs gave different results on up to 45 % of
+  // hard-day queries; in 8 or 16 dims the exact tree is also faster (12 vs 45 ms per 640x480
+  // query of the tiles hard day, 226 vs 294 ms per 1280x1024 demo query, 2 threads).
+  int kdtree_leaf_size = 10;
   // Map features matched to each query feature, nearest first (paper: 1). With 2, a ground
   // pattern that the map holds twice gives both copies the same support, so the verdict's
   // distinctness test sees the repeat; the nearest neighbour in few PCA dimensions is often

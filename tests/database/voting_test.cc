@@ -193,6 +193,42 @@ void AddFalsePeak(const SyntheticMap& m, const Eigen::Vector2d& centre_in_map, i
   }
 }
 
+TEST(Voting, TheSearchIsExactAndTheSameInEveryLocalizer) {
+  // Two localizers over one map find the same neighbours, and they are the exact nearest ones
+  // (FLANN's randomized trees were shuffled by std::random_device: different in every run).
+  const SyntheticMap m = MakeMap(20000, 11);
+  const FeatureSet q = MakeQuery(m, Rigid2(0.2, 5000.0, 4000.0), 30, 300, 3);
+  LocateOptions o;
+  o.neighbours = 8;
+  o.max_scale_change = 0;  // one scale group per query feature: comparable with brute force
+  o.scale_margin = 0;
+  const Localizer a(m.db, o), b(m.db, o);
+  const cv::Mat pa = a.Project(q);
+  const std::vector<MapMatch> ma = a.Search(q, pa), mb = b.Search(q, b.Project(q));
+  ASSERT_EQ(ma.size(), mb.size());
+  for (size_t i = 0; i < ma.size(); ++i) {
+    EXPECT_EQ(ma[i].query, mb[i].query);
+    EXPECT_EQ(ma[i].db, mb[i].db);
+    EXPECT_EQ(ma[i].distance, mb[i].distance);
+  }
+  // Brute force over the feature's scale group: the same 8 nearest distances.
+  size_t checked = 0;
+  for (int i = 0; i < static_cast<int>(q.size()) && checked < 40; ++i, ++checked) {
+    const int g = m.db.GroupOfScale(q.keypoints[i].scale);
+    std::vector<float> d;
+    for (uint32_t j = m.db.group_begin[g]; j < m.db.group_begin[g + 1]; ++j) {
+      const cv::Mat diff = pa.row(i) - m.db.descriptors.row(static_cast<int>(j));
+      d.push_back(static_cast<float>(diff.dot(diff)));
+    }
+    std::sort(d.begin(), d.end());
+    std::vector<float> found;
+    for (const MapMatch& mm : ma)
+      if (mm.query == i) found.push_back(mm.distance);
+    ASSERT_EQ(found.size(), 8u);
+    for (size_t r = 0; r < 8; ++r) EXPECT_NEAR(found[r], d[r], 1e-4f * (1 + d[r]));
+  }
+}
+
 TEST(Voting, RansacRejectsAWrongPeak) {
   SyntheticMap m = MakeMap(27000, 4);
   const Rigid2 truth(-2.0, 5000.0, 9000.0);
