@@ -542,26 +542,27 @@ LocateResult Localizer::Locate(const FeatureSet& query, VoteMap* votes, cv::Size
   result.timings.search = Since(t0);
   result.matches = static_cast<int>(matches.size());
 
-  Solve(query, matches, centre, votes, &result);
+  t0 = Clock::now();
+  const VoteResult vr = Vote(query, matches, centre, votes);
+  result.peak_votes = vr.peaks.empty() ? 0 : vr.peaks[0].votes;
+  result.second_peak_votes = vr.second_peak_votes;
+  result.timings.voting = Since(t0);
+
+  t0 = Clock::now();
+  Decide(matches, VerifyPeaks(query, matches, vr, centre), centre, &result);
+  result.timings.ransac = Since(t0);
   result.timings.total = Since(t_start);
   return result;
 }
 
-void Localizer::Solve(const FeatureSet& query, const std::vector<MapMatch>& matches, const Eigen::Vector2d& centre,
-                      VoteMap* votes, LocateResult* result) const {
-  auto t0 = Clock::now();
-  const VoteResult vr = Vote(query, matches, centre, votes);
-  result->peak_votes = vr.peaks.empty() ? 0 : vr.peaks[0].votes;
-  result->second_peak_votes = vr.second_peak_votes;
-  result->timings.voting = Since(t0);
-  t0 = Clock::now();
+std::vector<PoseHypothesis> Localizer::VerifyPeaks(const FeatureSet& query, const std::vector<MapMatch>& matches,
+                                                   const VoteResult& vote, const Eigen::Vector2d& centre) const {
   std::vector<PoseHypothesis> hyps;
-  for (size_t p = 0; p < vr.peaks.size(); ++p) {
-    hyps.push_back(Verify(query, matches, vr.peaks[p], centre, options_.seed + p));
+  for (size_t p = 0; p < vote.peaks.size(); ++p) {
+    hyps.push_back(Verify(query, matches, vote.peaks[p], centre, options_.seed + p));
     hyps.back().peak = p;
   }
-  Decide(matches, hyps, centre, result);
-  result->timings.ransac = Since(t0);
+  return hyps;
 }
 
 Eigen::Vector2d Localizer::FrameCentre(const FeatureSet& query, cv::Size frame_size) const {

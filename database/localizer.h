@@ -213,10 +213,9 @@ class Localizer {
   // min_inliers others is "ambiguous".
   void Decide(const std::vector<MapMatch>& matches, const std::vector<PoseHypothesis>& hypotheses,
               const Eigen::Vector2d& centre, LocateResult* result) const;
-  // Vote, Verify each peak and Decide: Locate after its Search, on any set of matches (the
-  // verdict and the timings of voting and ransac go into result).
-  void Solve(const FeatureSet& query, const std::vector<MapMatch>& matches, const Eigen::Vector2d& centre,
-             VoteMap* votes, LocateResult* result) const;
+  // Verify for each peak of a Vote, seeded by the peak's rank (the hypotheses Decide judges).
+  std::vector<PoseHypothesis> VerifyPeaks(const FeatureSet& query, const std::vector<MapMatch>& matches,
+                                          const VoteResult& vote, const Eigen::Vector2d& centre) const;
   // The frame centre in query px for a frame of frame_size (empty: the map's frame size, or
   // the middle of the keypoints' extent when unknown).
   Eigen::Vector2d FrameCentre(const FeatureSet& query, cv::Size frame_size) const;

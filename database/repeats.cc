@@ -47,14 +47,12 @@ RepeatCheckSummary MarkRepeats(MapDatabase* db, const FeatureLoader& load, const
       // Every peak whose hypothesis would pass the verdict alone (a copy, however many there
       // are) marks its inliers.
       const VoteResult vr = localizer.Vote(query, matches, centre, nullptr);
-      for (size_t p = 0; p < vr.peaks.size(); ++p) {
-        std::vector<PoseHypothesis> one{localizer.Verify(query, matches, vr.peaks[p], centre, options.locate.seed + p)};
+      for (const PoseHypothesis& h : localizer.VerifyPeaks(query, matches, vr, centre)) {
         LocateResult result;
-        result.features = static_cast<int>(query.size());
         result.matches = static_cast<int>(matches.size());
-        localizer.Decide(matches, one, centre, &result);
+        localizer.Decide(matches, {h}, centre, &result);
         if (result.localized)
-          for (int k : one[0].inliers) found[i].push_back(static_cast<uint32_t>(matches[k].db));
+          for (int k : h.inliers) found[i].push_back(static_cast<uint32_t>(matches[k].db));
       }
     }
     std::lock_guard<std::mutex> lock(mutex);
