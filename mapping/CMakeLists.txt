@@ -1,5 +1,6 @@
-# Frame-to-frame matching, loop closure candidates and the match graph (docs/design.md section 2).
+# Frame-to-frame matching, loop closure candidates (by footprint overlap and by appearance, with
+# the localizer of mgps_database) and the match graph (docs/design.md section 2).
 file(GLOB mgps_mapping_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 add_library(mgps_mapping ${mgps_mapping_sources})
-target_link_libraries(mgps_mapping PUBLIC mgps_datasets)
+target_link_libraries(mgps_mapping PUBLIC mgps_datasets mgps_database)
 target_link_libraries(mgps PRIVATE mgps_mapping)

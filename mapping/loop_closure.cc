@@ -40,7 +40,11 @@ bool LoopStageOptions::Check() const {
     std::cerr << "loops: threads must be >= 0\n";
     return false;
   }
-  return candidates.Check() && pair.Check();
+  if (max_rounds < 1) {
+    std::cerr << "loops: max-rounds must be >= 1\n";
+    return false;
+  }
+  return candidates.Check() && appearance.Check() && pair.Check();
 }
 
 FootprintIndex::FootprintIndex(double cell) : cell_(cell) {}
@@ -119,43 +123,76 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
     if (!position.count(p.index)) throw UsageError("loops: pose of frame " + std::to_string(p.index) + " not in the capture");
   std::vector<std::pair<FrameId, FrameId>> existing;
   for (const FramePair& p : sequential.pairs) existing.emplace_back(p.i, p.j);
-  const std::vector<LoopCandidate> candidates =
+  std::vector<LoopCandidate> candidates =
       FindLoopCandidates(poses, w, h, position, existing, options.candidates);
+  // Where the sequence fell apart, candidates by appearance join the pieces.
+  for (const LoopCandidate& c : candidates) existing.emplace_back(c.i, c.j);
+  const AppearanceCandidates by_appearance = FindAppearanceCandidates(
+      capture, [&](size_t k) { return LoadFrameFeatures(work_dir, capture.frames[k]); }, sequential.pairs,
+      existing, options.appearance, options.threads);
+  const size_t geometric = candidates.size();
+  candidates.insert(candidates.end(), by_appearance.candidates.begin(), by_appearance.candidates.end());
 
   LoopStageResult result;
   result.loops.kind = PairKind::kLoop;
-  result.candidates = candidates.size();
-  std::vector<std::optional<FramePair>> verified(candidates.size());
+  result.appearance_candidates = by_appearance.candidates.size();
+  result.pieces = by_appearance.pieces;
+  result.appearance_queries = by_appearance.queries;
+  result.appearance_localized = by_appearance.localized;
   const Eigen::Vector2d c((w - 1) * 0.5, (h - 1) * 0.5);
-  std::atomic<size_t> done{0};
-  const int cv_threads = cv::getNumThreads();
-  cv::setNumThreads(1);
-  try {
-    ParallelFor(candidates.size(), options.threads, [&](size_t k) {
-      const LoopCandidate& cand = candidates[k];
-      const FeatureSet fi = LoadFrameFeatures(work_dir, capture.frames[position[cand.i]]);
-      const FeatureSet fj = LoadFrameFeatures(work_dir, capture.frames[position[cand.j]]);
-      auto pair = MatchFramePair(cand.i, cand.j, fi, fj, w, h, PairKind::kLoop, options.pair);
-      if (pair) {
-        const double dev = (pair->j_from_i * c - cand.predicted_j_from_i * c).norm();
-        const double turn = AngleDistance(pair->j_from_i.theta, cand.predicted_j_from_i.theta);
-        if (dev <= options.max_deviation_px && turn <= options.max_deviation_deg * M_PI / 180.0)
-          verified[k] = std::move(pair);
-      }
-      const size_t d = ++done;
-      if (progress) progress(d, candidates.size());
-    });
-  } catch (...) {
-    cv::setNumThreads(cv_threads);
-    throw;
-  }
-  cv::setNumThreads(cv_threads);
-  for (size_t k = 0; k < candidates.size(); ++k) {
-    if (verified[k]) {
-      result.loops.pairs.push_back(std::move(*verified[k]));
-    } else {
-      result.loops.failed_candidates.emplace_back(candidates[k].i, candidates[k].j);
+  // Matches each candidate and checks it against its prediction; adds the verified ones.
+  auto verify = [&](const std::vector<LoopCandidate>& cands, size_t first_by_appearance) {
+    std::vector<std::optional<FramePair>> verified(cands.size());
+    std::atomic<size_t> done{0};
+    const int cv_threads = cv::getNumThreads();
+    cv::setNumThreads(1);
+    try {
+      ParallelFor(cands.size(), options.threads, [&](size_t k) {
+        const LoopCandidate& cand = cands[k];
+        const FeatureSet fi = LoadFrameFeatures(work_dir, capture.frames[position[cand.i]]);
+        const FeatureSet fj = LoadFrameFeatures(work_dir, capture.frames[position[cand.j]]);
+        auto pair = MatchFramePair(cand.i, cand.j, fi, fj, w, h, PairKind::kLoop, options.pair);
+        if (pair) {
+          const double dev = (pair->j_from_i * c - cand.predicted_j_from_i * c).norm();
+          const double turn = AngleDistance(pair->j_from_i.theta, cand.predicted_j_from_i.theta);
+          if (dev <= options.max_deviation_px && turn <= options.max_deviation_deg * M_PI / 180.0)
+            verified[k] = std::move(pair);
+        }
+        const size_t d = ++done;
+        if (progress) progress(d, cands.size());
+      });
+    } catch (...) {
+      cv::setNumThreads(cv_threads);
+      throw;
     }
+    cv::setNumThreads(cv_threads);
+    size_t added = 0;
+    for (size_t k = 0; k < cands.size(); ++k) {
+      if (verified[k]) {
+        result.appearance_verified += k >= first_by_appearance;
+        result.loops.pairs.push_back(std::move(*verified[k]));
+        ++added;
+      } else {
+        result.loops.failed_candidates.emplace_back(cands[k].i, cands[k].j);
+      }
+    }
+    result.candidates += cands.size();
+    return added;
+  };
+  size_t added = verify(candidates, geometric);
+  result.rounds = 1;
+  // Further rounds: candidates from the poses chained over everything verified so far (pieces
+  // joined by appearance now lie where they belong), until a round verifies nothing new.
+  while (added > 0 && result.rounds < options.max_rounds) {
+    for (const LoopCandidate& cand : candidates) existing.emplace_back(cand.i, cand.j);
+    std::vector<const FramePair*> all;
+    for (const FramePair& p : sequential.pairs) all.push_back(&p);
+    for (const FramePair& p : result.loops.pairs) all.push_back(&p);
+    const std::vector<FramePose> chained = ChainCapture(capture, all, nullptr, /*bridge_gaps=*/true);
+    candidates = FindLoopCandidates(chained, w, h, position, existing, options.candidates);
+    if (candidates.empty()) break;
+    added = verify(candidates, candidates.size());
+    ++result.rounds;
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;

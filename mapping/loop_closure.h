@@ -13,20 +13,12 @@
 
 #include "core/progress.h"
 #include "datasets/capture.h"
+#include "mapping/appearance.h"
 #include "mapping/frame_matcher.h"
 #include "mapping/pairs.h"
 #include "datasets/pose_table.h"
 
 namespace mgps {
-
-// A pair of frames worth matching, with the transform the estimate predicts.
-struct LoopCandidate {
-  FrameId i = 0;
-  FrameId j = 0;
-  Rigid2 predicted_j_from_i;
-  // Predicted footprint overlap, fraction of a frame.
-  double overlap = 0.0;
-};
 
 struct LoopCandidateOptions {
   // Frames closer than this in sequence are never candidates (the sequential window covers them).
@@ -64,12 +56,17 @@ std::vector<LoopCandidate> FindLoopCandidates(const std::vector<FramePose>& pose
 
 struct LoopStageOptions {
   LoopCandidateOptions candidates;
+  // Candidates by appearance where the sequence fell apart (appearance.h).
+  AppearanceOptions appearance;
   // Matching and verification of a candidate (same checks as sequential pairs).
   FrameMatchOptions pair;
   // A verified transform must move the frame centre within this many px of the prediction.
   double max_deviation_px = 60.0;
   // ... and turn it within this many degrees of the prediction.
   double max_deviation_deg = 5.0;
+  // Rounds at most: after the first, candidates come from the poses chained over the pairs
+  // verified so far, until a round verifies nothing new.
+  int max_rounds = 4;
   // Threads over candidates (0 = all).
   int threads = 0;
 
@@ -79,6 +76,15 @@ struct LoopStageOptions {
 struct LoopStageResult {
   PairsFile loops;
   size_t candidates = 0;
+  // Of those, proposed by appearance; the pieces of the sequential graph; the frames outside
+  // its largest piece that were localized against the others (of those tried).
+  size_t appearance_candidates = 0;
+  size_t appearance_verified = 0;
+  int pieces = 0;
+  size_t appearance_queries = 0;
+  size_t appearance_localized = 0;
+  // Rounds run.
+  int rounds = 0;
   double seconds = 0.0;
 };
 

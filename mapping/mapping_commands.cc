@@ -78,7 +78,9 @@ int LoopsCommand(int argc, const char* const* argv) {
   std::string capture_dir, work;
   ArgParser p("mgps loops --capture CAPTURE_DIR --work WORK_DIR [options]",
               "Zig-zag loop closure: frames whose footprints overlap under the initial poses but\n"
-              "are far apart in sequence are matched and checked against the prediction.\n"
+              "are far apart in sequence are matched and checked against the prediction. Where the\n"
+              "sequence fell apart (a gap, a smooth patch), the frames outside its largest piece are\n"
+              "localized against the other pieces (by appearance) and the proposed pairs verified alike.\n"
               "Reads WORK_DIR/graph/{sequential.pairs,initial_poses.csv}, writes\n"
               "WORK_DIR/graph/loops.pairs (+ .txt).");
   p.AddRequired("capture", &capture_dir, "capture folder");
@@ -88,6 +90,13 @@ int LoopsCommand(int argc, const char* const* argv) {
   p.Add("max-per-frame", &o.candidates.max_per_frame, "candidates per frame at most (0 = all)");
   p.Add("max-deviation-px", &o.max_deviation_px, "verified vs predicted centre shift at most, px");
   p.Add("max-deviation-deg", &o.max_deviation_deg, "verified vs predicted turn at most, degrees");
+  p.Add("appearance", &o.appearance.enabled,
+        "where the sequence falls apart, localize the frames outside its largest piece against the others");
+  p.Add("appearance-max-per-frame", &o.appearance.max_per_frame, "appearance: pairs proposed per localized frame");
+  p.Add("appearance-min-inliers", &o.appearance.min_frame_inliers,
+        "appearance: inliers in the proposed frame at least");
+  p.Add("max-rounds", &o.max_rounds,
+        "rounds at most; after the first, candidates come from the poses chained over what was verified");
   p.Add("threads", &o.threads, "threads (0 = all)");
   AddPairFlags(&p, &o.pair);
   if (!p.Parse(argc, argv)) return 0;
@@ -98,8 +107,15 @@ int LoopsCommand(int argc, const char* const* argv) {
   const LoopStageResult r = RunLoopStage(capture, work, o, progress.Callback());
   progress.Finish();
   LogSummary("loops: " + std::to_string(r.loops.pairs.size()) + " of " + std::to_string(r.candidates) +
-             " candidates verified, " + FormatFixed(r.candidates / std::max(r.seconds, 1e-9), 1) +
+             " candidates verified in " + std::to_string(r.rounds) + " round(s), " +
+             FormatFixed(r.candidates / std::max(r.seconds, 1e-9), 1) +
              " candidates/s -> " + LoopPairsPath(work));
+  if (r.pieces > 1 && o.appearance.enabled)
+    LogSummary("loops: the sequence is " + std::to_string(r.pieces) + " pieces; by appearance " +
+               std::to_string(r.appearance_localized) + " of " + std::to_string(r.appearance_queries) +
+               " frames outside the largest were localized in another piece, " +
+               std::to_string(r.appearance_verified) + " of " + std::to_string(r.appearance_candidates) +
+               " pairs verified");
   return 0;
 }
 

@@ -38,6 +38,15 @@ struct FramePair {
   int inliers() const { return static_cast<int>(correspondences.size()); }
 };
 
+// A pair of frames worth matching, with the transform the estimate predicts.
+struct LoopCandidate {
+  FrameId i = 0;
+  FrameId j = 0;
+  Rigid2 predicted_j_from_i;
+  // Predicted footprint overlap, fraction of a frame.
+  double overlap = 0.0;
+};
+
 // The content of one `.pairs` file.
 struct PairsFile {
   PairKind kind = PairKind::kSequential;

@@ -10,6 +10,7 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "mapping/appearance.h"
 #include "mapping/frame_matcher.h"
 #include "mapping/loop_closure.h"
 #include "mapping/match_graph.h"
@@ -193,6 +194,33 @@ TEST(LoopCandidates, SpatialIndexFindsWhatAllPairsFind) {
     EXPECT_FALSE(c.i == 0 && c.j == 39);
   }
   for (const auto& kv : per_frame) EXPECT_LE(kv.second, 2);
+}
+
+}  // namespace
+}  // namespace mgps
+
+namespace mgps {
+namespace {
+
+TEST(SequencePieces, LargestFirstUnmatchedAlone) {
+  Capture capture;
+  for (int k = 0; k < 7; ++k) {
+    FrameRecord f;
+    f.index = 10 + k;
+    capture.frames.push_back(f);
+  }
+  auto pair = [](FrameId i, FrameId j) {
+    FramePair p;
+    p.i = i;
+    p.j = j;
+    return p;
+  };
+  // 10-11, 12-13-14-15 (the largest), 16 alone; a pair naming a frame not in the capture is ignored.
+  const std::vector<FramePair> pairs = {pair(10, 11), pair(12, 13), pair(13, 14), pair(15, 14), pair(16, 99)};
+  int count = 0;
+  const std::vector<int> piece = SequencePieces(capture, pairs, &count);
+  EXPECT_EQ(count, 3);
+  EXPECT_EQ(piece, (std::vector<int>{1, 1, 0, 0, 0, 0, 2}));
 }
 
 }  // namespace

@@ -84,13 +84,16 @@ struct MapResult {
 };
 
 // match -> loops -> [corrupt] -> optimize (all regions) -> link, through the library.
-MapResult BuildMap(const Capture& capture, const std::string& work, int regions, double corrupt = 0.0) {
+MapResult BuildMap(const Capture& capture, const std::string& work, int regions, double corrupt = 0.0,
+                   bool appearance = true, LoopStageResult* loop_result = nullptr) {
   MatchStageOptions match;
   match.threads = 2;
   RunMatchStage(capture, work, match);
   LoopStageOptions loops;
   loops.threads = 2;
-  RunLoopStage(capture, work, loops);
+  loops.appearance.enabled = appearance;
+  const LoopStageResult lr = RunLoopStage(capture, work, loops);
+  if (loop_result) *loop_result = lr;
   MapResult out;
   if (corrupt > 0) {
     // Wrong transforms on purpose: correspondences consistent with a transform 25-60 px and a
@@ -242,6 +245,34 @@ TEST(BadInput, AGapSplitsTheMapIntoComponents) {
   for (const FramePose& p : ReadPoseTable(PosesPath(work))) components.insert(p.component);
   EXPECT_EQ(components, (std::set<int>{0, 1}));
   EXPECT_EQ(r.link.map_sizes[1], static_cast<size_t>(first_sweep));
+}
+
+// Frames missing in the middle of a sweep: the pieces either side do not overlap, and the
+// extrapolated poses of the second are off by the gap, so only appearance joins the map.
+TEST(BadInput, AGapInsideASweepIsJoinedByAppearance) {
+  Capture capture = ReadCapture(CaptureDir());
+  std::vector<size_t> sweep_start = {0};
+  for (size_t k = 1; k < capture.frames.size(); ++k)
+    if (AngleDistance(capture.frames[k].truth_map_from_frame.theta, capture.frames[k - 1].truth_map_from_frame.theta) > M_PI / 2)
+      sweep_start.push_back(k);
+  ASSERT_GE(sweep_start.size(), 3u);
+  const size_t middle = (sweep_start[1] + sweep_start[2]) / 2;
+  ASSERT_GE(sweep_start[2] - sweep_start[1], 6u);
+  capture.frames.erase(capture.frames.begin() + middle - 1, capture.frames.begin() + middle + 2);
+  LoopStageResult without_loops, with_loops;
+  const MapResult without = BuildMap(capture, NewWork("sweepgap-off"), 1, 0.0, false, &without_loops);
+  const MapResult with = BuildMap(capture, NewWork("sweepgap-on"), 1, 0.0, true, &with_loops);
+  EXPECT_EQ(without_loops.appearance_candidates, 0u);
+  EXPECT_GE(without.link.map_sizes.size(), 2u) << "the gap no longer breaks the sequence: the test tests nothing";
+  EXPECT_GE(with_loops.pieces, 2);
+  EXPECT_GE(with_loops.appearance_verified, 1u);
+  ASSERT_EQ(with.link.map_sizes.size(), 1u);
+  EXPECT_EQ(with.link.poses.size(), capture.frames.size());
+  EXPECT_LE(with.ate.rmse_px, 1.0);
+  EXPECT_LE(with.ate.max_px, 3.0);
+  std::cout << "gap inside a sweep: " << without.link.map_sizes.size() << " maps without appearance, "
+            << with.link.map_sizes.size() << " with (" << with_loops.appearance_verified << " of "
+            << with_loops.appearance_candidates << " pairs verified), ATE rmse " << with.ate.rmse_px << " px\n";
 }
 
 TEST(BadInput, ANoiseFrameIsReportedAndBridged) {

@@ -1,0 +1,62 @@
+// Loop-closure candidates by appearance: the localizer as a place recogniser. Where the sweep
+// broke (a gap, a smooth patch, a dropped frame), the chained poses of the pieces after the
+// break are wrong, so candidates from predicted footprint overlap (loop_closure.h) cannot join
+// them. Here every frame goes into an in-memory localization database, each at a place of its
+// own (images never overlap there, so a query's pose names one frame and its offset in it);
+// each frame outside the largest connected piece of the sequence is localized against the
+// frames of the other pieces. A localized frame proposes a pair with the frame holding most of
+// its inliers, and the pose gives the predicted transform; full matching verifies it as any
+// loop candidate (CloseLoops). The cost is one localization per frame outside the largest
+// piece: nothing when the sweep held together, near-linear in the frames otherwise.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "core/progress.h"
+#include "database/localizer.h"
+#include "database/map_database.h"
+#include "datasets/capture.h"
+#include "mapping/frame_matcher.h"
+#include "mapping/pairs.h"
+
+namespace mgps {
+
+struct AppearanceOptions {
+  // Look for candidates by appearance at all.
+  bool enabled = true;
+  // The database of the frames (PCA dimensions, budget per frame; its sampling seed).
+  BuildDbOptions database;
+  // How a frame is localized in it (the verdict of `mgps locate`).
+  LocateOptions locate;
+  // Pairs proposed per localized frame: the frames holding the most of its inliers, each with
+  // at least `min_frame_inliers` of them.
+  int max_per_frame = 2;
+  int min_frame_inliers = 6;
+
+  AppearanceOptions();
+  bool Check() const;
+};
+
+struct AppearanceCandidates {
+  std::vector<LoopCandidate> candidates;
+  // Connected pieces of the sequential match graph (unmatched frames count as pieces).
+  int pieces = 0;
+  // Frames localized against the other pieces, and those localized.
+  size_t queries = 0;
+  size_t localized = 0;
+};
+
+// Connected pieces of the frames under the pairs: piece id per frame of the capture (same
+// order), 0 = the largest (ties: the one with the earliest frame).
+std::vector<int> SequencePieces(const Capture& capture, const std::vector<FramePair>& pairs, int* count = nullptr);
+
+// Candidates for pairs that join pieces (pairs in `existing` are skipped). load(k) gives the
+// features of capture.frames[k].
+AppearanceCandidates FindAppearanceCandidates(const Capture& capture, const FeatureLoader& load,
+                                              const std::vector<FramePair>& sequential,
+                                              const std::vector<std::pair<FrameId, FrameId>>& existing,
+                                              const AppearanceOptions& options, int threads,
+                                              const ProgressCallback& progress = nullptr);
+
+}  // namespace mgps
