@@ -1,11 +1,14 @@
 #include "core/binary_io.h"
 
+#include <signal.h>
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "core/error.h"
@@ -39,20 +42,83 @@ void EnsureParent(const std::string& path) {
   if (ec) throw FileError(parent.string(), "cannot create folder: " + ec.message());
 }
 
+// The final target of a chain of symbolic links (the path itself if it is none); the target
+// need not exist. Relative link targets are relative to the link's folder.
+fs::path FollowLinks(const std::string& path) {
+  fs::path p = path;
+  for (int hops = 0; hops < 40; ++hops) {
+    std::error_code ec;
+    if (!fs::is_symlink(fs::symlink_status(p, ec)) || ec) return p;
+    const fs::path to = fs::read_symlink(p, ec);
+    if (ec) throw FileError(p.string(), "cannot read the symbolic link: " + ec.message());
+    p = to.is_absolute() ? to : p.parent_path() / to;
+  }
+  throw FileError(path, "too many levels of symbolic links");
+}
+
+// "123" -> 123 for a decimal of 1..10 digits without sign; else -1.
+long long ParseDecimal(const std::string& s) {
+  if (s.empty() || s.size() > 10) return -1;
+  long long v = 0;
+  for (char c : s) {
+    if (c < '0' || c > '9') return -1;
+    v = 10 * v + (c - '0');
+  }
+  return v;
+}
+
 }  // namespace
 
-AtomicFile::AtomicFile(const std::string& path) : path_(path), temp_path_(TempPathFor(path)) {
-  EnsureParent(path);
+size_t RemoveStaleTemporaries(const std::string& path) {
+  const fs::path p(path);
+  const std::string prefix = p.filename().string() + ".tmp.";
+  const fs::path dir = p.parent_path().empty() ? fs::path(".") : p.parent_path();
+  std::error_code ec;
+  fs::directory_iterator it(dir, ec), end;
+  std::vector<fs::path> stale;
+  for (; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (name.size() <= prefix.size() || name.compare(0, prefix.size(), prefix) != 0) continue;
+    const std::string rest = name.substr(prefix.size());
+    const size_t dot = rest.find('.');
+    if (dot == std::string::npos) continue;
+    const long long pid = ParseDecimal(rest.substr(0, dot));
+    if (pid <= 0 || pid > std::numeric_limits<pid_t>::max() || ParseDecimal(rest.substr(dot + 1)) < 0) continue;
+    if (static_cast<pid_t>(pid) == getpid()) continue;
+    if (kill(static_cast<pid_t>(pid), 0) == 0 || errno != ESRCH) continue;  // alive (or not ours)
+    std::error_code sec;
+    if (fs::is_regular_file(it->symlink_status(sec)) && !sec) stale.push_back(it->path());
+  }
+  size_t removed = 0;
+  for (const fs::path& f : stale) removed += fs::remove(f, ec) && !ec;
+  return removed;
+}
+
+AtomicFile::AtomicFile(const std::string& path) : path_(path), target_(FollowLinks(path).string()) {
+  std::error_code ec;
+  const fs::file_status status = fs::status(target_, ec);
+  if (fs::is_directory(status)) throw FileError(path, "is a folder, not a file");
+  if (fs::exists(status) && !fs::is_regular_file(status)) {
+    // A device, FIFO or socket: replacing it would destroy it (think of /dev/null as root).
+    in_place_ = true;
+    temp_path_ = target_;
+    return;
+  }
+  EnsureParent(target_);
+  RemoveStaleTemporaries(target_);
+  temp_path_ = TempPathFor(target_);
 }
 
 AtomicFile::~AtomicFile() {
-  if (!committed_) std::remove(temp_path_.c_str());
+  if (!committed_ && !in_place_) std::remove(temp_path_.c_str());
 }
 
 void AtomicFile::Commit() {
-  std::error_code ec;
-  fs::rename(temp_path_, path_, ec);
-  if (ec) throw FileError(path_, "cannot rename temporary file into place: " + ec.message());
+  if (!in_place_) {
+    std::error_code ec;
+    fs::rename(temp_path_, target_, ec);
+    if (ec) throw FileError(path_, "cannot rename temporary file into place: " + ec.message());
+  }
   committed_ = true;
 }
 
@@ -66,6 +132,41 @@ void WriteFileAtomic(const std::string& path, const std::string& bytes) {
     if (!out) throw FileError(path, "write failed (disk full?)");
   }
   file.Commit();
+}
+
+namespace {
+
+// The path made absolute, its existing part resolved (symlinks, `.`, `..`).
+fs::path Resolved(const std::string& path) {
+  std::error_code ec;
+  const fs::path absolute = fs::absolute(path, ec);
+  if (ec) return fs::path(path).lexically_normal();
+  const fs::path resolved = fs::weakly_canonical(absolute, ec);
+  return ec ? absolute.lexically_normal() : resolved;
+}
+
+bool SameFile(const std::string& a, const std::string& b) {
+  std::error_code ec;
+  if (fs::exists(a, ec) && fs::exists(b, ec)) {
+    const bool same = fs::equivalent(a, b, ec);
+    if (!ec) return same;
+  }
+  return Resolved(a) == Resolved(b);
+}
+
+}  // namespace
+
+void RefuseOutputIsInput(const std::string& output, const std::vector<std::string>& inputs,
+                         const std::string& stage) {
+  if (output.empty()) return;
+  std::error_code ec;
+  const fs::file_status status = fs::status(output, ec);
+  if (fs::exists(status) && !fs::is_regular_file(status) && !fs::is_directory(status)) return;
+  for (const std::string& input : inputs) {
+    if (input.empty() || !SameFile(output, input)) continue;
+    throw UsageError(stage + ": the output " + output + " is also an input (" + input +
+                     "); writing it would destroy the input: choose another output");
+  }
 }
 
 std::string ReadFileBytes(const std::string& path) {

@@ -1,4 +1,4 @@
-// The common binary container of mgps files and atomic file writing.
+// The common binary container of mgps files, atomic file writing and the output-is-input guard.
 //
 // Layout (little endian), 32 bytes then the payload:
 //   char     magic[8]       e.g. "MGPSFEAT"
@@ -23,26 +23,57 @@ constexpr size_t kBinaryHeaderSize = 32;
 // FNV-1a 64-bit hash of a byte range.
 uint64_t Fnv1a64(const void* data, size_t size, uint64_t hash = 14695981039346656037ull);
 
-// Writes bytes to path atomically: a temporary file beside it, flushed, then renamed.
-// Creates missing parent folders. Throws FileError on failure (the temporary is removed).
+// Writes bytes to path (see AtomicFile for what "path" may be). Creates missing parent folders.
+// Throws FileError on failure (a temporary is removed).
 void WriteFileAtomic(const std::string& path, const std::string& bytes);
 
-// A temporary path beside `path` for writers that need a file name (OpenImageIO, OpenCV);
-// Commit() renames it into place, the destructor removes it if not committed.
+// Where an output's bytes go, for writers that need a file name (OpenImageIO, OpenCV):
+//  - a new path or a regular file: a temporary `TARGET.tmp.PID.N` beside it, renamed into place
+//    by Commit() (readers see the old file or the new one, never a half-written one); the
+//    destructor removes the temporary if not committed;
+//  - a symbolic link: followed to its final target (which may not exist yet), and that target is
+//    replaced as above, so the link stays a link;
+//  - a character or block device, a FIFO or a socket (e.g. /dev/null): written in place, no
+//    temporary and no rename (temp_path() is the path itself, Commit() does nothing);
+//  - a folder: FileError.
+// Before a temporary is made, stale temporaries of the same target are removed
+// (RemoveStaleTemporaries). Creates missing parent folders; throws FileError.
 class AtomicFile {
  public:
   explicit AtomicFile(const std::string& path);
   ~AtomicFile();
   AtomicFile(const AtomicFile&) = delete;
   AtomicFile& operator=(const AtomicFile&) = delete;
+  // The name to write to.
   const std::string& temp_path() const { return temp_path_; }
+  // The file finally written: the path with its symbolic links followed.
+  const std::string& target() const { return target_; }
+  // True for a device, FIFO or socket: written in place.
+  bool in_place() const { return in_place_; }
   void Commit();
 
  private:
   std::string path_;
+  std::string target_;
   std::string temp_path_;
+  bool in_place_ = false;
   bool committed_ = false;
 };
+
+// Removes the temporaries `BASENAME.tmp.PID.N` (PID and N decimal, nothing else in the name)
+// that a killed writer of `path` left in its folder, when process PID no longer exists
+// (kill(PID, 0) fails with ESRCH). Temporaries of this process and of live processes are kept.
+// PIDs are those of this machine (PID namespace): do not share a folder being written between
+// machines. Returns the number removed; errors are ignored (another process may be cleaning up).
+size_t RemoveStaleTemporaries(const std::string& path);
+
+// The guard of stages that read and write files: throws UsageError ("STAGE: the output OUTPUT is
+// also an input (INPUT) ...") if `output` names the same file or folder as one of `inputs`, as
+// std::filesystem::equivalent says when both exist (hard links, symlinks, `./a` vs `a`), else by
+// their paths with the existing part resolved (weakly_canonical). Empty inputs are skipped, and
+// so is an output that exists and is a device or FIFO (writing to it destroys nothing).
+void RefuseOutputIsInput(const std::string& output, const std::vector<std::string>& inputs,
+                         const std::string& stage);
 
 // Reads a whole file; throws FileError if it cannot be opened.
 std::string ReadFileBytes(const std::string& path);
