@@ -1,8 +1,13 @@
 #include "core/options.h"
 
+#include <cctype>
+#include <cerrno>
+#include <charconv>
+#include <cmath>
 #include <cstdlib>
 #include <fstream>
 #include <iostream>
+#include <limits>
 #include <sstream>
 
 #include "core/error.h"
@@ -23,6 +28,25 @@ std::string ToText(const T& v) {
   std::ostringstream s;
   s << v;
   return s.str();
+}
+
+// The whole of v as a decimal T (an optional sign, digits, nothing else), or UsageError naming
+// the flag: no wrapping into range (4294967312 is not 16), no trailing garbage ("12abc").
+template <typename T>
+T ParseInteger(const std::string& name, const std::string& v) {
+  const bool is_signed = std::numeric_limits<T>::is_signed;
+  const char* kind = is_signed ? "an integer" : "a non-negative integer";
+  const char* first = v.data();
+  const char* last = v.data() + v.size();
+  if (first != last && *first == '+') ++first;  // from_chars takes '-' only
+  T x{};
+  const auto [end, ec] = std::from_chars(first, last, x);
+  if (ec == std::errc::result_out_of_range && end == last)
+    throw UsageError("--" + name + ": " + v + " is out of range (" + ToText(+std::numeric_limits<T>::min()) +
+                     " to " + ToText(+std::numeric_limits<T>::max()) + ")");
+  if (first == last || ec != std::errc() || end != last || (first != v.data() && *first == '-'))
+    throw UsageError("--" + name + ": expected " + std::string(kind) + ", got '" + v + "'");
+  return x;
 }
 
 }  // namespace
@@ -58,29 +82,25 @@ void ArgParser::Add(const std::string& name, bool* value, const std::string& hel
 
 void ArgParser::Add(const std::string& name, int* value, const std::string& help) {
   NewFlag(name, help, ToText(*value)).set = [value, name](const std::string& v) {
-    char* end = nullptr;
-    const long x = std::strtol(v.c_str(), &end, 10);
-    if (v.empty() || *end != '\0') throw UsageError("--" + name + ": expected an integer, got '" + v + "'");
-    *value = static_cast<int>(x);
+    *value = ParseInteger<int>(name, v);
   };
 }
 
 void ArgParser::Add(const std::string& name, double* value, const std::string& help) {
   NewFlag(name, help, ToText(*value)).set = [value, name](const std::string& v) {
     char* end = nullptr;
+    errno = 0;
     const double x = std::strtod(v.c_str(), &end);
-    if (v.empty() || *end != '\0') throw UsageError("--" + name + ": expected a number, got '" + v + "'");
+    if (v.empty() || std::isspace(static_cast<unsigned char>(v[0])) || *end != '\0')
+      throw UsageError("--" + name + ": expected a number, got '" + v + "'");
+    if (errno == ERANGE && std::isinf(x)) throw UsageError("--" + name + ": " + v + " is out of range");
     *value = x;
   };
 }
 
 void ArgParser::Add(const std::string& name, uint64_t* value, const std::string& help) {
   NewFlag(name, help, ToText(*value)).set = [value, name](const std::string& v) {
-    char* end = nullptr;
-    const unsigned long long x = std::strtoull(v.c_str(), &end, 10);
-    if (v.empty() || *end != '\0' || v[0] == '-')
-      throw UsageError("--" + name + ": expected a non-negative integer, got '" + v + "'");
-    *value = x;
+    *value = ParseInteger<uint64_t>(name, v);
   };
 }
 

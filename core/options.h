@@ -26,7 +26,9 @@ class ArgParser {
 
   // Parses argv[first..argc). Returns false if --help was given (help printed to stdout).
   // Throws UsageError naming the flag for unknown flags, missing values, unparsable values and
-  // missing required flags. Also handles --quiet (SetQuiet) and --config.
+  // missing required flags. Integers must be the whole value, decimal, within the field's type
+  // (`--dims 4294967312` and `--dims 12abc` are refused, never wrapped or cut); numbers must be the
+  // whole value and not overflow. Also handles --quiet (SetQuiet) and --config.
   bool Parse(int argc, const char* const* argv, int first = 1);
   std::string Help() const;
   // True if the flag was given on the command line or in the config file.

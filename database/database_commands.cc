@@ -96,7 +96,7 @@ int BuildDbCommand(int argc, const char* const* argv) {
   p.Add("poses", &o.poses, "'truth' or a poses.csv (default WORK_DIR/poses.csv)");
   p.Add("basis", &o.basis, "PCA basis .pca (default: the universal basis)");
   p.Add("mm-per-px", &o.mm_per_px, "Micro-GPS ground mm per pixel");
-  p.Add("dims", &o.db.dims, "PCA dimensions (8 or 16)");
+  p.Add("dims", &o.db.dims, "PCA dimensions, 1 to 128 and at most the basis's components (the paper: 8 or 16)");
   p.Add("features-per-image", &o.db.features_per_image, "features sampled per map image (0 = as many as --bytes-per-image holds)");
   p.Add("bytes-per-image", &o.db.bytes_per_image, "storage budget per map image that sets the feature count");
   p.Add("sampling", &o.db.sampling, "random (the paper), strongest (by response, spread) or persistent (redetected by overlapping images first)");

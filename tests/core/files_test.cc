@@ -182,5 +182,72 @@ TEST(ArgParser, RejectsBadInput) {
   EXPECT_THROW(make()->Parse(4, no_bool), UsageError);
 }
 
+TEST(ArgParser, IntegersAreRangeCheckedNotWrapped) {
+  int dims = 16, threads = 0;
+  uint64_t seed = 7;
+  double x = 0.5;
+  auto parse = [&](const std::string& flag, const std::string& value) {
+    ArgParser p("t", "d");
+    p.Add("dims", &dims, "int");
+    p.Add("threads", &threads, "int");
+    p.Add("seed", &seed, "uint64");
+    p.Add("x", &x, "double");
+    const std::string arg = "--" + flag;
+    const char* argv[] = {"t", arg.c_str(), value.c_str()};
+    p.Parse(3, argv);
+  };
+  // The whole range of each type, and nothing wrapped into it.
+  parse("dims", "2147483647");
+  EXPECT_EQ(dims, 2147483647);
+  parse("dims", "-2147483648");
+  EXPECT_EQ(dims, -2147483648LL);
+  parse("dims", "+8");
+  EXPECT_EQ(dims, 8);
+  parse("seed", "18446744073709551615");
+  EXPECT_EQ(seed, 18446744073709551615ull);
+  dims = 16;
+  threads = 0;
+  seed = 7;
+  for (const auto& [flag, value] :
+       std::vector<std::pair<std::string, std::string>>{{"dims", "4294967312"},  // 2^32 + 16
+                                                        {"threads", "4294967297"},  // 2^32 + 1
+                                                        {"dims", "2147483648"},
+                                                        {"dims", "-2147483649"},
+                                                        {"dims", "12abc"},
+                                                        {"dims", "12 "},
+                                                        {"dims", " 12"},
+                                                        {"dims", "1.5"},
+                                                        {"dims", "0x10"},
+                                                        {"dims", ""},
+                                                        {"dims", "+-3"},
+                                                        {"seed", "18446744073709551616"},
+                                                        {"seed", "-1"},
+                                                        {"seed", "+-1"},
+                                                        {"seed", "99999999999999999999999"},
+                                                        {"x", "1e999"},
+                                                        {"x", "2.5x"},
+                                                        {"x", " 2.5"}}) {
+    try {
+      parse(flag, value);
+      ADD_FAILURE() << "--" << flag << " " << value << " was accepted";
+    } catch (const UsageError& e) {
+      const std::string what = e.what();
+      EXPECT_NE(what.find("--" + flag), std::string::npos) << what;
+      EXPECT_NE(what.find(value), std::string::npos) << what;
+    }
+  }
+  EXPECT_EQ(dims, 16);
+  EXPECT_EQ(threads, 0);
+  EXPECT_EQ(seed, 7u);
+  EXPECT_EQ(x, 0.5);
+  // Out of range says so, with the type's range.
+  try {
+    parse("dims", "4294967312");
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("out of range"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("2147483647"), std::string::npos) << e.what();
+  }
+}
+
 }  // namespace
 }  // namespace mgps
