@@ -5,12 +5,14 @@
 #include <mutex>
 #include <sstream>
 
+#include "core/binary_io.h"
 #include "core/error.h"
 #include "core/log.h"
 #include "core/options.h"
 #include "core/progress.h"
 #include "database/pca.h"
 #include "database/stages.h"
+#include "datasets/capture.h"
 
 namespace mgps {
 namespace {
@@ -67,6 +69,10 @@ int PcaCommand(int argc, const char* const* argv) {
   if (!p.Parse(argc, argv)) return 0;
   o.captures = SplitList(captures);
   if (!o.Check()) throw UsageError("pca: invalid options (see message above)");
+  std::vector<std::string> inputs;
+  for (const std::string& c : o.captures)
+    for (const std::string& f : CaptureIndexFiles(c)) inputs.push_back(f);
+  RefuseOutputIsInput(out, inputs, "pca");
   LogHeading("pca over " + std::to_string(o.captures.size()) + " captures");
   PcaStageSummary s;
   LazyProgress progress("frames");

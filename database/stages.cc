@@ -17,8 +17,9 @@
 #include "core/image_io.h"
 #include "core/log.h"
 #include "core/parallel.h"
-#include "datasets/pose_table.h"
+#include "datasets/capture.h"
 #include "datasets/feature_stage.h"
+#include "datasets/pose_table.h"
 #include "datasets/microgps.h"
 
 namespace mgps {
@@ -62,6 +63,20 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
   if (!o.Check()) throw UsageError("build-db: invalid options (see message above)");
   const auto t0 = Clock::now();
   const std::string basis_path = o.basis.empty() ? UniversalBasisPath() : o.basis;
+  const std::string out = !o.out.empty() ? o.out : (fs::path(o.work) / "map.mgpsdb").string();
+  {
+    // Refused before any work: the output must not be one of the files this stage reads.
+    std::vector<std::string> inputs = CaptureIndexFiles(o.capture);
+    inputs.push_back(basis_path);
+    if (o.poses != "truth")
+      inputs.push_back(!o.poses.empty() ? o.poses : o.work.empty() ? "" : (fs::path(o.work) / "poses.csv").string());
+    if (!o.work.empty()) inputs.push_back(FeatureSettingsPath(o.work));
+    if (!o.microgps.empty()) {
+      inputs.push_back(o.microgps);
+      inputs.push_back((fs::path(o.microgps) / "database.txt").string());
+    }
+    RefuseOutputIsInput(out, inputs, "build-db");
+  }
   const PcaBasis basis = ReadPcaBasis(basis_path);
   std::vector<DatabaseSource> sources;
   FeatureLoader loader;
@@ -176,7 +191,7 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
     ro.locate.sift = o.db.sift;
     summary.repeats = MarkRepeats(&db, loader, ro, repeat_progress);
   }
-  summary.out = !o.out.empty() ? o.out : (fs::path(o.work) / "map.mgpsdb").string();
+  summary.out = out;
   WriteMapDatabase(summary.out, db);
   summary.images = db.images.size();
   summary.features = db.features.size();
@@ -208,6 +223,12 @@ void PoseError(const Rigid2& estimate, const Sim2& truth, int width, int height,
 
 LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCallback& progress) {
   if (!o.Check()) throw UsageError("locate: invalid options (see message above)");
+  {
+    std::vector<std::string> inputs = CaptureIndexFiles(o.capture);
+    for (const std::string& f : CaptureIndexFiles(o.camera_from)) inputs.push_back(f);
+    for (const std::string& f : {o.db, o.image, o.list}) inputs.push_back(f);
+    RefuseOutputIsInput(o.out, inputs, "locate");
+  }
   LocateStageSummary summary;
   auto t0 = Clock::now();
   const MapDatabase db = ReadMapDatabase(o.db);

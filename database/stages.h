@@ -49,7 +49,8 @@ struct BuildDbStageSummary {
 };
 
 // Builds and writes the database. Throws FileError / UsageError with a clear message (e.g. no
-// poses.csv yet: suggests --poses truth).
+// poses.csv yet: suggests --poses truth; an output that is one of the inputs, e.g. --out the
+// poses.csv, before any work).
 // progress counts map images while building, repeat_progress while checking repeats.
 BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& options, const ProgressCallback& progress = nullptr,
                                     const ProgressCallback& repeat_progress = nullptr);
@@ -99,6 +100,8 @@ struct LocateStageSummary {
 void PoseError(const Rigid2& estimate, const Sim2& truth, int width, int height, double* error_px,
                double* error_rad);
 
+// Localizes the queries and writes the results CSV. Throws UsageError, before any work, when
+// --out is one of the inputs (the database, the query image or list, a capture's index files).
 LocateStageSummary RunLocateStage(const LocateStageOptions& options,
                                   const ProgressCallback& progress = nullptr);
 

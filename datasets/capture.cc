@@ -233,6 +233,16 @@ Capture ReadCapture(const std::string& dir) {
   return capture;
 }
 
+std::vector<std::string> CaptureIndexFiles(const std::string& dir) {
+  if (dir.empty()) return {};
+  return {dir, (fs::path(dir) / "capture.json").string(), (fs::path(dir) / "frames.csv").string()};
+}
+
+bool HoldsCapture(const std::string& dir) {
+  std::error_code ec;
+  return !dir.empty() && fs::exists(fs::path(dir) / "frames.csv", ec);
+}
+
 void WriteCapture(const Capture& capture) {
   const CameraModel& c = capture.info.camera;
   json j;

@@ -119,6 +119,14 @@ struct Capture {
 // frames, duplicate indices, or frame images that do not exist.
 Capture ReadCapture(const std::string& dir);
 
+// The folder and its index files (capture.json, frames.csv): what a stage that reads a capture
+// passes to RefuseOutputIsInput (core/binary_io.h) beside its other inputs. Empty dir: none.
+std::vector<std::string> CaptureIndexFiles(const std::string& dir);
+
+// True if dir already holds a capture (its frames.csv exists): `mgps synth` refuses to write
+// over one without --force.
+bool HoldsCapture(const std::string& dir);
+
 // Writes capture.json and frames.csv atomically (images are written by the caller). The
 // condition columns are written only when some frame has conditions recorded, so captures
 // without them keep the 8-column layout.

@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <sstream>
 
+#include "core/binary_io.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/log.h"
@@ -38,7 +39,7 @@ void ParseArea(const std::string& text, double* w, double* h) {
 int SynthCommand(int argc, const char* const* argv) {
   SynthOptions o;
   std::string out, area = "1.0x1.0";
-  bool all_effects = true;
+  bool all_effects = true, force = false;
   std::string families;
   for (TextureFamily f : AllTextureFamilies()) families += (families.empty() ? "" : ", ") + TextureFamilyName(f);
   ArgParser p("mgps synth --texture NAME --area WxH --seed N --out CAPTURE_DIR [options]",
@@ -50,6 +51,7 @@ int SynthCommand(int argc, const char* const* argv) {
               "goes to its own --out folder, e.g. data/asphalt/database and data/asphalt/test.\n"
               "Textures: " + families + ".");
   p.AddRequired("out", &out, "output capture folder");
+  p.Add("force", &force, "write into an --out that already holds a capture (frames.csv), replacing it");
   p.Add("texture", &o.texture, "texture family");
   p.Add("photo", &o.photo, "use this photograph as the ground instead of a texture");
   p.Add("photo-mm-per-px", &o.photo_mm_per_px, "ground mm per photo pixel");
@@ -168,6 +170,16 @@ int SynthCommand(int argc, const char* const* argv) {
     o.effects.noise = o.effects.motion_blur = o.effects.defocus = false;
   }
   if (!o.Check()) throw UsageError("synth: invalid options (see message above)");
+  RefuseOutputIsInput(out, {o.photo}, "synth");
+  if (HoldsCapture(out)) {
+    if (!force)
+      throw UsageError("synth: " + out + " already holds a capture (frames.csv); give --force to replace it, "
+                       "or another --out");
+    // The old index first: a synth killed halfway leaves no capture rather than old frames.csv
+    // rows over new images.
+    for (const std::string& f : CaptureIndexFiles(out))
+      if (fs::is_regular_file(f)) fs::remove(f);
+  }
   LogHeading("synth " + (o.photo.empty() ? o.texture : "photo " + o.photo) + " " + o.session +
              " session, " + area + " m, seed " + std::to_string(o.seed));
   const size_t n = PlanSession(o).size();
@@ -222,6 +234,7 @@ int ImportMicroGpsCommand(int argc, const char* const* argv) {
   p.Add("link-images", &o.link_images, "hard-link images instead of copying");
   if (!p.Parse(argc, argv)) return 0;
   if (!o.Check()) throw UsageError("import-microgps: invalid options");
+  RefuseOutputIsInput(o.out, {o.root, (fs::path(o.root) / "database.txt").string()}, "import-microgps");
   const Capture c = ImportMicroGps(o);
   LogSummary("import-microgps: " + std::to_string(c.frames.size()) + " frames -> " + o.out);
   return 0;
@@ -239,6 +252,10 @@ int ExportMicroGpsCommand(int argc, const char* const* argv) {
   p.Add("test-capture", &o.test_capture, "test session capture to export as a .test list");
   if (!p.Parse(argc, argv)) return 0;
   if (!o.Check()) throw UsageError("export-microgps: invalid options");
+  std::vector<std::string> inputs = CaptureIndexFiles(o.capture);
+  for (const std::string& f : CaptureIndexFiles(o.test_capture)) inputs.push_back(f);
+  inputs.push_back(o.poses_csv);
+  RefuseOutputIsInput(o.out, inputs, "export-microgps");
   ExportMicroGps(o);
   LogSummary("export-microgps: wrote " + o.out);
   return 0;

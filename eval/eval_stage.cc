@@ -55,6 +55,9 @@ struct QuerySource {
 
 EvalResult RunEvalStage(const EvalStageOptions& o, const ProgressCallback& progress) {
   if (!o.Check()) throw UsageError("eval: invalid options (see message above)");
+  for (const char* name : {"eval.csv", "eval.json"})
+    RefuseOutputIsInput((fs::path(o.out_dir) / name).string(),
+                        {o.results, o.list, o.poses == "truth" ? "" : o.poses}, "eval");
   EvalResult result;
   EvalSummary& s = result.summary;
   const std::vector<QueryOutcome> outcomes = ReadResultsCsv(o.results);

@@ -102,6 +102,9 @@ struct EvalResult {
   std::vector<QueryEvaluation> queries;
 };
 
+// Evaluates the results (the caller writes OUT/eval.csv and OUT/eval.json: WriteEvalCsv,
+// WriteEvalJson). Throws UsageError, before any work, when one of those outputs is an input
+// (--results, --list, --poses).
 EvalResult RunEvalStage(const EvalStageOptions& options, const ProgressCallback& progress = nullptr);
 
 // eval.csv / eval.json writers and the reader of eval.json's summary (for reports).

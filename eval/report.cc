@@ -306,6 +306,17 @@ const char* kHtmlStyle =
 std::string WriteReport(const ReportOptions& o) {
   if (!o.Check()) throw UsageError("report: invalid options (see message above)");
   const json summary = ReadJson((fs::path(o.eval_dir) / "eval.json").string());
+  {
+    std::string poses = o.poses;
+    if (poses.empty() && summary.contains("map")) poses = summary["map"].value("poses", std::string());
+    const std::vector<std::string> inputs = {(fs::path(o.eval_dir) / "eval.json").string(),
+                                             (fs::path(o.eval_dir) / "eval.csv").string(), o.heatmap,
+                                             poses == "truth" ? "" : poses};
+    for (const char* name : {"report.md", "report.html", "report.json", "poses.png", "errors.dat", "errors.gp",
+                             "errors.png", "sequence.dat", "sequence.gp", "sequence.png", "timing.dat", "timing.gp",
+                             "timing.png", "heatmap.png"})
+      RefuseOutputIsInput((fs::path(o.out_dir) / name).string(), inputs, "report");
+  }
   const std::vector<Row> rows = ReadEvalRows((fs::path(o.eval_dir) / "eval.csv").string());
   fs::create_directories(o.out_dir);
   const fs::path out(o.out_dir);
@@ -496,6 +507,8 @@ std::string WriteSummaryMatrix(const SummaryOptions& o) {
 
 std::string WriteSummary(const SummaryOptions& o) {
   if (!o.Check()) throw UsageError("report --summary: invalid options (see message above)");
+  for (const char* name : {"summary.md", "summary.html", "summary.json", "summary_conditions.json"})
+    RefuseOutputIsInput((fs::path(o.out_dir) / name).string(), o.evals, "report --summary");
   if (o.matrix) return WriteSummaryMatrix(o);
   struct Cell {
     size_t queries = 0;

@@ -42,7 +42,7 @@ struct ReportOptions {
 };
 
 // Writes the report; returns the path of report.html. Throws FileError for missing inputs and
-// when gnuplot fails (with its message).
+// when gnuplot fails (with its message), UsageError when one of its outputs is an input.
 std::string WriteReport(const ReportOptions& options);
 
 struct SummaryOptions {
@@ -60,7 +60,8 @@ struct SummaryOptions {
 };
 
 // Writes the cross-run summary (summary.md/.html/.json, and summary_conditions.json when a run
-// has conditions); returns the path of summary.md.
+// has conditions); returns the path of summary.md. Throws UsageError when one of those outputs
+// is one of the eval.json inputs (e.g. an earlier summary.json).
 std::string WriteSummary(const SummaryOptions& options);
 
 }  // namespace mgps

@@ -25,8 +25,9 @@ space := $(empty) $(empty)
 .PHONY: basis
 basis: $(BASIS)
 
+# A new mgps regenerates the captures in place (--force: synth refuses an existing capture).
 $(OUT)/%/frames.csv: $(MGPS)
-	$(MGPS) synth --quiet --texture $* --area $(AREA) --seed $(SEED) --width $(WIDTH) \
+	$(MGPS) synth --quiet --force --texture $* --area $(AREA) --seed $(SEED) --width $(WIDTH) \
 	  --height $(HEIGHT) --threads $(THREADS) --out $(OUT)/$*
 
 $(BASIS): $(CAPTURES)

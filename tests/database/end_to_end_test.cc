@@ -13,12 +13,14 @@
 
 #include <gtest/gtest.h>
 
+#include "core/binary_io.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "database/pca.h"
 #include "database/stages.h"
 #include "datasets/feature_stage.h"
 #include "datasets/microgps.h"
+#include "datasets/pose_table.h"
 #include "datasets/synth.h"
 #include "tests/test_util.h"
 
@@ -272,6 +274,75 @@ TEST_F(EndToEnd, BadInputIsNotLocalizedAndNamed) {
   EXPECT_NE(b.exit_code, 0);
   EXPECT_NE(b.output.find("junk.mgpsdb"), std::string::npos) << b.output;
   EXPECT_NE(RunMgps("locate --db " + D("work/map.mgpsdb")).exit_code, 0);  // no queries
+}
+
+TEST_F(EndToEnd, AnOutputThatIsAnInputIsRefused) {
+  const std::string db = D("work/map.mgpsdb");
+  const std::string db_bytes = ReadFileBytes(db);
+  fs::create_symlink(db, D("alias.mgpsdb"));
+  const std::string image = D("test/frames/frame000000.png");
+  const std::string image_bytes = ReadFileBytes(image);
+  const std::string frames_bytes = ReadFileBytes(D("test/frames.csv"));
+  // locate --out the database (spelled three ways), the query image, the capture's frames.csv.
+  for (const std::string& args :
+       {"--db " + db + " --capture " + D("test") + " --out " + db,
+        "--db " + db + " --capture " + D("test") + " --out " + D("work/../work/./map.mgpsdb"),
+        "--db " + D("alias.mgpsdb") + " --capture " + D("test") + " --out " + db,
+        "--db " + db + " --capture " + D("test") + " --out " + D("alias.mgpsdb"),
+        "--db " + db + " --image " + image + " --out " + image,
+        "--db " + db + " --capture " + D("test") + " --out " + D("test/frames.csv")}) {
+    const RunResult r = RunMgps("locate --quiet " + args);
+    EXPECT_EQ(r.exit_code, 2) << args << "\n" << r.output;
+    EXPECT_NE(r.output.find("is also an input"), std::string::npos) << r.output;
+  }
+  EXPECT_EQ(ReadFileBytes(db), db_bytes);
+  EXPECT_TRUE(fs::is_symlink(fs::symlink_status(D("alias.mgpsdb"))));
+  EXPECT_EQ(ReadFileBytes(image), image_bytes);
+  EXPECT_EQ(ReadFileBytes(D("test/frames.csv")), frames_bytes);
+
+  // build-db --poses P --out P: a real poses table, refused before any work.
+  const Capture capture = ReadCapture(D("db"));
+  std::vector<FramePose> poses;
+  for (const FrameRecord& f : capture.frames) {
+    FramePose p;
+    p.index = f.index;
+    p.map_from_frame = f.truth_map_from_frame;
+    p.scale = f.truth_scale;
+    poses.push_back(p);
+  }
+  const std::string table = D("poses.csv");
+  WritePoseTable(table, poses);
+  const std::string table_bytes = ReadFileBytes(table);
+  const std::string io = "build-db --quiet --capture " + D("db") + " --work " + D("work") + " --poses " + table;
+  for (const std::string& out : {table, D("./poses.csv"), D("work/../poses.csv")}) {
+    const RunResult r = RunMgps(io + " --out " + out);
+    EXPECT_EQ(r.exit_code, 2) << r.output;
+    EXPECT_NE(r.output.find(out), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find(table), std::string::npos) << r.output;
+  }
+  EXPECT_EQ(ReadFileBytes(table), table_bytes);
+  // The same command with another output works (the check refuses only the clash).
+  const RunResult ok = RunMgps(io + " --no-check-repeats --out " + D("from_table.mgpsdb"));
+  EXPECT_EQ(ok.exit_code, 0) << ok.output;
+  EXPECT_NO_THROW(ReadFileBytes(D("from_table.mgpsdb")));
+  // Writing results to /dev/null leaves it a device.
+  const RunResult null = RunMgps("locate --quiet --db " + db + " --image " + image + " --out /dev/null");
+  EXPECT_EQ(null.exit_code, 0) << null.output;
+  EXPECT_TRUE(fs::is_character_file(fs::symlink_status("/dev/null")));
+}
+
+TEST(CommandLine, IntegersThatWouldWrapAreRefused) {
+  for (const std::string flag : {"--dims 4294967312", "--dims 12abc", "--threads 4294967297", "--seed -1"}) {
+    const RunResult r = RunMgps("build-db --capture nowhere --work nowhere " + flag);
+    EXPECT_EQ(r.exit_code, 2) << flag << ": " << r.output;
+    EXPECT_NE(r.output.find(flag.substr(0, flag.find(' '))), std::string::npos) << r.output;
+    EXPECT_NE(r.output.find(flag.substr(flag.find(' ') + 1)), std::string::npos) << r.output;
+    EXPECT_EQ(r.output.find("nowhere"), std::string::npos) << "parsed past the flag: " << r.output;
+  }
+  // The help states the range the check applies.
+  const RunResult help = RunMgps("build-db --help");
+  EXPECT_NE(help.output.find("--dims VALUE"), std::string::npos);
+  EXPECT_NE(help.output.find("1 to 128"), std::string::npos) << help.output;
 }
 
 }  // namespace

@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -15,6 +16,11 @@ namespace fs = std::filesystem;
 
 using ::mgps::testing::RunMgps;
 using ::mgps::testing::RunResult;
+
+std::string ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
 
 class Cli : public ::testing::Test {
  protected:
@@ -94,6 +100,45 @@ TEST_F(Cli, EmptyCaptureIsRejected) {
   const RunResult none = RunMgps("features --capture " + D("nothing") + " --work " + D("work"));
   EXPECT_NE(none.exit_code, 0);
   EXPECT_NE(none.output.find("does not exist"), std::string::npos) << none.output;
+}
+
+TEST_F(Cli, SynthRefusesAnExistingCaptureUnlessForced) {
+  Synth(D("cap"));
+  const std::string frames = ReadFile(D("cap/frames.csv")), json = ReadFile(D("cap/capture.json"));
+  const std::string image = ReadFile(D("cap/frames/frame000000.png"));
+  const std::string again = "synth --quiet --width 160 --height 128 --area 0.06x0.05 --seed 9 --out " + D("cap");
+  const RunResult refused = RunMgps(again);
+  EXPECT_EQ(refused.exit_code, 2) << refused.output;
+  EXPECT_NE(refused.output.find("already holds a capture"), std::string::npos) << refused.output;
+  EXPECT_NE(refused.output.find("--force"), std::string::npos) << refused.output;
+  EXPECT_EQ(ReadFile(D("cap/frames.csv")), frames);
+  EXPECT_EQ(ReadFile(D("cap/capture.json")), json);
+  EXPECT_EQ(ReadFile(D("cap/frames/frame000000.png")), image);
+  // Spelled another way, still the same capture.
+  EXPECT_EQ(RunMgps("synth --quiet --width 160 --height 128 --area 0.06x0.05 --out " + D("cap/../cap/.")).exit_code, 2);
+  EXPECT_EQ(ReadFile(D("cap/frames.csv")), frames);
+  // --force replaces it: another seed, other truth.
+  const RunResult forced = RunMgps(again + " --force");
+  EXPECT_EQ(forced.exit_code, 0) << forced.output;
+  EXPECT_NE(ReadFile(D("cap/frames.csv")), frames);
+  EXPECT_NE(ReadFile(D("cap/frames/frame000000.png")), image);
+  EXPECT_EQ(RunMgps("features --quiet --capture " + D("cap") + " --work " + D("work")).exit_code, 0);
+  // A folder without frames.csv is no capture: written without --force.
+  fs::create_directories(dir_ / "empty");
+  std::ofstream(dir_ / "empty" / "notes.txt") << "mine\n";
+  EXPECT_EQ(RunMgps("synth --quiet --width 160 --height 128 --area 0.06x0.05 --out " + D("empty")).exit_code, 0);
+  EXPECT_EQ(ReadFile(D("empty/notes.txt")), "mine\n");
+  EXPECT_NE(RunMgps("synth --help").output.find("--force"), std::string::npos);
+}
+
+TEST_F(Cli, IntegersThatWouldWrapAreRefused) {
+  const RunResult threads = RunMgps("synth --quiet --threads 4294967297 --out " + D("cap"));
+  EXPECT_EQ(threads.exit_code, 2);
+  EXPECT_NE(threads.output.find("--threads: 4294967297 is out of range"), std::string::npos) << threads.output;
+  const RunResult width = RunMgps("synth --quiet --width 160px --out " + D("cap"));
+  EXPECT_EQ(width.exit_code, 2);
+  EXPECT_NE(width.output.find("--width: expected an integer, got '160px'"), std::string::npos) << width.output;
+  EXPECT_FALSE(fs::exists(dir_ / "cap"));
 }
 
 }  // namespace
