@@ -1,14 +1,19 @@
 #include "stitching/mosaic.h"
 
+#include <unistd.h>
+
 #include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
+#include <iomanip>
 #include <iostream>
 #include <list>
 #include <map>
 #include <mutex>
+#include <random>
 #include <sstream>
 #include <unordered_map>
 
@@ -24,6 +29,25 @@
 
 namespace mgps {
 namespace fs = std::filesystem;
+
+namespace {
+
+std::string Hex64(uint64_t v) {
+  std::ostringstream s;
+  s << std::hex << std::setw(16) << std::setfill('0') << v;
+  return s.str();
+}
+
+// A fresh id per mosaic run: random bits mixed with the time and the process.
+std::string NewGeneration() {
+  std::random_device device;
+  const uint64_t bits = (uint64_t(device()) << 32) ^ device();
+  const uint64_t now = static_cast<uint64_t>(std::chrono::system_clock::now().time_since_epoch().count());
+  const uint64_t pid = static_cast<uint64_t>(getpid());
+  return Hex64(bits ^ Fnv1a64(&now, sizeof(now), Fnv1a64(&pid, sizeof(pid))));
+}
+
+}  // namespace
 
 bool MosaicOptions::Check() const {
   if (map < 0) {
@@ -219,7 +243,7 @@ cv::Mat MosaicRenderer::Render(double scale, const cv::Rect& rect, cv::Mat* cove
 
 void WriteMosaicTiff(const MosaicRenderer& renderer, const std::string& path,
                      const MosaicOptions& options, MosaicSummary* summary,
-                     const ProgressCallback& progress) {
+                     const ProgressCallback& progress, const std::string& generation) {
   const int tile = options.tile;
   int levels = options.levels;
   if (levels == 0) {
@@ -247,6 +271,10 @@ void WriteMosaicTiff(const MosaicRenderer& renderer, const std::string& path,
     spec.attribute("Software", "mgps mosaic");
     spec.attribute("mgps:map_origin", OIIO::string_view(std::to_string(renderer.x0()) + " " + std::to_string(renderer.y0())));
     spec.attribute("mgps:scale", static_cast<float>(scale));
+    // OpenImageIO's TIFF writer drops attributes it does not know; ImageDescription stays.
+    spec.attribute("ImageDescription", "mgps mosaic generation " + (generation.empty() ? "none" : generation) +
+                                           " map_origin " + std::to_string(renderer.x0()) + " " +
+                                           std::to_string(renderer.y0()));
     // Each level is its own TIFF directory; reduced ones carry NewSubfileType = REDUCEDIMAGE.
     if (l > 0) spec.attribute("tiff:subfiletype", 1);
     const auto mode = l == 0 ? OIIO::ImageOutput::Create : OIIO::ImageOutput::AppendSubimage;
@@ -276,6 +304,17 @@ void WriteMosaicTiff(const MosaicRenderer& renderer, const std::string& path,
     summary->levels = levels;
     summary->tiles = static_cast<int>(total_tiles);
   }
+}
+
+std::string MosaicTiffGeneration(const std::string& path) {
+  auto in = OIIO::ImageInput::open(path);
+  if (!in) throw FileError(path, "cannot open the TIFF: " + OIIO::geterror());
+  std::istringstream description(in->spec().get_string_attribute("ImageDescription"));
+  in->close();
+  std::string a, b, key, generation;
+  description >> a >> b >> key >> generation;
+  if (a != "mgps" || b != "mosaic" || key != "generation" || generation == "none") return "";
+  return generation;
 }
 
 std::vector<MosaicFrame> MosaicFramesOf(const Capture& capture, const std::vector<FramePose>& poses,
@@ -362,27 +401,105 @@ MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir
   summary.width = renderer.width();
   summary.height = renderer.height();
   summary.frames = frames.size();
-  if (options.tiff) WriteMosaicTiff(renderer, (dir / "mosaic.tif").string(), options, &summary, progress);
+  const std::string tif = (dir / "mosaic.tif").string(), png = (dir / "preview.png").string();
+  const std::string generation = NewGeneration();
+  // An output this run does not write goes, so that the folder holds one run only.
+  std::error_code ec;
+  if (!options.tiff) fs::remove(tif, ec);
+  if (!(options.preview_scale > 0)) fs::remove(png, ec);
+  if (options.tiff) WriteMosaicTiff(renderer, tif, options, &summary, progress, generation);
   double scale = 0;
+  std::string preview_bytes;
   if (options.preview_scale > 0) {
     std::vector<FramePair> loops;
     if (options.loop_edges && fs::exists(LoopPairsPath(work_dir))) loops = ReadPairs(LoopPairsPath(work_dir)).pairs;
     const cv::Mat preview = RenderPreview(renderer, frames, capture.info.camera, loops, options, &scale);
-    WriteImage((dir / "preview.png").string(), preview);
+    WriteImage(png, preview);
+    preview_bytes = ReadFileBytes(png);
     summary.preview_width = preview.cols;
     summary.preview_height = preview.rows;
   }
+  // Written last: it names the run whose files are in the folder (ReadMosaicInfo checks them).
   std::ostringstream t;
   t << "# mgps mosaic of map " << options.map << ": mosaic pixel (u, v) at level L shows map pixel\n"
     << "# (origin_x + (u + 0.5) * 2^L - 0.5, origin_y + (v + 0.5) * 2^L - 0.5)\n"
+    << "# generation: this run's id, also in mosaic.tif's ImageDescription; the files must match it\n"
     << "origin_x " << renderer.x0() << "\norigin_y " << renderer.y0() << "\nwidth " << renderer.width()
     << "\nheight " << renderer.height() << "\nlevels " << summary.levels << "\ntile " << options.tile
     << "\nframes " << frames.size() << "\npreview_scale " << scale << "\nmm_per_px "
-    << capture.info.camera.mm_per_px << "\n";
+    << capture.info.camera.mm_per_px << "\ngeneration " << generation << "\n";
+  if (options.tiff) t << "tif_bytes " << fs::file_size(tif) << "\n";
+  if (options.preview_scale > 0)
+    t << "preview_bytes " << preview_bytes.size() << "\npreview_fnv1a64 " << Hex64(Fnv1a64(preview_bytes.data(), preview_bytes.size()))
+      << "\n";
   WriteFileAtomic((dir / "mosaic.txt").string(), t.str());
   summary.peak_cached_frames = renderer.peak_cached();
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
+}
+
+MosaicInfo ReadMosaicInfo(const std::string& mosaic_dir) {
+  const fs::path dir(mosaic_dir);
+  const std::string txt = (dir / "mosaic.txt").string();
+  std::istringstream in(ReadFileBytes(txt));
+  std::map<std::string, std::string> value;
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#') continue;
+    std::istringstream fields(line);
+    std::string key, v;
+    if (!(fields >> key >> v)) throw FileError(txt, "malformed line '" + line + "'");
+    value[key] = v;
+  }
+  auto need = [&](const std::string& key) -> const std::string& {
+    auto it = value.find(key);
+    if (it == value.end())
+      throw FileError(txt, "no '" + key + "' line" +
+                               (key == "generation" ? " (written by an older mgps: run mgps mosaic again)" : ""));
+    return it->second;
+  };
+  auto number = [&](const std::string& key) {
+    const std::string& v = need(key);
+    char* end = nullptr;
+    const double x = std::strtod(v.c_str(), &end);
+    if (v.empty() || *end) throw FileError(txt, key + ": not a number: '" + v + "'");
+    return x;
+  };
+  MosaicInfo info;
+  info.origin_x = static_cast<int>(number("origin_x"));
+  info.origin_y = static_cast<int>(number("origin_y"));
+  info.width = static_cast<int>(number("width"));
+  info.height = static_cast<int>(number("height"));
+  info.levels = static_cast<int>(number("levels"));
+  info.tile = static_cast<int>(number("tile"));
+  info.frames = static_cast<size_t>(number("frames"));
+  info.preview_scale = number("preview_scale");
+  info.mm_per_px = number("mm_per_px");
+  info.generation = need("generation");
+  const std::string again = "; the mosaic stage was interrupted or the files were mixed: run mgps mosaic again";
+  info.has_tiff = value.count("tif_bytes") > 0;
+  if (info.has_tiff) {
+    const std::string tif = (dir / "mosaic.tif").string();
+    std::error_code ec;
+    const uintmax_t bytes = fs::file_size(tif, ec);
+    if (ec) throw FileError(tif, "listed by " + txt + " but cannot be read: " + ec.message());
+    const std::string generation = MosaicTiffGeneration(tif);
+    if (generation != info.generation)
+      throw FileError(tif, "is of another mosaic run (generation " + (generation.empty() ? "none" : generation) +
+                               ") than " + txt + " (" + info.generation + ")" + again);
+    if (std::to_string(bytes) != need("tif_bytes"))
+      throw FileError(tif, std::to_string(bytes) + " bytes, " + txt + " says " + need("tif_bytes") + again);
+  }
+  info.has_preview = value.count("preview_bytes") > 0;
+  if (info.has_preview) {
+    const std::string png = (dir / "preview.png").string();
+    if (!fs::exists(png)) throw FileError(png, "listed by " + txt + " but missing" + again);
+    const std::string bytes = ReadFileBytes(png);
+    if (std::to_string(bytes.size()) != need("preview_bytes") ||
+        Hex64(Fnv1a64(bytes.data(), bytes.size())) != need("preview_fnv1a64"))
+      throw FileError(png, "does not match the size and checksum " + txt + " records" + again);
+  }
+  return info;
 }
 
 }  // namespace mgps

@@ -110,11 +110,16 @@ struct MosaicSummary {
   size_t peak_cached_frames = 0;
 };
 
-// Writes the tiled pyramidal BigTIFF at `path` through OpenImageIO (atomically).
-// The TIFF's "mgps:map_origin" attribute gives the map pixel of its pixel (0, 0).
+// Writes the tiled pyramidal BigTIFF at `path` through OpenImageIO (atomically). Its
+// ImageDescription reads "mgps mosaic generation G map_origin X Y": the run's generation id
+// (see RunMosaicStage; empty = none) and the map pixel of its pixel (0, 0).
 void WriteMosaicTiff(const MosaicRenderer& renderer, const std::string& path,
                      const MosaicOptions& options, MosaicSummary* summary,
-                     const ProgressCallback& progress = nullptr);
+                     const ProgressCallback& progress = nullptr, const std::string& generation = "");
+
+// The generation id of a mosaic.tif (from its ImageDescription); empty if it has none. Throws
+// FileError if OpenImageIO cannot open it.
+std::string MosaicTiffGeneration(const std::string& path);
 
 // The preview image at options.preview_scale (BGR if overlays are on, else gray).
 cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFrame>& frames,
@@ -127,7 +132,38 @@ std::vector<MosaicFrame> MosaicFramesOf(const Capture& capture, const std::vecto
 
 // The stage: reads WORK/poses.csv (and WORK/graph/loops.pairs for edge overlays), writes
 // WORK/mosaic/mosaic.tif, WORK/mosaic/preview.png and WORK/mosaic/mosaic.txt (origin, sizes).
+// Each file is replaced atomically, but not the three together: a run killed between them
+// leaves files of two runs. So the txt, written last, ties the set together: a generation id
+// new to each run, also stored in the TIFF (ImageDescription), the TIFF's size, and the
+// preview's size and FNV-1a checksum; ReadMosaicInfo refuses a set that does not match. An output
+// not written by this run (--no-tiff, --preview-scale 0) is removed, so none of an older run stays.
 MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir,
                              const MosaicOptions& options, const ProgressCallback& progress = nullptr);
+
+// WORK/mosaic/mosaic.txt as read back.
+struct MosaicInfo {
+  // Map pixel shown by mosaic pixel (0, 0) of level 0, and the level-0 size, px.
+  int origin_x = 0;
+  int origin_y = 0;
+  int width = 0;
+  int height = 0;
+  int levels = 0;
+  int tile = 0;
+  size_t frames = 0;
+  // Preview px per map px (0 = no preview).
+  double preview_scale = 0.0;
+  double mm_per_px = 0.0;
+  // The run that wrote the set (16 hex digits).
+  std::string generation;
+  // Which files the run wrote.
+  bool has_tiff = false;
+  bool has_preview = false;
+};
+
+// Reads MOSAIC_DIR/mosaic.txt and checks the files it lists against it: mosaic.tif must carry
+// its generation and size, preview.png its size and checksum. Throws FileError naming the file
+// for a missing or malformed mosaic.txt (also one of an mgps before generations) and for a file
+// of another run ("run mgps mosaic again").
+MosaicInfo ReadMosaicInfo(const std::string& mosaic_dir);
 
 }  // namespace mgps
