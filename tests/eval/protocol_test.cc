@@ -11,6 +11,7 @@
 #include "datasets/microgps.h"
 #include "datasets/synth.h"
 #include "core/binary_io.h"
+#include "core/error.h"
 #include "core/image_io.h"
 #include "eval/coherence.h"
 #include "eval/conditions.h"
@@ -351,6 +352,37 @@ TEST(Results, ReadsLocateCsvByColumnName) {
   }
   EXPECT_THROW(ReadResultsCsv(path), std::runtime_error);
   fs::remove(path);
+}
+
+TEST(Outputs, EvalAndReportRefuseToWriteOverAnInput) {
+  const fs::path dir = fs::temp_directory_path() / ("mgps_eval_outputs_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  // eval --results DIR/eval.csv --out DIR: eval.csv would replace the results it reads.
+  const std::string results = (dir / "eval.csv").string();
+  WriteFileAtomic(results, "image,localized,x_px,y_px,theta\nq.png,0,,,\n");
+  EvalStageOptions e;
+  e.results = results;
+  e.capture = (dir / "db").string();
+  e.work = (dir / "work").string();
+  e.list = (dir / "q.test").string();
+  e.out_dir = (dir / ".").string();
+  try {
+    RunEvalStage(e);
+    ADD_FAILURE() << "eval wrote over its results";
+  } catch (const UsageError& error) {
+    EXPECT_NE(std::string(error.what()).find("is also an input"), std::string::npos) << error.what();
+  }
+  EXPECT_EQ(ReadFileBytes(results), "image,localized,x_px,y_px,theta\nq.png,0,,,\n");
+  // report --summary with an earlier summary.json among its inputs, in the output folder.
+  const std::string earlier = (dir / "summary.json").string();
+  WriteFileAtomic(earlier, "{\"label\": \"a\"}\n");
+  SummaryOptions s;
+  s.evals = {earlier};
+  s.out_dir = dir.string();
+  EXPECT_THROW(WriteSummary(s), UsageError);
+  EXPECT_EQ(ReadFileBytes(earlier), "{\"label\": \"a\"}\n");
+  fs::remove_all(dir);
 }
 
 }  // namespace
