@@ -325,7 +325,12 @@ TEST_F(EndToEnd, AnOutputThatIsAnInputIsRefused) {
   const RunResult ok = RunMgps(io + " --no-check-repeats --out " + D("from_table.mgpsdb"));
   EXPECT_EQ(ok.exit_code, 0) << ok.output;
   EXPECT_NO_THROW(ReadFileBytes(D("from_table.mgpsdb")));
-  // Writing results to /dev/null leaves it a device.
+  // Writing results to /dev/null leaves it a device (checked first through the library, so that
+  // a regression does not replace /dev/null when the tests run as root).
+  {
+    AtomicFile probe("/dev/null");
+    ASSERT_TRUE(probe.in_place());
+  }
   const RunResult null = RunMgps("locate --quiet --db " + db + " --image " + image + " --out /dev/null");
   EXPECT_EQ(null.exit_code, 0) << null.output;
   EXPECT_TRUE(fs::is_character_file(fs::symlink_status("/dev/null")));
