@@ -19,8 +19,8 @@
 #include "core/parallel.h"
 #include "datasets/capture.h"
 #include "datasets/feature_stage.h"
-#include "datasets/pose_table.h"
 #include "datasets/microgps.h"
+#include "datasets/pose_table.h"
 
 namespace mgps {
 namespace fs = std::filesystem;
