@@ -6,6 +6,7 @@
 #include <iostream>
 #include <numeric>
 #include <set>
+#include <unordered_map>
 
 #include "core/parallel.h"
 #include "database/pca.h"
