@@ -4,23 +4,14 @@
 #include <atomic>
 #include <cmath>
 #include <iostream>
-#include <numeric>
 #include <set>
 #include <unordered_map>
 
 #include "core/parallel.h"
 #include "database/pca.h"
+#include "mapping/match_graph.h"
 
 namespace mgps {
-namespace {
-
-int Find(std::vector<int>& parent, int x) {
-  while (parent[x] != x) x = parent[x] = parent[parent[x]];
-  return x;
-}
-
-}  // namespace
-
 AppearanceOptions::AppearanceOptions() {
   // Frames of one capture share the camera height; 16 dimensions tell frames apart better
   // than 8 at the same budget.
@@ -40,31 +31,17 @@ bool AppearanceOptions::Check() const {
 }
 
 std::vector<int> SequencePieces(const Capture& capture, const std::vector<FramePair>& pairs, int* count) {
-  const int n = static_cast<int>(capture.frames.size());
-  std::unordered_map<FrameId, int> position;
-  for (int k = 0; k < n; ++k) position[capture.frames[k].index] = k;
-  std::vector<int> parent(n);
-  std::iota(parent.begin(), parent.end(), 0);
-  for (const FramePair& p : pairs) {
-    auto a = position.find(p.i), b = position.find(p.j);
-    if (a == position.end() || b == position.end()) continue;
-    const int ra = Find(parent, a->second), rb = Find(parent, b->second);
-    if (ra != rb) parent[std::max(ra, rb)] = std::min(ra, rb);
-  }
-  // Pieces ordered by size (largest first), ties by their earliest frame.
-  std::unordered_map<int, int> size;
-  for (int k = 0; k < n; ++k) ++size[Find(parent, k)];
-  std::vector<int> roots;
-  for (const auto& e : size) roots.push_back(e.first);
-  std::sort(roots.begin(), roots.end(), [&](int a, int b) {
-    if (size[a] != size[b]) return size[a] > size[b];
-    return a < b;
-  });
-  std::unordered_map<int, int> id;
-  for (size_t r = 0; r < roots.size(); ++r) id[roots[r]] = static_cast<int>(r);
-  std::vector<int> piece(n);
-  for (int k = 0; k < n; ++k) piece[k] = id[Find(parent, k)];
-  if (count) *count = static_cast<int>(roots.size());
+  std::vector<FrameId> frames;
+  for (const FrameRecord& f : capture.frames) frames.push_back(f.index);
+  std::vector<const FramePair*> edges;
+  for (const FramePair& p : pairs) edges.push_back(&p);
+  // The graph's components (largest first); each frame without an edge is a piece after them.
+  const MatchGraph graph = MatchGraph::Build(frames, edges);
+  std::vector<int> piece = graph.component;
+  int next = graph.num_components;
+  for (int& c : piece)
+    if (c < 0) c = next++;
+  if (count) *count = next;
   return piece;
 }
 

@@ -48,7 +48,8 @@ struct AppearanceCandidates {
 };
 
 // Connected pieces of the frames under the pairs: piece id per frame of the capture (same
-// order), 0 = the largest (ties: the one with the earliest frame).
+// order), the match graph's components first (0 = the largest), then each frame without a
+// pair as a piece of its own.
 std::vector<int> SequencePieces(const Capture& capture, const std::vector<FramePair>& pairs, int* count = nullptr);
 
 // Candidates for pairs that join pieces (pairs in `existing` are skipped). load(k) gives the
