@@ -68,6 +68,13 @@ int SynthCommand(int argc, const char* const* argv) {
   p.Add("position-jitter-mm", &o.position_jitter_mm, "position noise, mm (std)");
   p.Add("height-jitter", &o.height_jitter, "camera height (scale) noise, relative std");
   p.Add("speed-mm-s", &o.speed_mm_s, "cart speed, mm/s (timestamps)");
+  // Faults of a mapping sweep (database sessions).
+  p.Add("gaps", &o.faults.gaps, "database session: runs of frames left out of the sweep");
+  p.Add("gap-frames", &o.faults.gap_frames, "database session: frames per gap");
+  p.Add("blank-frames", &o.faults.blank_frames, "database session: frames replaced by flat grey and noise");
+  p.Add("smooth-patch-mm", &o.faults.smooth_patch_mm,
+        "database session: diameter of a disc of smooth ground, mm (0 = none)");
+  p.Add("smooth-contrast", &o.faults.smooth_contrast, "database session: texture contrast left in the smooth patch");
   p.Add("supersample", &o.supersample, "anti-aliasing samples per pixel side");
   p.Add("image-format", &o.image_format, "png, pgm or tif");
   p.Add("threads", &o.threads, "rendering threads (0 = all)");

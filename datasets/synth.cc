@@ -28,6 +28,7 @@ constexpr uint64_t kTestPathLayer = 102;
 constexpr uint64_t kWearLayer = 103;
 constexpr uint64_t kLeafLayer = 104;
 constexpr uint64_t kNoiseLayer = 105;
+constexpr uint64_t kFaultLayer = 106;
 // Hard-day draws: one layer per condition, so that switching one leaves the others' draws.
 constexpr uint64_t kRunHeightLayer = 120;
 constexpr uint64_t kFrameHeightLayer = 121;
@@ -130,6 +131,14 @@ bool TestDayOptions::Check() const {
   return !wear || wear_options.Check();
 }
 
+bool SweepFaultsOptions::Check() const {
+  if (gaps < 0 || gaps > 1000 || gap_frames < 1 || gap_frames > 1000 || blank_frames < 0 || blank_frames > 100000)
+    return Fail("faults", "gaps in [0, 1000], gap-frames in [1, 1000], blank-frames in [0, 100000]");
+  if (!(smooth_patch_mm >= 0 && smooth_patch_mm < 1e6)) return Fail("faults", "smooth-patch-mm must be >= 0");
+  if (!(smooth_contrast >= 0 && smooth_contrast <= 1)) return Fail("faults", "smooth-contrast must be in [0, 1]");
+  return true;
+}
+
 bool SynthOptions::Check() const {
   if (photo.empty()) {
     try {
@@ -158,7 +167,8 @@ bool SynthOptions::Check() const {
   if (supersample < 1 || supersample > 8) return Fail("synth", "supersample must be in [1, 8]");
   if (image_format != "png" && image_format != "pgm" && image_format != "tif")
     return Fail("synth", "image-format must be png, pgm or tif");
-  return effects.Check() && test.Check();
+  if (faults.Any() && session != "database") return Fail("synth", "sweep faults are for database sessions");
+  return effects.Check() && test.Check() && faults.Check();
 }
 
 // Leaves lying on the ground on a test day: cells of about one leaf length, each holding a
@@ -227,6 +237,30 @@ bool ShadeLeaves(const std::vector<SynthLeaf>& leaves, double x, double y, float
   return best_depth >= 0;
 }
 
+// A disc of smooth ground: the texture's contrast about its mean scaled down, with a soft edge.
+class SmoothPatchTexture : public GroundTexture {
+ public:
+  SmoothPatchTexture(std::unique_ptr<GroundTexture> base, const Eigen::Vector2d& centre_mm, double diameter_mm,
+                     double mean, double contrast)
+      : base_(std::move(base)), centre_(centre_mm), radius_(0.5 * diameter_mm), edge_(0.1 * diameter_mm),
+        mean_(mean), contrast_(contrast) {}
+  float Albedo(double x_mm, double y_mm) const override {
+    const float a = base_->Albedo(x_mm, y_mm);
+    const double d = (Eigen::Vector2d(x_mm, y_mm) - centre_).norm();
+    if (d >= radius_) return a;
+    const double t = std::clamp((radius_ - d) / std::max(edge_, 1e-9), 0.0, 1.0);
+    const double w = t * t * (3 - 2 * t);  // smoothstep: 0 at the rim, 1 inside the edge
+    const double smooth = mean_ + contrast_ * (a - mean_);
+    return static_cast<float>((1 - w) * a + w * smooth);
+  }
+  bool Bounds(double* width_mm, double* height_mm) const override { return base_->Bounds(width_mm, height_mm); }
+
+ private:
+  std::unique_ptr<GroundTexture> base_;
+  Eigen::Vector2d centre_;
+  double radius_, edge_, mean_, contrast_;
+};
+
 }  // namespace
 
 SynthGround::Region::Region(const SynthGround& ground, double x0, double y0, double x1, double y1)
@@ -275,6 +309,16 @@ SynthGround::SynthGround(const SynthOptions& options, bool test_day) {
       for (int i = 0; i < n; ++i) sum += texture_->Albedo((i + 0.37) * w / n, (j + 0.61) * h / n);
     const double mean = sum / (n * n);
     exposure_gain_ = std::clamp(kTargetMeanLevel / std::max(mean, 1e-3), 0.25, 4.0);
+    if (options.faults.smooth_patch_mm > 0) {
+      // Anywhere in the middle half of the mapped area.
+      double aw = options.area_width_m * 1000.0, ah = options.area_height_m * 1000.0;
+      if (texture_->Bounds(&w, &h)) aw = std::min(aw, w), ah = std::min(ah, h);
+      std::mt19937_64 rng(SubSeed(options.seed, kFaultLayer));
+      std::uniform_real_distribution<double> u(0.25, 0.75);
+      const Eigen::Vector2d centre(aw * u(rng), ah * u(rng));
+      texture_ = std::make_unique<SmoothPatchTexture>(std::move(texture_), centre, options.faults.smooth_patch_mm,
+                                                      mean, options.faults.smooth_contrast);
+    }
   }
   if (!test_day) return;
   if (options.test.wear) {
@@ -812,6 +856,30 @@ class FrameLight {
   double sun_lo_ = 0, sun_inv_span_ = 1;
 };
 
+// The sweep faults of a database session: drops the gaps' frames from the plan and returns
+// which of the remaining frames are blank.
+std::vector<bool> ApplySweepFaults(const SynthOptions& options, std::vector<PlannedFrame>* plan) {
+  const SweepFaultsOptions& f = options.faults;
+  std::mt19937_64 rng(SubSeed(options.seed, kFaultLayer + 1));
+  const int n = static_cast<int>(plan->size());
+  std::vector<bool> drop(plan->size(), false);
+  for (int g = 0; g < f.gaps && n >= f.gap_frames + 2; ++g) {
+    std::uniform_int_distribution<int> start(1, n - 1 - f.gap_frames);
+    const int first = start(rng);
+    for (int k = first; k < first + f.gap_frames; ++k) drop[k] = true;
+  }
+  std::vector<PlannedFrame> kept;
+  for (int k = 0; k < n; ++k)
+    if (!drop[k]) kept.push_back((*plan)[k]);
+  *plan = std::move(kept);
+  std::vector<int> order(plan->size());
+  for (size_t k = 0; k < order.size(); ++k) order[k] = static_cast<int>(k);
+  std::shuffle(order.begin(), order.end(), rng);
+  std::vector<bool> blank(plan->size(), false);
+  for (int k = 0; k < std::min<int>(f.blank_frames, static_cast<int>(order.size())); ++k) blank[order[k]] = true;
+  return blank;
+}
+
 }  // namespace
 
 Eigen::Vector2d GroundOfPixel(const SynthOptions& options, const CameraModel& camera,
@@ -960,7 +1028,8 @@ Capture GenerateCapture(const SynthOptions& options, const std::string& out_dir,
                         const ProgressCallback& progress) {
   if (!options.Check()) throw UsageError("synth: invalid options (see message above)");
   const bool test_day = options.session == "test";
-  const std::vector<PlannedFrame> plan = PlanSession(options);
+  std::vector<PlannedFrame> plan = PlanSession(options);
+  const std::vector<bool> blank = ApplySweepFaults(options, &plan);
   const SynthGround ground(options, test_day);
   Capture capture;
   capture.dir = out_dir;
@@ -975,9 +1044,16 @@ Capture GenerateCapture(const SynthOptions& options, const std::string& out_dir,
   ParallelFor(plan.size(), options.threads, [&](size_t i) {
     double occluded = 0;
     FrameConditions conditions;
-    const cv::Mat image = RenderFrame(ground, capture.info.camera, options, test_day, plan[i],
-                                      HashCell(static_cast<int64_t>(i), noise_seed), &occluded,
-                                      &conditions);
+    cv::Mat image;
+    if (blank[i]) {
+      // An overexposed or covered lens: flat grey and sensor noise.
+      image = cv::Mat(capture.info.camera.height, capture.info.camera.width, CV_8U);
+      cv::RNG rng(HashCell(static_cast<int64_t>(i), noise_seed));
+      rng.fill(image, cv::RNG::NORMAL, 200, 2);
+    } else {
+      image = RenderFrame(ground, capture.info.camera, options, test_day, plan[i],
+                          HashCell(static_cast<int64_t>(i), noise_seed), &occluded, &conditions);
+    }
     char name[64];
     std::snprintf(name, sizeof(name), "frames/frame%06zu.%s", i, options.image_format.c_str());
     WriteImage((fs::path(out_dir) / name).string(), image);

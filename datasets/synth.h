@@ -149,6 +149,25 @@ struct TestDayOptions {
   bool Check() const;
 };
 
+// What goes wrong on a real mapping sweep (database sessions only; all off by default): frames
+// dropped from the sequence (the cart sped up, the disk stalled), frames that show nothing (an
+// overexposed or covered lens), and a patch of smooth ground (fresh paint, a filled crack) where
+// SIFT finds almost nothing. Positions are drawn from the seed.
+struct SweepFaultsOptions {
+  // Runs of consecutive frames left out, each gap_frames long (never the first or last frame).
+  int gaps = 0;
+  int gap_frames = 3;
+  // Frames replaced by a flat grey image with sensor noise.
+  int blank_frames = 0;
+  // Diameter of a disc of smooth ground, mm (0 = none); its texture contrast about the ground's
+  // mean is scaled by smooth_contrast, with a soft edge of a tenth of the diameter.
+  double smooth_patch_mm = 0.0;
+  double smooth_contrast = 0.03;
+
+  bool Any() const { return gaps > 0 || blank_frames > 0 || smooth_patch_mm > 0; }
+  bool Check() const;
+};
+
 struct SynthOptions {
   // Texture family name (texture.h), ignored when photo is set.
   std::string texture = "asphalt";
@@ -185,6 +204,8 @@ struct SynthOptions {
   int threads = 0;
   CameraEffectsOptions effects;
   TestDayOptions test;
+  // Faults of a mapping sweep (database sessions).
+  SweepFaultsOptions faults;
 
   bool Check() const;
 };

@@ -1,5 +1,8 @@
 #include "stitching/link.h"
 
+#include "mapping/frame_matcher.h"
+#include "mapping/match_stage.h"
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -14,7 +17,9 @@
 #include "core/binary_io.h"
 #include "core/error.h"
 #include "core/rigid_fit.h"
+#include "mapping/frame_matcher.h"
 #include "mapping/match_graph.h"
+#include "mapping/match_stage.h"
 #include "stitching/optimize_stage.h"
 
 namespace mgps {
@@ -239,6 +244,20 @@ LinkResult RunLinkStage(const Capture& capture, const std::string& work_dir, int
       "mgps link: map_from_frame per frame, map pixels (" + std::to_string(capture.info.camera.mm_per_px) +
           " mm/px); component = map (0 = largest), region = owner region, residual = RMS px",
       "maps: " + std::to_string(r.map_sizes.size()) + ", unposed frames: " + std::to_string(r.unposed.size())};
+  // Why each unposed frame stayed apart: a frame with fewer keypoints than a pair needs inliers
+  // cannot be matched at all (no texture, a blank or covered frame).
+  std::unordered_map<FrameId, const FrameRecord*> record;
+  for (const FrameRecord& f : capture.frames) record[f.index] = &f;
+  const int needed = FrameMatchOptions().min_inliers;
+  for (FrameId id : r.unposed) {
+    const size_t n = LoadFrameFeatures(work_dir, *record.at(id)).size();
+    const bool few = static_cast<int>(n) < needed;
+    r.unposed_few_keypoints += few;
+    r.unposed_reason.push_back(few ? "too few keypoints (" + std::to_string(n) + " < " + std::to_string(needed) +
+                                         ", the fewest inliers a pair needs)"
+                                   : "no verified pair (" + std::to_string(n) + " keypoints)");
+    comment.push_back("unposed frame " + std::to_string(id) + ": " + r.unposed_reason.back());
+  }
   WritePoseTable(PosesPath(work_dir), r.poses, comment);
   WriteMicroGpsDatabase((fs::path(work_dir) / "database.txt").string(), capture, r.poses, 0);
   return r;

@@ -43,8 +43,12 @@ struct LinkResult {
   std::vector<RegionPiece> pieces;
   // Frames per map, map 0 the largest.
   std::vector<size_t> map_sizes;
-  // Frames of the capture without a pose (matched nothing).
+  // Frames of the capture without a pose (matched nothing), and why (RunLinkStage fills it,
+  // one per unposed frame: "too few keypoints (N)" when a frame has fewer keypoints than a pair
+  // needs inliers, else "no verified pair (N keypoints)").
   std::vector<FrameId> unposed;
+  std::vector<std::string> unposed_reason;
+  int unposed_few_keypoints = 0;
   int links = 0;
   double seconds = 0.0;
 };

@@ -96,7 +96,10 @@ int LinkCommand(int argc, const char* const* argv) {
                " maps (frames: " + sizes + "); each is its own map (component column)");
   }
   if (!r.unposed.empty())
-    LogWarning("link: " + std::to_string(r.unposed.size()) + " frames have no pose (matched nothing)");
+    LogWarning("link: " + std::to_string(r.unposed.size()) + " frames have no pose: " +
+               std::to_string(r.unposed_few_keypoints) + " with too few keypoints (no texture), " +
+               std::to_string(r.unposed.size() - r.unposed_few_keypoints) +
+               " with no verified pair (the # lines of poses.csv name each)");
   std::string ate;
   if (capture.HasTruth()) {
     const AteResult a = ComputeCaptureAte(capture, r.poses, 0);

@@ -68,6 +68,44 @@ TEST(Synth, PlanIsDeterministicAndCoversTheArea) {
   EXPECT_EQ(t.size(), 12u);
 }
 
+TEST(Synth, ASmoothPatchLowersTheGroundContrastAndOnlyThere) {
+  SynthOptions o;
+  o.texture = "asphalt";
+  o.area_width_m = o.area_height_m = 0.2;
+  SynthOptions patched = o;
+  patched.faults.smooth_patch_mm = 400;  // centred in the middle half: covers the area's middle
+  patched.faults.smooth_contrast = 0.05;
+  const SynthGround plain(o, false), smooth(patched, false);
+  auto spread = [](const SynthGround& g, double cx, double cy) {
+    double sum = 0, sum2 = 0;
+    const int n = 60;
+    for (int j = 0; j < n; ++j)
+      for (int i = 0; i < n; ++i) {
+        bool occluded = false;
+        const double a = g.Albedo(cx - 30 + i, cy - 30 + j, &occluded);
+        sum += a, sum2 += a * a;
+      }
+    const double mean = sum / (n * n);
+    return std::sqrt(std::max(0.0, sum2 / (n * n) - mean * mean));
+  };
+  const double inside_plain = spread(plain, 100, 100), inside_smooth = spread(smooth, 100, 100);
+  EXPECT_LT(inside_smooth, 0.1 * inside_plain);
+  EXPECT_GT(inside_smooth, 0.0);
+  // Far outside the disc the ground is untouched.
+  EXPECT_DOUBLE_EQ(spread(smooth, 2000, 2000), spread(plain, 2000, 2000));
+}
+
+TEST(Synth, SweepFaultsAreForDatabaseSessions) {
+  SynthOptions o;
+  o.session = "test";
+  o.faults.gaps = 1;
+  EXPECT_FALSE(o.Check());
+  o.session = "database";
+  EXPECT_TRUE(o.Check());
+  o.faults.gap_frames = 0;
+  EXPECT_FALSE(o.Check());
+}
+
 TEST(Synth, RenderingIsDeterministicForASeed) {
   SynthOptions o = SmallOptions();
   const CameraModel camera = SynthCamera(o);

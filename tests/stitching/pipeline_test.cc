@@ -275,6 +275,49 @@ TEST(BadInput, AGapInsideASweepIsJoinedByAppearance) {
             << with_loops.appearance_candidates << " pairs verified), ATE rmse " << with.ate.rmse_px << " px\n";
 }
 
+// A sweep with what goes wrong on real ground (synth's sweep faults): a gap, a blank frame and a
+// patch of smooth ground. One map of every frame that has texture; the blank one is left out
+// and the summary says why.
+TEST(BadInput, ASweepWithAGapABlankFrameAndASmoothPatchMapsAsOne) {
+  SynthOptions o = SceneOptions();
+  o.faults.gaps = 1;
+  o.faults.gap_frames = 3;
+  o.faults.blank_frames = 1;
+  o.faults.smooth_patch_mm = 40;
+  const fs::path root = fs::temp_directory_path() / ("mgps_stitch_faults_" + std::to_string(::getpid()));
+  fs::remove_all(root);
+  const Capture capture = GenerateCapture(o, (root / "capture").string());
+  EXPECT_EQ(capture.frames.size() + 3, ReadCapture(CaptureDir()).frames.size()) << "the gap drops 3 frames";
+  // The blank frame: flat grey and noise.
+  int blank = -1;
+  for (const FrameRecord& f : capture.frames) {
+    cv::Scalar mean, stddev;
+    cv::meanStdDev(cv::imread(capture.ImagePath(f), cv::IMREAD_GRAYSCALE), mean, stddev);
+    if (stddev[0] < 4) {
+      EXPECT_EQ(blank, -1) << "one blank frame";
+      blank = f.index;
+    }
+  }
+  ASSERT_GE(blank, 0);
+  const std::string work = (root / "work").string();
+  FeatureStageOptions f;
+  f.threads = 2;
+  RunFeatureStage(capture, work, f);
+  LoopStageResult loops;
+  const MapResult r = BuildMap(capture, work, 1, 0.0, true, &loops);
+  ASSERT_EQ(r.link.map_sizes.size(), 1u);
+  EXPECT_EQ(r.link.unposed, std::vector<FrameId>{blank});
+  ASSERT_EQ(r.link.unposed_reason.size(), 1u);
+  EXPECT_NE(r.link.unposed_reason[0].find("too few keypoints"), std::string::npos) << r.link.unposed_reason[0];
+  EXPECT_NE(ReadFileBytes(PosesPath(work)).find("# unposed frame " + std::to_string(blank) + ": too few keypoints"),
+            std::string::npos);
+  EXPECT_LE(r.ate.rmse_px, 1.0);
+  EXPECT_LE(r.ate.max_px, 3.0);
+  std::cout << "sweep faults: " << capture.frames.size() << " frames, " << loops.pieces << " pieces, "
+            << loops.appearance_verified << " pairs by appearance, 1 map, ATE rmse " << r.ate.rmse_px << " px\n";
+  fs::remove_all(root);
+}
+
 TEST(BadInput, ANoiseFrameIsReportedAndBridged) {
   const Capture capture = ReadCapture(CaptureDir());
   const std::string work = NewWork("noise");
