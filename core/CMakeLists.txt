@@ -1,5 +1,6 @@
 add_library(mgps_core
   binary_io.cc
+  csv.cc
   camera.cc
   error.cc
   features.cc

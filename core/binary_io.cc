@@ -216,7 +216,7 @@ std::string ReadBinaryFile(const std::string& path, const char magic[8], uint32_
     throw FileError(path, "not a " + expected + " file (wrong magic)");
   ByteReader header(path, bytes.data() + 8, kBinaryHeaderSize - 8);
   const uint32_t file_version = header.Get<uint32_t>();
-  header.Get<uint32_t>();
+  const uint32_t flags = header.Get<uint32_t>();
   const uint64_t payload_size = header.Get<uint64_t>();
   const uint64_t checksum = header.Get<uint64_t>();
   if (file_version < min_version || file_version > max_version) {
@@ -224,6 +224,12 @@ std::string ReadBinaryFile(const std::string& path, const char magic[8], uint32_
                               " is not supported (this mgps reads " +
                               std::to_string(min_version) + ".." + std::to_string(max_version) +
                               ")");
+  }
+  if (flags != 0) {
+    char hex[16];
+    std::snprintf(hex, sizeof(hex), "0x%08x", flags);
+    throw FileError(path, std::string("unknown header flags ") + hex +
+                              " (this mgps writes and reads only 0; a newer writer or a corrupt file)");
   }
   const uint64_t actual = bytes.size() - kBinaryHeaderSize;
   if (actual != payload_size) {

@@ -3,11 +3,11 @@
 // Layout (little endian), 32 bytes then the payload:
 //   char     magic[8]       e.g. "MGPSFEAT"
 //   uint32   version        format version of that magic
-//   uint32   flags          reserved, 0
+//   uint32   flags          reserved, 0 (readers refuse any other value)
 //   uint64   payload_size   bytes after the header
 //   uint64   checksum       FNV-1a 64 of the payload
-// Readers reject a foreign magic, an unknown version, a size that does not match the file and a
-// checksum mismatch, each with a message naming the file.
+// Readers reject a foreign magic, an unknown version, nonzero (unknown) flags, a size that does
+// not match the file and a checksum mismatch, each with a message naming the file.
 #pragma once
 
 #include <cstdint>
@@ -126,7 +126,7 @@ void WriteBinaryFile(const std::string& path, const char magic[8], uint32_t vers
                      const std::string& payload);
 
 // Reads a file written by WriteBinaryFile, validating magic, version (must be in
-// [min_version, max_version]), size and checksum. Returns the payload; *version gets the version.
+// [min_version, max_version]), flags (must be 0), size and checksum. Returns the payload; *version gets the version.
 std::string ReadBinaryFile(const std::string& path, const char magic[8], uint32_t min_version,
                            uint32_t max_version, uint32_t* version = nullptr);
 

@@ -199,6 +199,17 @@ void WriteFeatures(const std::string& path, const FeatureSet& features) {
   WriteBinaryFile(path, kFeatMagic, kFeatVersion, w.bytes());
 }
 
+std::string KeypointProblem(const Keypoint& k) {
+  if (!std::isfinite(k.x) || !std::isfinite(k.y) || !std::isfinite(k.angle) || !std::isfinite(k.scale) ||
+      !std::isfinite(k.response))
+    return "non-finite keypoint value";
+  if (std::abs(k.x) > kMaxCoordinatePx || std::abs(k.y) > kMaxCoordinatePx)
+    return "coordinates (" + std::to_string(k.x) + ", " + std::to_string(k.y) + ") beyond " +
+           std::to_string(static_cast<long long>(kMaxCoordinatePx)) + " px";
+  if (!(k.scale > 0)) return "scale " + std::to_string(k.scale) + " is not positive";
+  return "";
+}
+
 FeatureSet ReadFeatures(const std::string& path) {
   const std::string payload = ReadBinaryFile(path, kFeatMagic, kFeatVersion, kFeatVersion);
   ByteReader r(path, payload.data(), payload.size());
@@ -222,9 +233,9 @@ FeatureSet ReadFeatures(const std::string& path) {
     k.angle = r.Get<float>();
     k.scale = r.Get<float>();
     k.response = r.Get<float>();
-    if (!std::isfinite(k.x) || !std::isfinite(k.y) || !std::isfinite(k.angle) ||
-        !std::isfinite(k.scale))
-      throw FileError(path, "non-finite keypoint value");
+    const std::string problem = KeypointProblem(k);
+    if (!problem.empty())
+      throw FileError(path, "keypoint " + std::to_string(&k - out.keypoints.data()) + ": " + problem);
   }
   out.descriptors.create(static_cast<int>(n), static_cast<int>(dim), CV_32F);
   std::vector<uint8_t> q(dim);
@@ -235,6 +246,9 @@ FeatureSet ReadFeatures(const std::string& path) {
       for (uint32_t c = 0; c < dim; ++c) row[c] = q[c] / kUint8Scale;
     } else {
       r.GetBytes(row, dim * sizeof(float));
+      for (uint32_t c = 0; c < dim; ++c)
+        if (!std::isfinite(row[c]))
+          throw FileError(path, "keypoint " + std::to_string(i) + ": non-finite descriptor value");
     }
   }
   if (encoding == kEncodingUint8) NormalizeRows(&out.descriptors);

@@ -10,6 +10,8 @@
 
 #include <opencv2/core.hpp>
 
+#include "core/csv.h"  // kMaxCoordinatePx
+
 namespace mgps {
 
 class ArgParser;
@@ -85,7 +87,14 @@ FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options);
 //   uint32 reserved, n x {float x, y, angle, scale, response}, n x dim descriptor values.
 // SIFT descriptors are stored as uint8 (their native precision in OpenCV); others as float32.
 void WriteFeatures(const std::string& path, const FeatureSet& features);
-// Throws FileError on a missing, foreign, truncated, corrupt or wrong-version file.
+// Throws FileError on a missing, foreign, truncated, corrupt or wrong-version file, and on
+// hostile values behind a valid checksum: a non-finite keypoint value or float32 descriptor
+// value, |x| or |y| beyond kMaxCoordinatePx (core/csv.h), or a scale <= 0. n = 0 (a frame
+// without keypoints, as ExtractSift gives for a blank image) is a valid empty set.
 FeatureSet ReadFeatures(const std::string& path);
+
+// Why a keypoint read from a file is unusable ("" when it is fine): a non-finite value,
+// coordinates beyond kMaxCoordinatePx, or a scale that is not positive.
+std::string KeypointProblem(const Keypoint& k);
 
 }  // namespace mgps

@@ -40,9 +40,12 @@ double Log10PoissonTail(double lambda, int k) {
   return std::min(0.0, (log_p + std::log(sum)) / std::log(10.0));
 }
 
-// The grid cell of a coordinate; coordinates beyond any map (hostile input) are clamped.
+// The grid cell of a coordinate; coordinates beyond any map (hostile input) are clamped and NaN
+// goes to the lowest cell, so the cast is always defined and cells fit the 32 bits of CellKey.
 int64_t CellOf(double v, double cell) {
-  return static_cast<int64_t>(std::floor(std::clamp(v / cell, -1e9, 1e9)));
+  const double q = v / cell;
+  if (!(q >= -1e9)) return static_cast<int64_t>(-1e9);
+  return static_cast<int64_t>(std::floor(std::min(q, 1e9)));
 }
 
 int64_t CellKey(int64_t i, int64_t j) {
@@ -70,7 +73,8 @@ bool LocateOptions::Check() const {
   if (kdtree_leaf_size < 1 || kdtree_leaf_size > 10000) return fail("kdtree_leaf_size must be in [1, 10000]");
   if (neighbours < 1 || neighbours > 64) return fail("neighbours must be in [1, 64]");
   if (!(scale_margin >= 0 && scale_margin < 1)) return fail("scale_margin must be in [0, 1)");
-  if (!(cell_px > 0)) return fail("cell_px must be positive");
+  // Bounded so that map / cell_px stays a small cell count (1e-300 overflowed the grid keys).
+  if (!(cell_px >= 1 && cell_px <= 1e6)) return fail("cell_px must be in [1, 1e6] px");
   if (!(max_scale_change >= 0 && max_scale_change <= 0.5)) return fail("max_scale_change must be in [0, 0.5]");
   if (!(scale_step > 0.001 && scale_step <= 0.5)) return fail("scale_step must be in (0.001, 0.5]");
   if (!(max_scale_ratio_error > 0)) return fail("max_scale_ratio_error must be positive");

@@ -62,7 +62,7 @@ struct LocateOptions {
   // frame centre and a corner (a 2.5 deg tilt of a 1280x1024 camera at the paper's height is
   // 0.022). 0 = similarity only.
   double max_perspective = 0.05;
-  // Voting grid cell, map px (paper: 50).
+  // Voting grid cell, map px (paper: 50); Check() wants [1, 1e6].
   double cell_px = 50.0;
   // Distinct vote peaks verified by RANSAC; the best verified one wins (8 neighbours give more
   // chance peaks, so the true one may rank lower).

@@ -27,6 +27,22 @@ void PutString(ByteWriter* w, const std::string& s) {
   w->PutBytes(s.data(), s.size());
 }
 
+// Largest magnitude of a basis, quantization or descriptor value: projected SIFT descriptors
+// (unit vectors) are below 2; anything near this is a hostile or corrupt file.
+constexpr double kMaxDescriptorValue = 1e6;
+// Largest image scale (camera height change) a database may hold.
+constexpr double kMaxImageScale = 100.0;
+
+bool FiniteWithin(double v, double bound) { return std::isfinite(v) && std::abs(v) <= bound; }
+
+// Throws FileError(path, "WHAT[i] ...") for the first value that is not finite within bound.
+void CheckValues(const std::string& path, const float* v, size_t n, double bound, const std::string& what) {
+  for (size_t i = 0; i < n; ++i)
+    if (!FiniteWithin(v[i], bound))
+      throw FileError(path, what + " value " + std::to_string(i) + " is " + std::to_string(v[i]) +
+                                " (must be finite, |v| <= " + std::to_string(static_cast<long long>(bound)) + ")");
+}
+
 std::string GetString(ByteReader* r) {
   const uint32_t n = r->Get<uint32_t>();
   if (n > r->remaining()) throw FileError(r->path(), "truncated string field");
@@ -333,14 +349,22 @@ MapDatabase ReadMapDatabase(const std::string& path) {
   db.frame_width = r.Get<int32_t>();
   db.frame_height = r.Get<int32_t>();
   db.mm_per_px = r.Get<double>();
-  if (!(db.mm_per_px > 0)) throw FileError(path, "bad mm_per_px");
+  if (!(db.mm_per_px > 0 && db.mm_per_px < 1e6)) throw FileError(path, "bad mm_per_px");
+  if (db.frame_width < 0 || db.frame_height < 0 || db.frame_width > 1000000 || db.frame_height > 1000000)
+    throw FileError(path, "bad frame size " + std::to_string(db.frame_width) + " x " + std::to_string(db.frame_height));
   const uint8_t has_geo = r.Get<uint8_t>();
   GeoAnchor geo;
   geo.latitude_deg = r.Get<double>();
   geo.longitude_deg = r.Get<double>();
   geo.height_m = r.Get<double>();
   geo.azimuth_deg = r.Get<double>();
-  if (has_geo) db.geo_anchor = geo;
+  if (has_geo > 1) throw FileError(path, "bad geo anchor flag " + std::to_string(has_geo));
+  if (has_geo) {
+    if (!FiniteWithin(geo.latitude_deg, 90) || !FiniteWithin(geo.longitude_deg, 360) ||
+        !FiniteWithin(geo.height_m, 1e7) || !FiniteWithin(geo.azimuth_deg, 1e6))
+      throw FileError(path, "geo anchor out of range (latitude, longitude, height or azimuth)");
+    db.geo_anchor = geo;
+  }
   db.name = GetString(&r);
   db.texture = GetString(&r);
   db.source = GetString(&r);
@@ -366,11 +390,15 @@ MapDatabase ReadMapDatabase(const std::string& path) {
   r.GetBytes(db.basis.mean.ptr<float>(), d * sizeof(float));
   db.basis.components = cv::Mat(db.dims, static_cast<int>(d), CV_32F);
   r.GetBytes(db.basis.components.ptr<float>(), size_t(db.dims) * d * sizeof(float));
+  CheckValues(path, db.basis.mean.ptr<float>(), d, kMaxDescriptorValue, "basis mean");
+  CheckValues(path, db.basis.components.ptr<float>(), size_t(db.dims) * d, kMaxDescriptorValue, "basis component");
   db.basis.eigenvalues.assign(db.dims, 0.0f);
   db.group_cuts.resize(groups - 1);
   r.GetBytes(db.group_cuts.data(), db.group_cuts.size() * sizeof(float));
   db.group_begin.resize(groups + 1);
   r.GetBytes(db.group_begin.data(), db.group_begin.size() * sizeof(uint32_t));
+  for (float c : db.group_cuts)
+    if (!std::isfinite(c)) throw FileError(path, "inconsistent scale groups: non-finite group cut");
   if (db.group_begin.front() != 0 || db.group_begin.back() != n ||
       !std::is_sorted(db.group_begin.begin(), db.group_begin.end()) ||
       !std::is_sorted(db.group_cuts.begin(), db.group_cuts.end()))
@@ -379,6 +407,12 @@ MapDatabase ReadMapDatabase(const std::string& path) {
   for (DatabaseImage& im : db.images) {
     im.path = GetString(&r);
     const double x = r.Get<double>(), y = r.Get<double>(), theta = r.Get<double>(), s = r.Get<double>();
+    const size_t at = &im - db.images.data();
+    if (!FiniteWithin(x, kMaxCoordinatePx) || !FiniteWithin(y, kMaxCoordinatePx) || !std::isfinite(theta))
+      throw FileError(path, "image " + std::to_string(at) + " has a non-finite pose or one beyond " +
+                                std::to_string(static_cast<long long>(kMaxCoordinatePx)) + " px");
+    if (!(s > 0 && s <= kMaxImageScale))
+      throw FileError(path, "image " + std::to_string(at) + " has scale " + std::to_string(s) + " outside (0, 100]");
     im.map_from_frame = Sim2(s, theta, Eigen::Vector2d(x, y));
   }
   db.features.resize(n);
@@ -390,6 +424,12 @@ MapDatabase ReadMapDatabase(const std::string& path) {
     f.image = r.Get<uint32_t>();
     if (f.image >= num_images) throw FileError(path, "feature refers to image " + std::to_string(f.image) +
                                                          " of " + std::to_string(num_images));
+    const size_t at = &f - db.features.data();
+    if (!FiniteWithin(f.x, kMaxCoordinatePx) || !FiniteWithin(f.y, kMaxCoordinatePx) || !std::isfinite(f.angle))
+      throw FileError(path, "feature " + std::to_string(at) + " has a non-finite pose or one beyond " +
+                                std::to_string(static_cast<long long>(kMaxCoordinatePx)) + " px");
+    if (!(f.scale > 0 && std::isfinite(f.scale)))
+      throw FileError(path, "feature " + std::to_string(at) + " has scale " + std::to_string(f.scale) + " (must be > 0)");
   }
   if (version >= 3) {
     const uint8_t checked = r.Get<uint8_t>();
@@ -409,6 +449,11 @@ MapDatabase ReadMapDatabase(const std::string& path) {
     db.quant_step.resize(db.dims);
     r.GetBytes(db.quant_offset.data(), db.dims * sizeof(float));
     r.GetBytes(db.quant_step.data(), db.dims * sizeof(float));
+    CheckValues(path, db.quant_offset.data(), db.dims, kMaxDescriptorValue, "quantization offset");
+    CheckValues(path, db.quant_step.data(), db.dims, kMaxDescriptorValue, "quantization step");
+    for (int k = 0; k < db.dims; ++k)
+      if (!(db.quant_step[k] > 0))
+        throw FileError(path, "quantization step " + std::to_string(k) + " is not positive");
     if (r.remaining() != size_t(n) * db.dims) throw FileError(path, "descriptor block has the wrong size");
     std::vector<uint8_t> q(db.dims);
     for (uint32_t i = 0; i < n; ++i) {
@@ -420,6 +465,7 @@ MapDatabase ReadMapDatabase(const std::string& path) {
     if (r.remaining() != size_t(n) * db.dims * sizeof(float))
       throw FileError(path, "descriptor block has the wrong size");
     if (n) r.GetBytes(db.descriptors.ptr<float>(), size_t(n) * db.dims * sizeof(float));
+    if (n) CheckValues(path, db.descriptors.ptr<float>(), size_t(n) * db.dims, kMaxDescriptorValue, "descriptor");
   }
   return db;
 }

@@ -160,7 +160,13 @@ MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const F
 // Writes atomically; throws FileError naming the file.
 void WriteMapDatabase(const std::string& path, const MapDatabase& db);
 // Throws FileError naming the file for a missing, foreign, truncated, corrupt or
-// version-mismatched file, or inconsistent contents (counts, group offsets, image indices).
+// version-mismatched file (header flags must be 0), or contents a valid checksum may still hold
+// that no writer produces: inconsistent counts; group_begin not starting at 0, not monotone or
+// not ending at the feature count; group cuts non-finite or decreasing; a feature's image index
+// >= images; a non-finite basis, quantization or descriptor value or one beyond 1e6; a
+// quantization step <= 0; an image or feature pose non-finite or beyond kMaxCoordinatePx
+// (core/csv.h); an image scale outside (0, 100]; a feature scale <= 0; a bad mm_per_px, frame
+// size or geo anchor.
 MapDatabase ReadMapDatabase(const std::string& path);
 
 

@@ -6,12 +6,12 @@
 #include <fstream>
 #include <iomanip>
 #include <map>
-#include <set>
 #include <sstream>
 
 #include <nlohmann/json.hpp>
 
 #include "core/binary_io.h"
+#include "core/csv.h"
 #include "core/error.h"
 
 namespace mgps {
@@ -22,26 +22,10 @@ namespace {
 
 constexpr int kCaptureVersion = 1;
 const char* kFramesHeader = "index,file,timestamp_us,gt_x,gt_y,gt_theta,gt_scale,occluded";
-
-std::vector<std::string> SplitCsv(const std::string& line) {
-  std::vector<std::string> cells;
-  std::string cell;
-  std::istringstream s(line);
-  while (std::getline(s, cell, ',')) cells.push_back(cell);
-  if (!line.empty() && line.back() == ',') cells.emplace_back();
-  return cells;
-}
-
-double ParseDouble(const std::string& text, const std::string& where, const char* column) {
-  try {
-    size_t used = 0;
-    const double v = std::stod(text, &used);
-    if (used != text.size()) throw std::invalid_argument("trailing");
-    return v;
-  } catch (const std::exception&) {
-    throw FileError(where, std::string("bad number '") + text + "' in column " + column);
-  }
-}
+// Bounds of frames.csv values beyond which a file is refused as corrupt: timestamps within
+// +-285 years of the epoch (exact in a double), frame scales at most 100 x nominal.
+constexpr int64_t kMaxTimestampUs = int64_t(1) << 53;
+constexpr double kMaxScale = 100.0;
 
 CameraModel CameraFromJson(const json& j, const std::string& path) {
   CameraModel c;
@@ -69,35 +53,6 @@ CameraModel CameraFromJson(const json& j, const std::string& path) {
   if (!c.Check()) throw FileError(path, "camera values out of range (see message above)");
   return c;
 }
-
-// Column positions of a frames.csv, bound by header name (-1 = absent).
-struct FramesColumns {
-  int index = -1, file = -1, timestamp = -1, gt_x = -1, gt_y = -1, gt_theta = -1, gt_scale = -1,
-      occluded = -1;
-  std::vector<int> conditions;  // parallel to ConditionColumns()
-
-  static FramesColumns FromHeader(const std::vector<std::string>& names, const std::string& where) {
-    std::map<std::string, int> at;
-    for (size_t i = 0; i < names.size(); ++i) at.emplace(names[i], static_cast<int>(i));
-    auto find = [&](const std::string& name) {
-      auto it = at.find(name);
-      return it == at.end() ? -1 : it->second;
-    };
-    FramesColumns c;
-    c.index = find("index");
-    c.file = find("file");
-    c.timestamp = find("timestamp_us");
-    if (c.index < 0 || c.file < 0 || c.timestamp < 0)
-      throw FileError(where, "header must name index, file and timestamp_us");
-    c.gt_x = find("gt_x");
-    c.gt_y = find("gt_y");
-    c.gt_theta = find("gt_theta");
-    c.gt_scale = find("gt_scale");
-    c.occluded = find("occluded");
-    for (const ConditionColumn& k : ConditionColumns()) c.conditions.push_back(find(k.name));
-    return c;
-  }
-};
 
 }  // namespace
 
@@ -175,53 +130,37 @@ Capture ReadCapture(const std::string& dir) {
   }
 
   const std::string csv_path = (fs::path(dir) / "frames.csv").string();
-  std::ifstream in(csv_path);
-  if (!in) throw FileError(csv_path, "no such file");
-  std::string line;
-  int line_no = 0;
-  std::set<FrameId> seen;
-  // Without a header line the columns are the writer's, in order.
-  FramesColumns col = FramesColumns::FromHeader(SplitCsv(kFramesHeader), csv_path);
-  bool have_header = false;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (line.empty() || line[0] == '#') continue;
-    const std::string where = csv_path + ":" + std::to_string(line_no);
-    const std::vector<std::string> c = SplitCsv(line);
-    // The header: the first line, when it names the index column (columns in any order).
-    if (!have_header && capture.frames.empty() && std::find(c.begin(), c.end(), "index") != c.end()) {
-      col = FramesColumns::FromHeader(c, where);
-      have_header = true;
-      continue;
-    }
-    if (line.rfind("index,", 0) == 0) continue;  // a repeated header
-    auto cell = [&](int k) -> const std::string& {
-      static const std::string empty;
-      return k >= 0 && k < static_cast<int>(c.size()) ? c[k] : empty;
-    };
-    if (static_cast<int>(c.size()) <= std::max({col.index, col.file, col.timestamp}))
-      throw FileError(where, "expected at least index,file,timestamp_us");
+  if (!fs::exists(csv_path)) throw FileError(csv_path, "no such file");
+  // Without a header line the columns are the writer's, in order (files of early versions).
+  const CsvTable table = CsvTable::Read(csv_path, "index", kFramesHeader);
+  table.Require({"index", "file", "timestamp_us"}, "frames.csv header must name index, file and timestamp_us");
+  if (table.Has("gt_x") || table.Has("gt_y") || table.Has("gt_theta"))
+    table.Require({"gt_x", "gt_y", "gt_theta"}, "frames.csv ground truth needs gt_x, gt_y and gt_theta together");
+  std::map<FrameId, int> seen;  // index -> line
+  for (const CsvRow& row : table.rows()) {
     FrameRecord f;
-    f.index = static_cast<FrameId>(ParseDouble(cell(col.index), where, "index"));
-    f.file = cell(col.file);
-    if (f.file.empty()) throw FileError(where, "empty file name");
-    f.timestamp_us = static_cast<int64_t>(ParseDouble(cell(col.timestamp), where, "timestamp_us"));
-    if (!cell(col.gt_x).empty()) {
+    f.index = static_cast<FrameId>(row.Integer("index", 0, std::numeric_limits<FrameId>::max()));
+    f.file = row.Text("file");
+    if (f.file.empty()) row.Fail("empty file name");
+    f.timestamp_us = row.Integer("timestamp_us", -kMaxTimestampUs, kMaxTimestampUs);
+    if (!row.Empty("gt_x")) {
       f.has_truth = true;
-      f.truth_map_from_frame = Rigid2(ParseDouble(cell(col.gt_theta), where, "gt_theta"),
-                                      ParseDouble(cell(col.gt_x), where, "gt_x"),
-                                      ParseDouble(cell(col.gt_y), where, "gt_y"));
-      if (!cell(col.gt_scale).empty()) f.truth_scale = ParseDouble(cell(col.gt_scale), where, "gt_scale");
+      f.truth_map_from_frame = Rigid2(row.Number("gt_theta"), row.Coordinate("gt_x"), row.Coordinate("gt_y"));
+      f.truth_scale = row.Number("gt_scale", 1.0);
+      if (!(f.truth_scale > 0 && f.truth_scale <= kMaxScale))
+        row.Fail("gt_scale " + row.Text("gt_scale") + " is outside (0, " + std::to_string(int(kMaxScale)) + "]");
+    } else if (!row.Empty("gt_y") || !row.Empty("gt_theta") || !row.Empty("gt_scale")) {
+      row.Fail("gt_y, gt_theta or gt_scale given without gt_x");
     }
-    if (!cell(col.occluded).empty()) f.occluded = ParseDouble(cell(col.occluded), where, "occluded");
-    const std::vector<ConditionColumn>& names = ConditionColumns();
-    for (size_t k = 0; k < names.size(); ++k) {
-      const std::string& v = cell(col.conditions[k]);
-      if (!v.empty()) f.conditions.*names[k].field = ParseDouble(v, where, names[k].name);
+    if (!row.Empty("occluded")) {
+      f.occluded = row.Number("occluded");
+      if (!(f.occluded >= 0 && f.occluded <= 1)) row.Fail("occluded " + row.Text("occluded") + " is outside [0, 1]");
     }
-    if (!seen.insert(f.index).second)
-      throw FileError(where, "duplicate frame index " + std::to_string(f.index));
+    for (const ConditionColumn& k : ConditionColumns())
+      f.conditions.*k.field = row.Number(k.name, FrameConditions::kUnknown);
+    const auto [it, fresh] = seen.emplace(f.index, row.line());
+    if (!fresh)
+      row.Fail("duplicate frame index " + std::to_string(f.index) + " (first at line " + std::to_string(it->second) + ")");
     capture.frames.push_back(f);
   }
   if (capture.frames.empty()) throw FileError(csv_path, "capture has no frames");

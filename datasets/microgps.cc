@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -12,9 +13,11 @@
 #include <Eigen/LU>
 
 #include "core/binary_io.h"
+#include "core/csv.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "datasets/pose_table.h"
 
 namespace mgps {
 namespace fs = std::filesystem;
@@ -46,22 +49,32 @@ void PlaceFile(const std::string& src, const std::string& dst, bool link) {
 std::vector<MicroGpsImage> ReadMicroGpsDatabase(const std::string& path) {
   std::ifstream in(path);
   if (!in) throw FileError(path, "no such file");
-  std::vector<std::string> lines;
+  // The layout has no header: non-blank lines alternate image path and matrix.
+  std::vector<std::pair<std::string, int>> lines;  // text, line number
   std::string line;
+  int line_no = 0;
   while (std::getline(in, line)) {
+    ++line_no;
     line = TrimLine(line);
-    if (!line.empty()) lines.push_back(line);
+    if (!line.empty()) lines.emplace_back(line, line_no);
   }
   if (lines.empty()) throw FileError(path, "empty database list");
   if (lines.size() % 2 != 0)
-    throw FileError(path, "odd number of lines: expected pairs of image path and 9 floats");
+    throw FileError(path + ":" + std::to_string(lines.back().second),
+                    "odd number of lines: expected pairs of image path and 9 floats");
   std::vector<MicroGpsImage> images;
   for (size_t i = 0; i < lines.size(); i += 2) {
-    const std::string where = path + ":" + std::to_string(i + 2);
-    std::istringstream s(lines[i + 1]);
+    const std::string where = path + ":" + std::to_string(lines[i + 1].second);
+    std::istringstream s(lines[i + 1].first);
     Eigen::Matrix3d m;
     for (int k = 0; k < 9; ++k) {
-      if (!(s >> m(k / 3, k % 3))) throw FileError(where, "expected 9 numbers (row-major 3x3)");
+      std::string cell;
+      if (!(s >> cell)) throw FileError(where, "expected 9 numbers (row-major 3x3), got " + std::to_string(k));
+      char* end = nullptr;
+      m(k / 3, k % 3) = std::strtod(cell.c_str(), &end);
+      if (end == cell.c_str() || *end)
+        throw FileError(where, "bad number '" + cell + "' (expected 9 numbers, row-major 3x3)");
+      if (!std::isfinite(m(k / 3, k % 3))) throw FileError(where, "non-finite matrix value '" + cell + "'");
     }
     std::string extra;
     if (s >> extra) throw FileError(where, "more than 9 numbers on the matrix line");
@@ -69,7 +82,10 @@ std::vector<MicroGpsImage> ReadMicroGpsDatabase(const std::string& path) {
       throw FileError(where, "last matrix row must be 0 0 1");
     const double det = m.topLeftCorner<2, 2>().determinant();
     if (std::abs(det - 1.0) > 0.05) throw FileError(where, "matrix is not a rigid transform");
-    images.push_back({lines[i], Rigid2::FromMatrix(m)});
+    if (std::abs(m(0, 2)) > kMaxCoordinatePx || std::abs(m(1, 2)) > kMaxCoordinatePx)
+      throw FileError(where, "translation beyond the " + std::to_string(static_cast<long long>(kMaxCoordinatePx)) +
+                                 " px any map holds");
+    images.push_back({lines[i].first, Rigid2::FromMatrix(m)});
   }
   return images;
 }
@@ -129,6 +145,11 @@ FeatureSet ReadMicroGpsFeatures(const std::string& path) {
     k.scale = r.Get<float>();
     k.response = r.Get<float>();
     r.GetBytes(f.descriptors.ptr<float>(i), d * sizeof(float));
+    const std::string problem = KeypointProblem(k);
+    if (!problem.empty()) throw FileError(path, "feature " + std::to_string(i) + ": " + problem);
+    const float* row = f.descriptors.ptr<float>(i);
+    if (!std::all_of(row, row + d, [](float v) { return std::isfinite(v); }))
+      throw FileError(path, "feature " + std::to_string(i) + ": non-finite descriptor value");
   }
   return f;
 }
@@ -200,22 +221,7 @@ void ExportMicroGps(const ExportMicroGpsOptions& options) {
   const Capture capture = ReadCapture(options.capture);
   std::map<FrameId, Rigid2> poses;
   if (!options.poses_csv.empty()) {
-    std::ifstream in(options.poses_csv);
-    if (!in) throw FileError(options.poses_csv, "no such file");
-    std::string line;
-    int line_no = 0;
-    while (std::getline(in, line)) {
-      ++line_no;
-      if (line.empty() || line[0] == '#' || !std::isdigit(static_cast<unsigned char>(line[0])))
-        continue;
-      std::replace(line.begin(), line.end(), ',', ' ');
-      std::istringstream s(line);
-      int index;
-      double x, y, theta;
-      if (!(s >> index >> x >> y >> theta))
-        throw FileError(options.poses_csv + ":" + std::to_string(line_no), "expected index,x,y,theta");
-      poses[index] = Rigid2(theta, x, y);
-    }
+    for (const FramePose& p : ReadPoseTable(options.poses_csv)) poses[p.index] = p.map_from_frame;
   } else {
     if (!capture.HasTruth())
       throw FileError(options.capture, "capture has no poses: pass --poses POSES_CSV");

@@ -22,7 +22,8 @@ struct MicroGpsImage {
 };
 
 // Throws FileError naming the file and line for a missing file, an odd line count, a matrix
-// that is not 9 numbers or not rigid (last row must be 0 0 1).
+// that is not 9 finite numbers or not rigid (last row must be 0 0 1), or a translation beyond
+// kMaxCoordinatePx (core/csv.h).
 std::vector<MicroGpsImage> ReadMicroGpsDatabase(const std::string& path);
 void WriteMicroGpsDatabase(const std::string& path, const std::vector<MicroGpsImage>& images);
 
@@ -58,7 +59,7 @@ Capture ImportMicroGps(const ImportMicroGpsOptions& options);
 struct ExportMicroGpsOptions {
   // Capture folder with poses (ground truth, or poses_csv below).
   std::string capture;
-  // Optional poses.csv (index,x,y,theta) from mapping to use instead of the capture's truth.
+  // Optional poses.csv from mapping (read by ReadPoseTable) to use instead of the capture's truth.
   std::string poses_csv;
   // Optional test session capture to export as a .test list beside the database.
   std::string test_capture;

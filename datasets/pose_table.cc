@@ -2,12 +2,21 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
+#include <map>
 #include <sstream>
 
 #include "core/binary_io.h"
+#include "core/csv.h"
 #include "core/error.h"
 
 namespace mgps {
+namespace {
+
+// Largest frame scale a table may hold (camera 100 x higher than nominal): beyond, corrupt.
+constexpr double kMaxPoseScale = 100.0;
+
+}  // namespace
 
 void WritePoseTable(const std::string& path, const std::vector<FramePose>& poses,
                     const std::vector<std::string>& comment) {
@@ -25,47 +34,25 @@ void WritePoseTable(const std::string& path, const std::vector<FramePose>& poses
 }
 
 std::vector<FramePose> ReadPoseTable(const std::string& path) {
-  std::istringstream in(ReadFileBytes(path));
+  const CsvTable table = CsvTable::Read(path, "index");
+  table.Require({"index", "x", "y", "theta"}, "a pose table needs index,x,y,theta");
   std::vector<FramePose> poses;
-  std::string line;
-  int line_no = 0;
-  bool header = false;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (!line.empty() && line.back() == '\r') line.pop_back();
-    if (line.empty() || line[0] == '#') continue;
-    if (!header) {
-      if (line.rfind("index,x,y,theta", 0) != 0)
-        throw FileError(path, "line " + std::to_string(line_no) +
-                                  ": expected a header starting index,x,y,theta");
-      header = true;
-      continue;
-    }
-    std::vector<std::string> cells;
-    std::stringstream ls(line);
-    std::string cell;
-    while (std::getline(ls, cell, ',')) cells.push_back(cell);
-    if (cells.size() < 4)
-      throw FileError(path, "line " + std::to_string(line_no) + ": fewer than 4 columns");
-    auto number = [&](size_t k, double fallback) {
-      if (k >= cells.size() || cells[k].empty()) return fallback;
-      char* end = nullptr;
-      const double v = std::strtod(cells[k].c_str(), &end);
-      if (*end) throw FileError(path, "line " + std::to_string(line_no) + ": bad number '" +
-                                          cells[k] + "'");
-      return v;
-    };
+  std::map<FrameId, int> seen;  // index -> line
+  for (const CsvRow& row : table.rows()) {
     FramePose p;
-    p.index = static_cast<FrameId>(number(0, 0));
-    p.map_from_frame = Rigid2(number(3, 0), number(1, 0), number(2, 0));
-    p.component = static_cast<int>(number(4, 0));
-    p.region = static_cast<int>(number(5, -1));
-    p.residual = number(6, -1);
-    p.scale = number(7, 1.0);
-    if (!(p.scale > 0)) throw FileError(path, "line " + std::to_string(line_no) + ": scale must be positive");
+    p.index = static_cast<FrameId>(row.Integer("index", 0, std::numeric_limits<FrameId>::max()));
+    p.map_from_frame = Rigid2(row.Number("theta"), row.Coordinate("x"), row.Coordinate("y"));
+    p.component = static_cast<int>(row.Integer("component", -1, std::numeric_limits<int>::max(), 0));
+    p.region = static_cast<int>(row.Integer("region", -1, std::numeric_limits<int>::max(), -1));
+    p.residual = row.Number("residual", -1.0);
+    p.scale = row.Number("scale", 1.0);
+    if (!(p.scale > 0 && p.scale <= kMaxPoseScale))
+      row.Fail("scale " + row.Text("scale") + " is outside (0, " + std::to_string(int(kMaxPoseScale)) + "]");
+    const auto [it, fresh] = seen.emplace(p.index, row.line());
+    if (!fresh)
+      row.Fail("duplicate frame index " + std::to_string(p.index) + " (first at line " + std::to_string(it->second) + ")");
     poses.push_back(p);
   }
-  if (!header) throw FileError(path, "no header line (index,x,y,theta,...)");
   return poses;
 }
 

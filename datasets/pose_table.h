@@ -31,7 +31,11 @@ struct FramePose {
 // Writes atomically; `comment` lines (without '#') go first.
 void WritePoseTable(const std::string& path, const std::vector<FramePose>& poses,
                     const std::vector<std::string>& comment = {});
-// Throws FileError naming the file and line for a missing file or a malformed line.
+// Columns are bound by the header's names (any order; index,x,y,theta required, the others
+// default to 0, -1, -1, 1). Throws FileError naming the file and line for a missing file, a
+// missing column, a row of the wrong width, a non-finite number, |x| or |y| beyond
+// kMaxCoordinatePx, a scale outside (0, 100], a negative or fractional index, or a duplicate
+// index.
 std::vector<FramePose> ReadPoseTable(const std::string& path);
 
 }  // namespace mgps

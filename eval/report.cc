@@ -15,6 +15,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/binary_io.h"
+#include "core/csv.h"
 #include "core/error.h"
 #include "core/log.h"
 #include "core/image_io.h"
@@ -65,41 +66,26 @@ struct Row {
 };
 
 std::vector<Row> ReadEvalRows(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw FileError(path, "no such file (run mgps eval first)");
-  std::string line;
-  std::getline(in, line);
-  const std::vector<std::string> header = SplitCsvLine(line);
-  std::map<std::string, size_t> col;
-  for (size_t i = 0; i < header.size(); ++i) col[header[i]] = i;
-  for (const char* need : {"image", "localized", "x_px", "protocol_pass", "error_px"})
-    if (!col.count(need)) throw FileError(path, std::string("not an eval.csv: no column ") + need);
+  if (!fs::exists(path)) throw FileError(path, "no such file (run mgps eval first)");
+  const CsvTable table = CsvTable::Read(path);
+  table.Require({"image", "localized", "x_px", "protocol_pass", "error_px"}, "not an eval.csv");
   std::vector<Row> rows;
-  int line_no = 1;
-  while (std::getline(in, line)) {
-    ++line_no;
-    if (line.empty()) continue;
-    const std::vector<std::string> c = SplitCsvLine(line);
-    if (c.size() < header.size()) throw FileError(path + ":" + std::to_string(line_no), "short row");
-    auto num = [&](const char* name) {
-      const std::string& v = c[col[name]];
-      return v.empty() ? std::nan("") : std::atof(v.c_str());
-    };
+  for (const CsvRow& c : table.rows()) {
+    auto num = [&](const char* name) { return c.Number(name, std::nan("")); };
     Row r;
-    r.image = c[col["image"]];
-    r.localized = num("localized") == 1;
-    if (r.localized) r.pose = Rigid2(num("theta"), num("x_px"), num("y_px"));
-    r.pass = num("protocol_pass") == 1;
-    r.reason = c[col["protocol_reason"]];
-    const double tx = num("truth_x_px");
-    if (!std::isnan(tx)) {
+    r.image = c.Text("image");
+    r.localized = c.Integer("localized", 0, 1) == 1;
+    if (r.localized) r.pose = Rigid2(c.Number("theta"), c.Coordinate("x_px"), c.Coordinate("y_px"));
+    r.pass = c.Integer("protocol_pass", 0, 1, 0) == 1;
+    r.reason = c.Text("protocol_reason");
+    if (!c.Empty("truth_x_px")) {
       r.has_truth = true;
-      r.truth = Rigid2(num("truth_theta"), tx, num("truth_y_px"));
+      r.truth = Rigid2(c.Number("truth_theta"), c.Coordinate("truth_x_px"), c.Coordinate("truth_y_px"));
     }
     r.error_px = num("error_px");
     r.protocol_dt_px = num("protocol_dt_px");
-    r.truly_correct = num("truly_correct") == 1;
-    r.jump = c[col["coherence"]] == "jump";
+    r.truly_correct = c.Integer("truly_correct", 0, 1, 0) == 1;
+    r.jump = c.Text("coherence") == "jump";
     rows.push_back(r);
   }
   return rows;

@@ -5,6 +5,7 @@
 #include <string>
 #include <vector>
 
+#include "core/csv.h"  // SplitCsvLine
 #include "core/rigid2.h"
 
 namespace mgps {
@@ -26,11 +27,12 @@ struct QueryOutcome {
   StepTimes times_ms;
 };
 
-// Needs at least the columns image, localized, x_px, y_px, theta; t_*_ms, inliers, confidence
-// and reason are read when present. Throws FileError naming the file and line.
+// Needs at least the columns image, localized, x_px, y_px, theta (bound by header name, any
+// order); t_*_ms, inliers, confidence and reason are read when present. Throws FileError naming
+// the file and line for a missing column, a row of the wrong width, localized other than 0 or 1,
+// a non-finite number, a pose of a localized row beyond kMaxCoordinatePx, a negative time or
+// inlier count, or no rows.
 std::vector<QueryOutcome> ReadResultsCsv(const std::string& path);
 
-// Splits one CSV line (double quotes protect commas; "" is a quote).
-std::vector<std::string> SplitCsvLine(const std::string& line);
 
 }  // namespace mgps

@@ -2,6 +2,8 @@
 // files rejected with a message naming the file.
 #include <filesystem>
 #include <fstream>
+#include <functional>
+#include <limits>
 #include <random>
 
 #include <cstring>
@@ -13,6 +15,7 @@
 #include "core/binary_io.h"
 #include "core/error.h"
 #include "core/features.h"
+#include "database/localizer.h"
 #include "database/map_database.h"
 #include "database/pca.h"
 #include "datasets/pose_table.h"
@@ -307,7 +310,162 @@ TEST_F(DatabaseFiles, PosesCsv) {
   WriteFileAtomic(D("bad.csv"), "index,x,y\n0,1,2\n");
   ExpectRejected([&] { ReadPoseTable(D("bad.csv")); }, D("bad.csv"), "theta");
   WriteFileAtomic(D("bad2.csv"), "index,x,y,theta\n0,1,zz,2\n");
-  ExpectRejected([&] { ReadPoseTable(D("bad2.csv")); }, D("bad2.csv"), "line 2");
+  ExpectRejected([&] { ReadPoseTable(D("bad2.csv")); }, D("bad2.csv") + ":2", "bad number 'zz'");
+}
+
+// Hostile but well-formed databases: the checksum is right (the writer framed them), the values
+// are not. Each is written through the library with one bad value injected and must be refused.
+TEST_F(DatabaseFiles, HostileValuesBehindAValidChecksumAreRefused) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const float inf = std::numeric_limits<float>::infinity();
+  struct Case {
+    const char* name;
+    const char* encoding;
+    std::function<void(MapDatabase*)> spoil;
+    const char* message;
+  };
+  const std::vector<Case> cases = {
+      {"basis mean NaN", "float32", [&](MapDatabase* db) { db->basis.mean.at<float>(0, 3) = nan; }, "basis mean"},
+      {"basis component inf", "float32", [&](MapDatabase* db) { db->basis.components.at<float>(1, 2) = inf; },
+       "basis component"},
+      {"basis component huge", "float32", [&](MapDatabase* db) { db->basis.components.at<float>(0, 0) = 1e30f; },
+       "basis component"},
+      {"descriptor NaN", "float32", [&](MapDatabase* db) { db->descriptors.at<float>(5, 1) = nan; }, "descriptor"},
+      {"descriptor huge", "float32", [&](MapDatabase* db) { db->descriptors.at<float>(0, 0) = -1e20f; }, "descriptor"},
+      {"quantization offset NaN", "uint8", [&](MapDatabase* db) { db->quant_offset[2] = nan; }, "quantization offset"},
+      {"quantization step inf", "uint8", [&](MapDatabase* db) { db->quant_step[0] = inf; }, "quantization step"},
+      {"quantization step 0", "uint8", [&](MapDatabase* db) { db->quant_step[1] = 0; }, "quantization step"},
+      {"feature x NaN", "float32", [&](MapDatabase* db) { db->features[3].x = nan; }, "feature 3"},
+      {"feature y 1e8", "float32", [&](MapDatabase* db) { db->features[4].y = 1e8f; }, "feature 4"},
+      {"feature angle inf", "float32", [&](MapDatabase* db) { db->features[0].angle = inf; }, "feature 0"},
+      {"feature scale 0", "float32", [&](MapDatabase* db) { db->features[7].scale = 0; }, "feature 7 has scale"},
+      {"feature scale NaN", "float32", [&](MapDatabase* db) { db->features[7].scale = nan; }, "feature 7 has scale"},
+      {"feature image index", "float32", [&](MapDatabase* db) { db->features[1].image = 3; }, "refers to image 3"},
+      {"image x inf", "float32", [&](MapDatabase* db) { db->images[1].map_from_frame.t.x() = inf; }, "image 1"},
+      {"image y 1e8", "float32", [&](MapDatabase* db) { db->images[2].map_from_frame.t.y() = -1e8; }, "image 2"},
+      {"image theta NaN", "float32", [&](MapDatabase* db) { db->images[0].map_from_frame.theta = nan; }, "image 0"},
+      {"image scale 0", "float32", [&](MapDatabase* db) { db->images[0].map_from_frame.scale = 0; }, "scale"},
+      {"group cut NaN", "float32", [&](MapDatabase* db) { db->group_cuts[1] = nan; }, "scale groups"},
+      {"group cuts decreasing", "float32", [&](MapDatabase* db) { std::swap(db->group_cuts[0], db->group_cuts[2]); },
+       "scale groups"},
+      {"group_begin not monotone", "float32",
+       [&](MapDatabase* db) { std::swap(db->group_begin[1], db->group_begin[3]); }, "scale groups"},
+      {"group_begin short of the features", "float32", [&](MapDatabase* db) { db->group_begin.back() -= 1; },
+       "scale groups"},
+      {"mm_per_px inf", "float32", [&](MapDatabase* db) { db->mm_per_px = inf; }, "mm_per_px"},
+      {"geo anchor NaN", "float32", [&](MapDatabase* db) { db->geo_anchor->latitude_deg = nan; }, "geo anchor"},
+  };
+  const MapDatabase good[2] = {SmallDatabase("float32"), SmallDatabase("uint8")};
+  ASSERT_GE(good[0].group_cuts.size(), 3u);
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.name);
+    MapDatabase db = good[std::string(c.encoding) == "uint8" ? 1 : 0];
+    db.descriptors = db.descriptors.clone();
+    db.basis.mean = db.basis.mean.clone();
+    db.basis.components = db.basis.components.clone();
+    c.spoil(&db);
+    const std::string path = D("hostile.mgpsdb");
+    WriteMapDatabase(path, db);
+    ExpectRejected([&] { ReadMapDatabase(path); }, path, c.message);
+  }
+  // The unspoilt ones still load (the cases above fail for their value, not the set-up).
+  for (const MapDatabase& db : good) {
+    WriteMapDatabase(D("fine.mgpsdb"), db);
+    EXPECT_NO_THROW(ReadMapDatabase(D("fine.mgpsdb")));
+  }
+}
+
+TEST_F(DatabaseFiles, UnknownHeaderFlagsAreRefused) {
+  WriteMapDatabase(D("map.mgpsdb"), SmallDatabase("uint8"));
+  std::string bytes = ReadFileBytes(D("map.mgpsdb"));
+  bytes[12] = 1;  // flags, bytes 12..15 of the header (not covered by the payload checksum)
+  WriteFileAtomic(D("flags.mgpsdb"), bytes);
+  ExpectRejected([&] { ReadMapDatabase(D("flags.mgpsdb")); }, D("flags.mgpsdb"), "unknown header flags");
+  FeatureSet f;
+  f.keypoints.push_back({1, 2, 0.5f, 3, 0.1f});
+  f.descriptors = RandomDescriptors(1, 3);
+  WriteFeatures(D("a.feat"), f);
+  std::string feat = ReadFileBytes(D("a.feat"));
+  feat[15] = static_cast<char>(0x80);
+  WriteFileAtomic(D("flags.feat"), feat);
+  ExpectRejected([&] { ReadFeatures(D("flags.feat")); }, D("flags.feat"), "unknown header flags");
+}
+
+TEST_F(DatabaseFiles, FeatFilesWithHostileKeypointsAreRefused) {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const std::vector<std::pair<Keypoint, const char*>> cases = {
+      {{1, 2, 0.5f, 0.0f, 0.1f}, "scale"},   {{1, 2, 0.5f, -3.0f, 0.1f}, "scale"},
+      {{nan, 2, 0.5f, 3.0f, 0.1f}, "non-finite"}, {{1, 2, 0.5f, nan, 0.1f}, "non-finite"},
+      {{1.5e7f, 2, 0.5f, 3.0f, 0.1f}, "beyond"}, {{1, -2e7f, 0.5f, 3.0f, 0.1f}, "beyond"},
+  };
+  for (const auto& [bad, message] : cases) {
+    FeatureSet f;
+    f.keypoints = {{10, 20, 0.1f, 4, 0.2f}, bad};
+    f.descriptors = RandomDescriptors(2, 4);
+    WriteFeatures(D("bad.feat"), f);
+    ExpectRejected([&] { ReadFeatures(D("bad.feat")); }, D("bad.feat"), message);
+    ExpectRejected([&] { ReadFeatures(D("bad.feat")); }, D("bad.feat"), "keypoint 1");
+  }
+  // A float32 descriptor holding NaN.
+  FeatureSet f;
+  f.keypoints = {{10, 20, 0.1f, 4, 0.2f}};
+  f.descriptors = RandomDescriptors(1, 5);
+  f.descriptors.at<float>(0, 0) = -1.0f;  // forces the float32 encoding
+  f.descriptors.at<float>(0, 7) = nan;
+  WriteFeatures(D("nan.feat"), f);
+  ExpectRejected([&] { ReadFeatures(D("nan.feat")); }, D("nan.feat"), "non-finite descriptor");
+  // The empty set the extractor gives for a blank frame stays readable.
+  FeatureSet empty;
+  empty.descriptors = cv::Mat(0, 128, CV_32F);
+  WriteFeatures(D("empty.feat"), empty);
+  EXPECT_EQ(ReadFeatures(D("empty.feat")).size(), 0u);
+}
+
+TEST(LocateOptions, CellSizeIsBounded) {
+  LocateOptions o;
+  EXPECT_TRUE(o.Check());
+  for (double cell : {1e-300, 0.5, 0.0, -50.0, 1e7, std::numeric_limits<double>::quiet_NaN(),
+                      std::numeric_limits<double>::infinity()}) {
+    o.cell_px = cell;
+    EXPECT_FALSE(o.Check()) << cell;
+  }
+  o.cell_px = 1;
+  EXPECT_TRUE(o.Check());
+}
+
+// poses.csv binds columns by name and refuses values no mapping produces, naming file and line.
+TEST_F(DatabaseFiles, PosesCsvByNameAndHostileValues) {
+  WriteFileAtomic(D("reordered.csv"), "# a comment\ny,theta,index,x,scale\n2.5,0.1,7,1.5,1.01\n");
+  const std::vector<FramePose> p = ReadPoseTable(D("reordered.csv"));
+  ASSERT_EQ(p.size(), 1u);
+  EXPECT_EQ(p[0].index, 7);
+  EXPECT_DOUBLE_EQ(p[0].map_from_frame.t.x(), 1.5);
+  EXPECT_DOUBLE_EQ(p[0].map_from_frame.t.y(), 2.5);
+  EXPECT_DOUBLE_EQ(p[0].map_from_frame.theta, 0.1);
+  EXPECT_DOUBLE_EQ(p[0].scale, 1.01);
+  EXPECT_EQ(p[0].region, -1);
+  const std::string header = "index,x,y,theta,component,region,residual,scale\n";
+  const std::string good = "0,1,2,0.1,0,-1,0.5,1\n";
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"index,x,theta\n0,1,2\n", "no column 'y'"},
+      {header + good + "1,nan,2,0.1,0,-1,0.5,1\n", ":3"},
+      {header + good + "1,1,2,inf,0,-1,0.5,1\n", "non-finite"},
+      {header + good + "1,1e8,2,0.1,0,-1,0.5,1\n", "beyond"},
+      {header + good + "1,1,2,0.1,0,-1,0.5,0\n", "scale"},
+      {header + good + "1,1,2,0.1,0,-1,0.5,-1\n", "scale"},
+      {header + good + "0,5,6,0.1,0,-1,0.5,1\n", "duplicate frame index 0 (first at line 2)"},
+      {header + good + "1.5,5,6,0.1,0,-1,0.5,1\n", "whole number"},
+      {header + good + "-4,5,6,0.1,0,-1,0.5,1\n", "outside"},
+      {header + good + "1,5,6,0.1,0,-1,0.5\n", "expected 8 fields"},
+  };
+  for (const auto& [text, message] : cases) {
+    SCOPED_TRACE(text);
+    WriteFileAtomic(D("bad.csv"), text);
+    ExpectRejected([&] { ReadPoseTable(D("bad.csv")); }, D("bad.csv"), message);
+  }
+  // Every bad value above is on line 3, and the message says so.
+  WriteFileAtomic(D("bad.csv"), header + good + "1,1e8,2,0.1,0,-1,0.5,1\n");
+  ExpectRejected([&] { ReadPoseTable(D("bad.csv")); }, D("bad.csv") + ":3", "x");
 }
 
 }  // namespace

@@ -185,6 +185,72 @@ TEST_F(CaptureFiles, BadCapturesAreRejectedWithTheFileNamed) {
   ExpectFileError(c.dir, "bad camera");
 }
 
+// frames.csv binds its columns by the header's names: a reordered header is read right, a
+// missing required column is refused, and values no capture holds are refused with file:line.
+TEST_F(CaptureFiles, FramesCsvColumnsByNameAndHostileValues) {
+  const Capture c = MakeCapture(dir_ / "cap", 2);
+  const fs::path csv = dir_ / "cap" / "frames.csv";
+  // gt_x and gt_y swapped (and index moved): the header says so, the values follow it.
+  std::ofstream(csv) << "file,index,timestamp_us,gt_y,gt_x,gt_theta,gt_scale,motion_blur_px\n"
+                     << "frames/f0.png,0,100,-7.5,12.25,0.3,1.02,1.5\n"
+                     << "frames/f1.png,1,200,8,-9,0,1,\n";
+  const Capture r = ReadCapture(c.dir);
+  ASSERT_EQ(r.frames.size(), 2u);
+  EXPECT_EQ(r.frames[0].index, 0);
+  EXPECT_EQ(r.frames[0].timestamp_us, 100);
+  EXPECT_DOUBLE_EQ(r.frames[0].truth_map_from_frame.t.x(), 12.25);
+  EXPECT_DOUBLE_EQ(r.frames[0].truth_map_from_frame.t.y(), -7.5);
+  EXPECT_DOUBLE_EQ(r.frames[0].truth_scale, 1.02);
+  EXPECT_DOUBLE_EQ(r.frames[0].conditions.motion_blur_px, 1.5);
+  EXPECT_TRUE(std::isnan(r.frames[1].conditions.motion_blur_px));  // optional, empty
+  EXPECT_TRUE(std::isnan(r.frames[0].conditions.tilt_deg));        // optional, absent
+  EXPECT_DOUBLE_EQ(r.frames[1].truth_map_from_frame.t.x(), -9.0);
+
+  const std::string header = "index,file,timestamp_us,gt_x,gt_y,gt_theta,gt_scale,occluded\n";
+  const std::string good = "0,frames/f0.png,0,1,2,0.1,1,\n";
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"index,timestamp_us,gt_x,gt_y,gt_theta\n0,0,1,2,0.1\n", "no column 'file'"},
+      {"index,file,gt_x,gt_y,gt_theta\n0,frames/f0.png,1,2,0.1\n", "no column 'timestamp_us'"},
+      {"index,file,timestamp_us,gt_x,gt_theta\n0,frames/f0.png,0,1,0.1\n", "no column 'gt_y'"},
+      {header + good + "1,frames/f1.png,5,nan,2,0.1,1,\n", "frames.csv:3"},
+      {header + good + "1,frames/f1.png,5,nan,2,0.1,1,\n", "gt_x"},
+      {header + good + "1,frames/f1.png,5,1,inf,0.1,1,\n", "non-finite"},
+      {header + good + "1,frames/f1.png,5,1e8,2,0.1,1,\n", "beyond"},
+      {header + good + "1,frames/f1.png,5,1,-1e8,0.1,1,\n", "frames.csv:3"},
+      {header + good + "1,frames/f1.png,5,1,2,0.1,0,\n", "gt_scale"},
+      {header + good + "1,frames/f1.png,5,1,2,0.1,-2,\n", "gt_scale"},
+      {header + good + "1,frames/f1.png,5,1,2,0.1,nan,\n", "frames.csv:3"},
+      {header + good + "0,frames/f1.png,5,1,2,0.1,1,\n", "duplicate frame index 0 (first at line 2)"},
+      {header + good + "0,frames/f1.png,5,1,2,0.1,1,\n", "frames.csv:3"},
+      {header + good + "1e12,frames/f1.png,5,1,2,0.1,1,\n", "outside"},
+      {header + good + "1,frames/f1.png,5,1,2,0.1,1\n", "expected 8 fields"},
+      {header + good + "1,frames/f1.png,5,1,2,0.1,1,2\n", "occluded"},
+  };
+  for (const auto& [text, message] : cases) {
+    SCOPED_TRACE(text);
+    std::ofstream(csv) << text;
+    ExpectFileError(c.dir, message);
+  }
+}
+
+TEST_F(CaptureFiles, MicroGpsDatabaseRejectsHostileValuesWithTheLine) {
+  const std::string path = (dir_ / "database.txt").string();
+  const std::string good = "database/a.pgm\n1 0 5 0 1 6 0 0 1\n\n";
+  for (const char* bad : {"1 0 nan 0 1 6 0 0 1", "1 0 5 0 1 inf 0 0 1", "1 0 1e8 0 1 6 0 0 1",
+                                 "1 0 5 0 1 -2e7 0 0 1", "1 0 5 0 1 6x 0 0 1"}) {
+    SCOPED_TRACE(bad);
+    std::ofstream(path) << good << "database/b.pgm\n" << bad << "\n";
+    try {
+      ReadMicroGpsDatabase(path);
+      ADD_FAILURE() << "accepted " << bad;
+    } catch (const FileError& e) {
+      EXPECT_NE(std::string(e.what()).find(path + ":5"), std::string::npos) << e.what();
+    }
+  }
+  std::ofstream(path) << good;
+  EXPECT_EQ(ReadMicroGpsDatabase(path).size(), 1u);
+}
+
 TEST_F(CaptureFiles, MicroGpsDatabaseRoundTrip) {
   std::vector<MicroGpsImage> images;
   for (int i = 0; i < 5; ++i)

@@ -354,6 +354,49 @@ TEST(Results, ReadsLocateCsvByColumnName) {
   fs::remove(path);
 }
 
+// results.csv: columns by name (a reordered header is read right), required columns, and values
+// no locate run writes refused with the file and line.
+TEST(Results, RefusesMissingColumnsAndHostileValuesWithTheLine) {
+  const std::string path = (fs::temp_directory_path() / ("mgps_results_bad_" + std::to_string(::getpid()) + ".csv")).string();
+  {
+    std::ofstream out(path);
+    out << "y_px,theta,localized,image,x_px,inliers\n" << "-3,0.25,1,q.png,10.5,12\n";
+  }
+  const std::vector<QueryOutcome> r = ReadResultsCsv(path);
+  ASSERT_EQ(r.size(), 1u);
+  EXPECT_EQ(r[0].image, "q.png");
+  EXPECT_DOUBLE_EQ(r[0].map_from_frame.t.x(), 10.5);
+  EXPECT_DOUBLE_EQ(r[0].map_from_frame.t.y(), -3.0);
+  EXPECT_DOUBLE_EQ(r[0].map_from_frame.theta, 0.25);
+  EXPECT_EQ(r[0].inliers, 12);
+  const std::string header = "image,localized,x_px,y_px,theta,t_total_ms\n";
+  const std::string good = "a.png,1,1,2,0.1,5\n";
+  const std::vector<std::pair<std::string, std::string>> cases = {
+      {"image,localized,x_px,theta\na.png,1,1,0.1\n", "no column 'y_px'"},
+      {header + good + "b.png,1,nan,2,0.1,5\n", ":3"},
+      {header + good + "b.png,1,1,2,inf,5\n", "non-finite"},
+      {header + good + "b.png,1,1e8,2,0.1,5\n", "beyond"},
+      {header + good + "b.png,2,1,2,0.1,5\n", "localized"},
+      {header + good + "b.png,1,1,2,0.1,-5\n", "negative time"},
+      {header + good + "b.png,1,1,2,0.1\n", "expected 6 fields"},
+  };
+  for (const auto& [text, message] : cases) {
+    SCOPED_TRACE(text);
+    { std::ofstream(path) << text; }
+    try {
+      ReadResultsCsv(path);
+      ADD_FAILURE() << "accepted";
+    } catch (const FileError& e) {
+      EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find(message), std::string::npos) << e.what();
+    }
+  }
+  // A query that was not localized may leave its pose empty.
+  { std::ofstream(path) << header << "b.png,0,,,,5\n"; }
+  EXPECT_FALSE(ReadResultsCsv(path)[0].localized);
+  fs::remove(path);
+}
+
 TEST(Outputs, EvalAndReportRefuseToWriteOverAnInput) {
   const fs::path dir = fs::temp_directory_path() / ("mgps_eval_outputs_" + std::to_string(::getpid()));
   fs::remove_all(dir);

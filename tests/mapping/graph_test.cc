@@ -116,7 +116,7 @@ TEST(PoseTable, RoundTripsAndNamesTheBadLine) {
     ReadPoseTable(path);
     FAIL();
   } catch (const FileError& e) {
-    EXPECT_NE(std::string(e.what()).find("line 2"), std::string::npos);
+    EXPECT_NE(std::string(e.what()).find("poses.csv:2"), std::string::npos);
   }
 }
 
