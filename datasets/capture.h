@@ -113,10 +113,13 @@ struct Capture {
 };
 
 // Reads capture.json and frames.csv. frames.csv columns are bound by the names of its header
-// line (a file without one is read in the order of the writer's columns); columns it does not
-// know are ignored. Throws FileError naming the file and line for a missing folder or file,
-// malformed JSON or CSV, a header without index/file/timestamp_us, bad camera values, no
-// frames, duplicate indices, or frame images that do not exist.
+// line (CsvTable, core/csv.h; a file without one is read in the order of the writer's columns);
+// columns it does not know are ignored, the condition columns are optional. Throws FileError
+// naming the file and line for a missing folder or file, malformed JSON or CSV, a header without
+// index/file/timestamp_us or with only part of gt_x/gt_y/gt_theta, a row of the wrong width,
+// NaN or infinite values, gt_x/gt_y beyond kMaxCoordinatePx, gt_scale outside (0, 100],
+// occluded outside [0, 1], a negative or fractional index, bad camera values, no frames,
+// duplicate indices, or frame images that do not exist.
 Capture ReadCapture(const std::string& dir);
 
 // The folder and its index files (capture.json, frames.csv): what a stage that reads a capture
