@@ -219,7 +219,9 @@ FeatureSet ReadFeatures(const std::string& path) {
   r.Get<uint32_t>();
   if (encoding != kEncodingFloat && encoding != kEncodingUint8)
     throw FileError(path, "unknown descriptor encoding " + std::to_string(encoding));
-  if (dim == 0 || dim > 4096) throw FileError(path, "bad descriptor dimension " + std::to_string(dim));
+  // dim 0 only for an empty set: WriteFeatures writes it for a FeatureSet without descriptors.
+  if ((dim == 0 && n != 0) || dim > 4096)
+    throw FileError(path, "bad descriptor dimension " + std::to_string(dim));
   const uint64_t value_size = encoding == kEncodingUint8 ? 1 : 4;
   const uint64_t expected = uint64_t(n) * (5 * sizeof(float) + dim * value_size);
   if (expected != r.remaining())

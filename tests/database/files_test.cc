@@ -419,6 +419,16 @@ TEST_F(DatabaseFiles, FeatFilesWithHostileKeypointsAreRefused) {
   empty.descriptors = cv::Mat(0, 128, CV_32F);
   WriteFeatures(D("empty.feat"), empty);
   EXPECT_EQ(ReadFeatures(D("empty.feat")).size(), 0u);
+  // So does a set without any descriptor matrix (the writer stores dim 0) ...
+  WriteFeatures(D("bare.feat"), FeatureSet());
+  EXPECT_EQ(ReadFeatures(D("bare.feat")).size(), 0u);
+  // ... but dim 0 with keypoints is no feature file.
+  std::string bytes = ReadFileBytes(D("bare.feat"));
+  std::string payload = bytes.substr(kBinaryHeaderSize);
+  payload[0] = 1;  // n = 1, dim stays 0
+  payload += std::string(20, '\0');
+  WriteBinaryFile(D("dim0.feat"), "MGPSFEAT", 1, payload);
+  ExpectRejected([&] { ReadFeatures(D("dim0.feat")); }, D("dim0.feat"), "bad descriptor dimension 0");
 }
 
 TEST(LocateOptions, CellSizeIsBounded) {
