@@ -199,6 +199,17 @@ void WriteFeatures(const std::string& path, const FeatureSet& features) {
   WriteBinaryFile(path, kFeatMagic, kFeatVersion, w.bytes());
 }
 
+std::string KeypointProblem(const Keypoint& k) {
+  if (!std::isfinite(k.x) || !std::isfinite(k.y) || !std::isfinite(k.angle) || !std::isfinite(k.scale) ||
+      !std::isfinite(k.response))
+    return "non-finite keypoint value";
+  if (std::abs(k.x) > kMaxCoordinatePx || std::abs(k.y) > kMaxCoordinatePx)
+    return "coordinates (" + std::to_string(k.x) + ", " + std::to_string(k.y) + ") beyond " +
+           std::to_string(static_cast<long long>(kMaxCoordinatePx)) + " px";
+  if (!(k.scale > 0)) return "scale " + std::to_string(k.scale) + " is not positive";
+  return "";
+}
+
 FeatureSet ReadFeatures(const std::string& path) {
   const std::string payload = ReadBinaryFile(path, kFeatMagic, kFeatVersion, kFeatVersion);
   ByteReader r(path, payload.data(), payload.size());
@@ -208,7 +219,9 @@ FeatureSet ReadFeatures(const std::string& path) {
   r.Get<uint32_t>();
   if (encoding != kEncodingFloat && encoding != kEncodingUint8)
     throw FileError(path, "unknown descriptor encoding " + std::to_string(encoding));
-  if (dim == 0 || dim > 4096) throw FileError(path, "bad descriptor dimension " + std::to_string(dim));
+  // dim 0 only for an empty set: WriteFeatures writes it for a FeatureSet without descriptors.
+  if ((dim == 0 && n != 0) || dim > 4096)
+    throw FileError(path, "bad descriptor dimension " + std::to_string(dim));
   const uint64_t value_size = encoding == kEncodingUint8 ? 1 : 4;
   const uint64_t expected = uint64_t(n) * (5 * sizeof(float) + dim * value_size);
   if (expected != r.remaining())
@@ -222,9 +235,9 @@ FeatureSet ReadFeatures(const std::string& path) {
     k.angle = r.Get<float>();
     k.scale = r.Get<float>();
     k.response = r.Get<float>();
-    if (!std::isfinite(k.x) || !std::isfinite(k.y) || !std::isfinite(k.angle) ||
-        !std::isfinite(k.scale))
-      throw FileError(path, "non-finite keypoint value");
+    const std::string problem = KeypointProblem(k);
+    if (!problem.empty())
+      throw FileError(path, "keypoint " + std::to_string(&k - out.keypoints.data()) + ": " + problem);
   }
   out.descriptors.create(static_cast<int>(n), static_cast<int>(dim), CV_32F);
   std::vector<uint8_t> q(dim);
@@ -235,6 +248,9 @@ FeatureSet ReadFeatures(const std::string& path) {
       for (uint32_t c = 0; c < dim; ++c) row[c] = q[c] / kUint8Scale;
     } else {
       r.GetBytes(row, dim * sizeof(float));
+      for (uint32_t c = 0; c < dim; ++c)
+        if (!std::isfinite(row[c]))
+          throw FileError(path, "keypoint " + std::to_string(i) + ": non-finite descriptor value");
     }
   }
   if (encoding == kEncodingUint8) NormalizeRows(&out.descriptors);
