@@ -26,10 +26,11 @@ struct BundleOptions {
   // Prior log(scale) = 0 per node, as a fraction of the stiffness its own correspondences give
   // its scale (sum of |p - their centroid|^2). The scale gauge is the constant node (scale 1),
   // and each part is rescaled afterwards so that its scales have geometric mean 1. Too weak a
-  // prior lets a long strip bend through small per-frame scale errors: 3e-3 took the ATE of a
-  // 1,102-frame 3 m sweep from 1.25 to 0.64 px RMSE and of 1 m wood from 1.79 to 0.46 px, and
-  // cost 0.02 px on a 1280x1024 granite map (docs/mapping.md).
-  double scale_prior = 3e-3;
+  // prior lets a long strip bend through small per-frame scale errors, too strong a one keeps
+  // a real height jitter out: 1e-3 took the ATE of a 1,102-frame 3 m sweep of 640x480 frames
+  // from 1.25 to 0.62 px RMSE and of 1 m wood from 1.79 to 0.55 px, and cost 0.03 px on the
+  // 1280x1024 demo map (docs/mapping.md).
+  double scale_prior = 1e-3;
   // Robust loss on each correspondence residual: cauchy, huber or none.
   std::string loss = "cauchy";
   // Scale of the robust loss, px (residuals below it count fully).
