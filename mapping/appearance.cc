@@ -35,23 +35,16 @@ std::vector<int> SequencePieces(const Capture& capture, const std::vector<FrameP
   for (const FrameRecord& f : capture.frames) frames.push_back(f.index);
   std::vector<const FramePair*> edges;
   for (const FramePair& p : pairs) edges.push_back(&p);
-  // The graph's components (largest first); each frame without an edge is a piece after them.
-  const MatchGraph graph = MatchGraph::Build(frames, edges);
-  std::vector<int> piece = graph.component;
-  int next = graph.num_components;
-  for (int& c : piece)
-    if (c < 0) c = next++;
-  if (count) *count = next;
-  return piece;
+  return TwoEdgeConnectedPieces(MatchGraph::Build(frames, edges), /*bridges=*/{}, count);
 }
 
 AppearanceCandidates FindAppearanceCandidates(const Capture& capture, const FeatureLoader& load,
-                                              const std::vector<FramePair>& sequential,
+                                              const std::vector<int>& piece, int pieces,
                                               const std::vector<std::pair<FrameId, FrameId>>& existing,
                                               const AppearanceOptions& options, int threads,
                                               const ProgressCallback& progress) {
   AppearanceCandidates out;
-  const std::vector<int> piece = SequencePieces(capture, sequential, &out.pieces);
+  out.pieces = pieces;
   if (!options.enabled || out.pieces < 2) return out;
   const int w = capture.info.camera.width, h = capture.info.camera.height;
   const size_t n = capture.frames.size();

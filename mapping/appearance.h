@@ -1,13 +1,13 @@
-// Loop-closure candidates by appearance: the localizer as a place recogniser. Where the sweep
-// broke (a gap, a smooth patch, a dropped frame), the chained poses of the pieces after the
-// break are wrong, so candidates from predicted footprint overlap (loop_closure.h) cannot join
-// them. Here every frame goes into an in-memory localization database, each at a place of its
-// own (images never overlap there, so a query's pose names one frame and its offset in it);
-// each frame outside the largest connected piece of the sequence is localized against the
+// Loop-closure candidates by appearance: the localizer as a place recogniser. Where the graph
+// broke (a gap, a smooth patch, a dropped frame) or hangs by a bridge, the chained poses of the
+// pieces after the break may be wrong, so candidates from predicted footprint overlap
+// (loop_closure.h) cannot join them. Here every frame goes into an in-memory localization
+// database, each at a place of its own (images never overlap there, so a query's pose names one
+// frame and its offset in it); each frame outside the largest piece is localized against the
 // frames of the other pieces. A localized frame proposes a pair with the frame holding most of
 // its inliers, and the pose gives the predicted transform; full matching verifies it as any
 // loop candidate (CloseLoops). The cost is one localization per frame outside the largest
-// piece: nothing when the sweep held together, near-linear in the frames otherwise.
+// piece: nothing when the graph held together, near-linear in the frames otherwise.
 #pragma once
 
 #include <string>
@@ -40,7 +40,7 @@ struct AppearanceOptions {
 
 struct AppearanceCandidates {
   std::vector<LoopCandidate> candidates;
-  // Connected pieces of the sequential match graph (unmatched frames count as pieces).
+  // Pieces of the frames (unmatched frames count as pieces).
   int pieces = 0;
   // Frames localized against the other pieces, and those localized.
   size_t queries = 0;
@@ -52,10 +52,11 @@ struct AppearanceCandidates {
 // pair as a piece of its own.
 std::vector<int> SequencePieces(const Capture& capture, const std::vector<FramePair>& pairs, int* count = nullptr);
 
-// Candidates for pairs that join pieces (pairs in `existing` are skipped). load(k) gives the
-// features of capture.frames[k].
+// Candidates for pairs that join pieces: piece[k] is the piece of capture.frames[k] (0 = the
+// largest; SequencePieces or TwoEdgeConnectedPieces), `pieces` their number. Pairs in
+// `existing` are skipped. load(k) gives the features of capture.frames[k].
 AppearanceCandidates FindAppearanceCandidates(const Capture& capture, const FeatureLoader& load,
-                                              const std::vector<FramePair>& sequential,
+                                              const std::vector<int>& piece, int pieces,
                                               const std::vector<std::pair<FrameId, FrameId>>& existing,
                                               const AppearanceOptions& options, int threads,
                                               const ProgressCallback& progress = nullptr);

@@ -5,12 +5,14 @@
 #include <chrono>
 #include <cmath>
 #include <iostream>
+#include <map>
 #include <set>
 
 #include <opencv2/core/utility.hpp>
 
 #include "core/error.h"
 #include "core/parallel.h"
+#include "mapping/match_graph.h"
 #include "mapping/match_stage.h"
 
 namespace mgps {
@@ -111,6 +113,149 @@ std::vector<LoopCandidate> FindLoopCandidates(const std::vector<FramePose>& pose
   return out;
 }
 
+BridgeCheck CheckBridges(const Capture& capture, const std::vector<const FramePair*>& base,
+                         const std::vector<const FramePair*>& joining, int width, int height,
+                         double max_deviation_px, double max_deviation_rad) {
+  BridgeCheck out;
+  std::vector<FrameId> frames;
+  for (const FrameRecord& f : capture.frames) frames.push_back(f.index);
+  const MatchGraph graph = MatchGraph::Build(frames, base);
+  const std::vector<size_t> bridges = FindBridges(graph);
+  int pieces = 0;
+  const std::vector<int> piece = TwoEdgeConnectedPieces(graph, bridges, &pieces);
+  std::unordered_map<FrameId, FramePose> pose = PoseMap(ChainPoses(graph));
+  const Eigen::Vector2d c((width - 1) * 0.5, (height - 1) * 0.5);
+
+  // The bridge tree: pieces joined by the bridges (a forest, one tree per component), rooted,
+  // with entry / exit times so that "piece p lies below piece q" is a comparison.
+  std::vector<std::vector<std::pair<int, size_t>>> tree(pieces);  // (other piece, bridge)
+  for (size_t b : bridges) {
+    const int pi = piece[graph.node_of.at(graph.edges[b]->i)], pj = piece[graph.node_of.at(graph.edges[b]->j)];
+    tree[pi].emplace_back(pj, b);
+    tree[pj].emplace_back(pi, b);
+  }
+  std::vector<int> parent(pieces, -1), depth(pieces, -1), enter(pieces, 0), leave(pieces, 0);
+  std::vector<size_t> up(pieces, 0);  // the bridge to the parent
+  int clock = 0;
+  for (int root = 0; root < pieces; ++root) {
+    if (depth[root] >= 0) continue;
+    depth[root] = 0;
+    std::vector<std::pair<int, size_t>> stack{{root, 0}};
+    enter[root] = clock++;
+    while (!stack.empty()) {
+      auto& [p, next] = stack.back();
+      if (next < tree[p].size()) {
+        const auto [q, b] = tree[p][next++];
+        if (depth[q] >= 0) continue;
+        depth[q] = depth[p] + 1;
+        parent[q] = p;
+        up[q] = b;
+        enter[q] = clock++;
+        stack.push_back({q, 0});
+      } else {
+        leave[p] = clock;
+        stack.pop_back();
+      }
+    }
+  }
+  // Whether piece p lies in the subtree of piece q.
+  auto below = [&](int p, int q) { return enter[q] <= enter[p] && enter[p] < leave[q]; };
+
+  // Each joining pair within one component of `base`: the bridges on its path.
+  struct Joining {
+    size_t index;
+    std::vector<size_t> path;
+  };
+  std::vector<Joining> judged;
+  for (size_t q = 0; q < joining.size(); ++q) {
+    const FramePair& p = *joining[q];
+    auto ni = graph.node_of.find(p.i), nj = graph.node_of.find(p.j);
+    if (ni == graph.node_of.end() || nj == graph.node_of.end()) continue;
+    if (graph.component[ni->second] < 0 || graph.component[ni->second] != graph.component[nj->second]) continue;
+    int x = piece[ni->second], y = piece[nj->second];
+    Joining j{q, {}};
+    while (x != y) {
+      if (depth[x] < depth[y]) std::swap(x, y);
+      j.path.push_back(up[x]);
+      x = parent[x];
+    }
+    if (!j.path.empty()) judged.push_back(std::move(j));
+  }
+  // The side of bridge b that holds its frame j: the pieces below the deeper end.
+  auto on_side_j = [&](size_t b, int p) {
+    const int pi = piece[graph.node_of.at(graph.edges[b]->i)], pj = piece[graph.node_of.at(graph.edges[b]->j)];
+    const int child = depth[pi] > depth[pj] ? pi : pj;
+    return below(p, child) == (child == pj);
+  };
+  auto piece_of = [&](FrameId f) { return piece[graph.node_of.at(f)]; };
+  // The move of bridge b's side j that makes a joining pair hold (identity when it agrees).
+  auto correction = [&](size_t b, const FramePair& p) {
+    const bool forward = !on_side_j(b, piece_of(p.i));
+    const FrameId x = forward ? p.i : p.j, y = forward ? p.j : p.i;
+    const Rigid2 y_from_x = forward ? p.j_from_i : p.j_from_i.Inverse();
+    return pose.at(x).map_from_frame * y_from_x.Inverse() * pose.at(y).map_from_frame.Inverse();
+  };
+  auto same = [&](const Rigid2& m1, const Rigid2& m2, const Eigen::Vector2d& at) {
+    return (m1 * at - m2 * at).norm() <= max_deviation_px && AngleDistance(m1.theta, m2.theta) <= max_deviation_rad;
+  };
+  auto agrees = [&](const FramePair& p) {
+    const Rigid2 chained = pose.at(p.j).map_from_frame.Inverse() * pose.at(p.i).map_from_frame;
+    return (p.j_from_i * c - chained * c).norm() <= max_deviation_px &&
+           AngleDistance(p.j_from_i.theta, chained.theta) <= max_deviation_rad;
+  };
+
+  // Overrule, one at a time, the bridge that the most pairs agree against beyond those that
+  // agree with it; move its side j where they put it, and judge again.
+  std::set<size_t> overruled;
+  std::set<size_t> checked;
+  for (;;) {
+    std::map<size_t, std::vector<size_t>> crossing;  // bridge -> positions in `judged`
+    for (size_t k = 0; k < judged.size(); ++k)
+      for (size_t b : judged[k].path)
+        if (!overruled.count(b)) crossing[b].push_back(k);
+    size_t best = 0;
+    long best_margin = 0;
+    Rigid2 best_move;
+    for (const auto& [b, list] : crossing) {
+      checked.insert(b);
+      const Eigen::Vector2d at_j = pose.at(graph.edges[b]->j).map_from_frame * c;
+      // Votes weigh by inliers: a pair of 15 on a repeated pattern counts less than one of 55.
+      long support = graph.edges[b]->inliers();
+      std::vector<std::pair<size_t, Rigid2>> against;
+      for (size_t k : list) {
+        const FramePair& p = *joining[judged[k].index];
+        if (agrees(p)) support += p.inliers();
+        else against.emplace_back(k, correction(b, p));
+      }
+      for (const auto& seed : against) {
+        long rival = 0;
+        for (const auto& e : against)
+          if (same(e.second, seed.second, at_j)) rival += joining[judged[e.first].index]->inliers();
+        const long margin = rival - support;
+        // Bridges in a chain share their crossing pairs; of those with the same lead the weakest goes.
+        const bool better = margin > best_margin ||
+                            (margin == best_margin && margin > 0 && graph.edges[b]->inliers() < graph.edges[best]->inliers());
+        if (better) best = b, best_margin = margin, best_move = seed.second;
+      }
+    }
+    if (best_margin <= 0) break;
+    overruled.insert(best);
+    out.overruled.emplace_back(graph.edges[best]->i, graph.edges[best]->j);
+    for (auto& [f, fp] : pose) {
+      auto n = graph.node_of.find(f);
+      if (n != graph.node_of.end() && graph.component[n->second] >= 0 && on_side_j(best, piece[n->second]) &&
+          graph.component[n->second] == graph.component[graph.node_of.at(graph.edges[best]->j)])
+        fp.map_from_frame = best_move * fp.map_from_frame;
+    }
+  }
+  out.checked = checked.size();
+  // What still disagrees with the poses, as the overruled bridges left them, goes.
+  for (const Joining& j : judged)
+    if (!agrees(*joining[j.index])) out.rejected.push_back(j.index);
+  std::sort(out.rejected.begin(), out.rejected.end());
+  return out;
+}
+
 LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
                            const std::vector<FramePose>& poses, const PairsFile& sequential,
                            const LoopStageOptions& options, const ProgressCallback& progress) {
@@ -125,23 +270,13 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
   for (const FramePair& p : sequential.pairs) existing.emplace_back(p.i, p.j);
   std::vector<LoopCandidate> candidates =
       FindLoopCandidates(poses, w, h, position, existing, options.candidates);
-  // Where the sequence fell apart, candidates by appearance join the pieces.
   for (const LoopCandidate& c : candidates) existing.emplace_back(c.i, c.j);
-  const AppearanceCandidates by_appearance = FindAppearanceCandidates(
-      capture, [&](size_t k) { return LoadFrameFeatures(work_dir, capture.frames[k]); }, sequential.pairs,
-      existing, options.appearance, options.threads);
-  const size_t geometric = candidates.size();
-  candidates.insert(candidates.end(), by_appearance.candidates.begin(), by_appearance.candidates.end());
 
   LoopStageResult result;
   result.loops.kind = PairKind::kLoop;
-  result.appearance_candidates = by_appearance.candidates.size();
-  result.pieces = by_appearance.pieces;
-  result.appearance_queries = by_appearance.queries;
-  result.appearance_localized = by_appearance.localized;
   const Eigen::Vector2d c((w - 1) * 0.5, (h - 1) * 0.5);
   // Matches each candidate and checks it against its prediction; adds the verified ones.
-  auto verify = [&](const std::vector<LoopCandidate>& cands, size_t first_by_appearance) {
+  auto verify = [&](const std::vector<LoopCandidate>& cands) {
     std::vector<std::optional<FramePair>> verified(cands.size());
     std::atomic<size_t> done{0};
     const int cv_threads = cv::getNumThreads();
@@ -169,7 +304,6 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
     size_t added = 0;
     for (size_t k = 0; k < cands.size(); ++k) {
       if (verified[k]) {
-        result.appearance_verified += k >= first_by_appearance;
         result.loops.pairs.push_back(std::move(*verified[k]));
         ++added;
       } else {
@@ -179,19 +313,73 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
     result.candidates += cands.size();
     return added;
   };
-  size_t added = verify(candidates, geometric);
+  // The sequential pairs that still stand (a bridge check may overrule some).
+  std::set<std::pair<FrameId, FrameId>> overruled;
+  auto standing = [&]() {
+    std::vector<const FramePair*> all;
+    for (const FramePair& p : sequential.pairs)
+      if (!overruled.count({p.i, p.j})) all.push_back(&p);
+    for (const FramePair& p : result.loops.pairs) all.push_back(&p);
+    return all;
+  };
+  size_t added = verify(candidates);
+
+  // Where the graph falls apart or hangs by a bridge (a gap, a smooth patch, a dropped frame, a
+  // pair on a repeated pattern), candidates by appearance join the pieces that hold together.
+  const std::vector<const FramePair*> base = standing();
+  std::vector<FrameId> ids;
+  for (const FrameRecord& f : capture.frames) ids.push_back(f.index);
+  const MatchGraph graph = MatchGraph::Build(ids, base);
+  int pieces = 0;
+  const std::vector<int> piece = TwoEdgeConnectedPieces(graph, FindBridges(graph), &pieces);
+  const AppearanceCandidates by_appearance = FindAppearanceCandidates(
+      capture, [&](size_t k) { return LoadFrameFeatures(work_dir, capture.frames[k]); }, piece, pieces,
+      existing, options.appearance, options.threads);
+  for (const LoopCandidate& cand : by_appearance.candidates) existing.emplace_back(cand.i, cand.j);
+  result.appearance_candidates = by_appearance.candidates.size();
+  result.pieces = by_appearance.pieces;
+  result.appearance_queries = by_appearance.queries;
+  result.appearance_localized = by_appearance.localized;
+  const size_t before = result.loops.pairs.size();
+  const size_t by_appearance_added = verify(by_appearance.candidates);
+  added += by_appearance_added;
+  result.appearance_verified = by_appearance_added;
+  if (by_appearance_added > 0) {
+    // Pairs by appearance are the evidence on the bridges they join across.
+    std::vector<const FramePair*> joining;
+    for (size_t k = before; k < result.loops.pairs.size(); ++k) joining.push_back(&result.loops.pairs[k]);
+    const BridgeCheck check = CheckBridges(capture, base, joining, w, h, options.max_deviation_px,
+                                           options.max_deviation_deg * M_PI / 180.0);
+    result.bridges_checked = check.checked;
+    std::set<std::pair<FrameId, FrameId>> drop;
+    for (size_t q : check.rejected) drop.insert({joining[q]->i, joining[q]->j});
+    for (const auto& e : check.overruled) {
+      drop.insert(e);
+      overruled.insert(e);
+      result.loops.overruled.push_back(e);
+    }
+    std::vector<FramePair> kept;
+    for (size_t k = 0; k < result.loops.pairs.size(); ++k) {
+      FramePair& p = result.loops.pairs[k];
+      if (!drop.count({p.i, p.j})) {
+        kept.push_back(std::move(p));
+      } else {
+        if (k >= before) --added, --result.appearance_verified;
+        result.loops.failed_candidates.emplace_back(p.i, p.j);
+      }
+    }
+    result.loops.pairs = std::move(kept);
+    result.overruled = check.overruled.size();
+  }
   result.rounds = 1;
   // Further rounds: candidates from the poses chained over everything verified so far (pieces
   // joined by appearance now lie where they belong), until a round verifies nothing new.
   while (added > 0 && result.rounds < options.max_rounds) {
-    for (const LoopCandidate& cand : candidates) existing.emplace_back(cand.i, cand.j);
-    std::vector<const FramePair*> all;
-    for (const FramePair& p : sequential.pairs) all.push_back(&p);
-    for (const FramePair& p : result.loops.pairs) all.push_back(&p);
-    const std::vector<FramePose> chained = ChainCapture(capture, all, nullptr, /*bridge_gaps=*/true);
+    const std::vector<FramePose> chained = ChainCapture(capture, standing(), nullptr, /*bridge_gaps=*/true);
     candidates = FindLoopCandidates(chained, w, h, position, existing, options.candidates);
     if (candidates.empty()) break;
-    added = verify(candidates, candidates.size());
+    for (const LoopCandidate& cand : candidates) existing.emplace_back(cand.i, cand.j);
+    added = verify(candidates);
     ++result.rounds;
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

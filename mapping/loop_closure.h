@@ -73,6 +73,33 @@ struct LoopStageOptions {
   bool Check() const;
 };
 
+// The verdict on the bridges of a match graph (FindBridges) from pairs verified later.
+struct BridgeCheck {
+  // Bridges checked (those that a later pair joins across) and the pairs overruled, (i, j).
+  size_t checked = 0;
+  std::vector<std::pair<FrameId, FrameId>> overruled;
+  // Positions in `joining` of the later pairs rejected (they disagree with the side that won).
+  std::vector<size_t> rejected;
+};
+
+// A bridge of the match graph is a pair that no cycle checks: on self-similar ground (pavers, a
+// repeated layout) or across a gap, one wrong sequential pair bends everything after it. The
+// pairs of `joining` (verified later, e.g. by appearance) that link frames of one component of
+// the graph over `base` but of different pieces (TwoEdgeConnectedPieces) are the evidence: each
+// crosses the bridges on its path between the pieces, and agrees with the poses chained over
+// `base` (within max_deviation_px at the frame centre and max_deviation_rad) or not. For a
+// bridge, the pairs that cross it and agree count as votes for it, with the bridge itself; the
+// largest group of crossing pairs that disagree and agree among themselves on where its side j
+// lies is its rival. The bridge with the largest lead of rival over support is overruled, its
+// side j moved where the rival puts it, and the rest judged again, until no rival leads. Bridges
+// in a chain share their crossing pairs; of those with the same lead the weakest (fewest
+// inliers) goes. A tie keeps the bridge: a pair found by searching the whole capture had more
+// chances to match by accident than one the sequence proposed. The joining pairs that still
+// disagree are rejected. Pairs between different components of `base` are not judged here.
+BridgeCheck CheckBridges(const Capture& capture, const std::vector<const FramePair*>& base,
+                         const std::vector<const FramePair*>& joining, int width, int height,
+                         double max_deviation_px, double max_deviation_rad);
+
 struct LoopStageResult {
   PairsFile loops;
   size_t candidates = 0;
@@ -83,6 +110,10 @@ struct LoopStageResult {
   int pieces = 0;
   size_t appearance_queries = 0;
   size_t appearance_localized = 0;
+  // Bridges of the graph after the first round that pairs by appearance joined across, and the
+  // pairs overruled (also in loops.overruled).
+  size_t bridges_checked = 0;
+  size_t overruled = 0;
   // Rounds run.
   int rounds = 0;
   double seconds = 0.0;

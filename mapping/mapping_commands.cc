@@ -111,11 +111,15 @@ int LoopsCommand(int argc, const char* const* argv) {
              FormatFixed(r.candidates / std::max(r.seconds, 1e-9), 1) +
              " candidates/s -> " + LoopPairsPath(work));
   if (r.pieces > 1 && o.appearance.enabled)
-    LogSummary("loops: the sequence is " + std::to_string(r.pieces) + " pieces; by appearance " +
+    LogSummary("loops: the graph is " + std::to_string(r.pieces) + " pieces that hold together; by appearance " +
                std::to_string(r.appearance_localized) + " of " + std::to_string(r.appearance_queries) +
                " frames outside the largest were localized in another piece, " +
                std::to_string(r.appearance_verified) + " of " + std::to_string(r.appearance_candidates) +
                " pairs verified");
+  if (r.bridges_checked > 0)
+    LogSummary("loops: " + std::to_string(r.bridges_checked) + " bridge(s) of the graph checked by those pairs, " +
+               std::to_string(r.overruled) + " overruled" +
+               (r.overruled ? " (listed in " + LoopPairsPath(work) + ".txt)" : std::string()));
   return 0;
 }
 

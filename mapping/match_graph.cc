@@ -75,6 +75,74 @@ std::vector<FrameId> MatchGraph::ComponentFrames(int c) const {
   return out;
 }
 
+std::vector<size_t> FindBridges(const MatchGraph& graph) {
+  const int n = static_cast<int>(graph.frames.size());
+  std::vector<std::vector<std::pair<int, size_t>>> adjacent(n);  // (other node, edge)
+  for (size_t e = 0; e < graph.edges.size(); ++e) {
+    const int a = graph.node_of.at(graph.edges[e]->i), b = graph.node_of.at(graph.edges[e]->j);
+    adjacent[a].emplace_back(b, e);
+    adjacent[b].emplace_back(a, e);
+  }
+  // Tarjan's bridge finding, iterative (a sweep of 100k frames is a deep path): an edge to a
+  // child is a bridge when nothing below the child reaches back above it.
+  const size_t kNone = static_cast<size_t>(-1);
+  std::vector<int> order(n, -1), low(n, 0);
+  std::vector<size_t> bridges;
+  struct Visit {
+    int node;
+    size_t via;   // edge from the parent
+    size_t next;  // next adjacency to look at
+  };
+  int counter = 0;
+  for (int root = 0; root < n; ++root) {
+    if (order[root] >= 0 || adjacent[root].empty()) continue;
+    std::vector<Visit> stack{{root, kNone, 0}};
+    order[root] = low[root] = counter++;
+    while (!stack.empty()) {
+      Visit& v = stack.back();
+      if (v.next < adjacent[v.node].size()) {
+        const auto [other, e] = adjacent[v.node][v.next++];
+        if (e == v.via) continue;
+        if (order[other] < 0) {
+          order[other] = low[other] = counter++;
+          stack.push_back({other, e, 0});
+        } else {
+          low[v.node] = std::min(low[v.node], order[other]);
+        }
+      } else {
+        const Visit done = v;
+        stack.pop_back();
+        if (!stack.empty()) {
+          const int parent = stack.back().node;
+          low[parent] = std::min(low[parent], low[done.node]);
+          if (low[done.node] > order[parent]) bridges.push_back(done.via);
+        }
+      }
+    }
+  }
+  std::sort(bridges.begin(), bridges.end());
+  return bridges;
+}
+
+std::vector<int> TwoEdgeConnectedPieces(const MatchGraph& graph, const std::vector<size_t>& bridges, int* count) {
+  std::vector<const FramePair*> kept;
+  size_t b = 0;
+  for (size_t e = 0; e < graph.edges.size(); ++e) {
+    if (b < bridges.size() && bridges[b] == e) {
+      ++b;
+      continue;
+    }
+    kept.push_back(graph.edges[e]);
+  }
+  const MatchGraph inner = MatchGraph::Build(graph.frames, kept);
+  std::vector<int> piece = inner.component;
+  int next = inner.num_components;
+  for (int& c : piece)
+    if (c < 0) c = next++;
+  if (count) *count = next;
+  return piece;
+}
+
 std::vector<FramePose> ChainPoses(const MatchGraph& graph) {
   const int n = static_cast<int>(graph.frames.size());
   std::vector<const FramePair*> order = graph.edges;

@@ -40,6 +40,16 @@ struct MatchGraph {
   std::vector<FrameId> ComponentFrames(int c) const;
 };
 
+// Bridges of the graph: positions in graph.edges of the edges whose removal splits their
+// component (no cycle checks them). Ascending.
+std::vector<size_t> FindBridges(const MatchGraph& graph);
+
+// The pieces that hold together without the bridges (the 2-edge-connected components): a piece
+// id per node, numbered by size (0 = the largest), ties by first frame; then each frame without
+// an edge as a piece of its own. `count` gets the number of pieces.
+std::vector<int> TwoEdgeConnectedPieces(const MatchGraph& graph, const std::vector<size_t>& bridges,
+                                        int* count = nullptr);
+
 // Chains poses through a maximum spanning tree of the graph (sequential pairs before loop pairs,
 // then by inlier count, ties to the pair closest in sequence), each component rooted at its first frame with the identity pose.
 // Frames without any edge get no pose. Returned in capture order with component set.

@@ -12,7 +12,7 @@ namespace fs = std::filesystem;
 namespace {
 
 constexpr char kPairsMagic[8] = {'M', 'G', 'P', 'S', 'P', 'A', 'I', 'R'};
-constexpr uint32_t kPairsVersion = 1;
+constexpr uint32_t kPairsVersion = 2;  // 2: the overruled list
 
 const char* KindName(PairKind kind) {
   return kind == PairKind::kLoop ? "loop" : "sequential";
@@ -37,6 +37,11 @@ std::string PairsText(const PairsFile& file) {
   if (!file.failed_candidates.empty()) {
     t << "# failed candidates: " << file.failed_candidates.size() << "\n";
   }
+  if (!file.overruled.empty()) {
+    t << "# overruled pairs (a bridge check found them wrong):";
+    for (const auto& e : file.overruled) t << " " << e.first << "-" << e.second;
+    t << "\n";
+  }
   t << "# i j kind inliers matches rms theta tx ty\n";
   char line[256];
   for (const FramePair& p : file.pairs) {
@@ -54,6 +59,7 @@ void WritePairs(const std::string& path, const PairsFile& file) {
   w.Put<uint32_t>(static_cast<uint32_t>(file.pairs.size()));
   w.Put<uint32_t>(static_cast<uint32_t>(file.unmatched.size()));
   w.Put<uint32_t>(static_cast<uint32_t>(file.failed_candidates.size()));
+  w.Put<uint32_t>(static_cast<uint32_t>(file.overruled.size()));
   for (const FramePair& p : file.pairs) {
     w.Put<int32_t>(p.i);
     w.Put<int32_t>(p.j);
@@ -72,22 +78,26 @@ void WritePairs(const std::string& path, const PairsFile& file) {
     }
   }
   for (FrameId f : file.unmatched) w.Put<int32_t>(f);
-  for (const auto& c : file.failed_candidates) {
-    w.Put<int32_t>(c.first);
-    w.Put<int32_t>(c.second);
+  for (const auto* list : {&file.failed_candidates, &file.overruled}) {
+    for (const auto& c : *list) {
+      w.Put<int32_t>(c.first);
+      w.Put<int32_t>(c.second);
+    }
   }
   WriteBinaryFile(path, kPairsMagic, kPairsVersion, w.bytes());
   WriteFileAtomic(path + ".txt", PairsText(file));
 }
 
 PairsFile ReadPairs(const std::string& path) {
-  const std::string payload = ReadBinaryFile(path, kPairsMagic, 1, kPairsVersion);
+  uint32_t version = 0;
+  const std::string payload = ReadBinaryFile(path, kPairsMagic, 1, kPairsVersion, &version);
   ByteReader r(path, payload.data(), payload.size());
   PairsFile file;
   file.kind = KindFromCode(path, r.Get<uint32_t>());
   const uint32_t n = r.Get<uint32_t>();
   const uint32_t n_unmatched = r.Get<uint32_t>();
   const uint32_t n_failed = r.Get<uint32_t>();
+  const uint32_t n_overruled = version >= 2 ? r.Get<uint32_t>() : 0;
   // Each pair takes at least 56 bytes: reject absurd counts before allocating.
   if (n > r.remaining() / 56) throw FileError(path, "pair count exceeds the file size");
   file.pairs.resize(n);
@@ -111,14 +121,17 @@ PairsFile ReadPairs(const std::string& path) {
     }
     if (p.i == p.j) throw FileError(path, "pair of frame " + std::to_string(p.i) + " with itself");
   }
-  if (n_unmatched > r.remaining() / 4 || n_failed > r.remaining() / 8)
+  if (n_unmatched > r.remaining() / 4 || n_failed > r.remaining() / 8 || n_overruled > r.remaining() / 8)
     throw FileError(path, "frame list exceeds the file size");
   file.unmatched.resize(n_unmatched);
   for (FrameId& f : file.unmatched) f = r.Get<int32_t>();
   file.failed_candidates.resize(n_failed);
-  for (auto& c : file.failed_candidates) {
-    c.first = r.Get<int32_t>();
-    c.second = r.Get<int32_t>();
+  file.overruled.resize(n_overruled);
+  for (auto* list : {&file.failed_candidates, &file.overruled}) {
+    for (auto& c : *list) {
+      c.first = r.Get<int32_t>();
+      c.second = r.Get<int32_t>();
+    }
   }
   if (r.remaining() != 0) throw FileError(path, "trailing bytes after the pairs");
   return file;

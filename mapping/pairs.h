@@ -55,13 +55,17 @@ struct PairsFile {
   // candidates that failed verification (loop file, as i j in failed_candidates).
   std::vector<FrameId> unmatched;
   std::vector<std::pair<FrameId, FrameId>> failed_candidates;
+  // Loop file: pairs of the sequential file that loop closure overruled (CheckBridges in
+  // loop_closure.h); the stages after it leave them out.
+  std::vector<std::pair<FrameId, FrameId>> overruled;
 };
 
-// Binary file: the common header (magic "MGPSPAIR", version 1), then
-//   uint32 kind, uint32 n_pairs, uint32 n_unmatched, uint32 n_failed,
+// Binary file: the common header (magic "MGPSPAIR", version 2; 1 is read, without the
+// overruled list), then
+//   uint32 kind, uint32 n_pairs, uint32 n_unmatched, uint32 n_failed, uint32 n_overruled,
 //   n_pairs x { int32 i, int32 j, uint32 kind, int32 matches, float64 theta, tx, ty, rms,
 //               uint32 n, n x float32 {xi, yi, xj, yj} },
-//   n_unmatched x int32, n_failed x {int32 i, int32 j}.
+//   n_unmatched x int32, n_failed x {int32 i, int32 j}, n_overruled x {int32 i, int32 j}.
 // A text twin PATH.txt (one line a pair, no correspondences) is written beside it.
 void WritePairs(const std::string& path, const PairsFile& file);
 // Throws FileError for a missing, foreign, truncated or corrupt file.

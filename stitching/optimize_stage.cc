@@ -1,7 +1,9 @@
 #include "stitching/optimize_stage.h"
 
+#include <algorithm>
 #include <filesystem>
 #include <iostream>
+#include <set>
 #include <unordered_set>
 
 #include "core/error.h"
@@ -28,7 +30,13 @@ std::vector<FramePair> LoadAllPairs(const std::string& work_dir, bool use_loops)
   if (use_loops) {
     const std::string path = LoopPairsPath(work_dir);
     if (!fs::exists(path)) throw FileError(path, "no such file (run mgps loops, or pass --no-use-loops)");
-    for (FramePair& p : ReadPairs(path).pairs) pairs.push_back(std::move(p));
+    PairsFile loops = ReadPairs(path);
+    // Sequential pairs that loop closure overruled (a wrong pair across a bridge) go.
+    std::set<std::pair<FrameId, FrameId>> overruled(loops.overruled.begin(), loops.overruled.end());
+    pairs.erase(std::remove_if(pairs.begin(), pairs.end(),
+                               [&](const FramePair& p) { return overruled.count({p.i, p.j}) > 0; }),
+                pairs.end());
+    for (FramePair& p : loops.pairs) pairs.push_back(std::move(p));
   }
   return pairs;
 }

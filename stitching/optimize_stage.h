@@ -34,7 +34,8 @@ struct RegionSolve {
   size_t pairs = 0;
 };
 
-// Sequential pairs, plus loop pairs when asked (throws FileError if a needed file is missing).
+// Sequential pairs, plus loop pairs when asked, less the sequential pairs that loop closure
+// overruled (throws FileError if a needed file is missing).
 std::vector<FramePair> LoadAllPairs(const std::string& work_dir, bool use_loops);
 
 // Optimizes one region from the given pairs (those with both frames in the region are used).

@@ -1,5 +1,6 @@
 // Pairs and pose-table files (round trip, corrupt input), the match graph, footprint overlap and
 // the spatial index of loop candidates (against all pairs).
+#include <algorithm>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -51,6 +52,7 @@ TEST(PairsFile, RoundTripsAndWritesATextTwin) {
   f.pairs.back().kind = PairKind::kLoop;
   f.unmatched = {7, 9};
   f.failed_candidates = {{2, 15}};
+  f.overruled = {{4, 5}, {8, 9}};
   const std::string path = dir + "/loops.pairs";
   WritePairs(path, f);
   const PairsFile g = ReadPairs(path);
@@ -65,6 +67,7 @@ TEST(PairsFile, RoundTripsAndWritesATextTwin) {
   EXPECT_FLOAT_EQ(g.pairs[0].correspondences[4].in_j.x(), f.pairs[0].correspondences[4].in_j.x());
   EXPECT_EQ(g.unmatched, f.unmatched);
   EXPECT_EQ(g.failed_candidates, f.failed_candidates);
+  EXPECT_EQ(g.overruled, f.overruled);
   const std::string text = ReadFileBytes(path + ".txt");
   EXPECT_NE(text.find("# unmatched frames: 7 9"), std::string::npos);
   EXPECT_NE(text.find("3 17 loop 5 8"), std::string::npos);
@@ -221,6 +224,129 @@ TEST(SequencePieces, LargestFirstUnmatchedAlone) {
   const std::vector<int> piece = SequencePieces(capture, pairs, &count);
   EXPECT_EQ(count, 3);
   EXPECT_EQ(piece, (std::vector<int>{1, 1, 0, 0, 0, 0, 2}));
+}
+
+}  // namespace
+}  // namespace mgps
+
+namespace mgps {
+namespace {
+
+FramePair Edge(FrameId i, FrameId j, const Rigid2& j_from_i = Rigid2(), int inliers = 30) {
+  FramePair p = MakePair(i, j, j_from_i, inliers);
+  return p;
+}
+
+std::vector<const FramePair*> Pointers(const std::vector<FramePair>& pairs) {
+  std::vector<const FramePair*> out;
+  for (const FramePair& p : pairs) out.push_back(&p);
+  return out;
+}
+
+TEST(FindBridges, EdgesNoCycleChecksAndThePiecesBetweenThem) {
+  // Triangle 0-1-2, bridge 2-3, triangle 3-4-5, bridge 5-6 (a frame hanging by one pair), 7 alone.
+  const std::vector<FrameId> frames = {0, 1, 2, 3, 4, 5, 6, 7};
+  const std::vector<FramePair> pairs = {Edge(0, 1), Edge(1, 2), Edge(2, 0), Edge(2, 3),
+                                        Edge(3, 4), Edge(4, 5), Edge(5, 3), Edge(5, 6)};
+  const MatchGraph graph = MatchGraph::Build(frames, Pointers(pairs));
+  const std::vector<size_t> bridges = FindBridges(graph);
+  ASSERT_EQ(bridges.size(), 2u);
+  EXPECT_EQ(graph.edges[bridges[0]]->i, 2);
+  EXPECT_EQ(graph.edges[bridges[0]]->j, 3);
+  EXPECT_EQ(graph.edges[bridges[1]]->i, 5);
+  EXPECT_EQ(graph.edges[bridges[1]]->j, 6);
+  int count = 0;
+  const std::vector<int> piece = TwoEdgeConnectedPieces(graph, bridges, &count);
+  EXPECT_EQ(count, 4);
+  EXPECT_EQ(piece[0], piece[1]);
+  EXPECT_EQ(piece[1], piece[2]);
+  EXPECT_EQ(piece[3], piece[4]);
+  EXPECT_EQ(piece[4], piece[5]);
+  EXPECT_NE(piece[2], piece[3]);
+  EXPECT_NE(piece[5], piece[6]);
+  EXPECT_EQ(piece[7], 3);  // the frame without a pair comes last
+  // A long path (deeper than any recursion would take) is all bridges.
+  std::vector<FrameId> path;
+  std::vector<FramePair> steps;
+  for (int k = 0; k < 200000; ++k) path.push_back(k);
+  for (int k = 0; k + 1 < 200000; ++k) steps.push_back(Edge(k, k + 1));
+  EXPECT_EQ(FindBridges(MatchGraph::Build(path, Pointers(steps))).size(), steps.size());
+}
+
+// Two rows of five 640x480 frames 300 px apart, the rows 400 px apart; each row holds together
+// by pairs two apart. The rows meet only by the sequential pair 4-5.
+struct TwoRows {
+  Capture capture;
+  std::vector<Rigid2> map_from;
+  std::vector<FramePair> base;
+  TwoRows() {
+    for (int k = 0; k < 10; ++k) {
+      FrameRecord f;
+      f.index = k;
+      capture.frames.push_back(f);
+      map_from.push_back(k < 5 ? Rigid2(0.0, 300.0 * k, 0.0) : Rigid2(0.0, 300.0 * (9 - k), 400.0));
+    }
+    for (int k = 0; k < 9; ++k)
+      if (k != 4) base.push_back(Truth(k, k + 1));
+    for (int k : {0, 1, 2, 5, 6, 7}) base.push_back(Truth(k, k + 2));
+  }
+  FramePair Truth(FrameId i, FrameId j, const Eigen::Vector2d& error = Eigen::Vector2d::Zero()) const {
+    Rigid2 j_from_i = map_from[j].Inverse() * map_from[i];
+    j_from_i.t += error;
+    return Edge(i, j, j_from_i);
+  }
+};
+
+TEST(CheckBridges, PairsAcrossAWrongBridgeOverruleIt) {
+  TwoRows rows;
+  // The bridge says frame 5 lies 500 px off where it is (a match on a repeated pattern).
+  rows.base.push_back(rows.Truth(4, 5, Eigen::Vector2d(500, 0)));
+  const std::vector<FramePair> joining = {rows.Truth(0, 9), rows.Truth(1, 8), rows.Truth(2, 7)};
+  const BridgeCheck check = CheckBridges(rows.capture, Pointers(rows.base), Pointers(joining), 640, 480, 60.0, 0.09);
+  EXPECT_EQ(check.checked, 1u);
+  ASSERT_EQ(check.overruled.size(), 1u);
+  EXPECT_EQ(check.overruled[0], std::make_pair(FrameId(4), FrameId(5)));
+  EXPECT_TRUE(check.rejected.empty());
+}
+
+TEST(CheckBridges, InAChainOfBridgesTheWeakestGoes) {
+  // Row B without its pairs two apart: 5-6-7-8-9 is a chain, every pair of it a bridge, and
+  // every joining pair crosses several of them.
+  TwoRows rows;
+  rows.base.erase(std::remove_if(rows.base.begin(), rows.base.end(), [](const FramePair& p) { return p.i >= 5 && p.j == p.i + 2; }),
+                  rows.base.end());
+  FramePair wrong = rows.Truth(4, 5, Eigen::Vector2d(0, 400));
+  wrong.correspondences.resize(16);
+  rows.base.push_back(wrong);
+  const std::vector<FramePair> joining = {rows.Truth(0, 9), rows.Truth(1, 8), rows.Truth(2, 7)};
+  const BridgeCheck check = CheckBridges(rows.capture, Pointers(rows.base), Pointers(joining), 640, 480, 60.0, 0.09);
+  EXPECT_GE(check.checked, 4u);
+  ASSERT_EQ(check.overruled.size(), 1u);
+  EXPECT_EQ(check.overruled[0], std::make_pair(FrameId(4), FrameId(5)));
+  EXPECT_TRUE(check.rejected.empty()) << "side j moved where the pairs put it, so all of them agree";
+}
+
+TEST(CheckBridges, ARightBridgeStandsAndTheWrongPairGoes) {
+  TwoRows rows;
+  rows.base.push_back(rows.Truth(4, 5));
+  const std::vector<FramePair> joining = {rows.Truth(0, 9), rows.Truth(1, 8, Eigen::Vector2d(0, 300)),
+                                          rows.Truth(2, 7, Eigen::Vector2d(10, -5))};
+  const BridgeCheck check = CheckBridges(rows.capture, Pointers(rows.base), Pointers(joining), 640, 480, 60.0, 0.09);
+  EXPECT_EQ(check.checked, 1u);
+  EXPECT_TRUE(check.overruled.empty());
+  EXPECT_EQ(check.rejected, std::vector<size_t>{1});
+}
+
+TEST(CheckBridges, OnePairAgainstTheBridgeIsATieTheBridgeKeeps) {
+  TwoRows rows;
+  rows.base.push_back(rows.Truth(4, 5, Eigen::Vector2d(500, 0)));
+  const std::vector<FramePair> joining = {rows.Truth(0, 9)};
+  const BridgeCheck check = CheckBridges(rows.capture, Pointers(rows.base), Pointers(joining), 640, 480, 60.0, 0.09);
+  EXPECT_TRUE(check.overruled.empty());
+  EXPECT_EQ(check.rejected, std::vector<size_t>{0});
+  // Inside a piece that holds together nothing is judged, even a wrong pair.
+  const std::vector<FramePair> inside = {rows.Truth(0, 3, Eigen::Vector2d(200, 0))};
+  EXPECT_TRUE(CheckBridges(rows.capture, Pointers(rows.base), Pointers(inside), 640, 480, 60.0, 0.09).rejected.empty());
 }
 
 }  // namespace

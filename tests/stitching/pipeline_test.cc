@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <fstream>
 #include <random>
 
@@ -85,10 +86,12 @@ struct MapResult {
 
 // match -> loops -> [corrupt] -> optimize (all regions) -> link, through the library.
 MapResult BuildMap(const Capture& capture, const std::string& work, int regions, double corrupt = 0.0,
-                   bool appearance = true, LoopStageResult* loop_result = nullptr) {
+                   bool appearance = true, LoopStageResult* loop_result = nullptr,
+                   const std::function<void(const std::string&)>& after_match = nullptr) {
   MatchStageOptions match;
   match.threads = 2;
   RunMatchStage(capture, work, match);
+  if (after_match) after_match(work);
   LoopStageOptions loops;
   loops.threads = 2;
   loops.appearance.enabled = appearance;
@@ -273,6 +276,52 @@ TEST(BadInput, AGapInsideASweepIsJoinedByAppearance) {
   std::cout << "gap inside a sweep: " << without.link.map_sizes.size() << " maps without appearance, "
             << with.link.map_sizes.size() << " with (" << with_loops.appearance_verified << " of "
             << with_loops.appearance_candidates << " pairs verified), ATE rmse " << with.ate.rmse_px << " px\n";
+}
+
+// A wrong sequential pair across the gap (as a repeated layout gives: the frames either side
+// match at a false offset) is the only pair between the two halves: a bridge. The pairs found by
+// appearance overrule it, and the map comes out right; without them it comes out bent.
+TEST(BadInput, AWrongPairAcrossAGapIsOverruledByAppearance) {
+  Capture capture = ReadCapture(CaptureDir());
+  std::vector<size_t> sweep_start = {0};
+  for (size_t k = 1; k < capture.frames.size(); ++k)
+    if (AngleDistance(capture.frames[k].truth_map_from_frame.theta, capture.frames[k - 1].truth_map_from_frame.theta) > M_PI / 2)
+      sweep_start.push_back(k);
+  ASSERT_GE(sweep_start.size(), 3u);
+  const size_t middle = (sweep_start[1] + sweep_start[2]) / 2;
+  capture.frames.erase(capture.frames.begin() + middle - 1, capture.frames.begin() + middle + 2);
+  const FrameRecord& a = capture.frames[middle - 2];
+  const FrameRecord& b = capture.frames[middle - 1];
+  auto inject = [&](const std::string& work) {
+    PairsFile f = ReadPairs(SequentialPairsPath(work));
+    for (const FramePair& p : f.pairs) ASSERT_FALSE(p.i == a.index && p.j == b.index) << "the gap no longer breaks the sequence";
+    FramePair wrong;
+    wrong.i = a.index;
+    wrong.j = b.index;
+    wrong.j_from_i = Rigid2(0.0, 150.0, -90.0) * b.truth_map_from_frame.Inverse() * a.truth_map_from_frame;
+    for (int k = 0; k < 20; ++k) {
+      const Eigen::Vector2d p_i(15.0 * k + 7, 11.0 * (k % 7) + 40);
+      wrong.correspondences.push_back({p_i.cast<float>(), (wrong.j_from_i * p_i).cast<float>()});
+    }
+    wrong.matches = 45;
+    wrong.rms = 0.6;
+    f.pairs.push_back(wrong);
+    WritePairs(SequentialPairsPath(work), f);
+  };
+  LoopStageResult without_loops, with_loops;
+  const MapResult without = BuildMap(capture, NewWork("wrongbridge-off"), 1, 0.0, false, &without_loops, inject);
+  const MapResult with = BuildMap(capture, NewWork("wrongbridge-on"), 1, 0.0, true, &with_loops, inject);
+  ASSERT_EQ(without.link.map_sizes.size(), 1u);
+  EXPECT_GE(without.ate.max_px, 50.0) << "the wrong pair no longer bends the map: the test tests nothing";
+  EXPECT_GE(with_loops.bridges_checked, 1u);
+  EXPECT_EQ(with_loops.overruled, 1u);
+  ASSERT_EQ(with.link.map_sizes.size(), 1u);
+  EXPECT_EQ(with.link.poses.size(), capture.frames.size());
+  EXPECT_LE(with.ate.rmse_px, 1.0);
+  EXPECT_LE(with.ate.max_px, 3.0);
+  std::cout << "wrong pair across a gap: ATE max " << without.ate.max_px << " px without appearance, "
+            << with.ate.max_px << " px with (" << with_loops.overruled << " of " << with_loops.bridges_checked
+            << " bridges overruled, " << with_loops.appearance_verified << " pairs by appearance)\n";
 }
 
 // A sweep with what goes wrong on real ground (synth's sweep faults): a gap, a blank frame and a
