@@ -74,7 +74,7 @@ bool MosaicOptions::Check() const {
     std::cerr << "mosaic: feather-px must be positive, margin-px >= 0, cache-frames >= 1, threads >= 0\n";
     return false;
   }
-  return true;
+  return photometry.Check();
 }
 
 // LRU cache of decoded frames with their 2x-reduced levels.
@@ -187,6 +187,7 @@ cv::Mat MosaicRenderer::Render(double scale, const cv::Rect& rect, cv::Mat* cove
   const double w = camera_.width, h = camera_.height;
   const double feather = options_.feather_px;
   const bool distort = camera_.HasDistortion();
+  const bool compensate = !photometry_.flat.empty() || !photometry_.gain.empty();
   for (size_t k = 0; k < frames_.size(); ++k) {
     if ((bounds_[k] & area).area() <= 0) continue;
     std::shared_ptr<const std::vector<cv::Mat>> hold;
@@ -220,7 +221,8 @@ cv::Mat MosaicRenderer::Render(double scale, const cv::Rect& rect, cv::Mat* cove
         const uchar* r0 = img.ptr<uchar>(iy);
         const uchar* r1 = img.ptr<uchar>(std::min(iy + 1, img.rows - 1));
         const int ix1 = std::min(ix + 1, img.cols - 1);
-        const double value = (1 - fy) * ((1 - fx) * r0[ix] + fx * r0[ix1]) + fy * ((1 - fx) * r1[ix] + fx * r1[ix1]);
+        double value = (1 - fy) * ((1 - fx) * r0[ix] + fx * r0[ix1]) + fy * ((1 - fx) * r1[ix] + fx * r1[ix1]);
+        if (compensate) value *= photometry_.Factor(k, d.x(), d.y());
         s[u] += static_cast<float>(weight * value);
         ws[u] += static_cast<float>(weight);
       }
@@ -396,8 +398,12 @@ MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir
   const std::vector<MosaicFrame> frames = MosaicFramesOf(capture, ReadPoseTable(poses_path), options.map);
   if (frames.empty()) throw FileError(poses_path, "no frames in map " + std::to_string(options.map));
   MosaicRenderer renderer(capture.info.camera, frames, options);
-  const fs::path dir = fs::path(work_dir) / "mosaic";
   MosaicSummary summary;
+  PhotometryOptions photometry = options.photometry;
+  photometry.threads = options.threads;
+  renderer.SetPhotometry(EstimatePhotometry(capture.info.camera, frames, photometry));
+  summary.photometry = renderer.photometry();
+  const fs::path dir = fs::path(work_dir) / "mosaic";
   summary.width = renderer.width();
   summary.height = renderer.height();
   summary.frames = frames.size();
@@ -428,6 +434,10 @@ MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir
     << "\nheight " << renderer.height() << "\nlevels " << summary.levels << "\ntile " << options.tile
     << "\nframes " << frames.size() << "\npreview_scale " << scale << "\nmm_per_px "
     << capture.info.camera.mm_per_px << "\ngeneration " << generation << "\n";
+  const Photometry& ph = summary.photometry;
+  t << "flat_field " << (ph.flat.empty() ? 0 : 1) << "\nflat_corner_ratio " << ph.corner_ratio << "\ngains "
+    << (ph.gain.empty() ? 0 : 1) << "\noverlap_pairs " << ph.pairs << "\noverlap_rms_before " << ph.overlap_rms_before
+    << "\noverlap_rms_after " << ph.overlap_rms_after << "\n";
   if (options.tiff) t << "tif_bytes " << fs::file_size(tif) << "\n";
   if (options.preview_scale > 0)
     t << "preview_bytes " << preview_bytes.size() << "\npreview_fnv1a64 " << Hex64(Fnv1a64(preview_bytes.data(), preview_bytes.size()))

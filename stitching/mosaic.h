@@ -3,8 +3,9 @@
 // stitching Blender: prepare a rectangle, feed frames, blend).
 //
 // Each output pixel samples every frame that covers it bilinearly (through the lens distortion:
-// map pixel -> ideal frame pixel -> observed pixel) and blends them with feather weights that
-// fall to zero at the frame borders, so exposure and vignetting differences leave no seams.
+// map pixel -> ideal frame pixel -> observed pixel), corrects the value by the frame's gain and
+// the flat field (photometry.h), and blends them with feather weights that fall to zero at the
+// frame borders, so exposure and vignetting differences leave neither seams nor a frame grid.
 // Reduced levels sample 2x-reduced frame images (no aliasing). The tiled BigTIFF holds level 0
 // and its reductions by two as subimages (TIFF directories), the reduced ones flagged
 // NewSubfileType = FILETYPE_REDUCEDIMAGE ("tiff:subfiletype" 1 in OpenImageIO).
@@ -22,6 +23,7 @@
 #include "datasets/capture.h"
 #include "mapping/pairs.h"
 #include "datasets/pose_table.h"
+#include "stitching/photometry.h"
 
 namespace mgps {
 
@@ -51,6 +53,9 @@ struct MosaicOptions {
   bool loop_edges = false;
   // Threads over tiles (0 = all).
   int threads = 0;
+  // Photometric compensation: flat field and per-frame gains (photometry.h; its threads follow
+  // `threads`).
+  PhotometryOptions photometry;
 
   bool Check() const;
 };
@@ -81,6 +86,10 @@ class MosaicRenderer {
   // Returns CV_8U; *coverage (optional, CV_8U) is 255 where some frame covers the pixel.
   cv::Mat Render(double scale, const cv::Rect& rect, cv::Mat* coverage = nullptr) const;
 
+  // Compensation applied to every sampled value (raw * gain / flat); none until set.
+  void SetPhotometry(Photometry photometry) { photometry_ = std::move(photometry); }
+  const Photometry& photometry() const { return photometry_; }
+
   // Frames decoded so far (for the memory-bound test) and the most held at once.
   size_t frames_loaded() const;
   size_t peak_cached() const;
@@ -94,6 +103,7 @@ class MosaicRenderer {
   std::vector<Sim2> frame_from_map_;
   std::vector<cv::Rect2d> bounds_;  // footprint boxes, map px
   MosaicOptions options_;
+  Photometry photometry_;
   int x0_ = 0, y0_ = 0, width_ = 0, height_ = 0;
   std::unique_ptr<Cache> cache_;
 };
@@ -108,6 +118,8 @@ struct MosaicSummary {
   double seconds = 0.0;
   size_t frames = 0;
   size_t peak_cached_frames = 0;
+  // The compensation used (empty flat / gains when off).
+  Photometry photometry;
 };
 
 // Writes the tiled pyramidal BigTIFF at `path` through OpenImageIO (atomically). Its
@@ -130,7 +142,8 @@ cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFr
 std::vector<MosaicFrame> MosaicFramesOf(const Capture& capture, const std::vector<FramePose>& poses,
                                         int map);
 
-// The stage: reads WORK/poses.csv (and WORK/graph/loops.pairs for edge overlays), writes
+// The stage: reads WORK/poses.csv (and WORK/graph/loops.pairs for edge overlays), estimates the
+// photometric compensation from the frames (unless both parts are off), writes
 // WORK/mosaic/mosaic.tif, WORK/mosaic/preview.png and WORK/mosaic/mosaic.txt (origin, sizes).
 // Each file is replaced atomically, but not the three together: a run killed between them
 // leaves files of two runs. So the txt, written last, ties the set together: a generation id

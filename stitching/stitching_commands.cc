@@ -1,5 +1,6 @@
 #include "stitching/stitching_commands.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <string>
 
@@ -119,7 +120,9 @@ int MosaicCommand(int argc, const char* const* argv) {
               "Renders map --map of WORK_DIR/poses.csv as a tiled, multi-resolution BigTIFF\n"
               "(WORK_DIR/mosaic/mosaic.tif, reduced levels as TIFF reduced-image directories) and a\n"
               "PNG preview (WORK_DIR/mosaic/preview.png), tile by tile with bilinear sampling and\n"
-              "feather blending; memory stays bounded by --cache-frames whatever the area.");
+              "feather blending; memory stays bounded by --cache-frames whatever the area. Each\n"
+              "frame's values are corrected by a flat field (vignetting, estimated from the frames)\n"
+              "and a gain per frame (from the overlaps), so the mosaic shows no frame grid.");
   p.AddRequired("capture", &capture_dir, "capture folder");
   p.AddRequired("work", &work, "work folder");
   p.Add("map", &o.map, "map (component) to render");
@@ -134,6 +137,9 @@ int MosaicCommand(int argc, const char* const* argv) {
   p.Add("outlines", &o.outlines, "preview: draw frame outlines");
   p.Add("path", &o.path, "preview: draw the path");
   p.Add("loop-edges", &o.loop_edges, "preview: draw loop-closure edges coloured by residual");
+  p.Add("flat-field", &o.photometry.flat_field, "estimate and remove the flat field (vignetting)");
+  p.Add("flat-degree", &o.photometry.flat_degree, "degree of the flat field's 2-D polynomial (0-6)");
+  p.Add("gains", &o.photometry.gains, "estimate a gain per frame from the overlaps");
   p.Add("threads", &o.threads, "threads (0 = all)");
   if (!p.Parse(argc, argv)) return 0;
   if (!o.Check()) throw UsageError("mosaic: invalid options (see message above)");
@@ -149,6 +155,16 @@ int MosaicCommand(int argc, const char* const* argv) {
              FormatFixed(double(s.width) * s.height / 1e6 / std::max(s.seconds, 1e-9), 2) +
              " Mpx/s), at most " + std::to_string(s.peak_cached_frames) + " frames in memory -> " + work +
              "/mosaic/");
+  const Photometry& ph = s.photometry;
+  if (!ph.flat.empty() || !ph.gain.empty()) {
+    double lo = 1, hi = 1;
+    for (double g : ph.gain) lo = std::min(lo, g), hi = std::max(hi, g);
+    LogSummary("mosaic: compensation: flat field " +
+               (ph.flat.empty() ? std::string("off") : "corner/centre " + FormatFixed(ph.corner_ratio, 3)) +
+               ", gains " + (ph.gain.empty() ? std::string("off") : FormatFixed(lo, 3) + "-" + FormatFixed(hi, 3)) +
+               "; overlap RMS " + FormatFixed(ph.overlap_rms_before, 2) + " -> " + FormatFixed(ph.overlap_rms_after, 2) +
+               " levels over " + std::to_string(ph.pairs) + " overlapping pairs");
+  }
   return 0;
 }
 
