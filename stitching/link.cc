@@ -14,7 +14,11 @@
 #include <sstream>
 #include <unordered_map>
 
+#include <opencv2/imgproc.hpp>
+
 #include "core/binary_io.h"
+#include "core/image_io.h"
+#include "core/log.h"
 #include "core/error.h"
 #include "core/rigid_fit.h"
 #include "mapping/frame_matcher.h"
@@ -225,6 +229,37 @@ void WriteMicroGpsDatabase(const std::string& path, const Capture& capture,
   WriteFileAtomic(path, t.str());
 }
 
+double FrameSharpness(const cv::Mat& gray) {
+  cv::Mat half, lap;
+  cv::pyrDown(gray, half);
+  half.convertTo(half, CV_32F);
+  cv::Laplacian(half, lap, CV_32F);
+  const double mean = cv::mean(half)[0];
+  const double energy = cv::mean(lap.mul(lap))[0];
+  return energy / std::max(mean * mean, 1.0);
+}
+
+std::vector<UnposedFrame> ReadUnposedFrames(const std::string& poses_path) {
+  std::istringstream in(ReadFileBytes(poses_path));
+  std::vector<UnposedFrame> out;
+  std::string line;
+  const std::string tag = "# unposed frame ";
+  while (std::getline(in, line)) {
+    if (line.rfind(tag, 0) != 0) continue;
+    const size_t colon = line.find(':', tag.size());
+    if (colon == std::string::npos) continue;
+    UnposedFrame f;
+    try {
+      f.index = std::stoi(line.substr(tag.size(), colon - tag.size()));
+    } catch (const std::exception&) {
+      throw FileError(poses_path, "malformed comment '" + line + "'");
+    }
+    f.reason = line.substr(std::min(line.size(), colon + 2));
+    out.push_back(std::move(f));
+  }
+  return out;
+}
+
 LinkResult RunLinkStage(const Capture& capture, const std::string& work_dir, int num_regions,
                         bool use_loops, const LinkOptions& options) {
   if (num_regions < 1) throw UsageError("link: regions must be >= 1");
@@ -249,14 +284,38 @@ LinkResult RunLinkStage(const Capture& capture, const std::string& work_dir, int
   std::unordered_map<FrameId, const FrameRecord*> record;
   for (const FrameRecord& f : capture.frames) record[f.index] = &f;
   const int needed = FrameMatchOptions().min_inliers;
+  // The capture's typical sharpness, from up to 31 frames spread over it (only if some frame
+  // with texture has no pose).
+  double typical = 0;
+  auto sharpness_typical = [&]() {
+    if (typical > 0) return typical;
+    std::vector<double> s;
+    const size_t n = capture.frames.size(), step = std::max<size_t>(1, n / 31);
+    for (size_t k = 0; k < n; k += step) s.push_back(FrameSharpness(ReadGrayImage(capture.ImagePath(capture.frames[k]))));
+    std::nth_element(s.begin(), s.begin() + s.size() / 2, s.end());
+    typical = std::max(s[s.size() / 2], 1e-12);
+    return typical;
+  };
   for (FrameId id : r.unposed) {
-    const size_t n = LoadFrameFeatures(work_dir, *record.at(id)).size();
+    const FrameRecord& f = *record.at(id);
+    const size_t n = LoadFrameFeatures(work_dir, f).size();
     const bool few = static_cast<int>(n) < needed;
     r.unposed_few_keypoints += few;
-    r.unposed_reason.push_back(few ? "too few keypoints (" + std::to_string(n) + " < " + std::to_string(needed) +
-                                         ", the fewest inliers a pair needs)"
-                                   : "no verified pair (" + std::to_string(n) + " keypoints)");
-    comment.push_back("unposed frame " + std::to_string(id) + ": " + r.unposed_reason.back());
+    std::string reason;
+    if (few) {
+      reason = "too few keypoints (" + std::to_string(n) + " < " + std::to_string(needed) + ", the fewest inliers a pair needs)";
+    } else {
+      const double ratio = FrameSharpness(ReadGrayImage(capture.ImagePath(f))) / sharpness_typical();
+      if (ratio < 0.5) {
+        ++r.unposed_blurred;
+        reason = "blurred (sharpness " + FormatFixed(ratio, 2) + " of the capture's median, " + std::to_string(n) +
+                 " keypoints)";
+      } else {
+        reason = "no verified pair (" + std::to_string(n) + " keypoints): no overlap found";
+      }
+    }
+    r.unposed_reason.push_back(reason);
+    comment.push_back("unposed frame " + std::to_string(id) + ": " + reason);
   }
   WritePoseTable(PosesPath(work_dir), r.poses, comment);
   WriteMicroGpsDatabase((fs::path(work_dir) / "database.txt").string(), capture, r.poses, 0);

@@ -8,6 +8,8 @@
 // component is its own map (numbered by size, 0 = largest) rather than one map with a wrong join.
 #pragma once
 
+#include <opencv2/core.hpp>
+
 #include <string>
 #include <vector>
 
@@ -45,13 +47,27 @@ struct LinkResult {
   std::vector<size_t> map_sizes;
   // Frames of the capture without a pose (matched nothing), and why (RunLinkStage fills it,
   // one per unposed frame: "too few keypoints (N)" when a frame has fewer keypoints than a pair
-  // needs inliers, else "no verified pair (N keypoints)").
+  // needs inliers; "blurred (sharpness S of the capture's median, N keypoints)" when its
+  // sharpness (UnposedSharpness) is below half the capture's; else "no verified pair (N
+  // keypoints): no overlap found").
   std::vector<FrameId> unposed;
   std::vector<std::string> unposed_reason;
   int unposed_few_keypoints = 0;
+  int unposed_blurred = 0;
   int links = 0;
   double seconds = 0.0;
 };
+
+// Sharpness of a frame image: the mean squared Laplacian of the image reduced by 2 (noise
+// counts less there), over the squared mean level so that exposure does not count.
+double FrameSharpness(const cv::Mat& gray);
+
+// The `# unposed frame ID: REASON` comments of a poses.csv, in file order.
+struct UnposedFrame {
+  FrameId index = 0;
+  std::string reason;
+};
+std::vector<UnposedFrame> ReadUnposedFrames(const std::string& poses_path);
 
 // Links solved regions. Pairs rejected by any region's solve are left out of the residuals.
 LinkResult LinkRegions(const Capture& capture, const std::vector<RegionPoses>& regions,

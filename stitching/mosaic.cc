@@ -333,9 +333,48 @@ std::vector<MosaicFrame> MosaicFramesOf(const Capture& capture, const std::vecto
   return frames;
 }
 
+std::vector<MosaicFrame> GuessUnposed(const Capture& capture, const std::vector<FramePose>& poses,
+                                      const std::vector<FrameId>& unposed, int map) {
+  std::unordered_map<FrameId, const FramePose*> pose;
+  for (const FramePose& p : poses)
+    if (p.component == map) pose[p.index] = &p;
+  std::unordered_map<FrameId, size_t> position;
+  for (size_t k = 0; k < capture.frames.size(); ++k) position[capture.frames[k].index] = k;
+  const Eigen::Vector2d c(capture.info.camera.cx, capture.info.camera.cy);
+  std::vector<MosaicFrame> out;
+  for (FrameId id : unposed) {
+    auto at = position.find(id);
+    if (at == position.end()) continue;
+    const FramePose* before = nullptr;
+    const FramePose* after = nullptr;
+    size_t kb = 0, ka = 0;
+    for (size_t k = at->second; k-- > 0;)
+      if (pose.count(capture.frames[k].index)) {
+        before = pose[capture.frames[k].index], kb = k;
+        break;
+      }
+    for (size_t k = at->second + 1; k < capture.frames.size(); ++k)
+      if (pose.count(capture.frames[k].index)) {
+        after = pose[capture.frames[k].index], ka = k;
+        break;
+      }
+    if (!before && !after) continue;
+    const FramePose& near = before ? *before : *after;
+    Rigid2 guess = near.map_from_frame;
+    if (before && after) {
+      const double t = double(at->second - kb) / double(ka - kb);
+      const Eigen::Vector2d centre = (1 - t) * (before->map_from_frame * c) + t * (after->map_from_frame * c);
+      guess.t += centre - guess * c;
+    }
+    out.push_back({id, capture.ImagePath(capture.frames[at->second]), Sim2(guess)});
+  }
+  return out;
+}
+
 cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFrame>& frames,
                       const CameraModel& camera, const std::vector<FramePair>& loops,
-                      const MosaicOptions& options, double* scale_used) {
+                      const MosaicOptions& options, double* scale_used,
+                      const std::vector<MosaicFrame>& unposed) {
   const double scale = std::min(options.preview_scale,
                                 double(options.preview_max_side) / std::max(renderer.width(), renderer.height()));
   const int pw = std::max(1, static_cast<int>(std::ceil(renderer.width() * scale)));
@@ -348,7 +387,8 @@ cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFr
     renderer.Render(scale, r).copyTo(gray(r));
   });
   if (scale_used) *scale_used = scale;
-  if (!options.outlines && !options.path && !options.loop_edges) return gray;
+  const bool draw_unposed = options.unposed && !unposed.empty();
+  if (!options.outlines && !options.path && !options.loop_edges && !draw_unposed) return gray;
   cv::Mat bgr;
   cv::cvtColor(gray, bgr, cv::COLOR_GRAY2BGR);
   auto to_preview = [&](const Eigen::Vector2d& m) {
@@ -378,6 +418,20 @@ cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFr
       const cv::Scalar colour(0, t < 0.33 ? 255 : 255 * (1 - (t - 0.33) / 0.67), std::min(255.0, 255 * t * 3));
       cv::line(bgr, to_preview(a->second->map_from_frame * centre), to_preview(b->second->map_from_frame * centre),
                colour, thickness, cv::LINE_AA);
+    }
+  }
+  if (draw_unposed) {
+    for (const MosaicFrame& f : unposed) {
+      std::vector<cv::Point> poly;
+      for (const Eigen::Vector2d& c : {Eigen::Vector2d(0, 0), Eigen::Vector2d(w - 1, 0), Eigen::Vector2d(w - 1, h - 1),
+                                       Eigen::Vector2d(0, h - 1)})
+        poly.push_back(to_preview(f.map_from_frame * c));
+      cv::polylines(bgr, poly, true, cv::Scalar(0, 0, 255), thickness, cv::LINE_AA);
+      cv::line(bgr, poly[0], poly[2], cv::Scalar(0, 0, 255), thickness, cv::LINE_AA);
+      cv::line(bgr, poly[1], poly[3], cv::Scalar(0, 0, 255), thickness, cv::LINE_AA);
+      const double font = std::max(0.4, std::max(pw, ph) / 1500.0);
+      cv::putText(bgr, std::to_string(f.index), to_preview(f.map_from_frame * centre), cv::FONT_HERSHEY_SIMPLEX, font,
+                  cv::Scalar(0, 0, 255), thickness, cv::LINE_AA);
     }
   }
   if (options.path) {
@@ -419,7 +473,12 @@ MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir
   if (options.preview_scale > 0) {
     std::vector<FramePair> loops;
     if (options.loop_edges && fs::exists(LoopPairsPath(work_dir))) loops = ReadPairs(LoopPairsPath(work_dir)).pairs;
-    const cv::Mat preview = RenderPreview(renderer, frames, capture.info.camera, loops, options, &scale);
+    std::vector<FrameId> unposed;
+    if (options.unposed)
+      for (const UnposedFrame& u : ReadUnposedFrames(poses_path)) unposed.push_back(u.index);
+    const std::vector<MosaicFrame> guessed = GuessUnposed(capture, ReadPoseTable(poses_path), unposed, options.map);
+    const cv::Mat preview = RenderPreview(renderer, frames, capture.info.camera, loops, options, &scale, guessed);
+    summary.unposed_drawn = guessed.size();
     WriteImage(png, preview);
     preview_bytes = ReadFileBytes(png);
     summary.preview_width = preview.cols;

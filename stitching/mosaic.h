@@ -51,6 +51,9 @@ struct MosaicOptions {
   bool outlines = false;
   bool path = false;
   bool loop_edges = false;
+  // Preview overlay: the frames without a pose (poses.csv's `# unposed frame` lines), outlined in
+  // red where their sequence neighbours in the map suggest they lie, with their id.
+  bool unposed = true;
   // Threads over tiles (0 = all).
   int threads = 0;
   // Photometric compensation: flat field and per-frame gains (photometry.h; its threads follow
@@ -118,6 +121,8 @@ struct MosaicSummary {
   double seconds = 0.0;
   size_t frames = 0;
   size_t peak_cached_frames = 0;
+  // Frames without a pose drawn in the preview.
+  size_t unposed_drawn = 0;
   // The compensation used (empty flat / gains when off).
   Photometry photometry;
 };
@@ -133,10 +138,18 @@ void WriteMosaicTiff(const MosaicRenderer& renderer, const std::string& path,
 // FileError if OpenImageIO cannot open it.
 std::string MosaicTiffGeneration(const std::string& path);
 
-// The preview image at options.preview_scale (BGR if overlays are on, else gray).
+// The preview image at options.preview_scale (BGR if overlays are on, else gray). `unposed`:
+// guessed placements of frames without a pose (GuessUnposed), drawn when options.unposed.
 cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFrame>& frames,
                       const CameraModel& camera, const std::vector<FramePair>& loops,
-                      const MosaicOptions& options, double* scale_used = nullptr);
+                      const MosaicOptions& options, double* scale_used = nullptr,
+                      const std::vector<MosaicFrame>& unposed = {});
+
+// Where frames without a pose probably lie: between the nearest frames of map `map` before and
+// after them in the capture (centre interpolated by sequence position, heading of the one
+// before), or at the one neighbour there is; frames with no neighbour in the map are left out.
+std::vector<MosaicFrame> GuessUnposed(const Capture& capture, const std::vector<FramePose>& poses,
+                                      const std::vector<FrameId>& unposed, int map);
 
 // Frames of one map from poses.csv rows.
 std::vector<MosaicFrame> MosaicFramesOf(const Capture& capture, const std::vector<FramePose>& poses,

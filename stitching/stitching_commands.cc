@@ -99,8 +99,9 @@ int LinkCommand(int argc, const char* const* argv) {
   if (!r.unposed.empty())
     LogWarning("link: " + std::to_string(r.unposed.size()) + " frames have no pose: " +
                std::to_string(r.unposed_few_keypoints) + " with too few keypoints (no texture), " +
-               std::to_string(r.unposed.size() - r.unposed_few_keypoints) +
-               " with no verified pair (the # lines of poses.csv name each)");
+               std::to_string(r.unposed_blurred) + " blurred, " +
+               std::to_string(r.unposed.size() - r.unposed_few_keypoints - r.unposed_blurred) +
+               " with no overlap found (the # lines of poses.csv name each; mgps mosaic draws them)");
   std::string ate;
   if (capture.HasTruth()) {
     const AteResult a = ComputeCaptureAte(capture, r.poses, 0);
@@ -137,6 +138,7 @@ int MosaicCommand(int argc, const char* const* argv) {
   p.Add("outlines", &o.outlines, "preview: draw frame outlines");
   p.Add("path", &o.path, "preview: draw the path");
   p.Add("loop-edges", &o.loop_edges, "preview: draw loop-closure edges coloured by residual");
+  p.Add("unposed", &o.unposed, "preview: draw frames without a pose (red, where their neighbours suggest)");
   p.Add("flat-field", &o.photometry.flat_field, "estimate and remove the flat field (vignetting)");
   p.Add("flat-degree", &o.photometry.flat_degree, "degree of the flat field's 2-D polynomial (0-6)");
   p.Add("gains", &o.photometry.gains, "estimate a gain per frame from the overlaps");
