@@ -72,6 +72,8 @@ int SynthCommand(int argc, const char* const* argv) {
   p.Add("gaps", &o.faults.gaps, "database session: runs of frames left out of the sweep");
   p.Add("gap-frames", &o.faults.gap_frames, "database session: frames per gap");
   p.Add("blank-frames", &o.faults.blank_frames, "database session: frames replaced by flat grey and noise");
+  p.Add("backwards-sweeps", &o.faults.backwards_sweeps,
+        "database session: the first N return sweeps driven backwards (camera not turned round)");
   p.Add("smooth-patch-mm", &o.faults.smooth_patch_mm,
         "database session: diameter of a disc of smooth ground, mm (0 = none)");
   p.Add("smooth-contrast", &o.faults.smooth_contrast, "database session: texture contrast left in the smooth patch");

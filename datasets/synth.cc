@@ -136,6 +136,7 @@ bool SweepFaultsOptions::Check() const {
     return Fail("faults", "gaps in [0, 1000], gap-frames in [1, 1000], blank-frames in [0, 100000]");
   if (!(smooth_patch_mm >= 0 && smooth_patch_mm < 1e6)) return Fail("faults", "smooth-patch-mm must be >= 0");
   if (!(smooth_contrast >= 0 && smooth_contrast <= 1)) return Fail("faults", "smooth-contrast must be in [0, 1]");
+  if (backwards_sweeps < 0 || backwards_sweeps > 100000) return Fail("faults", "backwards-sweeps must be in [0, 100000]");
   return true;
 }
 
@@ -552,7 +553,9 @@ std::vector<PlannedFrame> PlanSession(const SynthOptions& options) {
                           ys[row] + options.position_jitter_mm * normal(rng));
         distance += (c - last).norm();
         last = c;
-        const double heading = (forward ? 0.0 : M_PI) + heading_sigma * normal(rng);
+        // A return sweep driven backwards keeps the heading of the sweep before.
+        const bool backwards = !forward && static_cast<int>(row / 2) < options.faults.backwards_sweeps;
+        const double heading = (forward || backwards ? 0.0 : M_PI) + heading_sigma * normal(rng);
         const double scale = 1.0 + options.height_jitter * normal(rng);
         frames.push_back(MakeFrame(options, c, heading, scale,
                                    Eigen::Vector2d(forward ? 1.0 : -1.0, 0.0), distance,

@@ -163,8 +163,11 @@ struct SweepFaultsOptions {
   // mean is scaled by smooth_contrast, with a soft edge of a tenth of the diameter.
   double smooth_patch_mm = 0.0;
   double smooth_contrast = 0.03;
+  // Return sweeps driven backwards: the first N return sweeps keep the camera's heading of the
+  // sweep before (the robot reverses instead of turning round).
+  int backwards_sweeps = 0;
 
-  bool Any() const { return gaps > 0 || blank_frames > 0 || smooth_patch_mm > 0; }
+  bool Any() const { return gaps > 0 || blank_frames > 0 || smooth_patch_mm > 0 || backwards_sweeps > 0; }
   bool Check() const;
 };
 

@@ -32,17 +32,28 @@ std::vector<std::vector<FrameId>> DetectSweeps(const Capture& capture,
   std::vector<std::vector<FrameId>> sweeps;
   double heading = 0;
   int component = -2;
+  const Eigen::Vector2d c(capture.info.camera.cx, capture.info.camera.cy);
+  Eigen::Vector2d last = Eigen::Vector2d::Zero(), direction = Eigen::Vector2d::Zero();
   for (const FrameRecord& f : capture.frames) {
     auto it = pose.find(f.index);
     bool start = sweeps.empty();
     if (it != pose.end()) {
       const FramePose& p = it->second;
+      const Eigen::Vector2d centre = p.map_from_frame * c;
       if (p.component != component && component != -2) start = true;
+      // A sweep ends where the camera turns round, or where it drives back the way it came
+      // without turning (a sweep driven backwards keeps its heading).
       if (component != -2 && p.component == component &&
           AngleDistance(p.map_from_frame.theta, heading) > M_PI / 2)
         start = true;
-      if (start || component == -2) heading = p.map_from_frame.theta;
+      if (!start && component == p.component && (centre - last).norm() > 1e-6) {
+        const Eigen::Vector2d step = (centre - last).normalized();
+        if (direction.isZero()) direction = step;
+        else if (step.dot(direction) < -0.5) start = true;
+      }
+      if (start || component == -2) heading = p.map_from_frame.theta, direction.setZero();
       component = p.component;
+      last = centre;
     }
     if (start) sweeps.emplace_back();
     sweeps.back().push_back(f.index);

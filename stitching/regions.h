@@ -33,7 +33,9 @@ struct Region {
   std::vector<FrameId> core;
 };
 
-// Sweeps of a capture from the chained poses: runs of consecutive frames (capture order).
+// Sweeps of a capture from the chained poses: runs of consecutive frames (capture order); a
+// sweep ends where the heading turns by more than 90 deg, where the motion reverses against the
+// sweep's first step (a sweep driven backwards), or where the component changes.
 std::vector<std::vector<FrameId>> DetectSweeps(const Capture& capture,
                                                const std::vector<FramePose>& poses);
 

@@ -28,6 +28,7 @@
 #include "stitching/link.h"
 #include "stitching/mosaic.h"
 #include "stitching/optimize_stage.h"
+#include "stitching/regions.h"
 
 namespace mgps {
 namespace {
@@ -322,6 +323,44 @@ TEST(BadInput, AWrongPairAcrossAGapIsOverruledByAppearance) {
   std::cout << "wrong pair across a gap: ATE max " << without.ate.max_px << " px without appearance, "
             << with.ate.max_px << " px with (" << with_loops.overruled << " of " << with_loops.bridges_checked
             << " bridges overruled, " << with_loops.appearance_verified << " pairs by appearance)\n";
+}
+
+// A return sweep driven backwards (the robot reverses instead of turning round) is a sweep of
+// its own for the regions, and the capture maps as well as the one that turns.
+TEST(BadInput, ASweepDrivenBackwardsMapsLikeOneThatTurns) {
+  SynthOptions o = SceneOptions();
+  o.faults.backwards_sweeps = 1;
+  const fs::path root = fs::temp_directory_path() / ("mgps_stitch_backwards_" + std::to_string(::getpid()));
+  fs::remove_all(root);
+  const Capture capture = GenerateCapture(o, (root / "capture").string());
+  const Capture turned = ReadCapture(CaptureDir());
+  ASSERT_EQ(capture.frames.size(), turned.frames.size());
+  int same_heading = 0;
+  for (size_t k = 0; k < capture.frames.size(); ++k)
+    same_heading += AngleDistance(capture.frames[k].truth_map_from_frame.theta, turned.frames[k].truth_map_from_frame.theta) < 0.5;
+  EXPECT_LT(same_heading, static_cast<int>(capture.frames.size())) << "no sweep was driven backwards";
+  std::vector<FramePose> truth;
+  std::vector<FramePose> turned_truth;
+  for (const auto& [c, out] : {std::pair(&capture, &truth), std::pair(&turned, &turned_truth)}) {
+    for (const FrameRecord& f : c->frames) {
+      FramePose p;
+      p.index = f.index;
+      p.map_from_frame = f.truth_map_from_frame;
+      out->push_back(p);
+    }
+  }
+  EXPECT_EQ(DetectSweeps(capture, truth).size(), DetectSweeps(turned, turned_truth).size());
+  const std::string work = (root / "work").string();
+  FeatureStageOptions features;
+  features.threads = 2;
+  RunFeatureStage(capture, work, features);
+  for (int regions : {1, 3}) {
+    const MapResult r = BuildMap(capture, work, regions);
+    ASSERT_EQ(r.link.map_sizes.size(), 1u) << regions << " regions";
+    EXPECT_EQ(r.link.poses.size(), capture.frames.size());
+    EXPECT_LE(r.ate.rmse_px, 1.0) << regions << " regions";
+    EXPECT_LE(r.ate.max_px, 3.0) << regions << " regions";
+  }
 }
 
 // A sweep with what goes wrong on real ground (synth's sweep faults): a gap, a blank frame and a
