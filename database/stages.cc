@@ -10,6 +10,8 @@
 #include <sstream>
 
 #include <GeographicLib/LocalCartesian.hpp>
+
+#include "datasets/geo_anchor.h"
 #include <opencv2/core/utility.hpp>
 
 #include "core/binary_io.h"
@@ -125,6 +127,18 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
         LogWarning("build-db: " + std::to_string(other_maps) + " frames of " + poses +
                    " belong to smaller maps (components > 0) and are left out");
       source = "poses " + poses;
+      // A map from the mapping stages sits on the globe by `mgps georef` (its pixel frame is
+      // not the capture's truth frame, so the capture's anchor does not apply).
+      std::error_code ec;
+      if (!o.work.empty() && fs::weakly_canonical(fs::path(poses).parent_path(), ec) == fs::weakly_canonical(o.work, ec)) {
+        const bool capture_anchor = geo.has_value();
+        geo = ReadGeoAnchor(GeoAnchorPath(o.work));
+        if (geo)
+          LogInfo("build-db: geo anchor from " + GeoAnchorPath(o.work));
+        else if (capture_anchor)
+          LogWarning("build-db: the capture's geo anchor is for its truth poses, not for the mapped " + poses +
+                     "; the map has none (run mgps georef)");
+      }
     }
     std::vector<const FrameRecord*> frames;
     for (const FrameRecord& f : capture.frames) {

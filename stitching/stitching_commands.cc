@@ -9,6 +9,7 @@
 #include "core/options.h"
 #include "stitching/ate.h"
 #include "stitching/link.h"
+#include "stitching/georef.h"
 #include "stitching/mosaic.h"
 #include "stitching/optimize_stage.h"
 
@@ -167,6 +168,32 @@ int MosaicCommand(int argc, const char* const* argv) {
                "; overlap RMS " + FormatFixed(ph.overlap_rms_before, 2) + " -> " + FormatFixed(ph.overlap_rms_after, 2) +
                " levels over " + std::to_string(ph.pairs) + " overlapping pairs");
   }
+  return 0;
+}
+
+int GeorefCommand(int argc, const char* const* argv) {
+  std::string capture_dir, work, points;
+  ArgParser p("mgps georef --capture CAPTURE_DIR --work WORK_DIR --points POINTS.csv",
+              "Anchors map 0 of WORK_DIR/poses.csv on the globe from ground control points: a CSV\n"
+              "with columns x_px, y_px (the mark's map pixel), latitude_deg, longitude_deg and\n"
+              "optionally height_m, two or more marks. Fits the map's azimuth and origin (the scale\n"
+              "is the camera's mm_per_px) and writes WORK_DIR/geo_anchor.txt; build-db then\n"
+              "records it and locate reports latitude, longitude and heading.");
+  p.AddRequired("capture", &capture_dir, "capture folder");
+  p.AddRequired("work", &work, "work folder");
+  p.AddRequired("points", &points, "control points CSV");
+  if (!p.Parse(argc, argv)) return 0;
+  const Capture capture = ReadCapture(capture_dir);
+  LogHeading("georef of map 0 of " + work);
+  const GeorefFit fit = RunGeorefStage(capture, work, points);
+  LogSummary("georef: " + std::to_string(fit.residual_m.size()) + " points, anchor " +
+             FormatFixed(fit.anchor.latitude_deg, 8) + ", " + FormatFixed(fit.anchor.longitude_deg, 8) + ", azimuth " +
+             FormatFixed(fit.anchor.azimuth_deg, 3) + " deg; residual RMS " + FormatFixed(fit.rms_m * 1000, 1) +
+             " mm, max " + FormatFixed(fit.max_m * 1000, 1) + " mm; a free fit's scale is " +
+             FormatFixed(fit.free_scale_ratio, 4) + " of mm_per_px -> " + GeoAnchorPath(work));
+  if (std::abs(fit.free_scale_ratio - 1) > 0.01)
+    LogWarning("georef: the control points disagree with the camera's mm_per_px by " +
+               FormatFixed(100 * (fit.free_scale_ratio - 1), 2) + " % (a wrong mark, or the wrong mm_per_px)");
   return 0;
 }
 

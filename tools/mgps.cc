@@ -35,6 +35,8 @@ const Stage kStages[] = {
      mgps::OptimizeCommand},
     {"link", "link the regions into global maps: poses.csv and database.txt", mgps::LinkCommand},
     {"mosaic", "render the map as a tiled pyramidal BigTIFF and a PNG preview", mgps::MosaicCommand},
+    {"georef", "anchor the map on the globe from ground control points (WORK/geo_anchor.txt)",
+     mgps::GeorefCommand},
     {"pca", "train a PCA basis on descriptors sampled from several captures", mgps::PcaCommand},
     {"build-db", "build the localization database (.mgpsdb) from map images and poses",
      mgps::BuildDbCommand},
