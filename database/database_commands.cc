@@ -137,19 +137,33 @@ int BuildDbCommand(int argc, const char* const* argv) {
   return 0;
 }
 
-int LocateCommand(int argc, const char* const* argv) {
+namespace {
+
+// `mgps locate` and `mgps track` share their flags, stage and summary.
+int LocateOrTrack(int argc, const char* const* argv, bool track) {
   LocateStageOptions o;
+  o.track = track;
   LocateOptions& l = o.locate;
-  ArgParser p("mgps locate --db MAP.mgpsdb (--image FILE | --list SEQ.test | --capture DIR) --out RESULTS.csv [options]",
-              "Localizes each query frame in the map with no initial guess: SIFT, PCA projection,\n"
-              "nearest neighbours in the feature's scale groups, votes for the frame centre on a\n"
-              "grid per frame scale hypothesis (camera height), similarity RANSAC on each peak's\n"
-              "matches with a bounded perspective refit (camera tilt). The pose is the frame's\n"
-              "rigid pose in the map, with the estimated scale beside it. A query that cannot be\n"
-              "localized is reported as such (empty pose). Paths in a .test list are relative to\n"
-              "the list's folder. With a capture that has ground truth, errors are added and the\n"
-              "summary counts correct / wrong verdicts. Queries are extracted with the SIFT\n"
-              "settings the database records; a SIFT flag that differs from them is refused.");
+  const std::string usage = track
+      ? "mgps track --db MAP.mgpsdb (--list SEQ.test | --capture DIR) --out RESULTS.csv [options]"
+      : "mgps locate --db MAP.mgpsdb (--image FILE | --list SEQ.test | --capture DIR) --out RESULTS.csv [options]";
+  const std::string about = track
+      ? "Tracks a sequence of frames through the map, in order: each frame is localized near\n"
+        "where the last two poses predict it (the map features within --search-radius-px of\n"
+        "the predicted centre, the verdict of mgps locate, within --gate-px / --gate-deg of\n"
+        "the prediction); when that fails, globally as mgps locate; when that fails too the\n"
+        "frame is lost and the next one starts global. results.csv has locate's columns and\n"
+        "a last column mode: tracked, global or lost, so mgps eval and report read it."
+      : "Localizes each query frame in the map with no initial guess: SIFT, PCA projection,\n"
+        "nearest neighbours in the feature's scale groups, votes for the frame centre on a\n"
+        "grid per frame scale hypothesis (camera height), similarity RANSAC on each peak's\n"
+        "matches with a bounded perspective refit (camera tilt). The pose is the frame's\n"
+        "rigid pose in the map, with the estimated scale beside it. A query that cannot be\n"
+        "localized is reported as such (empty pose). Paths in a .test list are relative to\n"
+        "the list's folder. With a capture that has ground truth, errors are added and the\n"
+        "summary counts correct / wrong verdicts. Queries are extracted with the SIFT\n"
+        "settings the database records; a SIFT flag that differs from them is refused.";
+  ArgParser p(usage, about);
   p.AddRequired("db", &o.db, "the .mgpsdb database");
   p.Add("image", &o.image, "one query image");
   p.Add("list", &o.list, "a .test list of query images");
@@ -180,16 +194,29 @@ int LocateCommand(int argc, const char* const* argv) {
   p.Add("max-log10-nfa", &l.max_log10_nfa, "verdict: log10 expected chance hypotheses at most");
   p.Add("seed", &l.seed, "RANSAC seed");
   AddSiftFlags(&p, &l.sift);
+  if (track) {
+    p.Add("search-radius-px", &o.tracking.search_radius_px,
+          "map features searched around the predicted centre, map px (0 = 3/4 of the frame diagonal)");
+    p.Add("max-query-features", &o.tracking.max_query_features,
+          "strongest query features the tracked search uses (0 = all)");
+    p.Add("gate-px", &o.tracking.gate_px, "a tracked pose within this of the prediction, map px (0 = half the diagonal)");
+    p.Add("gate-deg", &o.tracking.gate_deg, "... and within this many degrees");
+    p.Add("global-fallback", &o.tracking.global_fallback, "localize globally when tracking fails");
+  }
   if (!p.Parse(argc, argv)) return 0;
   for (const std::string& flag : SiftFlagNames()) o.sift_given |= p.WasSet(flag);
   if (!o.Check()) throw UsageError("locate: invalid options (see message above)");
-  LogHeading("locate in " + o.db);
+  LogHeading((track ? "track in " : "locate in ") + o.db);
   LazyProgress progress("queries");
   const LocateStageSummary s = RunLocateStage(o, progress.Callback());
   progress.Finish();
   const LocateTimings& t = s.mean;
-  std::string line = "locate: " + std::to_string(s.localized) + " of " + std::to_string(s.queries) +
-                     " localized (" + FormatFixed(100.0 * s.localized / std::max<size_t>(s.queries, 1), 1) + "%)";
+  std::string line = std::string(track ? "track: " : "locate: ") + std::to_string(s.localized) + " of " +
+                     std::to_string(s.queries) + " localized (" +
+                     FormatFixed(100.0 * s.localized / std::max<size_t>(s.queries, 1), 1) + "%)";
+  if (track)
+    line += ": " + std::to_string(s.tracked) + " tracked, " + std::to_string(s.localized - s.tracked) + " global, " +
+            std::to_string(s.queries - s.localized) + " lost";
   if (s.has_truth)
     line += ", correct " + std::to_string(s.correct) + " (" +
             FormatFixed(100.0 * s.correct / std::max<size_t>(s.queries, 1), 1) + "%), wrong localized " +
@@ -202,5 +229,10 @@ int LocateCommand(int argc, const char* const* argv) {
   LogSummary(line + (o.out.empty() ? "" : " -> " + o.out));
   return 0;
 }
+
+}  // namespace
+
+int LocateCommand(int argc, const char* const* argv) { return LocateOrTrack(argc, argv, false); }
+int TrackCommand(int argc, const char* const* argv) { return LocateOrTrack(argc, argv, true); }
 
 }  // namespace mgps

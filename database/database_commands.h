@@ -8,5 +8,6 @@ namespace mgps {
 int PcaCommand(int argc, const char* const* argv);
 int BuildDbCommand(int argc, const char* const* argv);
 int LocateCommand(int argc, const char* const* argv);
+int TrackCommand(int argc, const char* const* argv);
 
 }  // namespace mgps

@@ -130,10 +130,8 @@ Localizer::Localizer(const MapDatabase& db, const LocateOptions& options) : db_(
 
 Localizer::~Localizer() = default;
 
-LocateResult Localizer::LocateImage(const std::string& path, const CameraModel* camera, VoteMap* votes) const {
-  const auto t0 = Clock::now();
-  const cv::Mat image = ReadGrayImage(path);
-  FeatureSet f = ExtractSift(image, options_.sift);
+FeatureSet QueryFeatures(const cv::Mat& image, const SiftOptions& sift, const CameraModel* camera) {
+  FeatureSet f = ExtractSift(image, sift);
   if (camera && camera->HasDistortion()) {
     for (Keypoint& k : f.keypoints) {
       const Eigen::Vector2d p = camera->Undistort(Eigen::Vector2d(k.x, k.y));
@@ -141,6 +139,13 @@ LocateResult Localizer::LocateImage(const std::string& path, const CameraModel* 
       k.y = static_cast<float>(p.y());
     }
   }
+  return f;
+}
+
+LocateResult Localizer::LocateImage(const std::string& path, const CameraModel* camera, VoteMap* votes) const {
+  const auto t0 = Clock::now();
+  const cv::Mat image = ReadGrayImage(path);
+  const FeatureSet f = QueryFeatures(image, options_.sift, camera);
   const double t_features = Since(t0);
   LocateResult r = Locate(f, votes, image.size());
   r.timings.features = t_features;

@@ -223,6 +223,7 @@ class Localizer {
   // The frame scales the voting hypothesises.
   const std::vector<double>& scale_hypotheses() const { return scales_; }
   const MapDatabase& database() const { return db_; }
+  const LocateOptions& options() const { return options_; }
   // Seconds spent building the indices.
   double index_seconds() const { return index_seconds_; }
 
@@ -236,6 +237,9 @@ class Localizer {
   double map_area_px2_ = 1.0;
   double index_seconds_ = 0.0;
 };
+
+// The SIFT features of a query image, in ideal pixels when a camera with distortion is given.
+FeatureSet QueryFeatures(const cv::Mat& image, const SiftOptions& sift, const CameraModel* camera);
 
 // A voting heat map over the map's extent (log-scaled counts, JET colours, the peak circled),
 // CV_8UC3, at least min_side px on its longer side.

@@ -225,7 +225,8 @@ bool LocateStageOptions::Check() const {
   if (inputs != 1) return fail("give exactly one of --image, --list or --capture");
   if (threads < 0) return fail("threads must be >= 0");
   if (debug_max < 0) return fail("debug_max must be >= 0");
-  return locate.Check();
+  if (track && !image.empty()) return fail("track needs a sequence: --list or --capture");
+  return locate.Check() && tracking.Check();
 }
 
 void PoseError(const Rigid2& estimate, const Sim2& truth, int width, int height, double* error_px,
@@ -298,7 +299,24 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
   std::vector<VoteMap> votes(std::min<size_t>(queries.size(), o.debug_dir.empty() ? 0 : o.debug_max));
   std::atomic<size_t> done{0};
   t0 = Clock::now();
-  {
+  std::vector<TrackMode> modes;
+  if (o.track) {
+    // One sequence, in order: each frame predicted from the ones before.
+    Tracker tracker(localizer, o.tracking);
+    for (size_t i = 0; i < queries.size(); ++i) {
+      const auto t_read = Clock::now();
+      const cv::Mat image = ReadGrayImage(queries[i].path);
+      const FeatureSet features = QueryFeatures(image, locate.sift, camera);
+      const double t_features = Since(t_read);
+      TrackResult r = tracker.Track(features, image.size());
+      r.locate.timings.features = t_features;
+      r.locate.timings.total += t_features;
+      summary.tracked += r.mode == TrackMode::kTracked;
+      modes.push_back(r.mode);
+      results[i] = std::move(r.locate);
+      if (progress) progress(i + 1, queries.size());
+    }
+  } else {
     SingleThreadedOpenCv cv_threads;
     ParallelFor(queries.size(), o.threads, [&](size_t i) {
       results[i] = localizer.LocateImage(queries[i].path, camera, i < votes.size() ? &votes[i] : nullptr);
@@ -322,6 +340,7 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
          "second_peak_votes,inliers,second_inliers,rms_px,confidence,log10_nfa,reason,t_features_ms,"
          "t_projection_ms,t_search_ms,t_voting_ms,t_ransac_ms,t_total_ms";
   if (summary.has_truth) csv << ",err_px,err_deg,correct";
+  if (o.track) csv << ",mode";
   csv << "\n";
   std::vector<double> errors;
   for (size_t i = 0; i < queries.size(); ++i) {
@@ -379,6 +398,7 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
         csv << ",,,0";
       }
     }
+    if (o.track) csv << "," << TrackModeName(modes[i]);
     csv << "\n";
   }
   if (!queries.empty()) {

@@ -7,6 +7,7 @@
 
 #include "core/progress.h"
 #include "database/localizer.h"
+#include "database/tracker.h"
 #include "database/map_database.h"
 #include "database/repeats.h"
 
@@ -75,6 +76,10 @@ struct LocateStageOptions {
   // otherwise (a database of version 1 records none: then locate.sift is used as it is).
   bool sift_given = false;
   LocateOptions locate;
+  // Track the queries as one sequence, in order (tracker.h; `mgps track`): one at a time, and
+  // results.csv gets a last column `mode` (tracked, global, lost).
+  bool track = false;
+  TrackOptions tracking;
 
   bool Check() const;
 };
@@ -82,6 +87,8 @@ struct LocateStageOptions {
 struct LocateStageSummary {
   size_t queries = 0;
   size_t localized = 0;
+  // Of those, tracked (track mode).
+  size_t tracked = 0;
   // Against ground truth (capture queries with truth): within 30 px and 1.5 deg.
   bool has_truth = false;
   size_t correct = 0;

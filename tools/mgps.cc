@@ -41,6 +41,8 @@ const Stage kStages[] = {
     {"build-db", "build the localization database (.mgpsdb) from map images and poses",
      mgps::BuildDbCommand},
     {"locate", "localize query frames in a .mgpsdb map with no initial guess", mgps::LocateCommand},
+    {"track", "localize a sequence frame by frame near the previous poses (global when lost)",
+     mgps::TrackCommand},
     {"eval", "check localized poses with the paper's protocol (and the truth when known)",
      mgps::EvalCommand},
     {"report", "write the report of an evaluation (md, html, json, figures), or a summary table",

@@ -1,0 +1,199 @@
+#include "database/tracker.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <iostream>
+
+namespace mgps {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+int64_t CellKey(int64_t gx, int64_t gy) { return (gx << 32) ^ (gy & 0xffffffff); }
+
+// The n strongest features (by response; ties by position in the set), in their order.
+FeatureSet Strongest(const FeatureSet& f, int n) {
+  if (n <= 0 || static_cast<int>(f.size()) <= n) return f;
+  std::vector<int> order(f.size());
+  for (size_t k = 0; k < order.size(); ++k) order[k] = static_cast<int>(k);
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int a, int b) { return f.keypoints[a].response > f.keypoints[b].response; });
+  order.resize(n);
+  std::sort(order.begin(), order.end());
+  FeatureSet out;
+  out.descriptors = cv::Mat(n, f.descriptors.cols, f.descriptors.type());
+  for (int k = 0; k < n; ++k) {
+    out.keypoints.push_back(f.keypoints[order[k]]);
+    f.descriptors.row(order[k]).copyTo(out.descriptors.row(k));
+  }
+  return out;
+}
+
+}  // namespace
+
+bool TrackOptions::Check() const {
+  if (!(search_radius_px >= 0 && search_radius_px < 1e7) || !(gate_px >= 0 && gate_px < 1e7)) {
+    std::cerr << "track: search-radius-px and gate-px must be in [0, 1e7)\n";
+    return false;
+  }
+  if (max_query_features < 0) {
+    std::cerr << "track: max-query-features must be >= 0\n";
+    return false;
+  }
+  if (!(gate_deg > 0 && gate_deg <= 180)) {
+    std::cerr << "track: gate-deg must be in (0, 180]\n";
+    return false;
+  }
+  return true;
+}
+
+const char* TrackModeName(TrackMode mode) {
+  switch (mode) {
+    case TrackMode::kTracked:
+      return "tracked";
+    case TrackMode::kGlobal:
+      return "global";
+    case TrackMode::kLost:
+      return "lost";
+  }
+  return "lost";
+}
+
+Tracker::Tracker(const Localizer& localizer, const TrackOptions& options) : localizer_(localizer), options_(options) {
+  const MapDatabase& db = localizer_.database();
+  const double diag = db.frame_width > 0 ? std::hypot(db.frame_width, db.frame_height) : 1000.0;
+  radius_ = options_.search_radius_px > 0 ? options_.search_radius_px : 0.75 * diag;
+  gate_px_ = options_.gate_px > 0 ? options_.gate_px : 0.5 * diag;
+  cell_ = radius_;
+  for (size_t k = 0; k < db.features.size(); ++k) {
+    const DatabaseFeature& f = db.features[k];
+    cells_[CellKey(static_cast<int64_t>(std::floor(f.x / cell_)), static_cast<int64_t>(std::floor(f.y / cell_)))]
+        .push_back(static_cast<int>(k));
+  }
+}
+
+void Tracker::Reset() {
+  last_.reset();
+  previous_.reset();
+}
+
+std::optional<Rigid2> Tracker::Prediction(const Rigid2* last_from_this) const {
+  if (!last_) return std::nullopt;
+  if (last_from_this) return *last_ * *last_from_this;
+  if (previous_) return *last_ * (previous_->Inverse() * *last_);
+  return *last_;
+}
+
+std::vector<MapMatch> Tracker::SearchNear(const cv::Mat& projected, const Eigen::Vector2d& centre_map) const {
+  const MapDatabase& db = localizer_.database();
+  std::vector<int> near;
+  const int64_t gx = static_cast<int64_t>(std::floor(centre_map.x() / cell_));
+  const int64_t gy = static_cast<int64_t>(std::floor(centre_map.y() / cell_));
+  for (int64_t dy = -1; dy <= 1; ++dy) {
+    for (int64_t dx = -1; dx <= 1; ++dx) {
+      auto it = cells_.find(CellKey(gx + dx, gy + dy));
+      if (it == cells_.end()) continue;
+      for (int k : it->second) {
+        const DatabaseFeature& f = db.features[k];
+        if (std::hypot(f.x - centre_map.x(), f.y - centre_map.y()) <= radius_) near.push_back(k);
+      }
+    }
+  }
+  std::sort(near.begin(), near.end());
+  std::vector<MapMatch> matches;
+  if (near.empty()) return matches;
+  const int k_best = std::max(1, std::min<int>(localizer_.options().neighbours, static_cast<int>(near.size())));
+  const int dims = projected.cols;
+  std::vector<std::pair<float, int>> best;
+  for (int q = 0; q < projected.rows; ++q) {
+    const float* a = projected.ptr<float>(q);
+    best.clear();
+    for (int k : near) {
+      const float* b = db.descriptors.ptr<float>(k);
+      float d2 = 0;
+      for (int d = 0; d < dims; ++d) {
+        const float e = a[d] - b[d];
+        d2 += e * e;
+      }
+      best.emplace_back(d2, k);
+    }
+    std::partial_sort(best.begin(), best.begin() + k_best, best.end());
+    for (int n = 0; n < k_best; ++n) matches.push_back({q, best[n].second, std::sqrt(best[n].first)});
+  }
+  return matches;
+}
+
+TrackResult Tracker::Track(const FeatureSet& query, cv::Size frame_size, const Rigid2* last_from_this) {
+  TrackResult out;
+  const auto t_start = Clock::now();
+  const std::optional<Rigid2> predicted = Prediction(last_from_this);
+  const Eigen::Vector2d centre = localizer_.FrameCentre(query, frame_size);
+  if (!predicted) {
+    out.fallback_reason = "no prediction";
+  } else if (query.size() < 2) {
+    out.fallback_reason = "too few features in the query";
+  } else {
+    LocateResult& r = out.locate;
+    r.features = static_cast<int>(query.size());
+    auto t0 = Clock::now();
+    const FeatureSet strongest = Strongest(query, options_.max_query_features);
+    const cv::Mat projected = localizer_.Project(strongest);
+    r.timings.projection = Since(t0);
+    t0 = Clock::now();
+    const std::vector<MapMatch> matches = SearchNear(projected, *predicted * centre);
+    r.timings.search = Since(t0);
+    r.matches = static_cast<int>(matches.size());
+    t0 = Clock::now();
+    const VoteResult vote = localizer_.Vote(strongest, matches, centre);
+    r.peak_votes = vote.peaks.empty() ? 0 : vote.peaks[0].votes;
+    r.second_peak_votes = vote.second_peak_votes;
+    r.timings.voting = Since(t0);
+    t0 = Clock::now();
+    if (matches.empty()) {
+      r.reason = "no map features near the prediction";
+    } else {
+      localizer_.Decide(matches, localizer_.VerifyPeaks(strongest, matches, vote, centre), centre, &r);
+    }
+    r.timings.ransac = Since(t0);
+    if (r.localized) {
+      const double moved = (r.map_from_frame * centre - *predicted * centre).norm();
+      const double turned = AngleDistance(r.map_from_frame.theta, predicted->theta);
+      if (moved <= gate_px_ && turned <= options_.gate_deg * M_PI / 180.0) {
+        out.mode = TrackMode::kTracked;
+      } else {
+        out.fallback_reason = "outside the gate of the prediction";
+      }
+    } else {
+      out.fallback_reason = r.reason;
+    }
+  }
+  if (out.mode != TrackMode::kTracked) {
+    const LocateTimings tracked = out.locate.timings;
+    if (options_.global_fallback) {
+      out.locate = localizer_.Locate(query, nullptr, frame_size);
+      // The failed tracked search counts too.
+      out.locate.timings.projection += tracked.projection;
+      out.locate.timings.search += tracked.search;
+      out.locate.timings.voting += tracked.voting;
+      out.locate.timings.ransac += tracked.ransac;
+    } else {
+      out.locate = LocateResult();
+      out.locate.reason = out.fallback_reason;
+    }
+    out.mode = out.locate.localized ? TrackMode::kGlobal : TrackMode::kLost;
+  }
+  if (out.locate.localized) {
+    previous_ = last_;
+    last_ = out.locate.map_from_frame;
+    // After a global fix the velocity is unknown: predict from this pose alone.
+    if (out.mode == TrackMode::kGlobal) previous_.reset();
+  } else {
+    Reset();
+  }
+  out.locate.timings.total = Since(t_start);
+  return out;
+}
+
+}  // namespace mgps

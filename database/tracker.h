@@ -1,0 +1,81 @@
+// Tracking a moving camera through the map: each frame of a sequence is localized near where the
+// previous poses (or wheel odometry) predict it, with the verdict of `mgps locate`.
+//
+//   Predict: map_from_frame of the last pose, moved by the odometry's last_from_this when given,
+//            else by the motion between the last two poses (constant velocity);
+//   Search:  only the map features within search_radius_px of the predicted frame centre (a
+//            grid index over the database's features), each query feature matched to its
+//            `neighbours` nearest of them by brute force in the PCA space;
+//   Vote, Verify, Decide: the localizer's steps (localizer.h), so a tracked pose passes the
+//            same tests as a global one; it must also lie within the gate of the prediction.
+// When tracking fails (no prediction, too few local features, no verdict, outside the gate) the
+// frame is localized globally (Localizer::Locate); when that fails too the frame is lost, and
+// the next frame starts again from global localization. A jump of the camera (a kidnapped
+// robot) therefore gives "global" or "lost" for that frame, never a tracked pose at the old place.
+#pragma once
+
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <unordered_map>
+#include <vector>
+
+#include "database/localizer.h"
+
+namespace mgps {
+
+struct TrackOptions {
+  // Map features searched: those within this distance of the predicted frame centre, map px
+  // (0 = three quarters of the map's frame diagonal: the footprint's corners and a margin for
+  // the prediction's error).
+  double search_radius_px = 0.0;
+  // Query features the tracked search uses: the strongest by detector response (0 = all). The
+  // prediction leaves few places to tell apart, so a few hundred suffice; global localization
+  // uses them all.
+  int max_query_features = 500;
+  // A tracked pose must move the frame centre at most this far from the prediction, map px
+  // (0 = half the map's frame diagonal), and turn it at most gate_deg.
+  double gate_px = 0.0;
+  double gate_deg = 20.0;
+  // Localize globally when tracking fails (else the frame is lost at once).
+  bool global_fallback = true;
+
+  bool Check() const;
+};
+
+enum class TrackMode { kTracked, kGlobal, kLost };
+const char* TrackModeName(TrackMode mode);
+
+struct TrackResult {
+  TrackMode mode = TrackMode::kLost;
+  // The verdict (of the tracked search, or of the global localization when it fell back).
+  LocateResult locate;
+  // Why tracking did not give the pose (empty when tracked).
+  std::string fallback_reason;
+};
+
+class Tracker {
+ public:
+  // Keeps a reference to the localizer (and its database), which must outlive the tracker.
+  Tracker(const Localizer& localizer, const TrackOptions& options);
+
+  // The next frame of the sequence. last_from_this: the odometry's motion since the previous
+  // frame (frame px of the previous frame from frame px of this one), when known.
+  TrackResult Track(const FeatureSet& query, cv::Size frame_size, const Rigid2* last_from_this = nullptr);
+  // Forget the past (the next frame localizes globally).
+  void Reset();
+  // The pose the next frame is predicted at, if any.
+  std::optional<Rigid2> Prediction(const Rigid2* last_from_this = nullptr) const;
+
+ private:
+  std::vector<MapMatch> SearchNear(const cv::Mat& projected, const Eigen::Vector2d& centre_map) const;
+
+  const Localizer& localizer_;
+  TrackOptions options_;
+  double radius_ = 0, gate_px_ = 0;
+  double cell_ = 1;
+  std::unordered_map<int64_t, std::vector<int>> cells_;
+  std::optional<Rigid2> last_, previous_;
+};
+
+}  // namespace mgps

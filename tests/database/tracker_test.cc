@@ -1,0 +1,175 @@
+// Tracking a sequence: tracked poses are right, a turn or a jump of the camera falls back to
+// global localization, and a kidnapped camera is never tracked at its old place.
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <map>
+
+#include <gtest/gtest.h>
+
+#include "core/csv.h"
+#include "core/image_io.h"
+#include "database/stages.h"
+#include "database/tracker.h"
+#include "datasets/feature_stage.h"
+#include "datasets/synth.h"
+
+namespace mgps {
+namespace {
+namespace fs = std::filesystem;
+
+class Tracking : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new fs::path(fs::temp_directory_path() / ("mgps_tracking_" + std::to_string(::getpid())));
+    fs::remove_all(*dir_);
+    SynthOptions o;
+    o.texture = "asphalt";
+    o.width = 320;
+    o.height = 256;
+    o.area_width_m = 0.2;
+    o.area_height_m = 0.2;
+    o.seed = 9;
+    o.threads = 2;
+    GenerateCapture(o, D("db"));
+    o.session = "test";
+    o.test.frames = 40;
+    o.test.step_mm = 12;  // a camera at rate: consecutive frames overlap by most of a frame
+    GenerateCapture(o, D("test"));
+    BuildDbStageOptions b;
+    b.capture = D("db");
+    b.work = D("work");
+    b.poses = "truth";
+    b.db.threads = 2;
+    RunBuildDbStage(b);
+    db_ = new MapDatabase(ReadMapDatabase(D("work/map.mgpsdb")));
+    test_ = new Capture(ReadCapture(D("test")));
+    LocateOptions lo;
+    lo.sift = *db_->sift;
+    localizer_ = new Localizer(*db_, lo);
+    for (const FrameRecord& f : test_->frames)
+      features_.push_back(QueryFeatures(ReadGrayImage(test_->ImagePath(f)), lo.sift, &test_->info.camera));
+  }
+  static void TearDownTestSuite() {
+    delete localizer_;
+    delete test_;
+    delete db_;
+    fs::remove_all(*dir_);
+    delete dir_;
+  }
+  static std::string D(const std::string& name) { return (*dir_ / name).string(); }
+  // Error at the frame centre against the truth, px.
+  static double Error(const Rigid2& pose, size_t k) {
+    const FrameRecord& f = test_->frames[k];
+    const Eigen::Vector2d c(0.5 * (test_->info.camera.width - 1), 0.5 * (test_->info.camera.height - 1));
+    return (pose * c - Sim2(f.truth_scale, f.truth_map_from_frame.theta, f.truth_map_from_frame.t) * c).norm();
+  }
+  static cv::Size Size() { return cv::Size(test_->info.camera.width, test_->info.camera.height); }
+
+  static fs::path* dir_;
+  static MapDatabase* db_;
+  static Capture* test_;
+  static Localizer* localizer_;
+  static std::vector<FeatureSet> features_;
+};
+fs::path* Tracking::dir_ = nullptr;
+MapDatabase* Tracking::db_ = nullptr;
+Capture* Tracking::test_ = nullptr;
+Localizer* Tracking::localizer_ = nullptr;
+std::vector<FeatureSet> Tracking::features_;
+
+TEST_F(Tracking, ASequenceIsMostlyTrackedAndNeverWrong) {
+  Tracker tracker(*localizer_, TrackOptions());
+  std::map<TrackMode, int> modes;
+  int posed = 0;
+  for (size_t k = 0; k < features_.size(); ++k) {
+    const TrackResult r = tracker.Track(features_[k], Size());
+    ++modes[r.mode];
+    if (r.mode == TrackMode::kLost) continue;
+    ++posed;
+    EXPECT_LE(Error(r.locate.map_from_frame, k), 30.0) << "frame " << k << " " << TrackModeName(r.mode);
+  }
+  EXPECT_EQ(modes[TrackMode::kGlobal] >= 1, true) << "the first frame has no prediction";
+  EXPECT_GE(posed, static_cast<int>(features_.size()) - 2);
+  EXPECT_GE(modes[TrackMode::kTracked], static_cast<int>(features_.size()) / 2)
+      << modes[TrackMode::kTracked] << " tracked, " << modes[TrackMode::kGlobal] << " global";
+  std::cout << "tracking: " << modes[TrackMode::kTracked] << " tracked, " << modes[TrackMode::kGlobal] << " global, "
+            << modes[TrackMode::kLost] << " lost of " << features_.size() << "\n";
+}
+
+TEST_F(Tracking, AKidnappedCameraIsNotTrackedAtItsOldPlace) {
+  // Frames 0-14, then a jump to frame 30 onwards (the truth jumps; the prediction does not).
+  std::vector<size_t> order;
+  for (size_t k = 0; k < 15; ++k) order.push_back(k);
+  size_t far = 30;
+  for (size_t k = 20; k < features_.size(); ++k) {
+    const FrameRecord& a = test_->frames[14];
+    const FrameRecord& b = test_->frames[k];
+    if ((a.truth_map_from_frame.t - b.truth_map_from_frame.t).norm() > 600) {
+      far = k;
+      break;
+    }
+  }
+  ASSERT_LT(far + 5, features_.size()) << "no frame far enough from frame 14";
+  for (size_t k = far; k < far + 5; ++k) order.push_back(k);
+  Tracker tracker(*localizer_, TrackOptions());
+  for (size_t n = 0; n < order.size(); ++n) {
+    const size_t k = order[n];
+    const TrackResult r = tracker.Track(features_[k], Size());
+    if (n == 15) EXPECT_NE(r.mode, TrackMode::kTracked) << "the frame after the jump was tracked";
+    if (r.mode != TrackMode::kLost) EXPECT_LE(Error(r.locate.map_from_frame, k), 30.0) << "frame " << k;
+    if (n == 17) EXPECT_NE(r.mode, TrackMode::kLost) << "not recovered within 2 frames of the jump";
+  }
+  // Without the fallback, the jump is lost rather than wrong.
+  TrackOptions no_fallback;
+  no_fallback.global_fallback = false;
+  Tracker strict(*localizer_, no_fallback);
+  EXPECT_EQ(strict.Track(features_[0], Size()).mode, TrackMode::kLost) << "no prediction, no fallback";
+}
+
+TEST_F(Tracking, OdometryMovesThePrediction) {
+  Tracker tracker(*localizer_, TrackOptions());
+  const TrackResult first = tracker.Track(features_[0], Size());
+  ASSERT_NE(first.mode, TrackMode::kLost);
+  const Rigid2 step(0.1, 5, -3);
+  const std::optional<Rigid2> p = tracker.Prediction(&step);
+  ASSERT_TRUE(p.has_value());
+  const Rigid2 expected = first.locate.map_from_frame * step;
+  EXPECT_NEAR(p->theta, expected.theta, 1e-12);
+  EXPECT_LT((p->t - expected.t).norm(), 1e-9);
+  TrackOptions bad;
+  bad.gate_deg = 0;
+  EXPECT_FALSE(bad.Check());
+}
+
+TEST_F(Tracking, TheTrackStageWritesLocatesColumnsAndTheMode) {
+  LocateStageOptions o;
+  o.db = D("work/map.mgpsdb");
+  o.capture = D("test");
+  o.out = D("track.csv");
+  o.track = true;
+  const LocateStageSummary s = RunLocateStage(o);
+  EXPECT_EQ(s.queries, features_.size());
+  EXPECT_TRUE(s.has_truth);
+  EXPECT_EQ(s.wrong_localized, 0u);
+  EXPECT_EQ(s.correct, s.localized);
+  EXPECT_GE(s.tracked, s.queries / 2);
+  const CsvTable t = CsvTable::Read(o.out, "image");
+  t.Require({"image", "localized", "x_px", "y_px", "theta", "reason", "correct", "mode"}, "track results");
+  size_t tracked = 0;
+  for (const CsvRow& row : t.rows()) {
+    const std::string& mode = row.Text("mode");
+    EXPECT_TRUE(mode == "tracked" || mode == "global" || mode == "lost") << mode;
+    EXPECT_EQ(row.Text("localized") == "1", mode != "lost");
+    tracked += mode == "tracked";
+  }
+  EXPECT_EQ(tracked, s.tracked);
+  // A single image is no sequence.
+  o.capture.clear();
+  o.image = test_->ImagePath(test_->frames[0]);
+  EXPECT_FALSE(o.Check());
+}
+
+}  // namespace
+}  // namespace mgps
