@@ -170,6 +170,7 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
   p.Add("capture", &o.capture, "a test capture (its camera undistorts the queries)");
   p.Add("camera", &o.camera_from, "undistort --image/--list queries with this capture's camera");
   p.Add("out", &o.out, "results CSV (default stdout)");
+  p.Add("format", &o.format, "csv (results.csv) or tum (the localized poses as a TUM trajectory for evo)");
   p.Add("debug-dir", &o.debug_dir, "write voting heat maps here");
   p.Add("debug-max", &o.debug_max, "heat maps for at most this many queries");
   p.Add("threads", &o.threads, "threads over queries (0 = all)");

@@ -12,6 +12,7 @@
 #include <GeographicLib/LocalCartesian.hpp>
 
 #include "datasets/geo_anchor.h"
+#include "datasets/trajectory.h"
 #include <opencv2/core/utility.hpp>
 
 #include "core/binary_io.h"
@@ -226,6 +227,7 @@ bool LocateStageOptions::Check() const {
   if (threads < 0) return fail("threads must be >= 0");
   if (debug_max < 0) return fail("debug_max must be >= 0");
   if (track && !image.empty()) return fail("track needs a sequence: --list or --capture");
+  if (format != "csv" && format != "tum") return fail("format must be csv or tum");
   return locate.Check() && tracking.Check();
 }
 
@@ -410,10 +412,20 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
     std::nth_element(errors.begin(), errors.begin() + errors.size() / 2, errors.end());
     summary.median_error_px = errors[errors.size() / 2];
   }
+  std::string text = csv.str();
+  if (o.format == "tum") {
+    std::vector<TrajectoryPose> trajectory;
+    for (size_t i = 0; i < queries.size(); ++i) {
+      if (!results[i].localized) continue;
+      const double t = queries[i].frame ? queries[i].frame->timestamp_us * 1e-6 : static_cast<double>(i);
+      trajectory.push_back(CameraPose(t, results[i].map_from_frame, width, height));
+    }
+    text = TumText(trajectory, db.mm_per_px, (o.track ? "mgps track in " : "mgps locate in ") + o.db);
+  }
   if (o.out.empty()) {
-    std::fputs(csv.str().c_str(), stdout);
+    std::fputs(text.c_str(), stdout);
   } else {
-    WriteFileAtomic(o.out, csv.str());
+    WriteFileAtomic(o.out, text);
   }
   return summary;
 }

@@ -67,6 +67,9 @@ struct LocateStageOptions {
   std::string camera_from;
   // Results CSV (empty = stdout).
   std::string out;
+  // "csv" (results.csv) or "tum" (the localized poses as a TUM trajectory: datasets/trajectory.h;
+  // times from the capture's timestamps, else the query's index in seconds).
+  std::string format = "csv";
   // Write voting heat maps of the first debug_max queries here (empty = none).
   std::string debug_dir;
   int debug_max = 10;

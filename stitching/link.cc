@@ -21,6 +21,7 @@
 #include "core/log.h"
 #include "core/error.h"
 #include "core/rigid_fit.h"
+#include "datasets/trajectory.h"
 #include "mapping/frame_matcher.h"
 #include "mapping/match_graph.h"
 #include "mapping/match_stage.h"
@@ -33,6 +34,22 @@ bool LinkOptions::Check() const { return bundle.Check(); }
 
 std::string PosesPath(const std::string& work_dir) {
   return (fs::path(work_dir) / "poses.csv").string();
+}
+
+std::string PosesTumPath(const std::string& work_dir) { return (fs::path(work_dir) / "poses.tum").string(); }
+
+void WritePosesTum(const std::string& path, const Capture& capture, const std::vector<FramePose>& poses, int map) {
+  std::unordered_map<FrameId, const FrameRecord*> record;
+  for (const FrameRecord& f : capture.frames) record[f.index] = &f;
+  std::vector<TrajectoryPose> trajectory;
+  for (const FramePose& p : poses) {
+    if (p.component != map) continue;
+    auto it = record.find(p.index);
+    if (it == record.end()) continue;
+    trajectory.push_back(CameraPose(it->second->timestamp_us * 1e-6, p.map_from_frame, capture.info.camera.width,
+                                    capture.info.camera.height));
+  }
+  WriteFileAtomic(path, TumText(trajectory, capture.info.camera.mm_per_px, "mgps link: map " + std::to_string(map)));
 }
 
 LinkResult LinkRegions(const Capture& capture, const std::vector<RegionPoses>& regions,

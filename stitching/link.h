@@ -84,5 +84,8 @@ LinkResult RunLinkStage(const Capture& capture, const std::string& work_dir, int
                         bool use_loops, const LinkOptions& options);
 
 std::string PosesPath(const std::string& work_dir);  // WORK/poses.csv
+std::string PosesTumPath(const std::string& work_dir);  // WORK/poses.tum
+// Map `map` of the poses as a TUM trajectory (datasets/trajectory.h), times from the capture.
+void WritePosesTum(const std::string& path, const Capture& capture, const std::vector<FramePose>& poses, int map = 0);
 
 }  // namespace mgps

@@ -85,12 +85,15 @@ int LinkCommand(int argc, const char* const* argv) {
   p.AddRequired("work", &work, "work folder");
   p.Add("regions", &regions, "number of regions given to mgps optimize");
   p.Add("use-loops", &use_loops, "use the loop-closure pairs for crossing links and residuals");
+  bool tum = false;
+  p.Add("tum", &tum, "also write map 0 as a TUM trajectory (WORK_DIR/poses.tum, for evo)");
   AddBundleFlags(&p, &o.bundle);
   if (!p.Parse(argc, argv)) return 0;
   if (!o.Check()) throw UsageError("link: invalid options (see message above)");
   const Capture capture = ReadCapture(capture_dir);
   LogHeading("link " + std::to_string(regions) + " regions of " + capture_dir);
   const LinkResult r = RunLinkStage(capture, work, regions, use_loops, o);
+  if (tum) WritePosesTum(PosesTumPath(work), capture, r.poses);
   if (r.map_sizes.size() > 1) {
     std::string sizes;
     for (size_t m = 0; m < r.map_sizes.size(); ++m) sizes += (m ? ", " : "") + std::to_string(r.map_sizes[m]);
