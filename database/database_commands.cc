@@ -203,6 +203,7 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
     p.Add("gate-px", &o.tracking.gate_px, "a tracked pose within this of the prediction, map px (0 = half the diagonal)");
     p.Add("gate-deg", &o.tracking.gate_deg, "... and within this many degrees");
     p.Add("global-fallback", &o.tracking.global_fallback, "localize globally when tracking fails");
+    p.Add("max-coast-frames", &o.tracking.max_coast_frames, "lost frames in a row still predicted from the last pose");
   }
   if (!p.Parse(argc, argv)) return 0;
   for (const std::string& flag : SiftFlagNames()) o.sift_given |= p.WasSet(flag);

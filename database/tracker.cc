@@ -38,6 +38,10 @@ bool TrackOptions::Check() const {
     std::cerr << "track: search-radius-px and gate-px must be in [0, 1e7)\n";
     return false;
   }
+  if (max_coast_frames < 0) {
+    std::cerr << "track: max-coast-frames must be >= 0\n";
+    return false;
+  }
   if (max_query_features < 0) {
     std::cerr << "track: max-query-features must be >= 0\n";
     return false;
@@ -77,13 +81,18 @@ Tracker::Tracker(const Localizer& localizer, const TrackOptions& options) : loca
 void Tracker::Reset() {
   last_.reset();
   previous_.reset();
+  coasted_ = 0;
 }
 
 std::optional<Rigid2> Tracker::Prediction(const Rigid2* last_from_this) const {
   if (!last_) return std::nullopt;
   if (last_from_this) return *last_ * *last_from_this;
-  if (previous_) return *last_ * (previous_->Inverse() * *last_);
-  return *last_;
+  if (!previous_) return *last_;
+  // The last velocity, once per frame since the last pose.
+  const Rigid2 step = previous_->Inverse() * *last_;
+  Rigid2 p = *last_;
+  for (int k = 0; k <= coasted_; ++k) p = p * step;
+  return p;
 }
 
 std::vector<MapMatch> Tracker::SearchNear(const cv::Mat& projected, const Eigen::Vector2d& centre_map) const {
@@ -185,10 +194,13 @@ TrackResult Tracker::Track(const FeatureSet& query, cv::Size frame_size, const R
     out.mode = out.locate.localized ? TrackMode::kGlobal : TrackMode::kLost;
   }
   if (out.locate.localized) {
-    previous_ = last_;
+    // The velocity over the frames since the last pose, per frame (none after a global fix, or
+    // when frames were lost in between: predict from this pose alone).
+    previous_ = out.mode == TrackMode::kTracked && coasted_ == 0 ? last_ : std::nullopt;
     last_ = out.locate.map_from_frame;
-    // After a global fix the velocity is unknown: predict from this pose alone.
-    if (out.mode == TrackMode::kGlobal) previous_.reset();
+    coasted_ = 0;
+  } else if (last_ && coasted_ < options_.max_coast_frames) {
+    ++coasted_;
   } else {
     Reset();
   }

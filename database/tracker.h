@@ -9,8 +9,9 @@
 //   Vote, Verify, Decide: the localizer's steps (localizer.h), so a tracked pose passes the
 //            same tests as a global one; it must also lie within the gate of the prediction.
 // When tracking fails (no prediction, too few local features, no verdict, outside the gate) the
-// frame is localized globally (Localizer::Locate); when that fails too the frame is lost, and
-// the next frame starts again from global localization. A jump of the camera (a kidnapped
+// frame is localized globally (Localizer::Locate); when that fails too the frame is lost. The
+// next frames are still predicted from the last pose for max_coast_frames frames; after that
+// the track starts again from global localization. A jump of the camera (a kidnapped
 // robot) therefore gives "global" or "lost" for that frame, never a tracked pose at the old place.
 #pragma once
 
@@ -34,11 +35,17 @@ struct TrackOptions {
   // uses them all.
   int max_query_features = 500;
   // A tracked pose must move the frame centre at most this far from the prediction, map px
-  // (0 = half the map's frame diagonal), and turn it at most gate_deg.
+  // (0 = half the map's frame diagonal), and turn it at most gate_deg (180 = any turn: a robot
+  // may turn on the spot between two frames; on the concrete hard day 20 deg sent 40 more
+  // frames to global localization and lost one more).
   double gate_px = 0.0;
-  double gate_deg = 20.0;
+  double gate_deg = 180.0;
   // Localize globally when tracking fails (else the frame is lost at once).
   bool global_fallback = true;
+  // Frames lost in a row that still get a prediction (the last pose moved on by the last
+  // velocity, once per frame), so one blurred frame does not end the track; 0 = the next frame
+  // after a lost one starts from global localization.
+  int max_coast_frames = 3;
 
   bool Check() const;
 };
@@ -76,6 +83,8 @@ class Tracker {
   double cell_ = 1;
   std::unordered_map<int64_t, std::vector<int>> cells_;
   std::optional<Rigid2> last_, previous_;
+  // Frames lost since the last pose.
+  int coasted_ = 0;
 };
 
 }  // namespace mgps
