@@ -253,16 +253,24 @@ TEST(BadInput, AGapSplitsTheMapIntoComponents) {
 
 // Frames missing in the middle of a sweep: the pieces either side do not overlap, and the
 // extrapolated poses of the second are off by the gap, so only appearance joins the map.
-TEST(BadInput, AGapInsideASweepIsJoinedByAppearance) {
+// The shared capture with three frames cut from the middle of its second sweep; the frames
+// either side of the gap are then at positions *middle - 2 and *middle - 1.
+Capture CaptureWithAGapInSweepTwo(size_t* middle) {
   Capture capture = ReadCapture(CaptureDir());
   std::vector<size_t> sweep_start = {0};
   for (size_t k = 1; k < capture.frames.size(); ++k)
     if (AngleDistance(capture.frames[k].truth_map_from_frame.theta, capture.frames[k - 1].truth_map_from_frame.theta) > M_PI / 2)
       sweep_start.push_back(k);
-  ASSERT_GE(sweep_start.size(), 3u);
-  const size_t middle = (sweep_start[1] + sweep_start[2]) / 2;
-  ASSERT_GE(sweep_start[2] - sweep_start[1], 6u);
-  capture.frames.erase(capture.frames.begin() + middle - 1, capture.frames.begin() + middle + 2);
+  EXPECT_GE(sweep_start.size(), 3u);
+  *middle = (sweep_start[1] + sweep_start[2]) / 2;
+  EXPECT_GE(sweep_start[2] - sweep_start[1], 6u);
+  capture.frames.erase(capture.frames.begin() + *middle - 1, capture.frames.begin() + *middle + 2);
+  return capture;
+}
+
+TEST(BadInput, AGapInsideASweepIsJoinedByAppearance) {
+  size_t middle = 0;
+  const Capture capture = CaptureWithAGapInSweepTwo(&middle);
   LoopStageResult without_loops, with_loops;
   const MapResult without = BuildMap(capture, NewWork("sweepgap-off"), 1, 0.0, false, &without_loops);
   const MapResult with = BuildMap(capture, NewWork("sweepgap-on"), 1, 0.0, true, &with_loops);
@@ -283,14 +291,8 @@ TEST(BadInput, AGapInsideASweepIsJoinedByAppearance) {
 // match at a false offset) is the only pair between the two halves: a bridge. The pairs found by
 // appearance overrule it, and the map comes out right; without them it comes out bent.
 TEST(BadInput, AWrongPairAcrossAGapIsOverruledByAppearance) {
-  Capture capture = ReadCapture(CaptureDir());
-  std::vector<size_t> sweep_start = {0};
-  for (size_t k = 1; k < capture.frames.size(); ++k)
-    if (AngleDistance(capture.frames[k].truth_map_from_frame.theta, capture.frames[k - 1].truth_map_from_frame.theta) > M_PI / 2)
-      sweep_start.push_back(k);
-  ASSERT_GE(sweep_start.size(), 3u);
-  const size_t middle = (sweep_start[1] + sweep_start[2]) / 2;
-  capture.frames.erase(capture.frames.begin() + middle - 1, capture.frames.begin() + middle + 2);
+  size_t middle = 0;
+  const Capture capture = CaptureWithAGapInSweepTwo(&middle);
   const FrameRecord& a = capture.frames[middle - 2];
   const FrameRecord& b = capture.frames[middle - 1];
   auto inject = [&](const std::string& work) {
