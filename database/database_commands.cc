@@ -204,6 +204,8 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
     p.Add("gate-deg", &o.tracking.gate_deg, "... and within this many degrees");
     p.Add("global-fallback", &o.tracking.global_fallback, "localize globally when tracking fails");
     p.Add("max-coast-frames", &o.tracking.max_coast_frames, "lost frames in a row still predicted from the last pose");
+    p.Add("odometry", &o.odometry,
+          "wheel odometry CSV: timestamp_us,dx_mm,dy_mm,dtheta_rad per frame (motion since the previous frame)");
   }
   if (!p.Parse(argc, argv)) return 0;
   for (const std::string& flag : SiftFlagNames()) o.sift_given |= p.WasSet(flag);

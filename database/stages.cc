@@ -6,22 +6,23 @@
 #include <cstdio>
 #include <filesystem>
 #include <iostream>
+#include <limits>
 #include <map>
 #include <sstream>
 
 #include <GeographicLib/LocalCartesian.hpp>
-
-#include "datasets/geo_anchor.h"
-#include "datasets/trajectory.h"
 #include <opencv2/core/utility.hpp>
 
 #include "core/binary_io.h"
+#include "core/csv.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/log.h"
 #include "core/parallel.h"
 #include "datasets/capture.h"
 #include "datasets/feature_stage.h"
+#include "datasets/geo_anchor.h"
+#include "datasets/trajectory.h"
 #include "datasets/microgps.h"
 #include "datasets/pose_table.h"
 
@@ -228,6 +229,7 @@ bool LocateStageOptions::Check() const {
   if (debug_max < 0) return fail("debug_max must be >= 0");
   if (track && !image.empty()) return fail("track needs a sequence: --list or --capture");
   if (format != "csv" && format != "tum") return fail("format must be csv or tum");
+  if (!odometry.empty() && (!track || capture.empty())) return fail("--odometry needs track mode and a --capture (its timestamps)");
   return locate.Check() && tracking.Check();
 }
 
@@ -236,6 +238,25 @@ void PoseError(const Rigid2& estimate, const Sim2& truth, int width, int height,
   const Eigen::Vector2d c(0.5 * (width - 1), 0.5 * (height - 1));
   *error_px = (estimate * c - truth * c).norm();
   *error_rad = AngleDistance(estimate.theta, truth.theta);
+}
+
+std::map<int64_t, Rigid2> ReadOdometry(const std::string& path, double mm_per_px, int width, int height) {
+  const CsvTable table = CsvTable::Read(path, "timestamp_us");
+  table.Require({"timestamp_us", "dx_mm", "dy_mm", "dtheta_rad"}, "odometry");
+  const Eigen::Vector2d c(0.5 * (width - 1), 0.5 * (height - 1));
+  std::map<int64_t, Rigid2> out;
+  for (const CsvRow& row : table.rows()) {
+    const int64_t t = row.Integer("timestamp_us", std::numeric_limits<int64_t>::min(), std::numeric_limits<int64_t>::max());
+    const double dx = row.Number("dx_mm"), dy = row.Number("dy_mm"), dtheta = row.Number("dtheta_rad");
+    if (!(std::abs(dx) < 1e6 && std::abs(dy) < 1e6 && std::abs(dtheta) < 100))
+      throw FileError(row.where(), "odometry step out of range (|dx|, |dy| < 1e6 mm, |dtheta| < 100 rad)");
+    // The centre moves by d and the frame turns about it: p_last = R p_this + (c + d - R c).
+    const Rigid2 turn(dtheta, 0.0, 0.0);
+    const Eigen::Vector2d d(dx / mm_per_px, dy / mm_per_px);
+    if (!out.emplace(t, Rigid2(dtheta, c + d - turn * c)).second)
+      throw FileError(row.where(), "timestamp " + std::to_string(t) + " given twice");
+  }
+  return out;
 }
 
 LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCallback& progress) {
@@ -305,12 +326,19 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
   if (o.track) {
     // One sequence, in order: each frame predicted from the ones before.
     Tracker tracker(localizer, o.tracking);
+    const std::map<int64_t, Rigid2> odometry =
+        o.odometry.empty() ? std::map<int64_t, Rigid2>() : ReadOdometry(o.odometry, db.mm_per_px, width, height);
     for (size_t i = 0; i < queries.size(); ++i) {
       const auto t_read = Clock::now();
       const cv::Mat image = ReadGrayImage(queries[i].path);
       const FeatureSet features = QueryFeatures(image, locate.sift, camera);
       const double t_features = Since(t_read);
-      TrackResult r = tracker.Track(features, image.size());
+      const Rigid2* motion = nullptr;
+      if (queries[i].frame) {
+        auto it = odometry.find(queries[i].frame->timestamp_us);
+        if (it != odometry.end()) motion = &it->second;
+      }
+      TrackResult r = tracker.Track(features, image.size(), motion);
       r.locate.timings.features = t_features;
       r.locate.timings.total += t_features;
       summary.tracked += r.mode == TrackMode::kTracked;

@@ -2,6 +2,7 @@
 // `mgps pca` (pca.h RunPcaStage), `mgps build-db` and `mgps locate`.
 #pragma once
 
+#include <map>
 #include <string>
 #include <vector>
 
@@ -83,6 +84,10 @@ struct LocateStageOptions {
   // results.csv gets a last column `mode` (tracked, global, lost).
   bool track = false;
   TrackOptions tracking;
+  // Track mode: wheel odometry, a CSV with columns timestamp_us, dx_mm, dy_mm, dtheta_rad: how
+  // the frame centre moved since the previous frame, in the previous frame's axes (x right,
+  // y down), and how the heading turned; rows by the capture's timestamps (empty = none).
+  std::string odometry;
 
   bool Check() const;
 };
@@ -112,6 +117,11 @@ void PoseError(const Rigid2& estimate, const Sim2& truth, int width, int height,
 
 // Localizes the queries and writes the results CSV. Throws UsageError, before any work, when
 // --out is one of the inputs (the database, the query image or list, a capture's index files).
+// The odometry CSV of LocateStageOptions::odometry as last_from_this per timestamp, for frames of
+// the given size at mm_per_px. Throws FileError("FILE:LINE", ...) for a bad row or a repeated
+// timestamp.
+std::map<int64_t, Rigid2> ReadOdometry(const std::string& path, double mm_per_px, int width, int height);
+
 LocateStageSummary RunLocateStage(const LocateStageOptions& options,
                                   const ProgressCallback& progress = nullptr);
 

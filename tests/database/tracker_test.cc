@@ -4,11 +4,14 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <iomanip>
 #include <map>
 
 #include <gtest/gtest.h>
 
 #include "core/csv.h"
+#include "core/error.h"
 #include "core/image_io.h"
 #include "database/stages.h"
 #include "database/tracker.h"
@@ -141,6 +144,47 @@ TEST_F(Tracking, OdometryMovesThePrediction) {
   TrackOptions bad;
   bad.gate_deg = 0;
   EXPECT_FALSE(bad.Check());
+}
+
+TEST_F(Tracking, WheelOdometryFromTheTruthTracksThroughTheTurns) {
+  // The odometry a perfect wheel encoder gives: each frame centre's motion in the previous
+  // frame's axes, and the turn.
+  const CameraModel& cam = test_->info.camera;
+  const Eigen::Vector2d c(0.5 * (cam.width - 1), 0.5 * (cam.height - 1));
+  const std::string path = D("odometry.csv");
+  {
+    std::ofstream out(path);
+    out << "timestamp_us,dx_mm,dy_mm,dtheta_rad\n" << std::setprecision(12);
+    for (size_t k = 1; k < test_->frames.size(); ++k) {
+      const Rigid2& a = test_->frames[k - 1].truth_map_from_frame;
+      const Rigid2& b = test_->frames[k].truth_map_from_frame;
+      const Eigen::Vector2d d = a.Inverse() * (b * c) - c;
+      out << test_->frames[k].timestamp_us << "," << d.x() * cam.mm_per_px << "," << d.y() * cam.mm_per_px << ","
+          << std::remainder(b.theta - a.theta, 2 * M_PI) << "\n";
+    }
+  }
+  const std::map<int64_t, Rigid2> odometry = ReadOdometry(path, cam.mm_per_px, cam.width, cam.height);
+  ASSERT_EQ(odometry.size(), test_->frames.size() - 1);
+  const Rigid2 truth = test_->frames[0].truth_map_from_frame.Inverse() * test_->frames[1].truth_map_from_frame;
+  const Rigid2& read = odometry.at(test_->frames[1].timestamp_us);
+  EXPECT_LT((read * c - truth * c).norm(), 1e-6);
+  EXPECT_NEAR(AngleDistance(read.theta, truth.theta), 0.0, 1e-9);
+
+  LocateStageOptions o;
+  o.db = D("work/map.mgpsdb");
+  o.capture = D("test");
+  o.track = true;
+  o.out = D("plain.csv");
+  const LocateStageSummary plain = RunLocateStage(o);
+  o.odometry = path;
+  o.out = D("odometry-track.csv");
+  const LocateStageSummary with = RunLocateStage(o);
+  EXPECT_EQ(with.wrong_localized, 0u);
+  EXPECT_GE(with.tracked, plain.tracked);
+  EXPECT_EQ(with.tracked + 1, with.queries) << "only the first frame is global";
+  // A repeated timestamp is refused with its line.
+  std::ofstream(path, std::ios::app) << test_->frames[1].timestamp_us << ",0,0,0\n";
+  EXPECT_THROW(ReadOdometry(path, cam.mm_per_px, cam.width, cam.height), FileError);
 }
 
 TEST_F(Tracking, TheTrackStageWritesLocatesColumnsAndTheMode) {
