@@ -4,6 +4,7 @@ add_library(mgps_core
   camera.cc
   error.cc
   features.cc
+  folder_lock.cc
   image_io.cc
   log.cc
   matching.cc

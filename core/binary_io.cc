@@ -11,6 +11,8 @@
 #include <filesystem>
 #include <fstream>
 #include <limits>
+#include <map>
+#include <mutex>
 #include <sstream>
 
 #include "core/error.h"
@@ -71,34 +73,74 @@ long long ParseDecimal(const std::string& s) {
 
 }  // namespace
 
-size_t RemoveStaleTemporaries(const std::string& path) {
-  const fs::path p(path);
-  const std::string prefix = p.filename().string() + ".tmp.";
-  const fs::path dir = p.parent_path().empty() ? fs::path(".") : p.parent_path();
-  // readdir rather than directory_iterator: this runs before every write, in folders of
-  // thousands of .feat files, and only names are needed (2-3x faster).
+namespace {
+
+// The base name of a temporary `BASE.tmp.PID.N` of a process that no longer exists, or "".
+std::string StaleTemporaryBase(const std::string& name) {
+  const size_t n_dot = name.rfind('.');
+  if (n_dot == std::string::npos || n_dot == 0) return "";
+  const size_t pid_dot = name.rfind('.', n_dot - 1);
+  if (pid_dot == std::string::npos || pid_dot < 4 || name.compare(pid_dot - 4, 4, ".tmp") != 0) return "";
+  const long long pid = ParseDecimal(name.substr(pid_dot + 1, n_dot - pid_dot - 1));
+  if (pid <= 0 || pid > std::numeric_limits<pid_t>::max() || ParseDecimal(name.substr(n_dot + 1)) < 0) return "";
+  if (static_cast<pid_t>(pid) == getpid()) return "";
+  if (kill(static_cast<pid_t>(pid), 0) == 0 || errno != ESRCH) return "";  // alive (or not ours)
+  return name.substr(0, pid_dot - 4);
+}
+
+// Every stale temporary of a folder, by the base name of its target. readdir rather than
+// directory_iterator: only names are needed (2-3x faster in folders of thousands of files).
+std::map<std::string, std::vector<fs::path>> ListStaleTemporaries(const fs::path& dir) {
+  std::map<std::string, std::vector<fs::path>> stale;
   DIR* stream = opendir(dir.c_str());
-  if (!stream) return 0;
-  std::vector<fs::path> stale;
+  if (!stream) return stale;
   while (const dirent* entry = readdir(stream)) {
-    const char* name = entry->d_name;
-    if (std::strncmp(name, prefix.c_str(), prefix.size()) != 0) continue;
-    const std::string rest = name + prefix.size();
-    const size_t dot = rest.find('.');
-    if (dot == std::string::npos) continue;
-    const long long pid = ParseDecimal(rest.substr(0, dot));
-    if (pid <= 0 || pid > std::numeric_limits<pid_t>::max() || ParseDecimal(rest.substr(dot + 1)) < 0) continue;
-    if (static_cast<pid_t>(pid) == getpid()) continue;
-    if (kill(static_cast<pid_t>(pid), 0) == 0 || errno != ESRCH) continue;  // alive (or not ours)
-    stale.push_back(dir / name);
+    const std::string base = StaleTemporaryBase(entry->d_name);
+    if (!base.empty()) stale[base].push_back(dir / entry->d_name);
   }
   closedir(stream);
+  return stale;
+}
+
+size_t RemoveFiles(const std::vector<fs::path>& files) {
   size_t removed = 0;
-  for (const fs::path& f : stale) {
+  for (const fs::path& f : files) {
     std::error_code ec;
     if (fs::is_regular_file(fs::symlink_status(f, ec)) && !ec) removed += fs::remove(f, ec) && !ec;
   }
   return removed;
+}
+
+fs::path FolderOf(const fs::path& p) { return p.parent_path().empty() ? fs::path(".") : p.parent_path(); }
+
+// AtomicFile's clean-up: each folder is listed once per process (a stage writing 100 000 .feat
+// files into one folder would otherwise list it 100 000 times); a target's stale temporaries
+// found then are removed when that target is first written.
+void RemoveStaleTemporariesOnce(const std::string& path) {
+  static std::mutex mutex;
+  static std::map<std::string, std::map<std::string, std::vector<fs::path>>> listed;
+  const fs::path p(path);
+  std::vector<fs::path> stale;
+  {
+    std::lock_guard<std::mutex> lock(mutex);
+    const std::string dir = FolderOf(p).string();
+    auto it = listed.find(dir);
+    if (it == listed.end()) it = listed.emplace(dir, ListStaleTemporaries(dir)).first;
+    auto entry = it->second.find(p.filename().string());
+    if (entry == it->second.end()) return;
+    stale = std::move(entry->second);
+    it->second.erase(entry);
+  }
+  RemoveFiles(stale);
+}
+
+}  // namespace
+
+size_t RemoveStaleTemporaries(const std::string& path) {
+  const fs::path p(path);
+  const auto stale = ListStaleTemporaries(FolderOf(p));
+  const auto it = stale.find(p.filename().string());
+  return it == stale.end() ? 0 : RemoveFiles(it->second);
 }
 
 AtomicFile::AtomicFile(const std::string& path) : path_(path), target_(FollowLinks(path).string()) {
@@ -112,7 +154,7 @@ AtomicFile::AtomicFile(const std::string& path) : path_(path), target_(FollowLin
     return;
   }
   EnsureParent(target_);
-  RemoveStaleTemporaries(target_);
+  RemoveStaleTemporariesOnce(target_);
   temp_path_ = TempPathFor(target_);
 }
 
@@ -176,12 +218,54 @@ void RefuseOutputIsInput(const std::string& output, const std::vector<std::strin
   }
 }
 
-std::string ReadFileBytes(const std::string& path) {
+namespace {
+
+// Reads up to `size` bytes (fewer at the end of the file); throws on a read error.
+size_t ReadUpTo(std::istream& in, const std::string& path, char* out, size_t size) {
+  size_t got = 0;
+  while (got < size && in) {
+    const size_t chunk = std::min<size_t>(size - got, size_t(1) << 24);
+    in.read(out + got, static_cast<std::streamsize>(chunk));
+    got += static_cast<size_t>(in.gcount());
+  }
+  if (in.bad()) throw FileError(path, "read error");
+  return got;
+}
+
+std::ifstream OpenForReading(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   if (!in) throw FileError(path, fs::exists(path) ? "cannot open for reading" : "no such file");
-  std::ostringstream s;
-  s << in.rdbuf();
-  return s.str();
+  return in;
+}
+
+std::string TooLarge(uint64_t max_bytes) {
+  return "larger than " + std::to_string(max_bytes) +
+         " bytes, the most this reader takes (a device or an endless stream?)";
+}
+
+}  // namespace
+
+std::string ReadFileBytes(const std::string& path, uint64_t max_bytes) {
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) throw FileError(path, "is a folder, not a file");
+  std::ifstream in = OpenForReading(path);
+  const bool regular = fs::is_regular_file(path, ec);
+  if (regular) {
+    const uintmax_t size = fs::file_size(path, ec);
+    if (!ec && size > max_bytes) throw FileError(path, TooLarge(max_bytes));
+  }
+  // Chunks: a FIFO or device has no size to check first, so stop at the bound.
+  std::string bytes;
+  for (;;) {
+    const size_t at = bytes.size();
+    const size_t chunk = static_cast<size_t>(std::min<uint64_t>(max_bytes + 1 - at, uint64_t(1) << 20));
+    bytes.resize(at + chunk);
+    const size_t got = ReadUpTo(in, path, &bytes[at], chunk);
+    bytes.resize(at + got);
+    if (bytes.size() > max_bytes) throw FileError(path, TooLarge(max_bytes));
+    if (got < chunk) break;
+  }
+  return bytes;
 }
 
 void ByteReader::GetBytes(void* out, size_t size) {
@@ -204,17 +288,20 @@ void WriteBinaryFile(const std::string& path, const char magic[8], uint32_t vers
 
 std::string ReadBinaryFile(const std::string& path, const char magic[8], uint32_t min_version,
                            uint32_t max_version, uint32_t* version) {
-  std::string bytes = ReadFileBytes(path);
+  // Every read is bounded by the header's sizes and the file's: /dev/zero or a FIFO as input
+  // ends with an error, never an endless read.
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) throw FileError(path, "is a folder, not a file");
+  std::ifstream in = OpenForReading(path);
   const std::string expected(magic, 8);
-  if (bytes.size() < kBinaryHeaderSize) {
-    if (bytes.size() >= 8 && bytes.compare(0, 8, expected) != 0)
-      throw FileError(path, "not a " + expected + " file (wrong magic)");
-    throw FileError(path, "truncated: " + std::to_string(bytes.size()) +
-                              " bytes, shorter than the 32-byte header");
+  char head[kBinaryHeaderSize];
+  const size_t got = ReadUpTo(in, path, head, kBinaryHeaderSize);
+  if (got < kBinaryHeaderSize) {
+    if (got >= 8 && std::memcmp(head, magic, 8) != 0) throw FileError(path, "not a " + expected + " file (wrong magic)");
+    throw FileError(path, "truncated: " + std::to_string(got) + " bytes, shorter than the 32-byte header");
   }
-  if (bytes.compare(0, 8, expected) != 0)
-    throw FileError(path, "not a " + expected + " file (wrong magic)");
-  ByteReader header(path, bytes.data() + 8, kBinaryHeaderSize - 8);
+  if (std::memcmp(head, magic, 8) != 0) throw FileError(path, "not a " + expected + " file (wrong magic)");
+  ByteReader header(path, head + 8, kBinaryHeaderSize - 8);
   const uint32_t file_version = header.Get<uint32_t>();
   const uint32_t flags = header.Get<uint32_t>();
   const uint64_t payload_size = header.Get<uint64_t>();
@@ -231,16 +318,38 @@ std::string ReadBinaryFile(const std::string& path, const char magic[8], uint32_
     throw FileError(path, std::string("unknown header flags ") + hex +
                               " (this mgps writes and reads only 0; a newer writer or a corrupt file)");
   }
-  const uint64_t actual = bytes.size() - kBinaryHeaderSize;
-  if (actual != payload_size) {
-    throw FileError(path, (actual < payload_size ? "truncated: " : "trailing bytes: ") +
-                              std::string("header says ") + std::to_string(payload_size) +
-                              " payload bytes, file has " + std::to_string(actual));
+  auto mismatch = [&](uint64_t actual, bool more) {
+    return FileError(path, (more ? "trailing bytes: " : "truncated: ") + std::string("header says ") +
+                               std::to_string(payload_size) + " payload bytes, file has " +
+                               (more ? "more" : std::to_string(actual)));
+  };
+  if (fs::is_regular_file(path, ec)) {
+    const uintmax_t size = fs::file_size(path, ec);
+    if (!ec && size - kBinaryHeaderSize != payload_size) {
+      const uint64_t actual = size - kBinaryHeaderSize;
+      throw FileError(path, (actual < payload_size ? "truncated: " : "trailing bytes: ") +
+                                std::string("header says ") + std::to_string(payload_size) +
+                                " payload bytes, file has " + std::to_string(actual));
+    }
   }
-  if (Fnv1a64(bytes.data() + kBinaryHeaderSize, actual) != checksum)
+  if (payload_size > kMaxBinaryPayload)
+    throw FileError(path, "header says " + std::to_string(payload_size) + " payload bytes, more than the " +
+                              std::to_string(kMaxBinaryPayload) + " this mgps reads (corrupt file)");
+  // Grown as bytes arrive, so a header that lies about a stream costs only what the stream holds.
+  std::string payload;
+  while (payload.size() < payload_size) {
+    const size_t at = payload.size();
+    const size_t chunk = static_cast<size_t>(std::min<uint64_t>(payload_size - at, uint64_t(1) << 24));
+    payload.resize(at + chunk);
+    const size_t n = ReadUpTo(in, path, &payload[at], chunk);
+    if (n < chunk) throw mismatch(at + n, false);
+  }
+  char extra;
+  if (ReadUpTo(in, path, &extra, 1) != 0) throw mismatch(0, true);
+  if (Fnv1a64(payload.data(), payload.size()) != checksum)
     throw FileError(path, "checksum mismatch (corrupt file)");
   if (version) *version = file_version;
-  return bytes.substr(kBinaryHeaderSize);
+  return payload;
 }
 
 }  // namespace mgps

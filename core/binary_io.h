@@ -66,6 +66,9 @@ class AtomicFile {
 // PIDs are those of this machine (PID namespace): do not share a folder being written between
 // machines. Returns the number removed; errors are ignored (another process may be cleaning up).
 // Costs one listing of the folder (readdir; about 5 ms per 10 000 entries on the build machine).
+// AtomicFile does the same, but lists each folder only once per process (so a stage writing N
+// files into one folder costs one listing, not N): a temporary that a writer killed after that
+// listing left stays until the next process writes the folder.
 size_t RemoveStaleTemporaries(const std::string& path);
 
 // The guard of stages that read and write files: throws UsageError ("STAGE: the output OUTPUT is
@@ -76,8 +79,16 @@ size_t RemoveStaleTemporaries(const std::string& path);
 void RefuseOutputIsInput(const std::string& output, const std::vector<std::string>& inputs,
                          const std::string& stage);
 
-// Reads a whole file; throws FileError if it cannot be opened.
-std::string ReadFileBytes(const std::string& path);
+// The most a text file (CSV tables, capture.json, lists, settings) may hold: far beyond any real
+// one (a frames.csv of 10^6 frames is about 100 MiB), small enough that /dev/zero or an endless
+// FIFO given as input ends with an error rather than filling memory.
+constexpr uint64_t kMaxTextFileBytes = uint64_t(1) << 30;
+// The largest payload a binary file may claim (a .mgpsdb of 10^6 map images is about 4 GiB).
+constexpr uint64_t kMaxBinaryPayload = uint64_t(1) << 36;
+
+// Reads a whole file (a regular file, FIFO or device), at most max_bytes; throws FileError if it
+// cannot be opened, is a folder, or holds more (regular files are refused by size before reading).
+std::string ReadFileBytes(const std::string& path, uint64_t max_bytes = kMaxTextFileBytes);
 
 // Appends plain values to a byte buffer.
 class ByteWriter {
@@ -127,6 +138,9 @@ void WriteBinaryFile(const std::string& path, const char magic[8], uint32_t vers
 
 // Reads a file written by WriteBinaryFile, validating magic, version (must be in
 // [min_version, max_version]), flags (must be 0), size and checksum. Returns the payload; *version gets the version.
+// Reads the header first and then no more than its payload size (refused beyond
+// kMaxBinaryPayload, and against the file's size for a regular file before reading), so a
+// device or FIFO (--db /dev/zero) ends with an error after at most that many bytes.
 std::string ReadBinaryFile(const std::string& path, const char magic[8], uint32_t min_version,
                            uint32_t max_version, uint32_t* version = nullptr);
 

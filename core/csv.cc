@@ -11,6 +11,13 @@
 
 namespace mgps {
 
+std::string CsvQuote(const std::string& cell, bool always) {
+  if (!always && cell.find_first_of(",\"\r\n") == std::string::npos) return cell;
+  std::string q = "\"";
+  for (char c : cell) q += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return q + "\"";
+}
+
 std::vector<std::string> SplitCsvLine(const std::string& line) {
   std::vector<std::string> cells(1);
   bool quoted = false;

@@ -21,6 +21,11 @@ namespace mgps {
 // cells and float storage stay exact.
 constexpr double kMaxCoordinatePx = 1e7;
 
+// One CSV cell as the writers write it: in double quotes (a quote inside doubled) when it holds
+// a comma, quote or line break, or always when `always`; as it is otherwise. SplitCsvLine reads
+// it back.
+std::string CsvQuote(const std::string& cell, bool always = false);
+
 // Splits one CSV line (double quotes protect commas; "" is a quote; '\r' is dropped).
 std::vector<std::string> SplitCsvLine(const std::string& line);
 

@@ -11,9 +11,12 @@ class FileError : public std::runtime_error {
  public:
   FileError(const std::string& path, const std::string& problem);
   const std::string& path() const { return path_; }
+  // The problem alone, without the path.
+  const std::string& problem() const { return problem_; }
 
  private:
   std::string path_;
+  std::string problem_;
 };
 
 // Bad command line or options that fail Check(); the message says which option and why.

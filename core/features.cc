@@ -2,7 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <iostream>
+#include <stdexcept>
 #include <sstream>
 
 #include <opencv2/features2d.hpp>
@@ -85,8 +89,19 @@ std::string DescribeSift(const SiftOptions& s) {
   return t.str();
 }
 
+std::string SiftImageProblem(int width, int height, const SiftOptions& options) {
+  const int min_side = static_cast<int>(std::ceil(kMinSiftSidePx / options.downscale));
+  if (width >= min_side && height >= min_side) return "";
+  std::ostringstream t;
+  t << "image is " << width << "x" << height << " px, too small for SIFT (at least " << min_side
+    << " px per side at downscale " << options.downscale << ")";
+  return t.str();
+}
+
 FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {
   CV_Assert(gray.channels() == 1);
+  const std::string problem = SiftImageProblem(gray.cols, gray.rows, options);
+  if (!problem.empty()) throw std::invalid_argument(problem);
   cv::Mat image8;
   if (gray.depth() == CV_16U) {
     gray.convertTo(image8, CV_8U, 1.0 / 257.0);
@@ -156,7 +171,7 @@ FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {
   return out;
 }
 
-void WriteFeatures(const std::string& path, const FeatureSet& features) {
+void WriteFeatures(const std::string& path, const FeatureSet& features, uint32_t settings_tag) {
   const uint32_t n = static_cast<uint32_t>(features.keypoints.size());
   const uint32_t dim = static_cast<uint32_t>(features.descriptors.cols);
   if (static_cast<uint32_t>(features.descriptors.rows) != n)
@@ -177,7 +192,7 @@ void WriteFeatures(const std::string& path, const FeatureSet& features) {
   w.Put<uint32_t>(n);
   w.Put<uint32_t>(dim);
   w.Put<uint32_t>(fits_uint8 ? kEncodingUint8 : kEncodingFloat);
-  w.Put<uint32_t>(0);
+  w.Put<uint32_t>(settings_tag);
   for (const Keypoint& k : features.keypoints) {
     w.Put(k.x);
     w.Put(k.y);
@@ -210,13 +225,59 @@ std::string KeypointProblem(const Keypoint& k) {
   return "";
 }
 
-FeatureSet ReadFeatures(const std::string& path) {
+uint32_t FeatureSettingsTag(const std::string& settings_text) {
+  const uint64_t h = Fnv1a64(settings_text.data(), settings_text.size());
+  const uint32_t tag = static_cast<uint32_t>(h ^ (h >> 32));
+  return tag ? tag : 1;
+}
+
+FeatureFileInfo InspectFeatureFile(const std::string& path) {
+  FeatureFileInfo info;
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    info.problem = std::filesystem::exists(path, ec) ? "not a regular file" : "missing";
+    return info;
+  }
+  const uintmax_t size = std::filesystem::file_size(path, ec);
+  std::ifstream in(path, std::ios::binary);
+  char head[kBinaryHeaderSize + 16];
+  in.read(head, sizeof(head));
+  if (ec || !in || static_cast<size_t>(in.gcount()) < sizeof(head)) {
+    info.problem = "truncated";
+    return info;
+  }
+  ByteReader r(path, head, sizeof(head));
+  char magic[8];
+  r.GetBytes(magic, 8);
+  const uint32_t version = r.Get<uint32_t>(), flags = r.Get<uint32_t>();
+  const uint64_t payload_size = r.Get<uint64_t>();
+  r.Get<uint64_t>();  // checksum: only a full read can check it
+  info.n = r.Get<uint32_t>();
+  info.dim = r.Get<uint32_t>();
+  const uint32_t encoding = r.Get<uint32_t>();
+  info.settings_tag = r.Get<uint32_t>();
+  const uint64_t value_size = encoding == kEncodingUint8 ? 1 : 4;
+  if (std::memcmp(magic, kFeatMagic, 8) != 0) {
+    info.problem = "not a MGPSFEAT file";
+  } else if (version != kFeatVersion || flags != 0) {
+    info.problem = "another format version or flags";
+  } else if (payload_size != size - kBinaryHeaderSize) {
+    info.problem = "truncated or trailing bytes";
+  } else if ((encoding != kEncodingUint8 && encoding != kEncodingFloat) || info.dim > 4096 ||
+             16 + uint64_t(info.n) * (5 * sizeof(float) + info.dim * value_size) != payload_size) {
+    info.problem = "counts do not fit the payload";
+  }
+  return info;
+}
+
+FeatureSet ReadFeatures(const std::string& path, uint32_t* settings_tag) {
   const std::string payload = ReadBinaryFile(path, kFeatMagic, kFeatVersion, kFeatVersion);
   ByteReader r(path, payload.data(), payload.size());
   const uint32_t n = r.Get<uint32_t>();
   const uint32_t dim = r.Get<uint32_t>();
   const uint32_t encoding = r.Get<uint32_t>();
-  r.Get<uint32_t>();
+  const uint32_t tag = r.Get<uint32_t>();
+  if (settings_tag) *settings_tag = tag;
   if (encoding != kEncodingFloat && encoding != kEncodingUint8)
     throw FileError(path, "unknown descriptor encoding " + std::to_string(encoding));
   // dim 0 only for an empty set: WriteFeatures writes it for a FeatureSet without descriptors.

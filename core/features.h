@@ -79,19 +79,46 @@ bool SameSiftSettings(const SiftOptions& a, const SiftOptions& b);
 // One line naming every setting, e.g. "downscale 0.5, contrast-threshold 0.04, ...".
 std::string DescribeSift(const SiftOptions& s);
 
-// SIFT on an 8-bit (or 16-bit, scaled down) single-channel image. Deterministic.
+// The smallest image side SIFT runs on, px at the SIFT scale (options.downscale).
+constexpr int kMinSiftSidePx = 16;
+// Why SIFT cannot run on a width x height image ("" when it can): a side shorter than
+// kMinSiftSidePx / downscale full-resolution pixels.
+std::string SiftImageProblem(int width, int height, const SiftOptions& options);
+
+// SIFT on an 8-bit (or 16-bit, scaled down) single-channel image. Deterministic whatever
+// OpenCV's thread count: OpenCV sorts its keypoints by position, size and angle after its
+// parallel detection, and the adaptive pass sorts by response with those as tie-breaks
+// (features_test checks 1 against 4 OpenCV threads). Throws std::invalid_argument for an image SiftImageProblem refuses (callers that
+// know the file check first and name it).
 FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options);
 
 // `.feat` file: the common header (magic "MGPSFEAT", version 1), then
 //   uint32 n, uint32 dim, uint32 descriptor_encoding (0 = float32, 1 = uint8 of 512 * unit value),
-//   uint32 reserved, n x {float x, y, angle, scale, response}, n x dim descriptor values.
+//   uint32 settings_tag, n x {float x, y, angle, scale, response}, n x dim descriptor values.
 // SIFT descriptors are stored as uint8 (their native precision in OpenCV); others as float32.
-void WriteFeatures(const std::string& path, const FeatureSet& features);
+// settings_tag says which extraction settings made the file (the features stage stores
+// FeatureSettingsTag of its settings text; 0 = not recorded).
+void WriteFeatures(const std::string& path, const FeatureSet& features, uint32_t settings_tag = 0);
 // Throws FileError on a missing, foreign, truncated, corrupt or wrong-version file, and on
 // hostile values behind a valid checksum: a non-finite keypoint value or float32 descriptor
 // value, |x| or |y| beyond kMaxCoordinatePx (core/csv.h), or a scale <= 0. n = 0 (a frame
 // without keypoints, as ExtractSift gives for a blank image) is a valid empty set.
-FeatureSet ReadFeatures(const std::string& path);
+// *settings_tag, when given, gets the file's settings tag.
+FeatureSet ReadFeatures(const std::string& path, uint32_t* settings_tag = nullptr);
+
+// A nonzero 32-bit tag of a settings text (FNV-1a 64, folded), stored in each .feat.
+uint32_t FeatureSettingsTag(const std::string& settings_text);
+
+// What a .feat file's header says, read without its payload (48 bytes): magic, version, flags,
+// the payload size against the file's size, the counts against the payload size, and the
+// settings tag. problem is "" when all fit. Cheap enough to judge every cached file of a rerun.
+struct FeatureFileInfo {
+  std::string problem;
+  uint32_t n = 0;
+  uint32_t dim = 0;
+  uint32_t settings_tag = 0;
+};
+FeatureFileInfo InspectFeatureFile(const std::string& path);
 
 // Why a keypoint read from a file is unusable ("" when it is fine): a non-finite value,
 // coordinates beyond kMaxCoordinatePx, or a scale that is not positive.

@@ -5,11 +5,13 @@
 #include <charconv>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <limits>
 #include <sstream>
 
+#include "core/binary_io.h"
 #include "core/error.h"
 #include "core/log.h"
 
@@ -135,8 +137,8 @@ void ArgParser::Apply(Flag* flag, const std::string& value, const std::string& w
 }
 
 void ArgParser::ReadConfig(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw FileError(path, "cannot open config file");
+  if (!std::filesystem::exists(path)) throw FileError(path, "cannot open config file");
+  std::istringstream in(ReadFileBytes(path));
   std::string line;
   int line_no = 0;
   while (std::getline(in, line)) {

@@ -149,7 +149,12 @@ int LocateCommand(int argc, const char* const* argv) {
               "localized is reported as such (empty pose). Paths in a .test list are relative to\n"
               "the list's folder. With a capture that has ground truth, errors are added and the\n"
               "summary counts correct / wrong verdicts. Queries are extracted with the SIFT\n"
-              "settings the database records; a SIFT flag that differs from them is refused.");
+              "settings the database records; a SIFT flag that differs from them is refused.\n"
+              "A frame that cannot be read, or whose size is not the camera's (or the map's frames')\n"
+              "or is too small for SIFT, is written as not localized with the reason (\"unreadable\n"
+              "image: ...\", \"refused image: ...\") and the others go on. Exit code: 0 all frames\n"
+              "tried, 3 results written but some frames failed, 1 bad input that stopped the stage,\n"
+              "2 bad options.");
   p.AddRequired("db", &o.db, "the .mgpsdb database");
   p.Add("image", &o.image, "one query image");
   p.Add("list", &o.list, "a .test list of query images");
@@ -199,8 +204,10 @@ int LocateCommand(int argc, const char* const* argv) {
           FormatFixed(t.projection * 1e3, 2) + ", search " + FormatFixed(t.search * 1e3, 1) + ", voting " +
           FormatFixed(t.voting * 1e3, 2) + ", ransac " + FormatFixed(t.ransac * 1e3, 2) + ", total " + FormatFixed(t.total * 1e3, 1) +
           "; wall " + FormatFixed(s.wall_seconds * 1e3 / std::max<size_t>(s.queries, 1), 1) + " ms/query";
+  if (s.failed)
+    line += "; " + std::to_string(s.failed) + " frames failed (unreadable or refused images: see the reason column)";
   LogSummary(line + (o.out.empty() ? "" : " -> " + o.out));
-  return 0;
+  return s.failed ? kLocateSomeFramesFailed : 0;
 }
 
 }  // namespace mgps

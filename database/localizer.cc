@@ -130,9 +130,36 @@ Localizer::Localizer(const MapDatabase& db, const LocateOptions& options) : db_(
 
 Localizer::~Localizer() = default;
 
+int64_t Localizer::MaxQueryPixels(const CameraModel* camera) const {
+  const int64_t w = camera ? camera->width : db_.frame_width, h = camera ? camera->height : db_.frame_height;
+  return w > 0 && h > 0 ? kMaxQueryAreaFactor * w * h : kMaxQueryPixelsUnknownFrame;
+}
+
+std::string Localizer::QueryImageProblem(int width, int height, const CameraModel* camera) const {
+  const std::string size = std::to_string(width) + "x" + std::to_string(height);
+  const int w = camera ? camera->width : db_.frame_width, h = camera ? camera->height : db_.frame_height;
+  if (int64_t(width) * height > MaxQueryPixels(camera))
+    return "image is " + size + " px, more than the " + std::to_string(MaxQueryPixels(camera)) + " px allowed" +
+           (w > 0 && h > 0 ? " (" + std::to_string(kMaxQueryAreaFactor) + " times the " + (camera ? "camera's " : "map's ") +
+                                 std::to_string(w) + "x" + std::to_string(h) + " frames)"
+                           : std::string());
+  if (w > 0 && h > 0 && (width != w || height != h))
+    return "image is " + size + " px, " + (camera ? "the camera's" : "the map's") + " frames are " +
+           std::to_string(w) + "x" + std::to_string(h);
+  return SiftImageProblem(width, height, options_.sift);
+}
+
 LocateResult Localizer::LocateImage(const std::string& path, const CameraModel* camera, VoteMap* votes) const {
   const auto t0 = Clock::now();
-  const cv::Mat image = ReadGrayImage(path);
+  int peek_w = 0, peek_h = 0;
+  if (PeekImageSize(path, &peek_w, &peek_h)) {
+    // Before decoding: a small file can declare a huge image.
+    const std::string problem = QueryImageProblem(peek_w, peek_h, camera);
+    if (!problem.empty()) throw QueryImageError(path, problem);
+  }
+  const cv::Mat image = ReadGrayImage(path, MaxQueryPixels(camera));
+  const std::string problem = QueryImageProblem(image.cols, image.rows, camera);
+  if (!problem.empty()) throw QueryImageError(path, problem);
   FeatureSet f = ExtractSift(image, options_.sift);
   if (camera && camera->HasDistortion()) {
     for (Keypoint& k : f.keypoints) {

@@ -23,6 +23,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/camera.h"
+#include "core/error.h"
 #include "core/features.h"
 #include "core/rigid2.h"
 #include "database/map_database.h"
@@ -181,6 +182,13 @@ struct PoseHypothesis {
   Rigid2 RigidAt(const Eigen::Vector2d& centre, double* scale = nullptr) const;
 };
 
+// LocateImage's error for an image that decodes (or declares its size) but cannot be a query
+// of this map: QueryImageProblem's reasons.
+class QueryImageError : public FileError {
+ public:
+  using FileError::FileError;
+};
+
 class Localizer {
  public:
   // Builds one FLANN index per scale group (deterministic: seeded by db.seed). Keeps a
@@ -196,9 +204,20 @@ class Localizer {
   LocateResult Locate(const FeatureSet& query, VoteMap* votes = nullptr,
                       cv::Size frame_size = cv::Size()) const;
   // Reads the image, extracts SIFT (undistorting with camera when given) and localizes.
-  // Throws FileError for an unreadable image.
+  // Throws FileError naming the file for an unreadable image, QueryImageError for one
+  // QueryImageProblem refuses (a huge one before decoding it where its header tells the size).
   LocateResult LocateImage(const std::string& path, const CameraModel* camera,
                            VoteMap* votes = nullptr) const;
+  // A query may have at most kMaxQueryAreaFactor times the pixels of its expected frame size
+  // (the camera's when given, else the map's), or kMaxQueryPixelsUnknownFrame when neither is
+  // known (a Micro-GPS database of version 1).
+  static constexpr int64_t kMaxQueryAreaFactor = 4;
+  static constexpr int64_t kMaxQueryPixelsUnknownFrame = int64_t(1) << 28;
+  int64_t MaxQueryPixels(const CameraModel* camera) const;
+  // Why a width x height query cannot be localized ("" when it can): more pixels than
+  // MaxQueryPixels; another size than the camera's (when given) or the map's frames (when the
+  // database knows it); too small for SIFT.
+  std::string QueryImageProblem(int width, int height, const CameraModel* camera) const;
 
   // The steps of Locate, each usable alone (see the file comment).
   cv::Mat Project(const FeatureSet& query) const;

@@ -85,6 +85,11 @@ void WritePcaBasis(const std::string& path, const PcaBasis& basis) {
   WriteBinaryFile(path, kPcaMagic, kPcaVersion, w.bytes());
 }
 
+namespace {
+// Largest mean value or eigenvalue a basis may hold (unit SIFT descriptors have values <= 1).
+constexpr float kMaxPcaValue = 1e6f;
+}  // namespace
+
 PcaBasis ReadPcaBasis(const std::string& path) {
   const std::string payload = ReadBinaryFile(path, kPcaMagic, kPcaVersion, kPcaVersion);
   ByteReader r(path, payload.data(), payload.size());
@@ -109,8 +114,17 @@ PcaBasis ReadPcaBasis(const std::string& path) {
   r.GetBytes(b.eigenvalues.data(), k * sizeof(float));
   b.components = cv::Mat(static_cast<int>(k), static_cast<int>(d), CV_32F);
   r.GetBytes(b.components.ptr<float>(), size_t(k) * d * sizeof(float));
-  if (!cv::checkRange(b.mean) || !cv::checkRange(b.components))
-    throw FileError(path, "basis holds non-finite values");
+  // A valid checksum says only that the bytes are the writer's: the values must be too.
+  if (!cv::checkRange(b.mean, true, nullptr, -kMaxPcaValue, kMaxPcaValue) || !cv::checkRange(b.components))
+    throw FileError(path, "basis holds non-finite values or a mean beyond " + std::to_string(int(kMaxPcaValue)));
+  for (uint32_t i = 0; i < k; ++i) {
+    const float e = b.eigenvalues[i];
+    if (!std::isfinite(e) || e < -1e-6f || e > kMaxPcaValue)
+      throw FileError(path, "eigenvalue " + std::to_string(i) + " is " + std::to_string(e) + " (must be finite, >= 0)");
+    const double norm = cv::norm(b.components.row(static_cast<int>(i)));
+    if (std::abs(norm - 1.0) > 1e-3)
+      throw FileError(path, "component " + std::to_string(i) + " has norm " + std::to_string(norm) + " (must be a unit vector)");
+  }
   return b;
 }
 

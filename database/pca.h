@@ -44,7 +44,8 @@ PcaBasis TrainPca(const cv::Mat& samples, int components = 0);
 // Throws FileError (naming the file) on write failure.
 void WritePcaBasis(const std::string& path, const PcaBasis& basis);
 // Throws FileError on a missing, foreign, truncated, corrupt or wrong-version file, or values
-// that do not describe a basis (zero dims, K > D, non-finite numbers).
+// that do not describe a basis (zero dims, K > D, non-finite numbers, a mean value or eigenvalue
+// beyond 1e6, a negative eigenvalue, a component that is not a unit vector within 1e-3).
 PcaBasis ReadPcaBasis(const std::string& path);
 
 // The universal basis that ships with mgps (database/data/universal.pca in the source tree,

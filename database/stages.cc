@@ -13,7 +13,9 @@
 #include <opencv2/core/utility.hpp>
 
 #include "core/binary_io.h"
+#include "core/csv.h"
 #include "core/error.h"
+#include "core/folder_lock.h"
 #include "core/image_io.h"
 #include "core/log.h"
 #include "core/parallel.h"
@@ -27,14 +29,11 @@ namespace fs = std::filesystem;
 namespace {
 
 using Clock = std::chrono::steady_clock;
+// Failed frames named one by one on stderr, the rest counted.
+constexpr size_t kMaxFailureWarnings = 20;
 double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
-std::string CsvField(const std::string& s) {
-  if (s.find_first_of(",\"\n") == std::string::npos) return s;
-  std::string q = "\"";
-  for (char c : s) q += c == '"' ? std::string("\"\"") : std::string(1, c);
-  return q + "\"";
-}
+std::string CsvField(const std::string& s) { return CsvQuote(s); }
 
 // RAII: OpenCV's own threads off while we parallelize over frames.
 struct SingleThreadedOpenCv {
@@ -82,6 +81,7 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
   FeatureLoader loader;
   BuildDbStageSummary summary;
   std::atomic<size_t> reused{0};
+  std::unique_ptr<FolderLock> features_lock;
   Capture capture;
   std::string root, source;
   int width = 0, height = 0;
@@ -124,7 +124,8 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
       if (other_maps)
         LogWarning("build-db: " + std::to_string(other_maps) + " frames of " + poses +
                    " belong to smaller maps (components > 0) and are left out");
-      source = "poses " + poses;
+      // The file's name only: the same map built in another folder gives the same bytes.
+      source = "poses " + fs::path(poses).filename().string();
     }
     std::vector<const FrameRecord*> frames;
     for (const FrameRecord& f : capture.frames) {
@@ -136,21 +137,31 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
     if (sources.size() < capture.frames.size())
       LogWarning("build-db: " + std::to_string(capture.frames.size() - sources.size()) +
                  " frames have no pose and are left out");
+    const std::string settings_text = FeatureSettingsText(o.db.sift, capture.info.camera);
     if (!o.work.empty()) {
-      // Reused .feat files must have been made with this stage's SIFT settings.
+      // Reused .feat files must have been made with this stage's SIFT settings, and no features
+      // stage may be writing them meanwhile.
+      features_lock = std::make_unique<FolderLock>((fs::path(o.work) / "features").string(),
+                                                   FolderLock::Mode::kShared, "build-db");
       const std::string settings = FeatureSettingsPath(o.work);
-      if (fs::exists(settings) && ReadFileBytes(settings) != FeatureSettingsText(o.db.sift, capture.info.camera))
+      if (fs::exists(settings) && ReadFileBytes(settings) != settings_text)
         throw UsageError("build-db: " + settings + " records other SIFT settings or another camera than this build-db's (" +
                          DescribeSift(o.db.sift) + "); run `mgps features` again with these settings, or give build-db "
                          "the ones the features were made with");
     }
-    loader = [&, frames](size_t i) {
+    const uint32_t tag = FeatureSettingsTag(settings_text);
+    loader = [&, frames, tag](size_t i) {
       const FrameRecord& f = *frames[i];
       if (!o.work.empty()) {
         const std::string feat = FeaturePath(o.work, f);
         if (fs::exists(feat)) {
           ++reused;
-          return ReadFeatures(feat);
+          uint32_t file_tag = 0;
+          FeatureSet features = ReadFeatures(feat, &file_tag);
+          if (file_tag != 0 && file_tag != tag)
+            throw FileError(feat, "made with other SIFT settings or another camera than settings.txt records "
+                                  "(a mixed set of features): run `mgps features` again");
+          return features;
         }
       }
       return ExtractFrameFeatures(capture.ImagePath(f), capture.info.camera, o.db.sift);
@@ -159,15 +170,23 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
     root = o.microgps;
     const std::string list = (fs::path(root) / "database.txt").string();
     for (const MicroGpsImage& im : ReadMicroGpsDatabase(list)) sources.push_back({im.path, Sim2(im.map_from_frame)});
-    source = "microgps " + list;
-    name = fs::path(root).filename().string();
+    source = "microgps database.txt";
+    name = fs::path(root).lexically_normal().filename().string();
+    if (name.empty()) name = fs::path(root).lexically_normal().parent_path().filename().string();
     if (!sources.empty()) {
       const cv::Mat first = ReadGrayImage((fs::path(root) / sources[0].path).string());
       width = first.cols;
       height = first.rows;
     }
     loader = [&](size_t i) {
-      return ExtractSift(ReadGrayImage((fs::path(root) / sources[i].path).string()), o.db.sift);
+      const std::string path = (fs::path(root) / sources[i].path).string();
+      const cv::Mat image = ReadGrayImage(path);
+      if (image.cols != width || image.rows != height)
+        throw FileError(path, "image is " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
+                                  ", the first map image " + std::to_string(width) + "x" + std::to_string(height));
+      const std::string problem = SiftImageProblem(image.cols, image.rows, o.db.sift);
+      if (!problem.empty()) throw FileError(path, problem);
+      return ExtractSift(image, o.db.sift);
     };
   }
   if (sources.empty()) throw FileError(o.capture.empty() ? o.microgps : o.capture, "no map images with poses");
@@ -281,18 +300,41 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
   summary.queries = queries.size();
 
   std::vector<LocateResult> results(queries.size());
+  std::vector<std::string> failure(queries.size());  // "FILE: problem" of a frame that failed
   std::vector<VoteMap> votes(std::min<size_t>(queries.size(), o.debug_dir.empty() ? 0 : o.debug_max));
   std::atomic<size_t> done{0};
   t0 = Clock::now();
   {
     SingleThreadedOpenCv cv_threads;
     ParallelFor(queries.size(), o.threads, [&](size_t i) {
-      results[i] = localizer.LocateImage(queries[i].path, camera, i < votes.size() ? &votes[i] : nullptr);
+      // One bad frame does not stop the batch: its row says why, the summary counts it.
+      try {
+        results[i] = localizer.LocateImage(queries[i].path, camera, i < votes.size() ? &votes[i] : nullptr);
+      } catch (const QueryImageError& e) {
+        results[i] = LocateResult();
+        results[i].reason = "refused image: " + e.problem();
+        failure[i] = e.what();
+      } catch (const FileError& e) {
+        results[i] = LocateResult();
+        results[i].reason = "unreadable image: " + e.problem();
+        failure[i] = e.what();
+      } catch (const cv::Exception& e) {
+        results[i] = LocateResult();
+        results[i].reason = std::string("unreadable image: OpenCV: ") + e.what();
+        failure[i] = queries[i].path + ": " + results[i].reason;
+      }
       const size_t d = ++done;
       if (progress) progress(d, queries.size());
     });
   }
   summary.wall_seconds = Since(t0);
+  for (size_t i = 0; i < queries.size(); ++i) {
+    if (failure[i].empty()) continue;
+    if (++summary.failed <= kMaxFailureWarnings) LogWarning("locate: " + failure[i]);
+  }
+  if (summary.failed > kMaxFailureWarnings)
+    LogWarning("locate: " + std::to_string(summary.failed - kMaxFailureWarnings) +
+               " more frames failed (the reason column of the results says why)");
   for (size_t i = 0; i < votes.size(); ++i) {
     const std::string stem = fs::path(queries[i].shown).stem().string();
     WriteImage((fs::path(o.debug_dir) / (stem + "_votes.png")).string(),

@@ -82,6 +82,11 @@ struct LocateStageOptions {
 struct LocateStageSummary {
   size_t queries = 0;
   size_t localized = 0;
+  // Frames that could not be tried: unreadable images (missing, corrupt) and images refused as
+  // queries (another size than the frames, too large, too small). Their rows say "not
+  // localized" with the reason ("unreadable image: ...", "refused image: ..."); `mgps locate`
+  // then exits with kLocateSomeFramesFailed.
+  size_t failed = 0;
   // Against ground truth (capture queries with truth): within 30 px and 1.5 deg.
   bool has_truth = false;
   size_t correct = 0;
@@ -100,8 +105,14 @@ struct LocateStageSummary {
 void PoseError(const Rigid2& estimate, const Sim2& truth, int width, int height, double* error_px,
                double* error_rad);
 
+// The exit code of `mgps locate` when the results were written but some frames failed (1 is
+// bad input that stopped the stage, 2 bad options).
+constexpr int kLocateSomeFramesFailed = 3;
+
 // Localizes the queries and writes the results CSV. Throws UsageError, before any work, when
 // --out is one of the inputs (the database, the query image or list, a capture's index files).
+// A frame that cannot be read or is refused as a query does not stop the others: its row is
+// written as not localized with the reason, and summary.failed counts it (a warning names it).
 LocateStageSummary RunLocateStage(const LocateStageOptions& options,
                                   const ProgressCallback& progress = nullptr);
 

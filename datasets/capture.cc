@@ -26,6 +26,7 @@ const char* kFramesHeader = "index,file,timestamp_us,gt_x,gt_y,gt_theta,gt_scale
 // +-285 years of the epoch (exact in a double), frame scales at most 100 x nominal.
 constexpr int64_t kMaxTimestampUs = int64_t(1) << 53;
 constexpr double kMaxScale = 100.0;
+constexpr int kMaxFrameSidePx = 100000;
 
 CameraModel CameraFromJson(const json& j, const std::string& path) {
   CameraModel c;
@@ -51,6 +52,16 @@ CameraModel CameraFromJson(const json& j, const std::string& path) {
     throw FileError(path, std::string("bad camera: ") + e.what());
   }
   if (!c.Check()) throw FileError(path, "camera values out of range (see message above)");
+  // Beyond Check: magnitudes no camera has (a frame side of 10^5 px is 16 m at 0.16 mm/px).
+  auto bad = [](double v, double lo, double hi) { return !(std::isfinite(v) && v >= lo && v <= hi); };
+  if (c.width > kMaxFrameSidePx || c.height > kMaxFrameSidePx)
+    throw FileError(path, "camera " + std::to_string(c.width) + "x" + std::to_string(c.height) +
+                              " px: a side beyond " + std::to_string(kMaxFrameSidePx) + " px");
+  if (bad(c.fx, 1e-3, 1e7) || bad(c.fy, 1e-3, 1e7)) throw FileError(path, "camera fx, fy must be finite in [0.001, 1e7] px");
+  if (bad(c.cx, -kMaxCoordinatePx, kMaxCoordinatePx) || bad(c.cy, -kMaxCoordinatePx, kMaxCoordinatePx))
+    throw FileError(path, "camera cx, cy must be finite within 1e7 px");
+  if (bad(c.mm_per_px, 1e-9, 1e6)) throw FileError(path, "camera mm_per_px must be finite in (0, 1e6]");
+  if (bad(c.height_mm, 1e-9, 1e9)) throw FileError(path, "camera height_mm must be finite in (0, 1e9]");
   return c;
 }
 
@@ -123,6 +134,11 @@ Capture ReadCapture(const std::string& dir) {
       a.longitude_deg = g.at("longitude_deg").get<double>();
       a.height_m = g.value("height_m", 0.0);
       a.azimuth_deg = g.value("azimuth_deg", 90.0);
+      auto within = [](double v, double bound) { return std::isfinite(v) && std::abs(v) <= bound; };
+      if (!within(a.latitude_deg, 90) || !within(a.longitude_deg, 360) || !within(a.height_m, 1e7) ||
+          !within(a.azimuth_deg, 1e6))
+        throw FileError(json_path, "geo_anchor out of range (latitude within 90, longitude within 360 degrees, "
+                                   "height within 1e7 m, azimuth finite)");
       capture.info.geo_anchor = a;
     }
   } catch (const json::exception& e) {

@@ -206,7 +206,10 @@ int FeaturesCommand(int argc, const char* const* argv) {
   ArgParser p("mgps features --capture CAPTURE_DIR --work WORK_DIR [options]",
               "Extracts SIFT features (paper settings: frame downscaled by --downscale, keypoints\n"
               "at full resolution and undistorted, unit-norm descriptors) of every frame into\n"
-              "WORK_DIR/features/<frame>.feat. Frames whose .feat is up to date are skipped.");
+              "WORK_DIR/features/<frame>.feat. Frames whose .feat is up to date (newer than the\n"
+              "image, whole, made with these settings) are skipped; a truncated one or one of other\n"
+              "settings is made again. The run holds WORK_DIR/features locked: a second features\n"
+              "run into the same work folder fails at once.");
   p.AddRequired("capture", &capture_dir, "capture folder");
   p.AddRequired("work", &work, "work folder");
   AddSiftFlags(&p, &o.sift);
@@ -221,6 +224,7 @@ int FeaturesCommand(int argc, const char* const* argv) {
   progress.Finish();
   LogSummary("features: " + std::to_string(s.extracted) + " extracted, " +
              std::to_string(s.skipped) + " up to date, " +
+             (s.repaired ? std::to_string(s.repaired) + " damaged or of other settings made again, " : std::string()) +
              (s.extracted ? FormatFixed(double(s.keypoints) / s.extracted, 0) : std::string("0")) +
              " keypoints per frame, " + FormatFixed(s.extracted / std::max(s.seconds, 1e-9), 2) +
              " frames/s -> " + (fs::path(work) / "features").string());

@@ -10,6 +10,7 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "core/folder_lock.h"
 #include "core/image_io.h"
 #include "core/parallel.h"
 
@@ -31,6 +32,8 @@ std::string FeaturePath(const std::string& work_dir, const FrameRecord& frame) {
 FeatureSet ExtractFrameFeatures(const std::string& image_path, const CameraModel& camera,
                                 const SiftOptions& sift) {
   const cv::Mat image = ReadGrayImage(image_path);
+  const std::string small = SiftImageProblem(image.cols, image.rows, sift);
+  if (!small.empty()) throw FileError(image_path, small);
   if (image.cols != camera.width || image.rows != camera.height) {
     throw FileError(image_path, "image is " + std::to_string(image.cols) + "x" +
                                     std::to_string(image.rows) + ", the camera is " +
@@ -73,11 +76,14 @@ FeatureStageSummary RunFeatureStage(const Capture& capture, const std::string& w
   const auto start = std::chrono::steady_clock::now();
   const std::string settings_path = FeatureSettingsPath(work_dir);
   const std::string settings = FeatureSettingsText(options.sift, capture.info.camera);
+  const uint32_t tag = FeatureSettingsTag(settings);
+  // One writer at a time: a second `mgps features` into this folder fails here, at once.
+  const FolderLock lock((fs::path(work_dir) / "features").string(), FolderLock::Mode::kExclusive, "features");
   bool same_settings = false;
   if (fs::exists(settings_path)) same_settings = ReadFileBytes(settings_path) == settings;
 
   FeatureStageSummary summary;
-  std::atomic<size_t> done{0}, skipped{0}, keypoints{0};
+  std::atomic<size_t> done{0}, skipped{0}, keypoints{0}, repaired{0};
   // Frames are the parallel unit; OpenCV's own threads would only compete with them.
   const int cv_threads = cv::getNumThreads();
   cv::setNumThreads(1);
@@ -86,15 +92,23 @@ FeatureStageSummary RunFeatureStage(const Capture& capture, const std::string& w
       const FrameRecord& frame = capture.frames[i];
       const std::string image = capture.ImagePath(frame);
       const std::string out = FeaturePath(work_dir, frame);
+      // Up to date: newer than its image, whole (header sizes against the file's size) and made
+      // with these settings (its tag), so a truncated file or one of a run with other settings
+      // is made again.
       std::error_code ec;
-      const bool fresh = !options.force && same_settings && fs::exists(out) &&
-                         fs::last_write_time(out, ec) >= fs::last_write_time(image, ec);
+      bool fresh = !options.force && same_settings && fs::exists(out) &&
+                   fs::last_write_time(out, ec) >= fs::last_write_time(image, ec);
+      if (fresh) {
+        const FeatureFileInfo info = InspectFeatureFile(out);
+        fresh = info.problem.empty() && info.settings_tag == tag;
+        if (!fresh) ++repaired;
+      }
       if (fresh) {
         ++skipped;
       } else {
         const FeatureSet f = ExtractFrameFeatures(image, capture.info.camera, options.sift);
         keypoints += f.size();
-        WriteFeatures(out, f);
+        WriteFeatures(out, f, tag);
       }
       const size_t d = ++done;
       if (progress) progress(d, capture.frames.size());
@@ -105,6 +119,7 @@ FeatureStageSummary RunFeatureStage(const Capture& capture, const std::string& w
   }
   cv::setNumThreads(cv_threads);
   summary.skipped = skipped;
+  summary.repaired = repaired;
   // Touched only when something changed, so a rerun that did nothing leaves later stages (and
   // Make targets depending on settings.txt) up to date.
   if (!same_settings || skipped < capture.frames.size()) WriteFileAtomic(settings_path, settings);

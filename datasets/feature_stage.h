@@ -2,8 +2,12 @@
 //
 // Keypoints are stored undistorted (ideal pixels of the capture's camera), so every later stage
 // works in coordinates that a rigid map_from_frame moves into the map. A frame is skipped when
-// its .feat is newer than its image and was made with the same settings (WORK/features/
-// settings.txt records them; a change recomputes everything).
+// its .feat is newer than its image, was made with the same settings (WORK/features/
+// settings.txt records them; a change recomputes everything) and is whole: its header's sizes
+// match the file's size and its settings tag is that of these settings (InspectFeatureFile), so
+// a truncated file, or one left by an interrupted run with other settings, is made again.
+// The stage holds WORK/features locked (FolderLock, exclusive) while it runs: a second
+// `mgps features` into the same work folder fails at once with a FileError naming it.
 #pragma once
 
 #include <string>
@@ -27,6 +31,9 @@ struct FeatureStageOptions {
 struct FeatureStageSummary {
   size_t extracted = 0;
   size_t skipped = 0;
+  // Frames whose .feat was newer than the image but truncated, foreign or of other settings
+  // (made again; counted in extracted).
+  size_t repaired = 0;
   size_t keypoints = 0;  // total over the extracted frames
   double seconds = 0.0;
 };

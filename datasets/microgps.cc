@@ -47,8 +47,7 @@ void PlaceFile(const std::string& src, const std::string& dst, bool link) {
 }  // namespace
 
 std::vector<MicroGpsImage> ReadMicroGpsDatabase(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw FileError(path, "no such file");
+  std::istringstream in(ReadFileBytes(path));  // bounded: a device or FIFO cannot read forever
   // The layout has no header: non-blank lines alternate image path and matrix.
   std::vector<std::pair<std::string, int>> lines;  // text, line number
   std::string line;
@@ -102,8 +101,7 @@ void WriteMicroGpsDatabase(const std::string& path, const std::vector<MicroGpsIm
 }
 
 std::vector<std::string> ReadTestList(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) throw FileError(path, "no such file");
+  std::istringstream in(ReadFileBytes(path));
   std::vector<std::string> images;
   std::string line;
   while (std::getline(in, line)) {

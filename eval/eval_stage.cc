@@ -12,6 +12,7 @@
 #include <opencv2/core/utility.hpp>
 
 #include "core/binary_io.h"
+#include "core/csv.h"
 #include "core/error.h"
 #include "core/log.h"
 #include "core/image_io.h"
@@ -245,7 +246,7 @@ void WriteEvalCsv(const std::string& path, const EvalResult& result) {
          "correspondences,protocol_dt_px,protocol_dr_deg,coherence,truth_x_px,truth_y_px,"
          "truth_theta,error_px,error_deg,truly_correct,t_total_ms\n";
   for (const QueryEvaluation& q : result.queries) {
-    csv << '"' << q.outcome.image << '"' << "," << (q.outcome.localized ? 1 : 0) << ",";
+    csv << CsvQuote(q.outcome.image, true) << "," << (q.outcome.localized ? 1 : 0) << ",";
     if (q.outcome.localized) {
       csv << FormatFixed(q.outcome.map_from_frame.t.x(), 3) << "," << FormatFixed(q.outcome.map_from_frame.t.y(), 3) << ","
           << FormatFixed(q.outcome.map_from_frame.theta, 6) << ",";
@@ -254,7 +255,7 @@ void WriteEvalCsv(const std::string& path, const EvalResult& result) {
     }
     if (q.protocol) {
       const ProtocolVerdict& v = *q.protocol;
-      csv << (v.pass ? 1 : 0) << "," << v.reason << "," << v.map_image << "," << FormatFixed(v.overlap, 3) << ","
+      csv << (v.pass ? 1 : 0) << "," << CsvQuote(v.reason) << "," << v.map_image << "," << FormatFixed(v.overlap, 3) << ","
           << v.correspondences << "," << FormatFixed(v.translation_px, 3) << "," << FormatFixed(v.rotation_deg, 4) << ",";
     } else {
       csv << "0,not localized,,,,,,";

@@ -1,7 +1,9 @@
 #include <algorithm>
 #include <cmath>
+#include <stdexcept>
 
 #include <gtest/gtest.h>
+#include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "core/features.h"
@@ -157,6 +159,61 @@ TEST(Sift, AdaptiveContrastLeavesRichGroundAlone) {
   ASSERT_EQ(a.size(), b.size());
   for (size_t i = 0; i < a.size(); ++i) EXPECT_EQ(a.keypoints[i].x, b.keypoints[i].x);
   EXPECT_EQ(cv::norm(a.descriptors - b.descriptors), 0.0);
+}
+
+}  // namespace
+}  // namespace mgps
+
+namespace mgps {
+namespace {
+
+bool SameFeatures(const FeatureSet& a, const FeatureSet& b) {
+  if (a.size() != b.size() || a.dim() != b.dim()) return false;
+  for (size_t i = 0; i < a.size(); ++i) {
+    const Keypoint &p = a.keypoints[i], &q = b.keypoints[i];
+    if (p.x != q.x || p.y != q.y || p.angle != q.angle || p.scale != q.scale || p.response != q.response) return false;
+  }
+  return a.descriptors.empty() || cv::norm(a.descriptors, b.descriptors, cv::NORM_INF) == 0;
+}
+
+TEST(Sift, SameFeaturesWhateverOpenCvsThreadCount) {
+  // The stages turn OpenCV's threads off while they run frames in parallel; wherever they are
+  // on (a library caller), SIFT must give the same keypoints in the same order, bit for bit.
+  const cv::Mat image = Blobs(640, 512, 4);
+  SiftOptions o;
+  const int saved = cv::getNumThreads();
+  cv::setNumThreads(1);
+  const FeatureSet one = ExtractSift(image, o);
+  cv::setNumThreads(4);
+  const FeatureSet four = ExtractSift(image, o);
+  // The adaptive pass (a smooth frame, the second detection at a lower threshold) too.
+  cv::Mat smooth;
+  cv::GaussianBlur(image, smooth, cv::Size(0, 0), 6);
+  const FeatureSet smooth_four = ExtractSift(smooth, o);
+  cv::setNumThreads(1);
+  const FeatureSet smooth_one = ExtractSift(smooth, o);
+  cv::setNumThreads(saved);
+  ASSERT_GT(one.size(), 100u);
+  EXPECT_TRUE(SameFeatures(one, four));
+  EXPECT_TRUE(SameFeatures(smooth_one, smooth_four));
+  EXPECT_GT(smooth_one.size(), 0u);
+}
+
+TEST(Sift, ATinyImageIsAClearError) {
+  // Not OpenCV's resize assertion: a message saying the size and the least SIFT takes.
+  SiftOptions o;
+  for (const cv::Size size : {cv::Size(1, 1), cv::Size(31, 400), cv::Size(400, 20)}) {
+    try {
+      ExtractSift(cv::Mat(size, CV_8U, cv::Scalar(90)), o);
+      ADD_FAILURE() << size << " accepted";
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(std::to_string(size.width) + "x" + std::to_string(size.height)),
+                std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("too small for SIFT"), std::string::npos) << e.what();
+    }
+  }
+  EXPECT_EQ(SiftImageProblem(32, 32, o), "");
+  EXPECT_NO_THROW(ExtractSift(cv::Mat(32, 32, CV_8U, cv::Scalar(90)), o));
 }
 
 }  // namespace

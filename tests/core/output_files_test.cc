@@ -134,12 +134,39 @@ TEST_F(Outputs, StaleTemporariesOfDeadWritersGoOthersStay) {
   for (const std::string& name : stale) EXPECT_FALSE(fs::exists(Path(name))) << name;
   for (const std::string& name : kept) EXPECT_TRUE(fs::exists(Path(name))) << name;
   EXPECT_EQ(RemoveStaleTemporaries(Path("out.bin")), 0u);
-  // Through a symlink, the target's temporaries are the ones cleaned.
+  // The folder is listed once per process: a temporary left after that stays until another
+  // process writes there (or RemoveStaleTemporaries is asked), and the other output's goes when
+  // that output is written.
   std::ofstream(Path("out.bin.tmp." + d + ".3")) << "stale";
-  fs::create_symlink("out.bin", Path("alias.bin"));
+  WriteFileAtomic(Path("out.bin"), "fresh again");
+  EXPECT_TRUE(fs::exists(Path("out.bin.tmp." + d + ".3")));
+  EXPECT_EQ(RemoveStaleTemporaries(Path("out.bin")), 1u);
+  WriteFileAtomic(Path("other.bin"), "other");
+  EXPECT_FALSE(fs::exists(Path("other.bin.tmp." + d + ".0")));
+  // Through a symlink, the target's temporaries are the ones cleaned (a folder new to this
+  // process, so that it is listed).
+  fs::create_directories(Path("sub"));
+  std::ofstream(Path("sub/out.bin.tmp." + d + ".3")) << "stale";
+  fs::create_symlink("sub/out.bin", Path("alias.bin"));
   WriteFileAtomic(Path("alias.bin"), "again");
-  EXPECT_FALSE(fs::exists(Path("out.bin.tmp." + d + ".3")));
-  EXPECT_EQ(ReadFileBytes(Path("out.bin")), "again");
+  EXPECT_FALSE(fs::exists(Path("sub/out.bin.tmp." + d + ".3")));
+  EXPECT_EQ(ReadFileBytes(Path("sub/out.bin")), "again");
+}
+
+TEST_F(Outputs, ManyFilesIntoOneFolderListItOnce) {
+  // The features stage writes one .feat per frame into one folder: the clean-up before each
+  // write must not list the folder again (it did, O(N^2) over a stage). A stale temporary made
+  // after the first write stays: proof that the later writes did not list the folder.
+  const std::string d = std::to_string(DeadPid());
+  WriteFileAtomic(Path("f0.feat"), "0");
+  for (int i = 1; i < 200; ++i) {
+    std::ofstream(Path("f" + std::to_string(i) + ".feat.tmp." + d + ".0")) << "stale";
+    WriteFileAtomic(Path("f" + std::to_string(i) + ".feat"), std::to_string(i));
+  }
+  size_t stale = 0;
+  for (const auto& e : fs::directory_iterator(dir_)) stale += e.path().string().find(".tmp.") != std::string::npos;
+  EXPECT_EQ(stale, 199u);
+  EXPECT_EQ(ReadFileBytes(Path("f199.feat")), "199");
 }
 
 TEST_F(Outputs, AnOutputThatIsAnInputIsRefused) {
