@@ -1,6 +1,8 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <iterator>
+#include <tuple>
 #include <fstream>
 
 #include <gtest/gtest.h>
@@ -183,6 +185,37 @@ TEST_F(CaptureFiles, BadCapturesAreRejectedWithTheFileNamed) {
   std::ofstream(dir_ / "cap" / "capture.json")
       << R"({"format": "mgps-capture", "version": 1, "camera": {"width": 64}})";
   ExpectFileError(c.dir, "bad camera");
+}
+
+// capture.json values a camera cannot have are refused naming the file: infinite or absurd
+// intrinsics, a frame side beyond 10^5 px, a geo anchor off the Earth.
+TEST_F(CaptureFiles, CaptureJsonHostileValuesAreRefused) {
+  const Capture c = MakeCapture(dir_ / "cap", 2);
+  const fs::path json = dir_ / "cap" / "capture.json";
+  std::ifstream in(json);
+  const std::string good((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  auto with = [&](const std::string& field, const std::string& value) {
+    // Replaces the number after "field": in the good file.
+    const size_t at = good.find("\"" + field + "\":");
+    EXPECT_NE(at, std::string::npos) << field;
+    const size_t begin = good.find_first_of("-0123456789", at + field.size() + 3);
+    const size_t end = good.find_first_of(",}\n", begin);
+    std::ofstream(json) << good.substr(0, begin) + value + good.substr(end);
+  };
+  for (const auto& [field, value, what] : std::vector<std::tuple<std::string, std::string, std::string>>{
+           {"fx", "1e300", "fx, fy"},
+           {"width", "1000000", "a side beyond 100000 px"},
+           {"cx", "-1e12", "cx, cy"},
+           {"mm_per_px", "1e9", "mm_per_px"},
+           {"height_mm", "1e300", "height_mm"},
+           {"latitude_deg", "95", "geo_anchor out of range"},
+           {"azimuth_deg", "1e300", "geo_anchor out of range"}}) {
+    with(field, value);
+    ExpectFileError(c.dir, what);
+    ExpectFileError(c.dir, "capture.json");
+  }
+  std::ofstream(json) << good;
+  EXPECT_NO_THROW(ReadCapture(c.dir));
 }
 
 // frames.csv binds its columns by the header's names: a reordered header is read right, a

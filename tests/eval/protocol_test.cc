@@ -11,6 +11,7 @@
 #include "datasets/microgps.h"
 #include "datasets/synth.h"
 #include "core/binary_io.h"
+#include "core/csv.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "eval/coherence.h"
@@ -425,6 +426,31 @@ TEST(Outputs, EvalAndReportRefuseToWriteOverAnInput) {
   s.out_dir = dir.string();
   EXPECT_THROW(WriteSummary(s), UsageError);
   EXPECT_EQ(ReadFileBytes(earlier), "{\"label\": \"a\"}\n");
+  fs::remove_all(dir);
+}
+
+TEST(Results, EvalCsvQuotesNamesAndReasons) {
+  // An image name with quotes and commas, a reason with a comma: eval.csv stays one row of the
+  // header's width and reads back as written.
+  EvalResult result;
+  QueryEvaluation q;
+  q.outcome.image = "odd \"name\", 1.png";
+  q.outcome.localized = true;
+  q.outcome.map_from_frame = Rigid2(0.1, 5, 6);
+  ProtocolVerdict v;
+  v.reason = "translation, then rotation";
+  v.map_image = 3;
+  q.protocol = v;
+  result.queries.push_back(q);
+  const fs::path dir = fs::temp_directory_path() / ("mgps_evalcsv_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  const std::string path = (dir / "eval.csv").string();
+  WriteEvalCsv(path, result);
+  const CsvTable table = CsvTable::Read(path);
+  ASSERT_EQ(table.rows().size(), 1u);
+  EXPECT_EQ(table.rows()[0].Text("image"), q.outcome.image);
+  EXPECT_EQ(table.rows()[0].Text("protocol_reason"), v.reason);
+  EXPECT_EQ(table.rows()[0].Text("map_image"), "3");
   fs::remove_all(dir);
 }
 
