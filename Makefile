@@ -4,13 +4,14 @@ BUILD ?= build
 JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 MGPS := $(abspath $(BUILD))/mgps
 
-.PHONY: all deps configure build test demo clean help paper-table1 paper-table2 robustness robustness-hard
+.PHONY: all deps configure build test test-asan demo clean help paper-table1 paper-table2 robustness robustness-hard
 
 all: build
 
 help:
 	@echo "make demo   - install deps, build, generate + process the synthetic demo capture"
 	@echo "make test   - install deps, build, run every test (ctest)"
+	@echo "make test-asan - the hostile-input tests under AddressSanitizer + UBSan, in $(ASAN_BUILD)/"
 	@echo "make build  - configure and build into $(BUILD)/"
 	@echo "make paper-table1 | paper-table2 | robustness | robustness-hard - the paper's experiments (docs/evaluation.md)"
 
@@ -25,6 +26,24 @@ build: configure
 
 test: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
+
+# The hostile-input tests (readers of every format, the mutation harness, devices and FIFOs,
+# the features cache) built with AddressSanitizer and UndefinedBehaviorSanitizer in their own
+# folder; any report fails the run. Not part of `make test` (docs/usage.md#testing).
+ASAN_BUILD ?= build-asan
+ASAN_FLAGS := -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all -fno-omit-frame-pointer
+ASAN_ENV := ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+ASAN_CORE := Hostile.*:TempDir.*:Outputs.*
+ASAN_DATASETS := CaptureFiles.*:FeatureCache.ATruncated*:FeatureCache.AMixed*
+ASAN_DATABASE := Mutations.*:DatabaseFiles.*
+
+test-asan: deps
+	cmake -S . -B $(ASAN_BUILD) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS="$(ASAN_FLAGS)" \
+	  -DCMAKE_EXE_LINKER_FLAGS="$(ASAN_FLAGS)"
+	cmake --build $(ASAN_BUILD) -j $(JOBS) --target core_tests datasets_tests database_tests
+	$(ASAN_ENV) $(ASAN_BUILD)/core_tests --gtest_filter='$(ASAN_CORE)'
+	$(ASAN_ENV) $(ASAN_BUILD)/datasets_tests --gtest_filter='$(ASAN_DATASETS)'
+	$(ASAN_ENV) $(ASAN_BUILD)/database_tests --gtest_filter='$(ASAN_DATABASE)'
 
 demo: build
 	$(MAKE) -f scripts/pipeline.mk MGPS=$(MGPS) all
