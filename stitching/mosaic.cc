@@ -22,6 +22,7 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "core/folder_lock.h"
 #include "core/image_io.h"
 #include "core/parallel.h"
 #include "stitching/bundle.h"
@@ -397,6 +398,8 @@ MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir
   if (frames.empty()) throw FileError(poses_path, "no frames in map " + std::to_string(options.map));
   MosaicRenderer renderer(capture.info.camera, frames, options);
   const fs::path dir = fs::path(work_dir) / "mosaic";
+  // One writer of the set at a time: a second mosaic run into this folder fails at once.
+  const FolderLock lock(dir.string(), FolderLock::Mode::kExclusive, "mosaic");
   MosaicSummary summary;
   summary.width = renderer.width();
   summary.height = renderer.height();

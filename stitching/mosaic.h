@@ -137,6 +137,8 @@ std::vector<MosaicFrame> MosaicFramesOf(const Capture& capture, const std::vecto
 // new to each run, also stored in the TIFF (ImageDescription), the TIFF's size, and the
 // preview's size and FNV-1a checksum; ReadMosaicInfo refuses a set that does not match. An output
 // not written by this run (--no-tiff, --preview-scale 0) is removed, so none of an older run stays.
+// The stage holds WORK/mosaic locked (core/folder_lock.h, exclusive): a second mosaic run into
+// the same work folder fails at once with a FileError naming it.
 MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir,
                              const MosaicOptions& options, const ProgressCallback& progress = nullptr);
 
