@@ -28,14 +28,16 @@ test: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
 
 # The hostile-input tests (readers of every format, the mutation harness, devices and FIFOs,
-# the features cache) built with AddressSanitizer and UndefinedBehaviorSanitizer in their own
-# folder; any report fails the run. Not part of `make test` (docs/usage.md#testing).
+# bad frames in a batch, the features cache) built with AddressSanitizer and
+# UndefinedBehaviorSanitizer in their own folder; any report fails the run. The test binaries
+# run the mgps program of the same build (also sanitized), so the whole project is built there.
+# Not part of `make test` (docs/usage.md#testing).
 ASAN_BUILD ?= build-asan
 ASAN_FLAGS := -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all -fno-omit-frame-pointer
 ASAN_ENV := ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 ASAN_CORE := Hostile.*:TempDir.*:Outputs.*
-ASAN_DATASETS := CaptureFiles.*:FeatureCache.ATruncated*:FeatureCache.AMixed*
-ASAN_DATABASE := Mutations.*:DatabaseFiles.*
+ASAN_DATASETS := CaptureFiles.*:FeatureCache.*
+ASAN_DATABASE := Mutations.*:DatabaseFiles.*:Batch.*
 
 test-asan: deps
 	cmake -S . -B $(ASAN_BUILD) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS="$(ASAN_FLAGS)" \

@@ -40,16 +40,19 @@ bool SiftOptions::Check() const {
     std::cerr << "sift options: " << what << "\n";
     return false;
   };
-  if (!(downscale > 0.0 && downscale <= 2.0)) return fail("downscale must be in (0, 2]");
+  // Bounded above as well as below: a database records these and locate runs SIFT with them, so
+  // a crafted file must not ask OpenCV for a 10^300 px blur or 2^31 pyramid layers.
+  if (!(downscale >= 1.0 / 64 && downscale <= 2.0)) return fail("downscale must be in [1/64, 2]");
   if (max_features < 0) return fail("max_features must be >= 0");
-  if (octave_layers < 1) return fail("octave_layers must be >= 1");
-  if (!(contrast_threshold > 0)) return fail("contrast_threshold must be positive");
+  if (octave_layers < 1 || octave_layers > 16) return fail("octave_layers must be in [1, 16]");
+  if (!(contrast_threshold > 0 && contrast_threshold <= 1)) return fail("contrast_threshold must be in (0, 1]");
   if (!(min_features_per_mpx >= 0 && min_features_per_mpx <= 1e6))
     return fail("min_features_per_mpx must be in [0, 1e6]");
-  if (!(min_contrast_threshold > 0)) return fail("min_contrast_threshold must be positive");
+  if (!(min_contrast_threshold > 0 && min_contrast_threshold <= 1))
+    return fail("min_contrast_threshold must be in (0, 1]");
   if (!(adaptive_fill >= 1 && adaptive_fill <= 100)) return fail("adaptive_fill must be in [1, 100]");
-  if (!(edge_threshold > 0)) return fail("edge_threshold must be positive");
-  if (!(sigma > 0)) return fail("sigma must be positive");
+  if (!(edge_threshold > 0 && edge_threshold <= 1e4)) return fail("edge_threshold must be in (0, 1e4]");
+  if (!(sigma > 0 && sigma <= 16)) return fail("sigma must be in (0, 16]");
   return true;
 }
 

@@ -88,9 +88,11 @@ $(DB): $(MAP_DEPS)
 	$(MGPS) build-db --capture $(DATABASE) --work $(WORK) $(POSES_FLAG) $(BASIS_FLAG) \
 	  --dims $(DIMS) --out $@
 
+# Exit 3: the results are written but some frames failed (unreadable or refused images; their
+# rows say why and the evaluation counts them as not localized), so the pipeline goes on.
 $(RUN)/results.csv: $(DB) $(TEST_WORK)/features/settings.txt
 	$(MGPS) locate --db $(DB) --capture $(TEST) --out $@ \
-	  --threads $(THREADS) --debug-dir $(RUN)/debug --debug-max 1
+	  --threads $(THREADS) --debug-dir $(RUN)/debug --debug-max 1 || test $$? -eq 3
 
 $(RUN)/eval/eval.json: $(RUN)/results.csv
 	$(MGPS) eval --results $< --capture $(DATABASE) --work $(WORK) $(POSES_FLAG) \

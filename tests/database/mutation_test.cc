@@ -19,6 +19,8 @@
 #include <unistd.h>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "core/binary_io.h"
 #include "core/error.h"
@@ -29,6 +31,7 @@
 #include "datasets/capture.h"
 #include "datasets/microgps.h"
 #include "datasets/pose_table.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
@@ -236,6 +239,40 @@ TEST_F(Mutations, MapDatabaseFiles) {
     }
   });
   EXPECT_GT(o.refused, kCasesPerKind / 2u);
+}
+
+TEST_F(Mutations, MapDatabasesThroughTheProgram) {
+  // A process-level check: `mgps locate` on damaged databases exits 0 (read and used) or 1
+  // (refused, naming the file), never by a signal.
+  const PcaBasis basis = TrainPca(UnitDescriptors(400, 1), 16);
+  std::vector<DatabaseSource> sources;
+  for (int i = 0; i < 3; ++i) sources.push_back({"f" + std::to_string(i) + ".png", Sim2(1.0, 0.1 * i, Eigen::Vector2d(50.0 * i, 0))});
+  BuildDbOptions b;
+  b.features_per_image = 30;
+  b.threads = 1;
+  MapDatabase db = BuildMapDatabase(sources, [&](size_t i) { return RandomFeatures(60, 30 + i); }, basis, b);
+  db.frame_width = 320;
+  db.frame_height = 256;
+  const std::string path = D("cli.mgpsdb");
+  WriteMapDatabase(path, db);
+  const std::string original = ReadFileBytes(path);
+  cv::Mat query(256, 320, CV_8U);
+  cv::randu(query, 0, 255);
+  cv::GaussianBlur(query, query, cv::Size(0, 0), 1.2);
+  cv::imwrite(D("query.png"), query);
+  int refused = 0;
+  for (int c = 0; c < 12; ++c) {  // each run starts the program (about a second here)
+    std::mt19937_64 rng(77 + c);
+    Write(path, MutateBinary(rng, original));
+    const ::mgps::testing::RunResult r =
+        ::mgps::testing::RunMgps("locate --quiet --db " + path + " --image " + D("query.png") + " --out " + D("r.csv"));
+    EXPECT_TRUE(r.exit_code == 0 || r.exit_code == 1) << "case " << c << ": exit " << r.exit_code << "\n" << r.output;
+    if (r.exit_code == 1) {
+      ++refused;
+      EXPECT_NE(r.output.find(path + ": "), std::string::npos) << r.output;
+    }
+  }
+  EXPECT_GT(refused, 6);
 }
 
 TEST_F(Mutations, FeatureFiles) {
