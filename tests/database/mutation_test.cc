@@ -275,6 +275,36 @@ TEST_F(Mutations, MapDatabasesThroughTheProgram) {
   EXPECT_GT(refused, 6);
 }
 
+TEST_F(Mutations, SiftSettingsOfADatabaseAreBounded) {
+  // What the harness found: a recorded downscale of 1e-320 passed "> 0" and made locate divide
+  // by it. Every setting a database carries to SIFT is bounded now.
+  const PcaBasis basis = TrainPca(UnitDescriptors(200, 1), 8);
+  BuildDbOptions b;
+  b.features_per_image = 10;
+  b.dims = 8;
+  b.threads = 1;
+  MapDatabase db = BuildMapDatabase({{"f.png", Sim2()}}, [&](size_t) { return RandomFeatures(20, 3); }, basis, b);
+  const std::string path = D("sift.mgpsdb");
+  for (const auto& edit : std::vector<std::function<void(SiftOptions*)>>{
+           [](SiftOptions* s) { s->downscale = 1e-320; }, [](SiftOptions* s) { s->octave_layers = 1 << 30; },
+           [](SiftOptions* s) { s->sigma = 1e300; }, [](SiftOptions* s) { s->contrast_threshold = INFINITY; },
+           [](SiftOptions* s) { s->edge_threshold = 1e300; }}) {
+    SiftOptions s;
+    edit(&s);
+    db.sift = s;
+    WriteMapDatabase(path, db);
+    try {
+      ReadMapDatabase(path);
+      ADD_FAILURE() << DescribeSift(s) << " accepted";
+    } catch (const FileError& e) {
+      EXPECT_NE(std::string(e.what()).find("invalid SIFT settings"), std::string::npos) << e.what();
+    }
+  }
+  db.sift = SiftOptions();
+  WriteMapDatabase(path, db);
+  EXPECT_NO_THROW(ReadMapDatabase(path));
+}
+
 TEST_F(Mutations, FeatureFiles) {
   FeatureSet f = RandomFeatures(40, 5);
   const std::string path = D("frame.feat");
