@@ -323,7 +323,8 @@ std::string ReadBinaryFile(const std::string& path, const char magic[8], uint32_
                                std::to_string(payload_size) + " payload bytes, file has " +
                                (more ? "more" : std::to_string(actual)));
   };
-  if (fs::is_regular_file(path, ec)) {
+  const bool regular = fs::is_regular_file(path, ec);
+  if (regular) {
     const uintmax_t size = fs::file_size(path, ec);
     if (!ec && size - kBinaryHeaderSize != payload_size) {
       const uint64_t actual = size - kBinaryHeaderSize;
@@ -337,6 +338,7 @@ std::string ReadBinaryFile(const std::string& path, const char magic[8], uint32_
                               std::to_string(kMaxBinaryPayload) + " this mgps reads (corrupt file)");
   // Grown as bytes arrive, so a header that lies about a stream costs only what the stream holds.
   std::string payload;
+  if (regular) payload.reserve(payload_size);  // its size was checked against the header's
   while (payload.size() < payload_size) {
     const size_t at = payload.size();
     const size_t chunk = static_cast<size_t>(std::min<uint64_t>(payload_size - at, uint64_t(1) << 24));
