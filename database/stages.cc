@@ -283,7 +283,8 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
     const fs::path dir = fs::path(o.list).parent_path();
     for (const std::string& p : ReadTestList(o.list)) queries.push_back({p, (dir / p).string(), nullptr});
   } else {
-    capture = ReadCapture(o.capture);
+    // A missing frame is one bad frame (its row says so), not a bad capture.
+    capture = ReadCapture(o.capture, /*require_images=*/false);
     camera = &capture.info.camera;
     width = camera->width;
     height = camera->height;

@@ -105,7 +105,7 @@ bool Capture::HasTruth() const {
   return true;
 }
 
-Capture ReadCapture(const std::string& dir) {
+Capture ReadCapture(const std::string& dir, bool require_images) {
   Capture capture;
   capture.dir = dir;
   if (!fs::is_directory(dir)) throw FileError(dir, "capture folder does not exist");
@@ -182,7 +182,7 @@ Capture ReadCapture(const std::string& dir) {
   if (capture.frames.empty()) throw FileError(csv_path, "capture has no frames");
   for (const FrameRecord& f : capture.frames) {
     const std::string image = capture.ImagePath(f);
-    if (!fs::exists(image))
+    if (require_images && !fs::exists(image))
       throw FileError(image, "frame " + std::to_string(f.index) + " listed in frames.csv is missing");
   }
   return capture;

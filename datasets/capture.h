@@ -119,8 +119,9 @@ struct Capture {
 // index/file/timestamp_us or with only part of gt_x/gt_y/gt_theta, a row of the wrong width,
 // NaN or infinite values, gt_x/gt_y beyond kMaxCoordinatePx, gt_scale outside (0, 100],
 // occluded outside [0, 1], a negative or fractional index, bad camera values, no frames,
-// duplicate indices, or frame images that do not exist.
-Capture ReadCapture(const std::string& dir);
+// duplicate indices, or frame images that do not exist (unless require_images is false: then
+// a missing image is the reader's of that frame to report, as `mgps locate` does per frame).
+Capture ReadCapture(const std::string& dir, bool require_images = true);
 
 // The folder and its index files (capture.json, frames.csv): what a stage that reads a capture
 // passes to RefuseOutputIsInput (core/binary_io.h) beside its other inputs. Empty dir: none.

@@ -111,11 +111,11 @@ TEST_F(Batch, OneBadFrameDoesNotStopTheBatch) {
   EXPECT_GE(localized, 2);
   // The help says what the exit code means.
   EXPECT_NE(RunMgps("locate --help").output.find("3 results written but some frames failed"), std::string::npos);
-  // A capture with one corrupt frame: the same (a missing frame is refused when the capture is
-  // read, before any work: frames.csv and its images are checked together).
+  // A capture with one corrupt frame and one missing: the same.
   fs::copy(D("test"), D("test_corrupt"), fs::copy_options::recursive);
   const std::string victim = (fs::path(D("test_corrupt")) / test.frames[4].file).string();
   std::ofstream(victim, std::ios::trunc) << "garbage";
+  fs::remove(fs::path(D("test_corrupt")) / test.frames[5].file);
   const RunResult c = RunMgps("locate --quiet --db " + Db() + " --capture " + D("test_corrupt") + " --out " + D("cap_bad.csv"));
   EXPECT_EQ(c.exit_code, kLocateSomeFramesFailed) << c.output;
   EXPECT_NE(c.output.find(victim), std::string::npos) << c.output;
@@ -123,6 +123,8 @@ TEST_F(Batch, OneBadFrameDoesNotStopTheBatch) {
   EXPECT_EQ(cap_rows.size(), test.frames.size());
   EXPECT_EQ(cap_rows.at(test.frames[4].file).at("reason").rfind("unreadable image: ", 0), 0u);
   EXPECT_EQ(cap_rows.at(test.frames[4].file).at("correct"), "0");
+  EXPECT_EQ(cap_rows.at(test.frames[5].file).at("reason").rfind("unreadable image: no such image file", 0), 0u);
+  EXPECT_NE(c.output.find("2 frames failed"), std::string::npos) << c.output;
   // All good: exit 0.
   std::ofstream(D("test/good.test")) << test.frames[0].file << "\n";
   EXPECT_EQ(RunMgps("locate --quiet --db " + Db() + " --list " + D("test/good.test") + " --out " + D("good.csv")).exit_code, 0);
