@@ -2,7 +2,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
 #include <iostream>
+#include <stdexcept>
 #include <sstream>
 
 #include <opencv2/features2d.hpp>
@@ -36,16 +40,19 @@ bool SiftOptions::Check() const {
     std::cerr << "sift options: " << what << "\n";
     return false;
   };
-  if (!(downscale > 0.0 && downscale <= 2.0)) return fail("downscale must be in (0, 2]");
+  // Bounded above as well as below: a database records these and locate runs SIFT with them, so
+  // a crafted file must not ask OpenCV for a 10^300 px blur or 2^31 pyramid layers.
+  if (!(downscale >= 1.0 / 64 && downscale <= 2.0)) return fail("downscale must be in [1/64, 2]");
   if (max_features < 0) return fail("max_features must be >= 0");
-  if (octave_layers < 1) return fail("octave_layers must be >= 1");
-  if (!(contrast_threshold > 0)) return fail("contrast_threshold must be positive");
+  if (octave_layers < 1 || octave_layers > 16) return fail("octave_layers must be in [1, 16]");
+  if (!(contrast_threshold > 0 && contrast_threshold <= 1)) return fail("contrast_threshold must be in (0, 1]");
   if (!(min_features_per_mpx >= 0 && min_features_per_mpx <= 1e6))
     return fail("min_features_per_mpx must be in [0, 1e6]");
-  if (!(min_contrast_threshold > 0)) return fail("min_contrast_threshold must be positive");
+  if (!(min_contrast_threshold > 0 && min_contrast_threshold <= 1))
+    return fail("min_contrast_threshold must be in (0, 1]");
   if (!(adaptive_fill >= 1 && adaptive_fill <= 100)) return fail("adaptive_fill must be in [1, 100]");
-  if (!(edge_threshold > 0)) return fail("edge_threshold must be positive");
-  if (!(sigma > 0)) return fail("sigma must be positive");
+  if (!(edge_threshold > 0 && edge_threshold <= 1e4)) return fail("edge_threshold must be in (0, 1e4]");
+  if (!(sigma > 0 && sigma <= 16)) return fail("sigma must be in (0, 16]");
   return true;
 }
 
@@ -85,8 +92,19 @@ std::string DescribeSift(const SiftOptions& s) {
   return t.str();
 }
 
+std::string SiftImageProblem(int width, int height, const SiftOptions& options) {
+  const int min_side = static_cast<int>(std::ceil(kMinSiftSidePx / options.downscale));
+  if (width >= min_side && height >= min_side) return "";
+  std::ostringstream t;
+  t << "image is " << width << "x" << height << " px, too small for SIFT (at least " << min_side
+    << " px per side at downscale " << options.downscale << ")";
+  return t.str();
+}
+
 FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {
   CV_Assert(gray.channels() == 1);
+  const std::string problem = SiftImageProblem(gray.cols, gray.rows, options);
+  if (!problem.empty()) throw std::invalid_argument(problem);
   cv::Mat image8;
   if (gray.depth() == CV_16U) {
     gray.convertTo(image8, CV_8U, 1.0 / 257.0);
@@ -156,7 +174,7 @@ FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {
   return out;
 }
 
-void WriteFeatures(const std::string& path, const FeatureSet& features) {
+void WriteFeatures(const std::string& path, const FeatureSet& features, uint32_t settings_tag) {
   const uint32_t n = static_cast<uint32_t>(features.keypoints.size());
   const uint32_t dim = static_cast<uint32_t>(features.descriptors.cols);
   if (static_cast<uint32_t>(features.descriptors.rows) != n)
@@ -177,7 +195,7 @@ void WriteFeatures(const std::string& path, const FeatureSet& features) {
   w.Put<uint32_t>(n);
   w.Put<uint32_t>(dim);
   w.Put<uint32_t>(fits_uint8 ? kEncodingUint8 : kEncodingFloat);
-  w.Put<uint32_t>(0);
+  w.Put<uint32_t>(settings_tag);
   for (const Keypoint& k : features.keypoints) {
     w.Put(k.x);
     w.Put(k.y);
@@ -210,13 +228,59 @@ std::string KeypointProblem(const Keypoint& k) {
   return "";
 }
 
-FeatureSet ReadFeatures(const std::string& path) {
+uint32_t FeatureSettingsTag(const std::string& settings_text) {
+  const uint64_t h = Fnv1a64(settings_text.data(), settings_text.size());
+  const uint32_t tag = static_cast<uint32_t>(h ^ (h >> 32));
+  return tag ? tag : 1;
+}
+
+FeatureFileInfo InspectFeatureFile(const std::string& path) {
+  FeatureFileInfo info;
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(path, ec)) {
+    info.problem = std::filesystem::exists(path, ec) ? "not a regular file" : "missing";
+    return info;
+  }
+  const uintmax_t size = std::filesystem::file_size(path, ec);
+  std::ifstream in(path, std::ios::binary);
+  char head[kBinaryHeaderSize + 16];
+  in.read(head, sizeof(head));
+  if (ec || !in || static_cast<size_t>(in.gcount()) < sizeof(head)) {
+    info.problem = "truncated";
+    return info;
+  }
+  ByteReader r(path, head, sizeof(head));
+  char magic[8];
+  r.GetBytes(magic, 8);
+  const uint32_t version = r.Get<uint32_t>(), flags = r.Get<uint32_t>();
+  const uint64_t payload_size = r.Get<uint64_t>();
+  r.Get<uint64_t>();  // checksum: only a full read can check it
+  info.n = r.Get<uint32_t>();
+  info.dim = r.Get<uint32_t>();
+  const uint32_t encoding = r.Get<uint32_t>();
+  info.settings_tag = r.Get<uint32_t>();
+  const uint64_t value_size = encoding == kEncodingUint8 ? 1 : 4;
+  if (std::memcmp(magic, kFeatMagic, 8) != 0) {
+    info.problem = "not a MGPSFEAT file";
+  } else if (version != kFeatVersion || flags != 0) {
+    info.problem = "another format version or flags";
+  } else if (payload_size != size - kBinaryHeaderSize) {
+    info.problem = "truncated or trailing bytes";
+  } else if ((encoding != kEncodingUint8 && encoding != kEncodingFloat) || info.dim > 4096 ||
+             16 + uint64_t(info.n) * (5 * sizeof(float) + info.dim * value_size) != payload_size) {
+    info.problem = "counts do not fit the payload";
+  }
+  return info;
+}
+
+FeatureSet ReadFeatures(const std::string& path, uint32_t* settings_tag) {
   const std::string payload = ReadBinaryFile(path, kFeatMagic, kFeatVersion, kFeatVersion);
   ByteReader r(path, payload.data(), payload.size());
   const uint32_t n = r.Get<uint32_t>();
   const uint32_t dim = r.Get<uint32_t>();
   const uint32_t encoding = r.Get<uint32_t>();
-  r.Get<uint32_t>();
+  const uint32_t tag = r.Get<uint32_t>();
+  if (settings_tag) *settings_tag = tag;
   if (encoding != kEncodingFloat && encoding != kEncodingUint8)
     throw FileError(path, "unknown descriptor encoding " + std::to_string(encoding));
   // dim 0 only for an empty set: WriteFeatures writes it for a FeatureSet without descriptors.

@@ -163,7 +163,13 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
         "the list's folder. With a capture that has ground truth, errors are added and the\n"
         "summary counts correct / wrong verdicts. Queries are extracted with the SIFT\n"
         "settings the database records; a SIFT flag that differs from them is refused.";
-  ArgParser p(usage, about);
+  const std::string failures =
+      "\nA frame that cannot be read, or whose size is not the camera's (or the map's frames')\n"
+      "or is too small for SIFT, is written as not localized with the reason (\"unreadable\n"
+      "image: ...\", \"refused image: ...\") and the others go on. Exit code: 0 all frames\n"
+      "tried, 3 results written but some frames failed, 1 bad input that stopped the stage,\n"
+      "2 bad options.";
+  ArgParser p(usage, about + failures);
   p.AddRequired("db", &o.db, "the .mgpsdb database");
   p.Add("image", &o.image, "one query image");
   p.Add("list", &o.list, "a .test list of query images");
@@ -230,8 +236,10 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
           FormatFixed(t.projection * 1e3, 2) + ", search " + FormatFixed(t.search * 1e3, 1) + ", voting " +
           FormatFixed(t.voting * 1e3, 2) + ", ransac " + FormatFixed(t.ransac * 1e3, 2) + ", total " + FormatFixed(t.total * 1e3, 1) +
           "; wall " + FormatFixed(s.wall_seconds * 1e3 / std::max<size_t>(s.queries, 1), 1) + " ms/query";
+  if (s.failed)
+    line += "; " + std::to_string(s.failed) + " frames failed (unreadable or refused images: see the reason column)";
   LogSummary(line + (o.out.empty() ? "" : " -> " + o.out));
-  return 0;
+  return s.failed ? kLocateSomeFramesFailed : 0;
 }
 
 }  // namespace

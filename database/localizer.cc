@@ -130,6 +130,38 @@ Localizer::Localizer(const MapDatabase& db, const LocateOptions& options) : db_(
 
 Localizer::~Localizer() = default;
 
+int64_t Localizer::MaxQueryPixels(const CameraModel* camera) const {
+  const int64_t w = camera ? camera->width : db_.frame_width, h = camera ? camera->height : db_.frame_height;
+  return w > 0 && h > 0 ? kMaxQueryAreaFactor * w * h : kMaxQueryPixelsUnknownFrame;
+}
+
+std::string Localizer::QueryImageProblem(int width, int height, const CameraModel* camera) const {
+  const std::string size = std::to_string(width) + "x" + std::to_string(height);
+  const int w = camera ? camera->width : db_.frame_width, h = camera ? camera->height : db_.frame_height;
+  if (int64_t(width) * height > MaxQueryPixels(camera))
+    return "image is " + size + " px, more than the " + std::to_string(MaxQueryPixels(camera)) + " px allowed" +
+           (w > 0 && h > 0 ? " (" + std::to_string(kMaxQueryAreaFactor) + " times the " + (camera ? "camera's " : "map's ") +
+                                 std::to_string(w) + "x" + std::to_string(h) + " frames)"
+                           : std::string());
+  if (w > 0 && h > 0 && (width != w || height != h))
+    return "image is " + size + " px, " + (camera ? "the camera's" : "the map's") + " frames are " +
+           std::to_string(w) + "x" + std::to_string(h);
+  return SiftImageProblem(width, height, options_.sift);
+}
+
+cv::Mat Localizer::ReadQueryImage(const std::string& path, const CameraModel* camera) const {
+  int peek_w = 0, peek_h = 0;
+  if (PeekImageSize(path, &peek_w, &peek_h)) {
+    // Before decoding: a small file can declare a huge image.
+    const std::string problem = QueryImageProblem(peek_w, peek_h, camera);
+    if (!problem.empty()) throw QueryImageError(path, problem);
+  }
+  const cv::Mat image = ReadGrayImage(path, MaxQueryPixels(camera));
+  const std::string problem = QueryImageProblem(image.cols, image.rows, camera);
+  if (!problem.empty()) throw QueryImageError(path, problem);
+  return image;
+}
+
 FeatureSet QueryFeatures(const cv::Mat& image, const SiftOptions& sift, const CameraModel* camera) {
   FeatureSet f = ExtractSift(image, sift);
   if (camera && camera->HasDistortion()) {
@@ -144,7 +176,7 @@ FeatureSet QueryFeatures(const cv::Mat& image, const SiftOptions& sift, const Ca
 
 LocateResult Localizer::LocateImage(const std::string& path, const CameraModel* camera, VoteMap* votes) const {
   const auto t0 = Clock::now();
-  const cv::Mat image = ReadGrayImage(path);
+  const cv::Mat image = ReadQueryImage(path, camera);
   const FeatureSet f = QueryFeatures(image, options_.sift, camera);
   const double t_features = Since(t0);
   LocateResult r = Locate(f, votes, image.size());
