@@ -29,6 +29,42 @@ void NormalizeRows(cv::Mat* m) {
   }
 }
 
+// Strongest first; ties broken by position and size so the choice is deterministic.
+bool Stronger(const cv::KeyPoint& a, const cv::KeyPoint& b) {
+  if (a.response != b.response) return a.response > b.response;
+  if (a.pt.y != b.pt.y) return a.pt.y < b.pt.y;
+  if (a.pt.x != b.pt.x) return a.pt.x < b.pt.x;
+  return a.size < b.size;
+}
+
+// The `keep` strongest keypoints spread over a grid x grid tiling of a width x height image:
+// each cell's strongest up to keep / grid^2, then the strongest of the rest.
+std::vector<cv::KeyPoint> SpreadStrongest(std::vector<cv::KeyPoint> kps, size_t keep, int grid, int width,
+                                          int height) {
+  std::stable_sort(kps.begin(), kps.end(), Stronger);
+  if (kps.size() <= keep) return kps;
+  const size_t cells = static_cast<size_t>(grid) * grid;
+  const size_t per_cell = keep / cells;
+  std::vector<size_t> taken_in(cells, 0);
+  std::vector<char> taken(kps.size(), 0);
+  std::vector<cv::KeyPoint> out;
+  out.reserve(keep);
+  for (size_t i = 0; i < kps.size() && out.size() < keep; ++i) {
+    const int cx = std::clamp(static_cast<int>(kps[i].pt.x * grid / std::max(1, width)), 0, grid - 1);
+    const int cy = std::clamp(static_cast<int>(kps[i].pt.y * grid / std::max(1, height)), 0, grid - 1);
+    size_t& n = taken_in[static_cast<size_t>(cy) * grid + cx];
+    if (n < per_cell) {
+      ++n;
+      taken[i] = 1;
+      out.push_back(kps[i]);
+    }
+  }
+  for (size_t i = 0; i < kps.size() && out.size() < keep; ++i)
+    if (!taken[i]) out.push_back(kps[i]);
+  std::stable_sort(out.begin(), out.end(), Stronger);
+  return out;
+}
+
 }  // namespace
 
 bool SiftOptions::Check() const {
@@ -38,6 +74,7 @@ bool SiftOptions::Check() const {
   };
   if (!(downscale > 0.0 && downscale <= 2.0)) return fail("downscale must be in (0, 2]");
   if (max_features < 0) return fail("max_features must be >= 0");
+  if (keypoint_grid < 0 || keypoint_grid > 64) return fail("keypoint_grid must be in [0, 64]");
   if (octave_layers < 1) return fail("octave_layers must be >= 1");
   if (!(contrast_threshold > 0)) return fail("contrast_threshold must be positive");
   if (!(min_features_per_mpx >= 0 && min_features_per_mpx <= 1e6))
@@ -52,6 +89,8 @@ bool SiftOptions::Check() const {
 void AddSiftFlags(ArgParser* p, SiftOptions* s) {
   p->Add("downscale", &s->downscale, "scale at which SIFT runs (keypoints at full resolution)");
   p->Add("max-features", &s->max_features, "keep at most this many strongest features (0 = all)");
+  p->Add("keypoint-grid", &s->keypoint_grid,
+         "spread the --max-features strongest over an N x N grid of the frame (0 = the strongest anywhere)");
   p->Add("octave-layers", &s->octave_layers, "SIFT layers per octave");
   p->Add("contrast-threshold", &s->contrast_threshold, "SIFT contrast threshold");
   p->Add("min-features-per-mpx", &s->min_features_per_mpx,
@@ -63,14 +102,15 @@ void AddSiftFlags(ArgParser* p, SiftOptions* s) {
 }
 
 const std::vector<std::string>& SiftFlagNames() {
-  static const std::vector<std::string> names = {"downscale", "max-features", "octave-layers", "contrast-threshold",
+  static const std::vector<std::string> names = {"downscale", "max-features", "keypoint-grid", "octave-layers", "contrast-threshold",
                                                  "min-features-per-mpx", "adaptive-fill", "min-contrast-threshold",
                                                  "edge-threshold", "sigma"};
   return names;
 }
 
 bool SameSiftSettings(const SiftOptions& a, const SiftOptions& b) {
-  return a.downscale == b.downscale && a.max_features == b.max_features && a.octave_layers == b.octave_layers &&
+  return a.downscale == b.downscale && a.max_features == b.max_features && a.keypoint_grid == b.keypoint_grid &&
+         a.octave_layers == b.octave_layers &&
          a.contrast_threshold == b.contrast_threshold && a.min_features_per_mpx == b.min_features_per_mpx &&
          a.adaptive_fill == b.adaptive_fill && a.min_contrast_threshold == b.min_contrast_threshold &&
          a.edge_threshold == b.edge_threshold && a.sigma == b.sigma;
@@ -78,7 +118,8 @@ bool SameSiftSettings(const SiftOptions& a, const SiftOptions& b) {
 
 std::string DescribeSift(const SiftOptions& s) {
   std::ostringstream t;
-  t << "downscale " << s.downscale << ", max-features " << s.max_features << ", octave-layers " << s.octave_layers
+  t << "downscale " << s.downscale << ", max-features " << s.max_features << ", keypoint-grid " << s.keypoint_grid
+    << ", octave-layers " << s.octave_layers
     << ", contrast-threshold " << s.contrast_threshold << ", min-features-per-mpx " << s.min_features_per_mpx
     << ", adaptive-fill " << s.adaptive_fill << ", min-contrast-threshold " << s.min_contrast_threshold
     << ", edge-threshold " << s.edge_threshold << ", sigma " << s.sigma;
@@ -100,11 +141,17 @@ FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {
     cv::resize(image8, small, cv::Size(), options.downscale, options.downscale,
                options.downscale < 1.0 ? cv::INTER_AREA : cv::INTER_LINEAR);
   }
-  auto sift = cv::SIFT::create(options.max_features, options.octave_layers,
+  const bool spread = options.max_features > 0 && options.keypoint_grid > 0;
+  auto sift = cv::SIFT::create(spread ? 0 : options.max_features, options.octave_layers,
                                options.contrast_threshold, options.edge_threshold, options.sigma);
   std::vector<cv::KeyPoint> kps;
   cv::Mat desc;
-  sift->detectAndCompute(small, cv::noArray(), kps, desc);
+  if (spread) {
+    // Detect all, keep the spread strongest, describe only those.
+    sift->detect(small, kps);
+  } else {
+    sift->detectAndCompute(small, cv::noArray(), kps, desc);
+  }
   // Adaptive contrast: a frame short of keypoints is detected again at the lowest threshold
   // and keeps its strongest keypoints up to the target (a second pass only on smooth ground).
   const double mpx = 1e-6 * image8.cols * image8.rows;
@@ -116,19 +163,22 @@ FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {
                                 options.edge_threshold, options.sigma);
     std::vector<cv::KeyPoint> all;
     low->detect(small, all);
-    // Strongest first; ties broken by position and size so the choice is deterministic.
-    std::stable_sort(all.begin(), all.end(), [](const cv::KeyPoint& a, const cv::KeyPoint& b) {
-      if (a.response != b.response) return a.response > b.response;
-      if (a.pt.y != b.pt.y) return a.pt.y < b.pt.y;
-      if (a.pt.x != b.pt.x) return a.pt.x < b.pt.x;
-      return a.size < b.size;
-    });
-    if (all.size() > wanted) all.resize(wanted);
+    if (spread) {
+      all = SpreadStrongest(std::move(all), wanted, options.keypoint_grid, small.cols, small.rows);
+    } else {
+      std::stable_sort(all.begin(), all.end(), Stronger);
+      if (all.size() > wanted) all.resize(wanted);
+    }
     if (all.size() > kps.size()) {
       kps = std::move(all);
       desc.release();
-      low->compute(small, kps, desc);
+      if (!spread) low->compute(small, kps, desc);
     }
+  }
+  if (spread && desc.empty() && !kps.empty()) {
+    kps = SpreadStrongest(std::move(kps), static_cast<size_t>(options.max_features), options.keypoint_grid,
+                          small.cols, small.rows);
+    sift->compute(small, kps, desc);
   }
 
   FeatureSet out;

@@ -44,6 +44,12 @@ struct SiftOptions {
   double downscale = 0.5;
   // Keep at most this many strongest features (0 = all).
   int max_features = 0;
+  // With max_features: 0 keeps the strongest of the whole frame (OpenCV's choice); N >= 1
+  // spreads them over an N x N grid of the frame: each cell keeps its strongest up to
+  // max_features / N^2, the rest of the budget goes to the strongest left anywhere. Descriptors
+  // are computed for the kept keypoints only, so a frame of a few thousand keypoints pays for
+  // a few hundred descriptors.
+  int keypoint_grid = 0;
   // Scale-space layers per octave (Lowe: 3).
   int octave_layers = 3;
   // DoG contrast threshold (OpenCV default 0.04).
@@ -68,7 +74,7 @@ struct SiftOptions {
   bool Check() const;
 };
 
-// Binds the SIFT flags (--downscale, --max-features, --octave-layers, --contrast-threshold,
+// Binds the SIFT flags (--downscale, --max-features, --keypoint-grid, --octave-layers, --contrast-threshold,
 // --edge-threshold, --sigma) of every stage that extracts features.
 void AddSiftFlags(ArgParser* parser, SiftOptions* options);
 

@@ -159,7 +159,9 @@ int LocateCommand(int argc, const char* const* argv) {
   p.Add("debug-dir", &o.debug_dir, "write voting heat maps here");
   p.Add("debug-max", &o.debug_max, "heat maps for at most this many queries");
   p.Add("threads", &o.threads, "threads over queries (0 = all)");
-  p.Add("kdtree-leaf-size", &l.kdtree_leaf_size, "points per leaf of the exact kd-tree of each scale group");
+  p.Add("kdtree-leaf-size", &l.kdtree_leaf_size, "points per leaf (bucket) of the kd-tree of each scale group");
+  p.Add("search-leaves", &l.search_leaves,
+        "leaves the search scans per query feature and scale group (0 = exact; a bound makes the cost independent of the map size)");
   p.Add("neighbours", &l.neighbours, "map features matched per query feature (nearest first)");
   p.Add("scale-margin", &l.scale_margin, "also search the next scale group within this relative margin");
   p.Add("max-scale-change", &l.max_scale_change, "largest relative frame scale change from the map's (0 = rigid)");
@@ -198,7 +200,9 @@ int LocateCommand(int argc, const char* const* argv) {
           " ms; per query ms: features " + FormatFixed(t.features * 1e3, 1) + ", projection " +
           FormatFixed(t.projection * 1e3, 2) + ", search " + FormatFixed(t.search * 1e3, 1) + ", voting " +
           FormatFixed(t.voting * 1e3, 2) + ", ransac " + FormatFixed(t.ransac * 1e3, 2) + ", total " + FormatFixed(t.total * 1e3, 1) +
-          "; wall " + FormatFixed(s.wall_seconds * 1e3 / std::max<size_t>(s.queries, 1), 1) + " ms/query";
+          "; wall " + FormatFixed(s.wall_seconds * 1e3 / std::max<size_t>(s.queries, 1), 1) + " ms/query; db " +
+          FormatFixed(s.db_bytes_per_image / 1024.0, 2) + " KiB per map image; peak RSS " +
+          FormatFixed(s.peak_rss_bytes / 1048576.0, 1) + " MiB";
   LogSummary(line + (o.out.empty() ? "" : " -> " + o.out));
   return 0;
 }

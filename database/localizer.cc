@@ -12,12 +12,12 @@
 #include <Eigen/Geometry>
 #include <opencv2/calib3d.hpp>
 
-#include <flann/flann.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/rigid_fit.h"
+#include "database/descriptor_index.h"
 
 namespace mgps {
 namespace {
@@ -71,6 +71,7 @@ bool LocateOptions::Check() const {
     return false;
   };
   if (kdtree_leaf_size < 1 || kdtree_leaf_size > 10000) return fail("kdtree_leaf_size must be in [1, 10000]");
+  if (search_leaves < 0) return fail("search_leaves must be >= 0 (0 = exact)");
   if (neighbours < 1 || neighbours > 64) return fail("neighbours must be in [1, 64]");
   if (!(scale_margin >= 0 && scale_margin < 1)) return fail("scale_margin must be in [0, 1)");
   // Bounded so that map / cell_px stays a small cell count (1e-300 overflowed the grid keys).
@@ -95,7 +96,7 @@ bool LocateOptions::Check() const {
 struct Localizer::Index {
   int begin = 0;
   int size = 0;
-  std::unique_ptr<flann::Index<flann::L2<float>>> index;
+  std::unique_ptr<DescriptorIndex> index;
 };
 
 Localizer::Localizer(const MapDatabase& db, const LocateOptions& options) : db_(db), options_(options) {
@@ -106,12 +107,9 @@ Localizer::Localizer(const MapDatabase& db, const LocateOptions& options) : db_(
     auto idx = std::make_unique<Index>();
     idx->begin = static_cast<int>(db.group_begin[g]);
     idx->size = static_cast<int>(db.group_begin[g + 1] - db.group_begin[g]);
-    if (idx->size > 0) {
-      flann::Matrix<float> data(const_cast<float*>(db.descriptors.ptr<float>(idx->begin)), idx->size, db.dims);
-      idx->index = std::make_unique<flann::Index<flann::L2<float>>>(
-          data, flann::KDTreeSingleIndexParams(options_.kdtree_leaf_size));
-      idx->index->buildIndex();
-    }
+    if (idx->size > 0)
+      idx->index = std::make_unique<DescriptorIndex>(db.descriptors.ptr<float>(idx->begin), idx->size, db.dims,
+                                                     options_.kdtree_leaf_size);
     groups_.push_back(std::move(idx));
   }
   const double area_m2 = db.CoveredAreaM2();
@@ -133,6 +131,15 @@ Localizer::~Localizer() = default;
 LocateResult Localizer::LocateImage(const std::string& path, const CameraModel* camera, VoteMap* votes) const {
   const auto t0 = Clock::now();
   const cv::Mat image = ReadGrayImage(path);
+  const double t_read = Since(t0);
+  LocateResult r = LocateFrame(image, camera, votes);
+  r.timings.features += t_read;
+  r.timings.total += t_read;
+  return r;
+}
+
+LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* camera, VoteMap* votes) const {
+  const auto t0 = Clock::now();
   FeatureSet f = ExtractSift(image, options_.sift);
   if (camera && camera->HasDistortion()) {
     for (Keypoint& k : f.keypoints) {
@@ -216,53 +223,30 @@ cv::Mat Localizer::Project(const FeatureSet& query) const {
 std::vector<MapMatch> Localizer::Search(const FeatureSet& query, const cv::Mat& projected) const {
   const int n = static_cast<int>(query.size());
   const int k = options_.neighbours;
-  // The k nearest map features of each query feature over the groups it is searched in.
-  std::vector<std::vector<MapMatch>> best(n);
-  flann::SearchParams params;  // eps 0: exact
-  params.cores = 1;
   // A feature's map scale is its query scale times the frame scale, which may differ from 1 by
   // max_scale_change: search every group that range (widened by scale_margin) reaches.
   const double lo = (1.0 - options_.max_scale_change) * (1.0 - options_.scale_margin);
   const double hi = (1.0 + options_.max_scale_change) * (1.0 + options_.scale_margin);
-  std::vector<std::vector<int>> by_group(groups_.size());
+  std::vector<MapMatch> out;
+  out.reserve(static_cast<size_t>(n) * k);
+  std::vector<MapMatch> best;
+  std::vector<Neighbour> found;
   for (int i = 0; i < n; ++i) {
     const float s = query.keypoints[i].scale;
     const int g0 = db_.GroupOfScale(static_cast<float>(s * lo));
     const int g1 = db_.GroupOfScale(static_cast<float>(s * hi));
-    for (int g = g0; g <= g1; ++g) by_group[g].push_back(i);
-  }
-  for (size_t g = 0; g < groups_.size(); ++g) {
-    const Index& idx = *groups_[g];
-    if (!idx.index || by_group[g].empty()) continue;
-    const size_t m = by_group[g].size();
-    const int kk = std::min(k, idx.size);
-    std::vector<float> q(m * db_.dims);
-    for (size_t j = 0; j < m; ++j) std::copy_n(projected.ptr<float>(by_group[g][j]), db_.dims, &q[j * db_.dims]);
-    std::vector<int> ind(m * kk, -1);
-    std::vector<float> dist(m * kk, std::numeric_limits<float>::max());
-    flann::Matrix<float> qm(q.data(), m, db_.dims);
-    flann::Matrix<int> im(ind.data(), m, kk);
-    flann::Matrix<float> dm(dist.data(), m, kk);
-    idx.index->knnSearch(qm, im, dm, kk, params);
-    for (size_t j = 0; j < m; ++j) {
-      const int i = by_group[g][j];
-      for (int r = 0; r < kk; ++r) {
-        const int at = ind[j * kk + r];
-        const float d = dist[j * kk + r];
-        // FLANN leaves unset slots (and overflowing distances) when it finds fewer neighbours.
-        if (at < 0 || at >= idx.size || !std::isfinite(d)) continue;
-        best[i].push_back({i, idx.begin + at, d});
-      }
+    // The k nearest map features over the groups it is searched in.
+    best.clear();
+    for (int g = g0; g <= g1; ++g) {
+      const Index& idx = *groups_[g];
+      if (!idx.index) continue;
+      idx.index->Search(projected.ptr<float>(i), k, options_.search_leaves, &found);
+      for (const Neighbour& f : found) best.push_back({i, idx.begin + f.index, f.distance2});
     }
-  }
-  std::vector<MapMatch> out;
-  out.reserve(static_cast<size_t>(n) * k);
-  for (int i = 0; i < n; ++i) {
-    std::vector<MapMatch>& b = best[i];
-    std::sort(b.begin(), b.end(), [](const MapMatch& x, const MapMatch& y) {
+    std::sort(best.begin(), best.end(), [](const MapMatch& x, const MapMatch& y) {
       return x.distance != y.distance ? x.distance < y.distance : x.db < y.db;
     });
-    for (size_t r = 0; r < b.size() && static_cast<int>(r) < k; ++r) out.push_back(b[r]);
+    for (size_t r = 0; r < best.size() && static_cast<int>(r) < k; ++r) out.push_back(best[r]);
   }
   return out;
 }

@@ -30,12 +30,16 @@
 namespace mgps {
 
 struct LocateOptions {
-  // Points per leaf of each scale group's kd-tree. The search is exact (FLANN's single kd-tree):
-  // the paper's 4 randomized trees with 64 checks are approximate, and Debian's FLANN shuffles
-  // them with std::random_device, so that two runs gave different results on up to 45 % of
-  // hard-day queries; in 8 or 16 dims the exact tree is also faster (12 vs 45 ms per 640x480
-  // query of the tiles hard day, 226 vs 294 ms per 1280x1024 demo query, 2 threads).
+  // Points per leaf (bucket) of each scale group's kd-tree (database/descriptor_index.h).
   int kdtree_leaf_size = 10;
+  // Leaves (buckets) the search scans per query feature and scale group, nearest first; 0 =
+  // exact (every leaf that can hold a nearer feature). The exact search replaces the paper's 4
+  // randomized trees with 64 checks: Debian's FLANN shuffles them with std::random_device, so
+  // that two runs gave different results on up to 45 % of hard-day queries. A bound makes the
+  // cost per query independent of the map's size (an exact search in 8 or 16 dimensions visits
+  // a growing share of a growing map); its recall against the exact search is in
+  // docs/database.md.
+  int search_leaves = 0;
   // Map features matched to each query feature, nearest first (paper: 1). With 2, a ground
   // pattern that the map holds twice gives both copies the same support, so the verdict's
   // distinctness test sees the repeat; the nearest neighbour in few PCA dimensions is often
@@ -106,7 +110,7 @@ struct LocateOptions {
 struct LocateTimings {
   double features = 0;    // image read + SIFT (+ undistortion)
   double projection = 0;  // PCA projection
-  double search = 0;      // FLANN 1-NN
+  double search = 0;      // nearest map features
   double voting = 0;      // votes and peaks
   double ransac = 0;      // RANSAC, refit and verdict
   double total = 0;
@@ -148,6 +152,7 @@ struct VoteMap {
 struct MapMatch {
   int query = 0;
   int db = 0;
+  // Squared L2 distance of the projected descriptors.
   float distance = 0;
 };
 
@@ -183,7 +188,7 @@ struct PoseHypothesis {
 
 class Localizer {
  public:
-  // Builds one FLANN index per scale group (deterministic: seeded by db.seed). Keeps a
+  // Builds one kd-tree per scale group (deterministic: it depends only on the data). Keeps a
   // reference to db, which must outlive the localizer.
   Localizer(const MapDatabase& db, const LocateOptions& options);
   ~Localizer();
@@ -199,6 +204,9 @@ class Localizer {
   // Throws FileError for an unreadable image.
   LocateResult LocateImage(const std::string& path, const CameraModel* camera,
                            VoteMap* votes = nullptr) const;
+  // The same for an image in memory (8- or 16-bit gray); timings.features is SIFT and
+  // undistortion only.
+  LocateResult LocateFrame(const cv::Mat& gray, const CameraModel* camera, VoteMap* votes = nullptr) const;
 
   // The steps of Locate, each usable alone (see the file comment).
   cv::Mat Project(const FeatureSet& query) const;

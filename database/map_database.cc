@@ -19,7 +19,7 @@ namespace mgps {
 namespace {
 
 constexpr char kDbMagic[8] = {'M', 'G', 'P', 'S', 'M', 'P', 'D', 'B'};
-constexpr uint32_t kDbVersion = 3;
+constexpr uint32_t kDbVersion = 4;
 constexpr uint32_t kDbOldestVersion = 1;
 
 void PutString(ByteWriter* w, const std::string& s) {
@@ -277,6 +277,7 @@ void WriteMapDatabase(const std::string& path, const MapDatabase& db) {
   for (double v : {sift.contrast_threshold, sift.min_features_per_mpx, sift.adaptive_fill, sift.min_contrast_threshold,
                    sift.edge_threshold, sift.sigma})
     w.Put<double>(v);
+  w.Put<int32_t>(sift.keypoint_grid);
   const uint32_t d = static_cast<uint32_t>(db.basis.input_dim());
   CV_Assert(db.basis.max_dims() == db.dims);
   w.Put<uint32_t>(d);
@@ -377,6 +378,7 @@ MapDatabase ReadMapDatabase(const std::string& path) {
     for (double* v : {&s.contrast_threshold, &s.min_features_per_mpx, &s.adaptive_fill, &s.min_contrast_threshold,
                       &s.edge_threshold, &s.sigma})
       *v = r.Get<double>();
+    if (version >= 4) s.keypoint_grid = r.Get<int32_t>();
     if (has_sift > 1) throw FileError(path, "bad SIFT settings flag");
     if (has_sift) {
       if (!std::isfinite(s.downscale) || !std::isfinite(s.contrast_threshold) || !s.Check())

@@ -1,5 +1,7 @@
 #include "database/stages.h"
 
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -233,6 +235,7 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
   auto t0 = Clock::now();
   const MapDatabase db = ReadMapDatabase(o.db);
   summary.load_seconds = Since(t0);
+  summary.db_bytes_per_image = static_cast<double>(fs::file_size(o.db)) / std::max<size_t>(db.images.size(), 1);
   LocateOptions locate = o.locate;
   if (db.sift) {
     // Queries are extracted as the map's features were.
@@ -293,6 +296,11 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
     });
   }
   summary.wall_seconds = Since(t0);
+  {
+    struct rusage ru;
+    getrusage(RUSAGE_SELF, &ru);
+    summary.peak_rss_bytes = ru.ru_maxrss * 1024.0;  // kilobytes on Linux
+  }
   for (size_t i = 0; i < votes.size(); ++i) {
     const std::string stem = fs::path(queries[i].shown).stem().string();
     WriteImage((fs::path(o.debug_dir) / (stem + "_votes.png")).string(),

@@ -92,6 +92,10 @@ struct LocateStageSummary {
   double load_seconds = 0;
   double index_seconds = 0;
   double wall_seconds = 0;
+  // The database file's bytes per map image, and the process's peak resident memory after the
+  // queries (getrusage), bytes.
+  double db_bytes_per_image = 0;
+  double peak_rss_bytes = 0;
 };
 
 // Position error of a pose at the frame centre, px, and rotation error, radians: how far the

@@ -55,7 +55,10 @@ std::string FeatureSettingsPath(const std::string& work_dir) {
 std::string FeatureSettingsText(const SiftOptions& s, const CameraModel& c) {
   std::ostringstream t;
   t.precision(12);
-  t << "mgps features v3\ndownscale " << s.downscale << "\nmax_features " << s.max_features
+  t << "mgps features v3\ndownscale " << s.downscale << "\nmax_features " << s.max_features;
+  // Only when set, so that the settings of features made before the option still match.
+  if (s.keypoint_grid != 0) t << "\nkeypoint_grid " << s.keypoint_grid;
+  t
     << "\noctave_layers " << s.octave_layers << "\ncontrast_threshold " << s.contrast_threshold
     << "\nmin_features_per_mpx " << s.min_features_per_mpx << "\nadaptive_fill " << s.adaptive_fill
     << "\nmin_contrast_threshold " << s.min_contrast_threshold

@@ -110,27 +110,39 @@ TEST_F(DatabaseFiles, SiftSettingsTravelWithTheDatabase) {
   ASSERT_TRUE(db.sift.has_value());
   db.sift->contrast_threshold = 0.03;
   db.sift->min_features_per_mpx = 700;
+  db.sift->max_features = 400;
+  db.sift->keypoint_grid = 4;
   WriteMapDatabase(D("s.mgpsdb"), db);
   const MapDatabase back = ReadMapDatabase(D("s.mgpsdb"));
   ASSERT_TRUE(back.sift.has_value());
   EXPECT_EQ(back.sift->contrast_threshold, 0.03);
   EXPECT_EQ(back.sift->min_features_per_mpx, 700);
+  EXPECT_EQ(back.sift->keypoint_grid, 4);
+  EXPECT_TRUE(SameSiftSettings(*back.sift, *db.sift));
   ExpectSame(db, back);
-  // A version 1 file (no settings block) still reads, with the settings unknown: the same
-  // payload without the repeat-check byte (version 3, before the descriptors) and without the
-  // 65-byte block that follows the three strings.
   uint32_t version = 0;
-  std::string payload = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 3, &version);
-  EXPECT_EQ(version, 3u);
-  const size_t repeat_byte = payload.size() - db.descriptors.total() * sizeof(float) - 1;
-  ASSERT_EQ(payload[repeat_byte], 0);
-  payload.erase(repeat_byte, 1);
+  std::string payload = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 4, &version);
+  EXPECT_EQ(version, 4u);
   size_t at = 81;  // counts, seed, frame size, mm per px, geo anchor
   for (int i = 0; i < 3; ++i) {
     uint32_t len = 0;
     std::memcpy(&len, payload.data() + at, 4);
     at += 4 + len;
   }
+  // A version 3 file (no keypoint grid after the 65-byte settings block) reads with the grid 0.
+  payload.erase(at + 65, 4);
+  WriteBinaryFile(D("v3.mgpsdb"), "MGPSMPDB", 3, payload);
+  const MapDatabase v3 = ReadMapDatabase(D("v3.mgpsdb"));
+  ASSERT_TRUE(v3.sift.has_value());
+  EXPECT_EQ(v3.sift->keypoint_grid, 0);
+  EXPECT_EQ(v3.sift->max_features, 400);
+  EXPECT_EQ(v3.features.size(), db.features.size());
+  // A version 1 file (no settings block) still reads, with the settings unknown: the same
+  // payload without the repeat-check byte (version 3, before the descriptors) and without the
+  // 65-byte block that follows the three strings.
+  const size_t repeat_byte = payload.size() - db.descriptors.total() * sizeof(float) - 1;
+  ASSERT_EQ(payload[repeat_byte], 0);
+  payload.erase(repeat_byte, 1);
   payload.erase(at, 65);
   WriteBinaryFile(D("v1.mgpsdb"), "MGPSMPDB", 1, payload);
   const MapDatabase old = ReadMapDatabase(D("v1.mgpsdb"));
@@ -138,11 +150,16 @@ TEST_F(DatabaseFiles, SiftSettingsTravelWithTheDatabase) {
   EXPECT_EQ(old.features.size(), db.features.size());
   EXPECT_EQ(cv::norm(old.descriptors, db.descriptors, cv::NORM_INF), 0.0);
   // A settings block that fails its checks is refused.
-  std::string bad = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 3);
+  std::string bad = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 4);
   const double nan = std::nan("");
   std::memcpy(&bad[at + 1], &nan, sizeof(double));  // downscale
-  WriteBinaryFile(D("bad.mgpsdb"), "MGPSMPDB", 3, bad);
+  WriteBinaryFile(D("bad.mgpsdb"), "MGPSMPDB", 4, bad);
   EXPECT_THROW(ReadMapDatabase(D("bad.mgpsdb")), FileError);
+  std::string bad_grid = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 4);
+  const int32_t grid = -1;
+  std::memcpy(&bad_grid[at + 65], &grid, sizeof(grid));
+  WriteBinaryFile(D("bad_grid.mgpsdb"), "MGPSMPDB", 4, bad_grid);
+  EXPECT_THROW(ReadMapDatabase(D("bad_grid.mgpsdb")), FileError);
 }
 
 TEST_F(DatabaseFiles, RepeatFlagsRoundTripAndAreChecked) {
@@ -160,22 +177,22 @@ TEST_F(DatabaseFiles, RepeatFlagsRoundTripAndAreChecked) {
   WriteMapDatabase(D("u.mgpsdb"), db);
   EXPECT_TRUE(ReadMapDatabase(D("u.mgpsdb")).repeated.empty());
   // A flag beyond the last feature, a bad checked byte, or a cut bit block is refused.
-  const std::string payload = ReadBinaryFile(D("r.mgpsdb"), "MGPSMPDB", 3, 3);
+  const std::string payload = ReadBinaryFile(D("r.mgpsdb"), "MGPSMPDB", 4, 4);
   const size_t bits = (n + 7) / 8;
   const size_t tail = 2 * db.dims * sizeof(float) + n * db.dims;  // uint8 codes and their scales
   const size_t last = payload.size() - tail - 1, flag = last - bits;
   ASSERT_EQ(payload[flag], 1);
   std::string beyond = payload;
   beyond[last] = static_cast<char>(0xff);
-  WriteBinaryFile(D("beyond.mgpsdb"), "MGPSMPDB", 3, beyond);
+  WriteBinaryFile(D("beyond.mgpsdb"), "MGPSMPDB", 4, beyond);
   EXPECT_THROW(ReadMapDatabase(D("beyond.mgpsdb")), FileError);
   std::string two = payload;
   two[flag] = 2;
-  WriteBinaryFile(D("two.mgpsdb"), "MGPSMPDB", 3, two);
+  WriteBinaryFile(D("two.mgpsdb"), "MGPSMPDB", 4, two);
   EXPECT_THROW(ReadMapDatabase(D("two.mgpsdb")), FileError);
   std::string cut = payload;
   cut.erase(flag + 1, 1);
-  WriteBinaryFile(D("cut.mgpsdb"), "MGPSMPDB", 3, cut);
+  WriteBinaryFile(D("cut.mgpsdb"), "MGPSMPDB", 4, cut);
   EXPECT_THROW(ReadMapDatabase(D("cut.mgpsdb")), FileError);
 }
 

@@ -1,0 +1,65 @@
+// Nearest-neighbour search over the projected descriptors of one scale group: a kd-tree whose
+// leaves are small buckets of descriptors stored contiguously, searched best-bin-first (Beis and
+// Lowe 1997; FLANN's priority search) with an optional budget of leaves.
+//
+// Exact (max_leaves = 0): the leaves are visited nearest bounding box first until none can hold
+// a point nearer than the k-th found, so the result is the exact k nearest neighbours. Bounded
+// (max_leaves > 0): at most that many leaves are scanned (more only while fewer than k points
+// have been seen), so a query costs about max_leaves * leaf_size distances plus a descent of
+// log2(n / leaf_size) levels, whatever the size of the map; the answer is then approximate, and
+// its recall against the exact search is measured (bench/locate_bench, docs/database.md).
+// Deterministic: the tree depends only on the data, the search only on the tree and the query.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+namespace mgps {
+
+struct Neighbour {
+  // Squared L2 distance.
+  float distance2 = 0;
+  // Row of the data the index was built on.
+  int index = -1;
+};
+
+class DescriptorIndex {
+ public:
+  // Builds the tree over n rows of dims floats (copied: data need not outlive the index). Splits
+  // each node at the median of its dimension of largest range until a node holds at most
+  // leaf_size rows (>= 1).
+  DescriptorIndex(const float* data, int n, int dims, int leaf_size);
+
+  // The k nearest rows of query (dims floats), nearest first, ties by row; fewer when the index
+  // holds fewer than k rows. max_leaves 0 = exact; otherwise at most that many leaves are
+  // scanned once k rows have been seen. leaves_scanned, when given, gets the leaves scanned.
+  void Search(const float* query, int k, int max_leaves, std::vector<Neighbour>* out,
+              int* leaves_scanned = nullptr) const;
+
+  int size() const { return n_; }
+  int dims() const { return dims_; }
+  // Bytes held (descriptors, row ids, nodes and bounding boxes).
+  size_t MemoryBytes() const;
+
+ private:
+  struct Node {
+    // Leaf: rows [begin, end) of the reordered data; internal: children left, right (-1 at leaves).
+    int begin = 0, end = 0;
+    int left = -1, right = -1;
+  };
+  int Build(int begin, int end, std::vector<int>* order, const float* data);
+  float BoxDistance2(int node, const float* query) const;
+
+  int n_ = 0;
+  int dims_ = 0;
+  int leaf_size_ = 1;
+  // Rows in leaf order, and the original row of each.
+  std::vector<float> data_;
+  std::vector<int> row_;
+  std::vector<Node> nodes_;
+  // Per node: dims lower bounds then dims upper bounds of its rows.
+  std::vector<float> boxes_;
+};
+
+}  // namespace mgps

@@ -1,0 +1,108 @@
+// The descriptor kd-tree: its exact search is the brute-force k nearest, its bounded search
+// scans no more leaves than asked and keeps a high recall on clustered data like PCA
+// descriptors.
+#include <algorithm>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "database/descriptor_index.h"
+
+namespace mgps {
+namespace {
+
+// n rows of dims floats around `clusters` centres (descriptors of one ground cluster in PCA
+// space), values like projected SIFT (about +-0.3).
+std::vector<float> ClusteredRows(int n, int dims, int clusters, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<float> centre(0.0f, 0.2f), spread(0.0f, 0.06f);
+  std::vector<float> c(static_cast<size_t>(clusters) * dims);
+  for (float& v : c) v = centre(rng);
+  std::vector<float> out(static_cast<size_t>(n) * dims);
+  std::uniform_int_distribution<int> pick(0, clusters - 1);
+  for (int i = 0; i < n; ++i) {
+    const int k = pick(rng);
+    for (int d = 0; d < dims; ++d) out[static_cast<size_t>(i) * dims + d] = c[static_cast<size_t>(k) * dims + d] + spread(rng);
+  }
+  return out;
+}
+
+std::vector<Neighbour> BruteForce(const std::vector<float>& data, int dims, const float* q, int k) {
+  std::vector<Neighbour> all;
+  const int n = static_cast<int>(data.size() / dims);
+  for (int i = 0; i < n; ++i) {
+    float s = 0;
+    for (int d = 0; d < dims; ++d) s += (data[static_cast<size_t>(i) * dims + d] - q[d]) * (data[static_cast<size_t>(i) * dims + d] - q[d]);
+    all.push_back({s, i});
+  }
+  std::sort(all.begin(), all.end(), [](const Neighbour& a, const Neighbour& b) {
+    return a.distance2 != b.distance2 ? a.distance2 < b.distance2 : a.index < b.index;
+  });
+  all.resize(std::min<size_t>(all.size(), k));
+  return all;
+}
+
+TEST(DescriptorIndex, ExactSearchIsTheBruteForceKNearest) {
+  for (int dims : {8, 16}) {
+    const std::vector<float> data = ClusteredRows(3000, dims, 40, dims);
+    const std::vector<float> queries = ClusteredRows(200, dims, 40, 100 + dims);
+    for (int leaf : {1, 10, 32}) {
+      const DescriptorIndex index(data.data(), 3000, dims, leaf);
+      std::vector<Neighbour> got;
+      for (int j = 0; j < 200; ++j) {
+        const float* q = &queries[static_cast<size_t>(j) * dims];
+        index.Search(q, 8, 0, &got);
+        const std::vector<Neighbour> want = BruteForce(data, dims, q, 8);
+        ASSERT_EQ(got.size(), want.size());
+        for (size_t r = 0; r < want.size(); ++r) {
+          EXPECT_EQ(got[r].index, want[r].index) << "dims " << dims << " leaf " << leaf << " query " << j;
+          EXPECT_FLOAT_EQ(got[r].distance2, want[r].distance2);
+        }
+      }
+    }
+  }
+}
+
+TEST(DescriptorIndex, FewerRowsThanNeighboursAndDuplicates) {
+  const std::vector<float> data = {0, 0, 1, 1, 1, 1, 1, 1, 2, 2};  // 5 rows of 2 dims, 3 equal
+  const DescriptorIndex index(data.data(), 5, 2, 1);
+  std::vector<Neighbour> got;
+  const float q[2] = {1, 1};
+  index.Search(q, 8, 0, &got);
+  ASSERT_EQ(got.size(), 5u);
+  EXPECT_EQ(got[0].index, 1);  // ties by row
+  EXPECT_EQ(got[1].index, 2);
+  EXPECT_EQ(got[2].index, 3);
+  EXPECT_FLOAT_EQ(got[0].distance2, 0.0f);
+  const DescriptorIndex empty(data.data(), 0, 2, 4);
+  empty.Search(q, 3, 0, &got);
+  EXPECT_TRUE(got.empty());
+}
+
+TEST(DescriptorIndex, BoundedSearchScansAtMostItsLeavesAndKeepsRecall) {
+  const int dims = 16, n = 20000;
+  const std::vector<float> data = ClusteredRows(n, dims, 200, 5);
+  // Queries: perturbed map rows, as a query descriptor is a noisy copy of a stored one.
+  std::mt19937_64 rng(9);
+  std::normal_distribution<float> noise(0.0f, 0.02f);
+  std::uniform_int_distribution<int> pick(0, n - 1);
+  const DescriptorIndex index(data.data(), n, dims, 16);
+  int hits = 0, queries = 500;
+  std::vector<Neighbour> got;
+  for (int j = 0; j < queries; ++j) {
+    std::vector<float> q(dims);
+    const int row = pick(rng);
+    for (int d = 0; d < dims; ++d) q[d] = data[static_cast<size_t>(row) * dims + d] + noise(rng);
+    int scanned = 0;
+    index.Search(q.data(), 8, 24, &got, &scanned);
+    EXPECT_LE(scanned, 24);
+    ASSERT_EQ(got.size(), 8u);
+    const std::vector<Neighbour> want = BruteForce(data, dims, q.data(), 1);
+    hits += got[0].index == want[0].index;
+  }
+  // Measured 0.99; a broken priority order drops it far below.
+  EXPECT_GE(hits, 0.9 * queries);
+}
+
+}  // namespace
+}  // namespace mgps
