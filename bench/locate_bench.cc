@@ -1,5 +1,6 @@
 // Localization speed on a fixed synthetic set, a Google Benchmark program:
-//   build/mgps_locate_bench [--data=DIR] [benchmark flags]
+//   build/mgps_locate_bench [--data=DIR] [--leaves=N] [--leaf-size=N] [--max-features=N]
+//   [--keypoint-grid=N] [benchmark flags]
 // At start it renders (or, with --data=DIR holding them, reuses) with the project's synthetic
 // generator: a 1 m x 1 m asphalt map (1280x1024 frames, seed 7, 90 frames), 20 test frames of
 // another day over it, and 20 frames of other asphalt (seed 8) whose features fill the reduced
@@ -60,11 +61,20 @@ struct Profile {
 
 Profile PaperProfile() { return {"paper", SiftOptions(), 0}; }
 
+// The fast profile's search budget (--leaves=N overrides it, to measure recall against it).
+int g_fast_leaves = 32;
+// Points per leaf of the kd-trees (--leaf-size=N overrides it).
+int g_leaf_size = LocateOptions().kdtree_leaf_size;
+
+// The fast profile's keypoints (--max-features=N, --keypoint-grid=N override them).
+int g_fast_max_features = 400;
+int g_fast_grid = 4;
+
 Profile FastProfile() {
-  Profile p{"fast", SiftOptions(), 8};
+  Profile p{"fast", SiftOptions(), g_fast_leaves};
   p.sift.downscale = 0.25;
-  p.sift.max_features = 400;
-  p.sift.keypoint_grid = 4;
+  p.sift.max_features = g_fast_max_features;
+  p.sift.keypoint_grid = g_fast_grid;
   return p;
 }
 
@@ -182,6 +192,7 @@ class BenchSet {
     WriteMapDatabase(file, m->db);
     m->bytes_per_image = static_cast<double>(fs::file_size(file)) / m->db.images.size();
     LocateOptions lo;
+    lo.kdtree_leaf_size = g_leaf_size;
     lo.sift = profile.sift;
     lo.search_leaves = profile.search_leaves;
     m->localizer = std::make_unique<Localizer>(m->db, lo);
@@ -304,6 +315,14 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     if (a.rfind("--data=", 0) == 0) {
       data = a.substr(7);
+    } else if (a.rfind("--max-features=", 0) == 0) {
+      mgps::g_fast_max_features = std::stoi(a.substr(15));
+    } else if (a.rfind("--keypoint-grid=", 0) == 0) {
+      mgps::g_fast_grid = std::stoi(a.substr(16));
+    } else if (a.rfind("--leaf-size=", 0) == 0) {
+      mgps::g_leaf_size = std::stoi(a.substr(12));
+    } else if (a.rfind("--leaves=", 0) == 0) {
+      mgps::g_fast_leaves = std::stoi(a.substr(9));
     } else {
       rest.push_back(argv[i]);
     }

@@ -37,6 +37,12 @@ class DescriptorIndex {
   void Search(const float* query, int k, int max_leaves, std::vector<Neighbour>* out,
               int* leaves_scanned = nullptr) const;
 
+  // The same over several indices at once (one priority queue over all their leaves, so the
+  // budget of leaves is shared): rows are numbered as offsets[t] + the row of trees[t].
+  static void SearchJoint(const std::vector<const DescriptorIndex*>& trees, const std::vector<int>& offsets,
+                          const float* query, int k, int max_leaves, std::vector<Neighbour>* out,
+                          int* leaves_scanned = nullptr);
+
   int size() const { return n_; }
   int dims() const { return dims_; }
   // Bytes held (descriptors, row ids, nodes and bounding boxes).
@@ -44,9 +50,12 @@ class DescriptorIndex {
 
  private:
   struct Node {
-    // Leaf: rows [begin, end) of the reordered data; internal: children left, right (-1 at leaves).
+    // Leaf: rows [begin, end) of the reordered data; internal: children left, right (-1 at
+    // leaves), split at value `split` of dimension `dim` (left below, right at or above).
     int begin = 0, end = 0;
     int left = -1, right = -1;
+    int dim = 0;
+    float split = 0;
   };
   int Build(int begin, int end, std::vector<int>* order, const float* data);
   float BoxDistance2(int node, const float* query) const;

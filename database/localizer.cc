@@ -229,24 +229,25 @@ std::vector<MapMatch> Localizer::Search(const FeatureSet& query, const cv::Mat& 
   const double hi = (1.0 + options_.max_scale_change) * (1.0 + options_.scale_margin);
   std::vector<MapMatch> out;
   out.reserve(static_cast<size_t>(n) * k);
-  std::vector<MapMatch> best;
   std::vector<Neighbour> found;
+  std::vector<const DescriptorIndex*> trees;
+  std::vector<int> offsets;
   for (int i = 0; i < n; ++i) {
     const float s = query.keypoints[i].scale;
     const int g0 = db_.GroupOfScale(static_cast<float>(s * lo));
     const int g1 = db_.GroupOfScale(static_cast<float>(s * hi));
-    // The k nearest map features over the groups it is searched in.
-    best.clear();
+    // The k nearest map features over the groups it is searched in, in one search whose budget
+    // of leaves the groups share.
+    trees.clear();
+    offsets.clear();
     for (int g = g0; g <= g1; ++g) {
-      const Index& idx = *groups_[g];
-      if (!idx.index) continue;
-      idx.index->Search(projected.ptr<float>(i), k, options_.search_leaves, &found);
-      for (const Neighbour& f : found) best.push_back({i, idx.begin + f.index, f.distance2});
+      if (!groups_[g]->index) continue;
+      trees.push_back(groups_[g]->index.get());
+      offsets.push_back(groups_[g]->begin);
     }
-    std::sort(best.begin(), best.end(), [](const MapMatch& x, const MapMatch& y) {
-      return x.distance != y.distance ? x.distance < y.distance : x.db < y.db;
-    });
-    for (size_t r = 0; r < best.size() && static_cast<int>(r) < k; ++r) out.push_back(best[r]);
+    DescriptorIndex::SearchJoint(trees, offsets, projected.ptr<float>(i), k, options_.search_leaves, &found);
+    // Nearest first, ties by map feature.
+    for (const Neighbour& f : found) out.push_back({i, f.index, f.distance2});
   }
   return out;
 }
@@ -300,15 +301,21 @@ VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<MapMatch>&
   for (int h = 0; h < ns; ++h)
     for (const auto& c : grids[h]) cells.push_back({c.second, h, c.first});
   // Peaks by decreasing count; ties go to the scale nearest 1, then the cell (deterministic).
-  std::sort(cells.begin(), cells.end(), [&](const Cell& a, const Cell& b) {
+  // The walk below rarely goes past the first few hundred cells: sort those first, and the
+  // rest only when it does (the same order as one full sort, the order being total).
+  auto stronger = [&](const Cell& a, const Cell& b) {
     if (a.votes != b.votes) return a.votes > b.votes;
     const double da = std::abs(scales_[a.h] - 1.0), dbs = std::abs(scales_[b.h] - 1.0);
     if (da != dbs) return da < dbs;
     return a.h != b.h ? a.h < b.h : a.key < b.key;
-  });
+  };
+  const size_t head = std::min(cells.size(), static_cast<size_t>(64 * options_.candidate_peaks + 64));
+  std::partial_sort(cells.begin(), cells.begin() + head, cells.end(), stronger);
   VoteResult out;
   const int nb = options_.peak_neighbourhood;
-  for (const Cell& c : cells) {
+  for (size_t at = 0; at < cells.size(); ++at) {
+    if (at == head) std::sort(cells.begin() + head, cells.end(), stronger);
+    const Cell& c = cells[at];
     const int64_t cj = c.key >> 32;
     const int64_t ci = static_cast<int32_t>(c.key & 0xffffffffll);
     bool near = false;

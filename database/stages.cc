@@ -138,7 +138,7 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
     if (sources.size() < capture.frames.size())
       LogWarning("build-db: " + std::to_string(capture.frames.size() - sources.size()) +
                  " frames have no pose and are left out");
-    if (!o.work.empty()) {
+    if (!o.work.empty() && o.reuse_features) {
       // Reused .feat files must have been made with this stage's SIFT settings.
       const std::string settings = FeatureSettingsPath(o.work);
       if (fs::exists(settings) && ReadFileBytes(settings) != FeatureSettingsText(o.db.sift, capture.info.camera))
@@ -148,7 +148,7 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
     }
     loader = [&, frames](size_t i) {
       const FrameRecord& f = *frames[i];
-      if (!o.work.empty()) {
+      if (!o.work.empty() && o.reuse_features) {
         const std::string feat = FeaturePath(o.work, f);
         if (fs::exists(feat)) {
           ++reused;

@@ -28,6 +28,10 @@ struct BuildDbStageOptions {
   // Ground mm per pixel of a Micro-GPS dataset (its 30 px = 4.8 mm).
   double mm_per_px = 0.16;
   BuildDbOptions db;
+  // Reuse WORK/features/*.feat (their settings.txt must record db.sift); false extracts the map
+  // images' features here with db.sift, so that a database can use other SIFT settings than
+  // the mapping (e.g. the fast profile of docs/database.md) from the same work folder.
+  bool reuse_features = true;
   // Flag the features of patterns the map holds twice (repeats.h), so that locate does not
   // count them as evidence. Costs about one localization per map image.
   bool check_repeats = true;

@@ -16,6 +16,11 @@ HEIGHT ?= 1024
 TEST_FRAMES ?= 100
 # Extra flags of the test session (e.g. --occluded-fraction 0.3 --motion-blur-px 8).
 TEST_FLAGS ?=
+# Extra flags of build-db and locate (e.g. the fast profile of docs/database.md:
+# DB_FLAGS="--reuse-features false --downscale 0.25 --max-features 400 --keypoint-grid 4"
+# LOCATE_FLAGS="--search-leaves 32 --kdtree-leaf-size 32" VARIANT=fast).
+DB_FLAGS ?=
+LOCATE_FLAGS ?=
 THREADS ?= 0
 # Descriptor dimensions of the database (8 or 16).
 DIMS ?= 16
@@ -86,11 +91,11 @@ include $(dir $(lastword $(MAKEFILE_LIST)))mapping.mk
 
 $(DB): $(MAP_DEPS)
 	$(MGPS) build-db --capture $(DATABASE) --work $(WORK) $(POSES_FLAG) $(BASIS_FLAG) \
-	  --dims $(DIMS) --out $@
+	  --dims $(DIMS) --out $@ $(DB_FLAGS)
 
 $(RUN)/results.csv: $(DB) $(TEST_WORK)/features/settings.txt
 	$(MGPS) locate --db $(DB) --capture $(TEST) --out $@ \
-	  --threads $(THREADS) --debug-dir $(RUN)/debug --debug-max 1
+	  --threads $(THREADS) --debug-dir $(RUN)/debug --debug-max 1 $(LOCATE_FLAGS)
 
 $(RUN)/eval/eval.json: $(RUN)/results.csv
 	$(MGPS) eval --results $< --capture $(DATABASE) --work $(WORK) $(POSES_FLAG) \
