@@ -17,7 +17,7 @@
 //   paper:  the default SIFT (downscale 0.5, every keypoint) and the exact search;
 //   fast:   SIFT at downscale 0.25 (OpenCV's upsampled first octave then works at the 0.5
 //           frame's resolution, so it is the 0.5 pyramid without its upsampled octave), the 400
-//           strongest keypoints spread over a 4 x 4 grid, the search bounded to 8 leaves.
+//           strongest keypoints spread over a 4 x 4 grid, the search bounded to 32 leaves of 32.
 // Each map and profile gets its own database (the map's features extracted with the profile's
 // SIFT). Reported per benchmark:
 //   Locate/MAP/PROFILE: time per query (features .. verdict, image in memory), queries per
@@ -57,21 +57,22 @@ struct Profile {
   std::string name;
   SiftOptions sift;
   int search_leaves = 0;
+  int leaf_size = LocateOptions().kdtree_leaf_size;
 };
 
 Profile PaperProfile() { return {"paper", SiftOptions(), 0}; }
 
 // The fast profile's search budget (--leaves=N overrides it, to measure recall against it).
 int g_fast_leaves = 32;
-// Points per leaf of the kd-trees (--leaf-size=N overrides it).
-int g_leaf_size = LocateOptions().kdtree_leaf_size;
+// Points per leaf of the fast profile's kd-trees (--leaf-size=N overrides it).
+int g_leaf_size = 32;
 
 // The fast profile's keypoints (--max-features=N, --keypoint-grid=N override them).
 int g_fast_max_features = 400;
 int g_fast_grid = 4;
 
 Profile FastProfile() {
-  Profile p{"fast", SiftOptions(), g_fast_leaves};
+  Profile p{"fast", SiftOptions(), g_fast_leaves, g_leaf_size};
   p.sift.downscale = 0.25;
   p.sift.max_features = g_fast_max_features;
   p.sift.keypoint_grid = g_fast_grid;
@@ -186,13 +187,14 @@ class BenchSet {
       RepeatCheckOptions ro;
       ro.locate.sift = profile.sift;
       ro.locate.search_leaves = profile.search_leaves;
+      ro.locate.kdtree_leaf_size = profile.leaf_size;
       MarkRepeats(&m->db, load, ro);
     }
     const std::string file = (fs::path(dir_) / ("bench_" + profile.name + (big ? "_20m2" : "_1m2") + ".mgpsdb")).string();
     WriteMapDatabase(file, m->db);
     m->bytes_per_image = static_cast<double>(fs::file_size(file)) / m->db.images.size();
     LocateOptions lo;
-    lo.kdtree_leaf_size = g_leaf_size;
+    lo.kdtree_leaf_size = profile.leaf_size;
     lo.sift = profile.sift;
     lo.search_leaves = profile.search_leaves;
     m->localizer = std::make_unique<Localizer>(m->db, lo);

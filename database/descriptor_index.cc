@@ -47,30 +47,6 @@ float Distance2(const float* a, const float* b, int dims) {
   return s;
 }
 
-template <int kDims>
-float BoxDistance2Fixed(const float* lo, const float* hi, const float* q) {
-#if defined(__SSE2__)
-  __m128 acc = _mm_setzero_ps();
-  const __m128 zero = _mm_setzero_ps();
-  for (int d = 0; d < kDims; d += 4) {
-    const __m128 x = _mm_loadu_ps(q + d);
-    const __m128 t = _mm_add_ps(_mm_max_ps(_mm_sub_ps(_mm_loadu_ps(lo + d), x), zero),
-                                _mm_max_ps(_mm_sub_ps(x, _mm_loadu_ps(hi + d)), zero));
-    acc = _mm_add_ps(acc, _mm_mul_ps(t, t));
-  }
-  alignas(16) float lanes[4];
-  _mm_store_ps(lanes, acc);
-  return (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
-#else
-  float s = 0;
-  for (int d = 0; d < kDims; ++d) {
-    const float t = std::max(lo[d] - q[d], 0.0f) + std::max(q[d] - hi[d], 0.0f);
-    s += t * t;
-  }
-  return s;
-#endif
-}
-
 // Inserts into best (sorted by distance, then row), keeping at most k.
 void Offer(std::vector<Neighbour>* best, int k, float d2, int row) {
   auto less = [](const Neighbour& a, const Neighbour& b) {
@@ -93,6 +69,9 @@ DescriptorIndex::DescriptorIndex(const float* data, int n, int dims, int leaf_si
   for (int i = 0; i < n; ++i) order[i] = i;
   nodes_.reserve(2 * (n / leaf_size_ + 1));
   if (n > 0) Build(0, n, &order, data);
+  // The boxes only choose the splits; the search bounds cells by the splits themselves.
+  boxes_.clear();
+  boxes_.shrink_to_fit();
   data_.resize(static_cast<size_t>(n) * dims);
   row_ = order;
   for (int i = 0; i < n; ++i) std::copy_n(data + static_cast<size_t>(order[i]) * dims, dims, &data_[static_cast<size_t>(i) * dims]);
@@ -133,19 +112,6 @@ int DescriptorIndex::Build(int begin, int end, std::vector<int>* order, const fl
   return id;
 }
 
-float DescriptorIndex::BoxDistance2(int node, const float* q) const {
-  const float* lo = &boxes_[static_cast<size_t>(node) * 2 * dims_];
-  const float* hi = lo + dims_;
-  if (dims_ == 16) return BoxDistance2Fixed<16>(lo, hi, q);
-  if (dims_ == 8) return BoxDistance2Fixed<8>(lo, hi, q);
-  float s = 0;
-  for (int d = 0; d < dims_; ++d) {
-    const float t = std::max(lo[d] - q[d], 0.0f) + std::max(q[d] - hi[d], 0.0f);
-    s += t * t;
-  }
-  return s;
-}
-
 void DescriptorIndex::Search(const float* q, int k, int max_leaves, std::vector<Neighbour>* out,
                              int* leaves_scanned) const {
   SearchJoint({this}, {0}, q, k, max_leaves, out, leaves_scanned);
@@ -160,19 +126,27 @@ void DescriptorIndex::SearchJoint(const std::vector<const DescriptorIndex*>& tre
   for (const DescriptorIndex* t : trees) total += t->n_;
   if (total == 0 || k <= 0) return;
   k = std::min(k, total);
-  // (bound, tree, node), nearest bound first; ties by tree and node (deterministic).
+  const int dims = trees[0]->dims_;
+  // A queued cell: its lower bound (the squared distance from the query to the cell, Arya and
+  // Mount's incremental form: the sum of the per-dimension offsets in `offset`, dims floats
+  // kept at `at` of the pool), tree and node; nearest bound first, ties by tree and node.
   struct Entry {
     float bound;
     int tree, node;
+    size_t at;
     bool operator>(const Entry& o) const {
       return bound != o.bound ? bound > o.bound : (tree != o.tree ? tree > o.tree : node > o.node);
     }
   };
+  std::vector<float> pool;
+  pool.reserve(static_cast<size_t>(dims) * 64);
   std::vector<Entry> storage;
   storage.reserve(64);
   std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue(std::greater<Entry>(), std::move(storage));
+  pool.assign(dims, 0.0f);  // the query lies inside every root cell
   for (size_t t = 0; t < trees.size(); ++t)
-    if (trees[t]->n_ > 0) queue.push({trees[t]->BoxDistance2(0, q), static_cast<int>(t), 0});
+    if (trees[t]->n_ > 0) queue.push({0.0f, static_cast<int>(t), 0, 0});
+  std::vector<float> offset(dims);
   int scanned = 0;
   auto worst = [&]() {
     return static_cast<int>(out->size()) < k ? std::numeric_limits<float>::max() : out->back().distance2;
@@ -183,18 +157,25 @@ void DescriptorIndex::SearchJoint(const std::vector<const DescriptorIndex*>& tre
     if (top.bound > worst()) break;  // exact: nothing nearer remains
     if (max_leaves > 0 && scanned >= max_leaves && static_cast<int>(out->size()) >= k) break;
     const DescriptorIndex& tree = *trees[top.tree];
+    std::copy_n(&pool[top.at], dims, offset.data());
+    float bound = top.bound;
     int node = top.node;
-    // Descend to the leaf on the query's side, queueing the other side of each split.
+    // Descend to the leaf on the query's side, queueing the other side of each split with its
+    // bound: the query's offset in the split dimension becomes its distance to the split.
     while (tree.nodes_[node].left >= 0) {
       const Node& split = tree.nodes_[node];
-      const bool below = q[split.dim] < split.split;
-      const int near = below ? split.left : split.right, far = below ? split.right : split.left;
-      const float dfar = tree.BoxDistance2(far, q);
-      if (dfar <= worst()) queue.push({dfar, top.tree, far});
+      const float diff = q[split.dim] - split.split;
+      const int near = diff < 0 ? split.left : split.right, far = diff < 0 ? split.right : split.left;
+      const float far_bound = bound - offset[split.dim] * offset[split.dim] + diff * diff;
+      if (far_bound <= worst()) {
+        const size_t at = pool.size();
+        pool.insert(pool.end(), offset.begin(), offset.end());
+        pool[at + split.dim] = std::abs(diff);
+        queue.push({far_bound, top.tree, far, at});
+      }
       node = near;
     }
     const Node& leaf = tree.nodes_[node];
-    const int dims = tree.dims_;
     for (int i = leaf.begin; i < leaf.end; ++i) {
       const float d2 = Distance2(q, &tree.data_[static_cast<size_t>(i) * dims], dims);
       if (static_cast<int>(out->size()) < k || d2 <= out->back().distance2) Offer(out, k, d2, offsets[top.tree] + tree.row_[i]);

@@ -2,7 +2,8 @@
 // leaves are small buckets of descriptors stored contiguously, searched best-bin-first (Beis and
 // Lowe 1997; FLANN's priority search) with an optional budget of leaves.
 //
-// Exact (max_leaves = 0): the leaves are visited nearest bounding box first until none can hold
+// Exact (max_leaves = 0): the leaves are visited nearest cell first (the cell's distance
+// bounded incrementally from the splits, Arya and Mount 1993, as FLANN does) until none can hold
 // a point nearer than the k-th found, so the result is the exact k nearest neighbours. Bounded
 // (max_leaves > 0): at most that many leaves are scanned (more only while fewer than k points
 // have been seen), so a query costs about max_leaves * leaf_size distances plus a descent of
@@ -45,7 +46,7 @@ class DescriptorIndex {
 
   int size() const { return n_; }
   int dims() const { return dims_; }
-  // Bytes held (descriptors, row ids, nodes and bounding boxes).
+  // Bytes held (descriptors, row ids and nodes).
   size_t MemoryBytes() const;
 
  private:
@@ -58,7 +59,6 @@ class DescriptorIndex {
     float split = 0;
   };
   int Build(int begin, int end, std::vector<int>* order, const float* data);
-  float BoxDistance2(int node, const float* query) const;
 
   int n_ = 0;
   int dims_ = 0;
@@ -67,7 +67,7 @@ class DescriptorIndex {
   std::vector<float> data_;
   std::vector<int> row_;
   std::vector<Node> nodes_;
-  // Per node: dims lower bounds then dims upper bounds of its rows.
+  // Per node while building: dims lower bounds then dims upper bounds of its rows (empty after).
   std::vector<float> boxes_;
 };
 

@@ -159,5 +159,45 @@ TEST(Sift, AdaptiveContrastLeavesRichGroundAlone) {
   EXPECT_EQ(cv::norm(a.descriptors - b.descriptors), 0.0);
 }
 
+TEST(Sift, KeypointGridKeepsTheStrongestSpreadOverTheFrame) {
+  // Strong structure only in the left half, faint structure in the right half: the strongest
+  // keypoints all lie left; the grid gives the right half its share.
+  cv::Mat image = Blobs(640, 512, 7);
+  cv::Mat right = image(cv::Rect(320, 0, 320, 512));
+  Faint(right.clone(), 0.35).copyTo(right);
+  SiftOptions all;
+  all.min_features_per_mpx = 0;
+  const FeatureSet every = ExtractSift(image, all);
+  SiftOptions strongest = all;
+  strongest.max_features = 100;
+  SiftOptions spread = strongest;
+  spread.keypoint_grid = 4;
+  const FeatureSet a = ExtractSift(image, strongest), b = ExtractSift(image, spread);
+  ASSERT_GT(every.size(), 200u);
+  EXPECT_EQ(a.size(), 100u);
+  EXPECT_EQ(b.size(), 100u);
+  EXPECT_EQ(b.descriptors.rows, 100);
+  auto right_share = [](const FeatureSet& f) {
+    int n = 0;
+    for (const Keypoint& k : f.keypoints) n += k.x >= 320;
+    return n;
+  };
+  EXPECT_GE(right_share(b), 40);  // 8 of the 16 cells, 6 keypoints each, where they exist
+  EXPECT_GT(right_share(b), right_share(a));
+  // Every kept keypoint and its descriptor is one of the full extraction's.
+  for (size_t i = 0; i < b.size(); ++i) {
+    bool found = false;
+    for (size_t j = 0; j < every.size() && !found; ++j)
+      found = every.keypoints[j].x == b.keypoints[i].x && every.keypoints[j].y == b.keypoints[i].y &&
+              every.keypoints[j].scale == b.keypoints[i].scale &&
+              cv::norm(every.descriptors.row(static_cast<int>(j)), b.descriptors.row(static_cast<int>(i))) < 1e-5;
+    EXPECT_TRUE(found) << "keypoint " << i;
+  }
+  // Deterministic.
+  const FeatureSet c = ExtractSift(image, spread);
+  ASSERT_EQ(c.size(), b.size());
+  EXPECT_EQ(cv::norm(c.descriptors - b.descriptors), 0.0);
+}
+
 }  // namespace
 }  // namespace mgps

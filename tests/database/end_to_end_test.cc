@@ -104,6 +104,40 @@ TEST_F(EndToEnd, SiftSettingsComeFromTheDatabase) {
   EXPECT_FALSE(fs::exists(b.out));
 }
 
+TEST_F(EndToEnd, TheFastProfileLocatesFromTheSameWorkFolder) {
+  // A database with other SIFT settings than the mapping's features (no upsampled octave at
+  // the frame's half resolution, the strongest keypoints spread over the frame), extracted by
+  // build-db itself, and the bounded search: the queries are extracted as the database records.
+  BuildDbStageOptions b;
+  b.capture = D("db");
+  b.work = D("work");
+  b.poses = "truth";
+  b.out = D("fast.mgpsdb");
+  b.reuse_features = false;
+  b.db.threads = 2;
+  b.db.sift.downscale = 0.25;
+  b.db.sift.max_features = 150;
+  b.db.sift.keypoint_grid = 4;
+  b.repeats.locate.kdtree_leaf_size = 32;
+  b.repeats.locate.search_leaves = 32;
+  const BuildDbStageSummary bs = RunBuildDbStage(b);
+  EXPECT_EQ(bs.reused_feature_files, 0u);
+  const MapDatabase db = ReadMapDatabase(b.out);
+  ASSERT_TRUE(db.sift.has_value());
+  EXPECT_EQ(db.sift->keypoint_grid, 4);
+  LocateStageOptions o;
+  o.db = b.out;
+  o.capture = D("test");
+  o.out = D("fast.csv");
+  o.threads = 2;
+  o.locate.kdtree_leaf_size = 32;
+  o.locate.search_leaves = 32;
+  const LocateStageSummary s = RunLocateStage(o);
+  ASSERT_EQ(s.queries, 16u);
+  EXPECT_GE(s.correct, 12u);
+  EXPECT_EQ(s.wrong_localized, 0u);
+}
+
 TEST_F(EndToEnd, LocatesTheTestSessionWithoutWrongVerdicts) {
   LocateStageOptions o;
   o.db = D("work/map.mgpsdb");
