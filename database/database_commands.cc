@@ -111,7 +111,7 @@ int BuildDbCommand(int argc, const char* const* argv) {
   p.Add("seed", &o.db.seed, "sampling seed");
   p.Add("threads", &o.db.threads, "threads over map images (0 = all)");
   p.Add("reuse-features", &o.reuse_features,
-        "reuse WORK_DIR/features (false: extract the map images' features here, with this build-db's SIFT flags)");
+        "reuse WORK_DIR/features (--no-reuse-features: extract them here, with this build-db's SIFT flags)");
   p.Add("check-repeats", &o.check_repeats,
         "flag features of patterns the map holds twice (each map image localized without its own footprint)");
   AddSiftFlags(&p, &o.db.sift);

@@ -2,7 +2,7 @@
 // random sample of its SIFT features, projected onto k principal components, each stored with
 // its pose in the map; features split into scale groups cut at scale quantiles.
 //
-// `.mgpsdb` file: the common header (magic "MGPSMPDB", version 3; versions 1 and 2 are read
+// `.mgpsdb` file: the common header (magic "MGPSMPDB", version 4; versions 1 to 3 are read
 // too), then
 // (little endian)
 //   uint32 dims k, uint32 encoding (0 = float32, 1 = uint8), uint32 images, uint32 features,
@@ -13,6 +13,7 @@
 //   version 2: uint8 has_sift, double downscale, int32 max_features, int32 octave_layers,
 //     double contrast_threshold, min_features_per_mpx, adaptive_fill, min_contrast_threshold,
 //     edge_threshold, sigma (the SIFT settings of the features),
+//   version 4: int32 keypoint_grid (of the SIFT settings; 0 when read from older files),
 //   float mean[D], float components[k][D] with uint32 D first (the projection used to build it,
 //     so `locate` always projects queries with the same basis),
 //   float group_cuts[G - 1] (scale upper bounds of groups 0..G-2), uint32 group_begin[G + 1],
