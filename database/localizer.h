@@ -1,8 +1,9 @@
 // Localization of a single frame in the map with no initial guess (paper, "Localization" and
 // "Precise Voting"), as named steps that tests can run one at a time:
 //   Project: SIFT descriptors of the query onto the database's PCA basis;
-//   Search:  the `neighbours` nearest map features of each query feature in the exact kd-trees
-//            of the scale groups its scale, times any camera-height change allowed, can reach;
+//   Search:  the `neighbours` nearest map features of each query feature in the kd-trees of
+//            the scale groups its scale, times any camera-height change allowed, can reach
+//            (exact, or bounded to search_leaves buckets: database/descriptor_index.h);
 //   Vote:    each match proposes map_from_frame = map_from_feature_db * frame_from_feature_q^-1
 //            for each hypothesised frame scale s (the camera height relative to the map's),
 //            and votes for where the query's CENTRE lands, on a grid of cell_px cells per scale;
