@@ -1,8 +1,7 @@
-# PCA basis, database build and file format, FLANN indices, localization.
+# PCA basis, database build and file format, the descriptor kd-trees, localization.
 file(GLOB mgps_database_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 add_library(mgps_database ${mgps_database_sources})
-target_link_libraries(mgps_database PUBLIC mgps_datasets PkgConfig::FLANN PkgConfig::LZ4
-                      ${GeographicLib_LIBRARIES})
+target_link_libraries(mgps_database PUBLIC mgps_datasets ${GeographicLib_LIBRARIES})
 target_include_directories(mgps_database SYSTEM PUBLIC ${GeographicLib_INCLUDE_DIRS})
 # The universal basis ships in the source tree (database/data/universal.pca).
 get_filename_component(mgps_source_dir ${CMAKE_CURRENT_SOURCE_DIR} DIRECTORY)
