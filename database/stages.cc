@@ -1,5 +1,7 @@
 #include "database/stages.h"
 
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -153,7 +155,7 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
       LogWarning("build-db: " + std::to_string(capture.frames.size() - sources.size()) +
                  " frames have no pose and are left out");
     const std::string settings_text = FeatureSettingsText(o.db.sift, capture.info.camera);
-    if (!o.work.empty()) {
+    if (!o.work.empty() && o.reuse_features) {
       // Reused .feat files must have been made with this stage's SIFT settings, and no features
       // stage may be writing them meanwhile.
       features_lock = std::make_unique<FolderLock>((fs::path(o.work) / "features").string(),
@@ -167,7 +169,7 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
     const uint32_t tag = FeatureSettingsTag(settings_text);
     loader = [&, frames, tag](size_t i) {
       const FrameRecord& f = *frames[i];
-      if (!o.work.empty()) {
+      if (!o.work.empty() && o.reuse_features) {
         const std::string feat = FeaturePath(o.work, f);
         if (fs::exists(feat)) {
           ++reused;
@@ -289,6 +291,7 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
   auto t0 = Clock::now();
   const MapDatabase db = ReadMapDatabase(o.db);
   summary.load_seconds = Since(t0);
+  summary.db_bytes_per_image = static_cast<double>(fs::file_size(o.db)) / std::max<size_t>(db.images.size(), 1);
   LocateOptions locate = o.locate;
   if (db.sift) {
     // Queries are extracted as the map's features were.
@@ -404,6 +407,11 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
   if (summary.failed > kMaxFailureWarnings)
     LogWarning("locate: " + std::to_string(summary.failed - kMaxFailureWarnings) +
                " more frames failed (the reason column of the results says why)");
+  {
+    struct rusage ru;
+    getrusage(RUSAGE_SELF, &ru);
+    summary.peak_rss_bytes = ru.ru_maxrss * 1024.0;  // kilobytes on Linux
+  }
   for (size_t i = 0; i < votes.size(); ++i) {
     const std::string stem = fs::path(queries[i].shown).stem().string();
     WriteImage((fs::path(o.debug_dir) / (stem + "_votes.png")).string(),

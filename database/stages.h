@@ -30,6 +30,10 @@ struct BuildDbStageOptions {
   // Ground mm per pixel of a Micro-GPS dataset (its 30 px = 4.8 mm).
   double mm_per_px = 0.16;
   BuildDbOptions db;
+  // Reuse WORK/features/*.feat (their settings.txt must record db.sift); false extracts the map
+  // images' features here with db.sift, so that a database can use other SIFT settings than
+  // the mapping (e.g. the fast profile of docs/database.md) from the same work folder.
+  bool reuse_features = true;
   // Flag the features of patterns the map holds twice (repeats.h), so that locate does not
   // count them as evidence. Costs about one localization per map image.
   bool check_repeats = true;
@@ -112,6 +116,10 @@ struct LocateStageSummary {
   double load_seconds = 0;
   double index_seconds = 0;
   double wall_seconds = 0;
+  // The database file's bytes per map image, and the process's peak resident memory after the
+  // queries (getrusage), bytes.
+  double db_bytes_per_image = 0;
+  double peak_rss_bytes = 0;
 };
 
 // Position error of a pose at the frame centre, px, and rotation error, radians: how far the

@@ -120,9 +120,15 @@ TEST_F(Tracking, AKidnappedCameraIsNotTrackedAtItsOldPlace) {
   for (size_t n = 0; n < order.size(); ++n) {
     const size_t k = order[n];
     const TrackResult r = tracker.Track(features_[k], Size());
-    if (n == 15) EXPECT_NE(r.mode, TrackMode::kTracked) << "the frame after the jump was tracked";
-    if (r.mode != TrackMode::kLost) EXPECT_LE(Error(r.locate.map_from_frame, k), 30.0) << "frame " << k;
-    if (n == 17) EXPECT_NE(r.mode, TrackMode::kLost) << "not recovered within 2 frames of the jump";
+    if (n == 15) {
+      EXPECT_NE(r.mode, TrackMode::kTracked) << "the frame after the jump was tracked";
+    }
+    if (r.mode != TrackMode::kLost) {
+      EXPECT_LE(Error(r.locate.map_from_frame, k), 30.0) << "frame " << k;
+    }
+    if (n == 17) {
+      EXPECT_NE(r.mode, TrackMode::kLost) << "not recovered within 2 frames of the jump";
+    }
   }
   // Without the fallback, the jump is lost rather than wrong.
   TrackOptions no_fallback;

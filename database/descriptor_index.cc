@@ -1,0 +1,193 @@
+#include "database/descriptor_index.h"
+
+#include <algorithm>
+#include <cassert>
+#include <limits>
+#include <queue>
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
+namespace mgps {
+namespace {
+
+// Fixed trip counts for the usual 8 and 16 dimensions, so that the compiler vectorizes them.
+template <int kDims>
+float Distance2Fixed(const float* a, const float* b) {
+#if defined(__SSE2__)
+  // Four lanes at a time (the float sum is reassociated; the order is fixed, so the result is
+  // the same in every run).
+  __m128 acc = _mm_setzero_ps();
+  for (int d = 0; d < kDims; d += 4) {
+    const __m128 t = _mm_sub_ps(_mm_loadu_ps(a + d), _mm_loadu_ps(b + d));
+    acc = _mm_add_ps(acc, _mm_mul_ps(t, t));
+  }
+  alignas(16) float lanes[4];
+  _mm_store_ps(lanes, acc);
+  return (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+#else
+  float s = 0;
+  for (int d = 0; d < kDims; ++d) {
+    const float t = a[d] - b[d];
+    s += t * t;
+  }
+  return s;
+#endif
+}
+
+float Distance2(const float* a, const float* b, int dims) {
+  if (dims == 16) return Distance2Fixed<16>(a, b);
+  if (dims == 8) return Distance2Fixed<8>(a, b);
+  float s = 0;
+  for (int d = 0; d < dims; ++d) {
+    const float t = a[d] - b[d];
+    s += t * t;
+  }
+  return s;
+}
+
+// Inserts into best (sorted by distance, then row), keeping at most k.
+void Offer(std::vector<Neighbour>* best, int k, float d2, int row) {
+  auto less = [](const Neighbour& a, const Neighbour& b) {
+    return a.distance2 != b.distance2 ? a.distance2 < b.distance2 : a.index < b.index;
+  };
+  const Neighbour n{d2, row};
+  if (static_cast<int>(best->size()) == k) {
+    if (!less(n, best->back())) return;
+    best->pop_back();
+  }
+  best->insert(std::upper_bound(best->begin(), best->end(), n, less), n);
+}
+
+}  // namespace
+
+DescriptorIndex::DescriptorIndex(const float* data, int n, int dims, int leaf_size)
+    : n_(n), dims_(dims), leaf_size_(std::max(1, leaf_size)) {
+  assert(n >= 0 && dims > 0);
+  std::vector<int> order(n);
+  for (int i = 0; i < n; ++i) order[i] = i;
+  nodes_.reserve(2 * (n / leaf_size_ + 1));
+  if (n > 0) Build(0, n, &order, data);
+  // The boxes only choose the splits; the search bounds cells by the splits themselves.
+  boxes_.clear();
+  boxes_.shrink_to_fit();
+  data_.resize(static_cast<size_t>(n) * dims);
+  row_ = order;
+  for (int i = 0; i < n; ++i) std::copy_n(data + static_cast<size_t>(order[i]) * dims, dims, &data_[static_cast<size_t>(i) * dims]);
+}
+
+int DescriptorIndex::Build(int begin, int end, std::vector<int>* order, const float* data) {
+  const int id = static_cast<int>(nodes_.size());
+  nodes_.push_back({begin, end, -1, -1});
+  boxes_.resize(boxes_.size() + 2 * dims_);
+  float* lo = &boxes_[static_cast<size_t>(id) * 2 * dims_];
+  float* hi = lo + dims_;
+  std::fill(lo, lo + dims_, std::numeric_limits<float>::max());
+  std::fill(hi, hi + dims_, std::numeric_limits<float>::lowest());
+  for (int i = begin; i < end; ++i) {
+    const float* p = data + static_cast<size_t>((*order)[i]) * dims_;
+    for (int d = 0; d < dims_; ++d) {
+      lo[d] = std::min(lo[d], p[d]);
+      hi[d] = std::max(hi[d], p[d]);
+    }
+  }
+  if (end - begin <= leaf_size_) return id;
+  int split = 0;
+  for (int d = 1; d < dims_; ++d)
+    if (hi[d] - lo[d] > hi[split] - lo[split]) split = d;
+  if (!(hi[split] > lo[split])) return id;  // all rows equal: one leaf
+  const int mid = begin + (end - begin) / 2;
+  nodes_[id].dim = split;
+  // Median by value, ties by row, so the tree depends only on the data.
+  std::nth_element(order->begin() + begin, order->begin() + mid, order->begin() + end, [&](int a, int b) {
+    const float va = data[static_cast<size_t>(a) * dims_ + split], vb = data[static_cast<size_t>(b) * dims_ + split];
+    return va != vb ? va < vb : a < b;
+  });
+  nodes_[id].split = data[static_cast<size_t>((*order)[mid]) * dims_ + split];
+  const int left = Build(begin, mid, order, data);
+  const int right = Build(mid, end, order, data);
+  nodes_[id].left = left;
+  nodes_[id].right = right;
+  return id;
+}
+
+void DescriptorIndex::Search(const float* q, int k, int max_leaves, std::vector<Neighbour>* out,
+                             int* leaves_scanned) const {
+  SearchJoint({this}, {0}, q, k, max_leaves, out, leaves_scanned);
+}
+
+void DescriptorIndex::SearchJoint(const std::vector<const DescriptorIndex*>& trees, const std::vector<int>& offsets,
+                                  const float* q, int k, int max_leaves, std::vector<Neighbour>* out,
+                                  int* leaves_scanned) {
+  out->clear();
+  if (leaves_scanned) *leaves_scanned = 0;
+  int total = 0;
+  for (const DescriptorIndex* t : trees) total += t->n_;
+  if (total == 0 || k <= 0) return;
+  k = std::min(k, total);
+  const int dims = trees[0]->dims_;
+  // A queued cell: its lower bound (the squared distance from the query to the cell, Arya and
+  // Mount's incremental form: the sum of the per-dimension offsets in `offset`, dims floats
+  // kept at `at` of the pool), tree and node; nearest bound first, ties by tree and node.
+  struct Entry {
+    float bound;
+    int tree, node;
+    size_t at;
+    bool operator>(const Entry& o) const {
+      return bound != o.bound ? bound > o.bound : (tree != o.tree ? tree > o.tree : node > o.node);
+    }
+  };
+  std::vector<float> pool;
+  pool.reserve(static_cast<size_t>(dims) * 64);
+  std::vector<Entry> storage;
+  storage.reserve(64);
+  std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue(std::greater<Entry>(), std::move(storage));
+  pool.assign(dims, 0.0f);  // the query lies inside every root cell
+  for (size_t t = 0; t < trees.size(); ++t)
+    if (trees[t]->n_ > 0) queue.push({0.0f, static_cast<int>(t), 0, 0});
+  std::vector<float> offset(dims);
+  int scanned = 0;
+  auto worst = [&]() {
+    return static_cast<int>(out->size()) < k ? std::numeric_limits<float>::max() : out->back().distance2;
+  };
+  while (!queue.empty()) {
+    const Entry top = queue.top();
+    queue.pop();
+    if (top.bound > worst()) break;  // exact: nothing nearer remains
+    if (max_leaves > 0 && scanned >= max_leaves && static_cast<int>(out->size()) >= k) break;
+    const DescriptorIndex& tree = *trees[top.tree];
+    std::copy_n(&pool[top.at], dims, offset.data());
+    float bound = top.bound;
+    int node = top.node;
+    // Descend to the leaf on the query's side, queueing the other side of each split with its
+    // bound: the query's offset in the split dimension becomes its distance to the split.
+    while (tree.nodes_[node].left >= 0) {
+      const Node& split = tree.nodes_[node];
+      const float diff = q[split.dim] - split.split;
+      const int near = diff < 0 ? split.left : split.right, far = diff < 0 ? split.right : split.left;
+      const float far_bound = bound - offset[split.dim] * offset[split.dim] + diff * diff;
+      if (far_bound <= worst()) {
+        const size_t at = pool.size();
+        pool.insert(pool.end(), offset.begin(), offset.end());
+        pool[at + split.dim] = std::abs(diff);
+        queue.push({far_bound, top.tree, far, at});
+      }
+      node = near;
+    }
+    const Node& leaf = tree.nodes_[node];
+    for (int i = leaf.begin; i < leaf.end; ++i) {
+      const float d2 = Distance2(q, &tree.data_[static_cast<size_t>(i) * dims], dims);
+      if (static_cast<int>(out->size()) < k || d2 <= out->back().distance2) Offer(out, k, d2, offsets[top.tree] + tree.row_[i]);
+    }
+    ++scanned;
+  }
+  if (leaves_scanned) *leaves_scanned = scanned;
+}
+
+size_t DescriptorIndex::MemoryBytes() const {
+  return data_.size() * sizeof(float) + row_.size() * sizeof(int) + nodes_.size() * sizeof(Node) +
+         boxes_.size() * sizeof(float);
+}
+
+}  // namespace mgps
