@@ -20,6 +20,7 @@
 #include "datasets/feature_stage.h"
 #include "datasets/pose_table.h"
 #include "datasets/synth.h"
+#include "tests/database/small_map.h"
 #include "tests/test_util.h"
 
 namespace mgps {
@@ -48,18 +49,7 @@ class Batch : public ::testing::Test {
   static void SetUpTestSuite() {
     dir_ = new fs::path(fs::temp_directory_path() / ("mgps_database_batch_" + std::to_string(::getpid())));
     fs::remove_all(*dir_);
-    GenerateCapture(SmallOptions("database"), D("db"));
-    GenerateCapture(SmallOptions("test"), D("test"));
-    FeatureStageOptions f;
-    f.threads = 2;
-    RunFeatureStage(ReadCapture(D("db")), D("work"), f);
-    BuildDbStageOptions b;
-    b.capture = D("db");
-    b.work = D("work");
-    b.poses = "truth";
-    b.db.threads = 2;
-    b.check_repeats = false;
-    RunBuildDbStage(b);
+    ::mgps::testing::MakeSmallMap(dir_->string(), SmallOptions("database"), /*check_repeats=*/false);
   }
   static void TearDownTestSuite() {
     fs::remove_all(*dir_);

@@ -22,6 +22,7 @@
 #include "datasets/microgps.h"
 #include "datasets/pose_table.h"
 #include "datasets/synth.h"
+#include "tests/database/small_map.h"
 #include "tests/test_util.h"
 
 namespace mgps {
@@ -52,18 +53,7 @@ class EndToEnd : public ::testing::Test {
   static void SetUpTestSuite() {
     dir_ = new fs::path(fs::temp_directory_path() / ("mgps_database_e2e_" + std::to_string(::getpid())));
     fs::remove_all(*dir_);
-    GenerateCapture(SmallOptions("database"), D("db"));
-    GenerateCapture(SmallOptions("test"), D("test"));
-    // The features stage first, so build-db reuses WORK/features like the pipeline does.
-    FeatureStageOptions f;
-    f.threads = 2;
-    RunFeatureStage(ReadCapture(D("db")), D("work"), f);
-    BuildDbStageOptions b;
-    b.capture = D("db");
-    b.work = D("work");
-    b.poses = "truth";
-    b.db.threads = 2;
-    RunBuildDbStage(b);
+    ::mgps::testing::MakeSmallMap(dir_->string(), SmallOptions("database"));
   }
   static void TearDownTestSuite() {
     fs::remove_all(*dir_);

@@ -17,6 +17,7 @@
 #include "database/tracker.h"
 #include "datasets/feature_stage.h"
 #include "datasets/synth.h"
+#include "tests/database/small_map.h"
 
 namespace mgps {
 namespace {
@@ -34,18 +35,9 @@ class Tracking : public ::testing::Test {
     o.area_width_m = 0.2;
     o.area_height_m = 0.2;
     o.seed = 9;
-    o.threads = 2;
-    GenerateCapture(o, D("db"));
-    o.session = "test";
     o.test.frames = 40;
     o.test.step_mm = 12;  // a camera at rate: consecutive frames overlap by most of a frame
-    GenerateCapture(o, D("test"));
-    BuildDbStageOptions b;
-    b.capture = D("db");
-    b.work = D("work");
-    b.poses = "truth";
-    b.db.threads = 2;
-    RunBuildDbStage(b);
+    ::mgps::testing::MakeSmallMap(dir_->string(), o);
     db_ = new MapDatabase(ReadMapDatabase(D("work/map.mgpsdb")));
     test_ = new Capture(ReadCapture(D("test")));
     LocateOptions lo;
