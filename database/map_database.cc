@@ -361,9 +361,8 @@ MapDatabase ReadMapDatabase(const std::string& path) {
   geo.azimuth_deg = r.Get<double>();
   if (has_geo > 1) throw FileError(path, "bad geo anchor flag " + std::to_string(has_geo));
   if (has_geo) {
-    if (!FiniteWithin(geo.latitude_deg, 90) || !FiniteWithin(geo.longitude_deg, 360) ||
-        !FiniteWithin(geo.height_m, 1e7) || !FiniteWithin(geo.azimuth_deg, 1e6))
-      throw FileError(path, "geo anchor out of range (latitude, longitude, height or azimuth)");
+    const std::string problem = GeoAnchorProblem(geo);
+    if (!problem.empty()) throw FileError(path, "geo anchor " + problem);
     db.geo_anchor = geo;
   }
   db.name = GetString(&r);

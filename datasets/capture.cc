@@ -105,6 +105,15 @@ bool Capture::HasTruth() const {
   return true;
 }
 
+std::string GeoAnchorProblem(const GeoAnchor& a) {
+  auto within = [](double v, double bound) { return std::isfinite(v) && std::abs(v) <= bound; };
+  if (within(a.latitude_deg, 90) && within(a.longitude_deg, 360) && within(a.height_m, 1e7) &&
+      within(a.azimuth_deg, 360))
+    return "";
+  return "out of range (latitude within 90, longitude within 360 degrees, height within 1e7 m, azimuth within "
+         "360 degrees, all finite)";
+}
+
 Capture ReadCapture(const std::string& dir, bool require_images) {
   Capture capture;
   capture.dir = dir;
@@ -134,11 +143,8 @@ Capture ReadCapture(const std::string& dir, bool require_images) {
       a.longitude_deg = g.at("longitude_deg").get<double>();
       a.height_m = g.value("height_m", 0.0);
       a.azimuth_deg = g.value("azimuth_deg", 90.0);
-      auto within = [](double v, double bound) { return std::isfinite(v) && std::abs(v) <= bound; };
-      if (!within(a.latitude_deg, 90) || !within(a.longitude_deg, 360) || !within(a.height_m, 1e7) ||
-          !within(a.azimuth_deg, 1e6))
-        throw FileError(json_path, "geo_anchor out of range (latitude within 90, longitude within 360 degrees, "
-                                   "height within 1e7 m, azimuth finite)");
+      const std::string problem = GeoAnchorProblem(a);
+      if (!problem.empty()) throw FileError(json_path, "geo_anchor " + problem);
       capture.info.geo_anchor = a;
     }
   } catch (const json::exception& e) {

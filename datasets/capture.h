@@ -30,6 +30,11 @@ struct GeoAnchor {
   double azimuth_deg = 90.0;
 };
 
+// Why an anchor cannot be a place on the globe ("" when it can): every reader of one
+// (capture.json, .mgpsdb, geo_anchor.txt) applies the same bounds: latitude within +-90 deg,
+// longitude within +-360, height within +-1e7 m, azimuth within +-360 deg, all finite.
+std::string GeoAnchorProblem(const GeoAnchor& anchor);
+
 // Imaging conditions of a synthetic test frame (`mgps synth` hard-day conditions, synth.h), as
 // recorded in frames.csv. NaN = not recorded (older files, other sources) or not applicable
 // (e.g. the direction of a tilt of 0). docs/formats.md defines every column.

@@ -12,16 +12,6 @@
 
 namespace mgps {
 namespace fs = std::filesystem;
-namespace {
-
-void CheckAnchor(const std::string& path, const GeoAnchor& a) {
-  if (!(std::abs(a.latitude_deg) <= 90) || !(std::abs(a.longitude_deg) <= 180) || !(std::abs(a.height_m) < 1e5) ||
-      !(a.azimuth_deg >= 0 && a.azimuth_deg < 360))
-    throw FileError(path, "geo anchor out of range (latitude within +-90, longitude +-180, |height| < 1e5 m, "
-                          "azimuth in [0, 360))");
-}
-
-}  // namespace
 
 std::string GeoAnchorPath(const std::string& work_dir) { return (fs::path(work_dir) / "geo_anchor.txt").string(); }
 
@@ -60,7 +50,8 @@ std::optional<GeoAnchor> ReadGeoAnchor(const std::string& path) {
     if (it == value.end()) throw FileError(path, std::string("no '") + key + "' line");
     *field = it->second;
   }
-  CheckAnchor(path, a);
+  const std::string problem = GeoAnchorProblem(a);
+  if (!problem.empty()) throw FileError(path, "geo anchor " + problem);
   return a;
 }
 

@@ -88,6 +88,15 @@ struct MosaicRenderer::Cache {
   size_t peak = 0;
 };
 
+cv::Mat ReadMosaicFrame(const std::string& path, const CameraModel& camera) {
+  cv::Mat image = ReadGrayImage(path);
+  if (image.cols != camera.width || image.rows != camera.height)
+    throw FileError(path, "image is " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
+                              ", the camera is " + std::to_string(camera.width) + "x" + std::to_string(camera.height));
+  if (image.depth() == CV_16U) image.convertTo(image, CV_8U, 1.0 / 257.0);
+  return image;
+}
+
 MosaicRenderer::MosaicRenderer(const CameraModel& camera, std::vector<MosaicFrame> frames,
                                const MosaicOptions& options)
     : camera_(camera), frames_(std::move(frames)), options_(options), cache_(new Cache) {
@@ -144,13 +153,7 @@ const cv::Mat& MosaicRenderer::Level(size_t frame, int level,
       return (**hold)[level];
     }
   }
-  cv::Mat image = ReadGrayImage(frames_[frame].image_path);
-  if (image.cols != camera_.width || image.rows != camera_.height)
-    throw FileError(frames_[frame].image_path, "image is " + std::to_string(image.cols) + "x" +
-                                                   std::to_string(image.rows) + ", the camera is " +
-                                                   std::to_string(camera_.width) + "x" +
-                                                   std::to_string(camera_.height));
-  if (image.depth() == CV_16U) image.convertTo(image, CV_8U, 1.0 / 257.0);
+  const cv::Mat image = ReadMosaicFrame(frames_[frame].image_path, camera_);
   auto levels = std::make_shared<std::vector<cv::Mat>>();
   levels->push_back(image);
   while (static_cast<int>(levels->size()) <= level) {
@@ -213,16 +216,7 @@ cv::Mat MosaicRenderer::Render(double scale, const cv::Rect& rect, cv::Mat* cove
         const double by = std::min(d.y() + 0.5, h - 0.5 - d.y());
         if (bx <= 0 || by <= 0) continue;
         const double weight = std::min(1.0, bx / feather) * std::min(1.0, by / feather);
-        // Bilinear sample at the level's pixel position, clamped at the border.
-        const double sx = std::clamp((d.x() + 0.5) * f_src - 0.5, 0.0, img.cols - 1.0);
-        const double sy = std::clamp((d.y() + 0.5) * f_src - 0.5, 0.0, img.rows - 1.0);
-        const int ix = std::min(static_cast<int>(sx), img.cols - 2 < 0 ? 0 : img.cols - 2);
-        const int iy = std::min(static_cast<int>(sy), img.rows - 2 < 0 ? 0 : img.rows - 2);
-        const double fx = sx - ix, fy = sy - iy;
-        const uchar* r0 = img.ptr<uchar>(iy);
-        const uchar* r1 = img.ptr<uchar>(std::min(iy + 1, img.rows - 1));
-        const int ix1 = std::min(ix + 1, img.cols - 1);
-        double value = (1 - fy) * ((1 - fx) * r0[ix] + fx * r0[ix1]) + fy * ((1 - fx) * r1[ix] + fx * r1[ix1]);
+        double value = SampleReduced(img, f_src, d.x(), d.y());
         if (compensate) value *= photometry_.Factor(k, d.x(), d.y());
         s[u] += static_cast<float>(weight * value);
         ws[u] += static_cast<float>(weight);

@@ -11,6 +11,7 @@
 // NewSubfileType = FILETYPE_REDUCEDIMAGE ("tiff:subfiletype" 1 in OpenImageIO).
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <memory>
 #include <string>
@@ -62,6 +63,24 @@ struct MosaicOptions {
 
   bool Check() const;
 };
+
+// Bilinear sample of an 8-bit image reduced by `factor` (1, 1/2, 1/4, ...) at the full-size
+// observed pixel (x, y), clamped at the border.
+inline double SampleReduced(const cv::Mat& img, double factor, double x, double y) {
+  const double sx = std::clamp((x + 0.5) * factor - 0.5, 0.0, img.cols - 1.0);
+  const double sy = std::clamp((y + 0.5) * factor - 0.5, 0.0, img.rows - 1.0);
+  const int ix = std::min(static_cast<int>(sx), std::max(0, img.cols - 2));
+  const int iy = std::min(static_cast<int>(sy), std::max(0, img.rows - 2));
+  const double fx = sx - ix, fy = sy - iy;
+  const int ix1 = std::min(ix + 1, img.cols - 1), iy1 = std::min(iy + 1, img.rows - 1);
+  const uchar* r0 = img.ptr<uchar>(iy);
+  const uchar* r1 = img.ptr<uchar>(iy1);
+  return (1 - fy) * ((1 - fx) * r0[ix] + fx * r0[ix1]) + fy * ((1 - fx) * r1[ix] + fx * r1[ix1]);
+}
+
+// A frame image as the mosaic reads it: 8-bit gray (16-bit scaled down); FileError naming the
+// file when it is not the camera's size.
+cv::Mat ReadMosaicFrame(const std::string& path, const CameraModel& camera);
 
 // One frame to render: its image and where it lies.
 struct MosaicFrame {

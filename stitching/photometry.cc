@@ -18,30 +18,6 @@
 namespace mgps {
 namespace {
 
-// The frame as read, 8-bit, checked against the camera.
-cv::Mat ReadFrame(const std::string& path, const CameraModel& camera) {
-  cv::Mat image = ReadGrayImage(path);
-  if (image.cols != camera.width || image.rows != camera.height)
-    throw FileError(path, "image is " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
-                              ", the camera is " + std::to_string(camera.width) + "x" + std::to_string(camera.height));
-  if (image.depth() == CV_16U) image.convertTo(image, CV_8U, 1.0 / 257.0);
-  return image;
-}
-
-// Bilinear sample of a reduced image at the observed full-size pixel (x, y); reduction 2^level.
-double Sample(const cv::Mat& img, int level, double x, double y) {
-  const double f = std::ldexp(1.0, -level);
-  const double sx = std::clamp((x + 0.5) * f - 0.5, 0.0, img.cols - 1.0);
-  const double sy = std::clamp((y + 0.5) * f - 0.5, 0.0, img.rows - 1.0);
-  const int ix = std::min(static_cast<int>(sx), std::max(0, img.cols - 2));
-  const int iy = std::min(static_cast<int>(sy), std::max(0, img.rows - 2));
-  const double fx = sx - ix, fy = sy - iy;
-  const int ix1 = std::min(ix + 1, img.cols - 1), iy1 = std::min(iy + 1, img.rows - 1);
-  const uchar* r0 = img.ptr<uchar>(iy);
-  const uchar* r1 = img.ptr<uchar>(iy1);
-  return (1 - fy) * ((1 - fx) * r0[ix] + fx * r0[ix1]) + fy * ((1 - fx) * r1[ix] + fx * r1[ix1]);
-}
-
 // The monomials X^a Y^b, a + b <= degree, of normalised coordinates.
 void Monomials(double x, double y, int degree, double* out) {
   int k = 0;
@@ -96,6 +72,7 @@ Photometry EstimatePhotometry(const CameraModel& camera, const std::vector<Mosai
   if (n == 0 || (!options.flat_field && !options.gains)) return out;
   const int w = camera.width, h = camera.height;
   const int kMeanLevel = 2, kSampleLevel = 3;
+  const double kSampleFactor = std::ldexp(1.0, -kSampleLevel);
 
   // Each frame read once: its 1/8 image kept for the gains, its 1/4 image (over its mean) summed
   // for the flat field, in chunks of fixed size so that the sum does not depend on the threads.
@@ -107,7 +84,7 @@ Photometry EstimatePhotometry(const CameraModel& camera, const std::vector<Mosai
     const size_t count = std::min(chunk, n - first);
     std::vector<cv::Mat> reduced(count);
     ParallelFor(count, options.threads, [&](size_t q) {
-      cv::Mat level = ReadFrame(frames[first + q].image_path, camera);
+      cv::Mat level = ReadMosaicFrame(frames[first + q].image_path, camera);
       for (int l = 0; l < kSampleLevel; ++l) {
         cv::Mat down;
         cv::pyrDown(level, down);
@@ -205,8 +182,8 @@ Photometry EstimatePhotometry(const CameraModel& camera, const std::vector<Mosai
   ParallelFor(shared.size(), options.threads, [&](size_t k) {
     Shared& s = shared[k];
     visit(s, [&](const Eigen::Vector2d& da, const Eigen::Vector2d& db) {
-      const double ra = Sample(small[s.a], kSampleLevel, da.x(), da.y());
-      const double rb = Sample(small[s.b], kSampleLevel, db.x(), db.y());
+      const double ra = SampleReduced(small[s.a], kSampleFactor, da.x(), da.y());
+      const double rb = SampleReduced(small[s.b], kSampleFactor, db.x(), db.y());
       ++s.points;
       s.sum_a += ra / flat_at(da);
       s.sum_b += rb / flat_at(db);
@@ -248,8 +225,8 @@ Photometry EstimatePhotometry(const CameraModel& camera, const std::vector<Mosai
     Shared& s = shared[k];
     const double ga = std::exp(log_gain[s.a]), gb = std::exp(log_gain[s.b]);
     visit(s, [&](const Eigen::Vector2d& da, const Eigen::Vector2d& db) {
-      const double va = ga * Sample(small[s.a], kSampleLevel, da.x(), da.y()) / flat_at(da);
-      const double vb = gb * Sample(small[s.b], kSampleLevel, db.x(), db.y()) / flat_at(db);
+      const double va = ga * SampleReduced(small[s.a], kSampleFactor, da.x(), da.y()) / flat_at(da);
+      const double vb = gb * SampleReduced(small[s.b], kSampleFactor, db.x(), db.y()) / flat_at(db);
       s.sq_after += (va - vb) * (va - vb);
     });
   });
