@@ -19,7 +19,7 @@ namespace mgps {
 namespace {
 
 constexpr char kDbMagic[8] = {'M', 'G', 'P', 'S', 'M', 'P', 'D', 'B'};
-constexpr uint32_t kDbVersion = 4;
+constexpr uint32_t kDbVersion = 5;
 constexpr uint32_t kDbOldestVersion = 1;
 
 void PutString(ByteWriter* w, const std::string& s) {
@@ -49,6 +49,53 @@ std::string GetString(ByteReader* r) {
   std::string s(n, '\0');
   if (n) r->GetBytes(&s[0], n);
   return s;
+}
+
+// A feature's pose in its own frame: ideal px, radians, diameter px.
+struct FramePose {
+  double x = 0, y = 0, angle = 0, scale = 1;
+};
+
+constexpr double kTwoPi = 6.283185307179586;
+
+// The decoded map pose of feature i of `codes`, seen in image `image`.
+DatabaseFeature DecodePose(const MapDatabase::PoseCodes& c, size_t i, const DatabaseImage& im, uint32_t image) {
+  const Eigen::Vector2d p = im.map_from_frame * Eigen::Vector2d(c.origin_x + c.step_px * c.x[i], c.origin_y + c.step_px * c.y[i]);
+  DatabaseFeature f;
+  f.x = static_cast<float>(p.x());
+  f.y = static_cast<float>(p.y());
+  f.angle = static_cast<float>(WrapAngle(im.map_from_frame.theta + c.angle[i] * (kTwoPi / 65536.0) - 0.5 * kTwoPi));
+  f.scale = static_cast<float>(im.map_from_frame.scale * std::exp(c.log_scale_origin + c.log_scale_step * c.scale[i]));
+  f.image = image;
+  return f;
+}
+
+// Quantizes frame poses over their own range (positions on one step for x and y, 16 bits;
+// angles on 16 bits; log diameters on 8 bits).
+MapDatabase::PoseCodes EncodePoses(const std::vector<FramePose>& poses) {
+  MapDatabase::PoseCodes c;
+  if (poses.empty()) return c;
+  double x0 = poses[0].x, x1 = x0, y0 = poses[0].y, y1 = y0;
+  double s0 = std::log(poses[0].scale), s1 = s0;
+  for (const FramePose& p : poses) {
+    x0 = std::min(x0, p.x), x1 = std::max(x1, p.x);
+    y0 = std::min(y0, p.y), y1 = std::max(y1, p.y);
+    s0 = std::min(s0, std::log(p.scale)), s1 = std::max(s1, std::log(p.scale));
+  }
+  c.origin_x = x0;
+  c.origin_y = y0;
+  c.step_px = std::max(x1 - x0, y1 - y0) > 0 ? std::max(x1 - x0, y1 - y0) / 65535.0 : 1.0;
+  c.log_scale_origin = s0;
+  c.log_scale_step = s1 > s0 ? (s1 - s0) / 255.0 : 1.0;
+  auto code = [](double v, double hi) { return std::min(hi, std::max(0.0, std::round(v))); };
+  for (const FramePose& p : poses) {
+    c.x.push_back(static_cast<uint16_t>(code((p.x - c.origin_x) / c.step_px, 65535)));
+    c.y.push_back(static_cast<uint16_t>(code((p.y - c.origin_y) / c.step_px, 65535)));
+    const double a = std::round((WrapAngle(p.angle) + 0.5 * kTwoPi) * (65536.0 / kTwoPi));
+    c.angle.push_back(static_cast<uint16_t>(static_cast<int64_t>(a) & 0xffff));
+    c.scale.push_back(static_cast<uint8_t>(code((std::log(p.scale) - c.log_scale_origin) / c.log_scale_step, 255)));
+  }
+  return c;
 }
 
 }  // namespace
@@ -130,8 +177,8 @@ bool BuildDbOptions::Check() const {
 int BuildDbOptions::FeaturesPerImage() const {
   if (features_per_image > 0) return features_per_image;
   const bool u8 = ParseDescriptorEncoding(encoding) == DescriptorEncoding::kUint8;
-  const int per_feature = 5 * 4 + dims * (u8 ? 1 : 4);  // x, y, angle, scale, image + descriptor
-  return std::max(1, bytes_per_image / per_feature);
+  const int per_feature = 7 + dims * (u8 ? 1 : 4);  // compact pose + descriptor
+  return std::max(1, (bytes_per_image - 2 * scale_groups) / per_feature);  // less the image's group counts
 }
 
 MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const FeatureLoader& load,
@@ -151,6 +198,7 @@ MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const F
 
   struct PerImage {
     std::vector<DatabaseFeature> features;
+    std::vector<FramePose> frame_poses;
     cv::Mat descriptors;
   };
   std::vector<PerImage> per_image(sources.size());
@@ -191,6 +239,7 @@ MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const F
       d.scale = static_cast<float>(m.scale * k.scale);
       d.image = static_cast<uint32_t>(i);
       out.features.push_back(d);
+      out.frame_poses.push_back({k.x, k.y, k.angle, k.scale});
     }
     out.descriptors = db.basis.Project(picked, options.dims);
     const size_t n = ++done;
@@ -198,12 +247,18 @@ MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const F
   });
 
   std::vector<DatabaseFeature> all;
+  std::vector<FramePose> all_frame_poses;
   cv::Mat all_desc(0, options.dims, CV_32F);
   for (size_t i = 0; i < sources.size(); ++i) {
     db.images.push_back({sources[i].path, sources[i].map_from_frame});
     all.insert(all.end(), per_image[i].features.begin(), per_image[i].features.end());
+    all_frame_poses.insert(all_frame_poses.end(), per_image[i].frame_poses.begin(), per_image[i].frame_poses.end());
     if (per_image[i].descriptors.rows) all_desc.push_back(per_image[i].descriptors);
   }
+  // The stored (quantized) poses are what the database holds in memory too, and what its
+  // scale groups are cut on.
+  const MapDatabase::PoseCodes codes = EncodePoses(all_frame_poses);
+  for (size_t r = 0; r < all.size(); ++r) all[r] = DecodePose(codes, r, db.images[all[r].image], all[r].image);
   // Scale groups cut at quantiles (paper: 10 buckets), so every group holds as many features.
   std::vector<float> scales;
   for (const DatabaseFeature& f : all) scales.push_back(f.scale);
@@ -214,14 +269,21 @@ MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const F
   std::iota(order.begin(), order.end(), 0);
   std::vector<int> group(all.size());
   for (size_t i = 0; i < all.size(); ++i) group[i] = db.GroupOfScale(all[i].scale);
+  // Stable: within a group features stay ordered by image (the file implies the image index).
   std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return group[a] < group[b]; });
   db.group_begin.assign(groups + 1, 0);
   for (int g : group) ++db.group_begin[g + 1];
   for (int g = 0; g < groups; ++g) db.group_begin[g + 1] += db.group_begin[g];
   db.descriptors = cv::Mat(static_cast<int>(all.size()), options.dims, CV_32F);
+  db.pose_codes = codes;
   for (size_t r = 0; r < order.size(); ++r) {
-    db.features.push_back(all[order[r]]);
-    all_desc.row(order[r]).copyTo(db.descriptors.row(static_cast<int>(r)));
+    const int k = order[r];
+    db.features.push_back(all[k]);
+    all_desc.row(k).copyTo(db.descriptors.row(static_cast<int>(r)));
+    db.pose_codes.x[r] = codes.x[k];
+    db.pose_codes.y[r] = codes.y[k];
+    db.pose_codes.angle[r] = codes.angle[k];
+    db.pose_codes.scale[r] = codes.scale[k];
   }
   if (db.encoding == DescriptorEncoding::kUint8) {
     // Per-dimension affine 8-bit code over the stored range; the in-memory copy is the decoded
@@ -292,12 +354,45 @@ void WriteMapDatabase(const std::string& path, const MapDatabase& db) {
     w.Put<double>(im.map_from_frame.theta);
     w.Put<double>(im.map_from_frame.scale);
   }
-  for (const DatabaseFeature& f : db.features) {
-    w.Put<float>(f.x);
-    w.Put<float>(f.y);
-    w.Put<float>(f.angle);
-    w.Put<float>(f.scale);
-    w.Put<uint32_t>(f.image);
+  // Compact poses: the feature counts of each image in each group (features within a group
+  // ordered by image), the quantization, the codes.
+  const int groups = db.num_groups();
+  std::vector<uint16_t> counts(static_cast<size_t>(groups) * db.images.size(), 0);
+  for (int g = 0; g < groups; ++g) {
+    for (uint32_t i = db.group_begin[g]; i < db.group_begin[g + 1]; ++i) {
+      const DatabaseFeature& f = db.features[i];
+      if (f.image >= db.images.size() || (i > db.group_begin[g] && f.image < db.features[i - 1].image))
+        throw FileError(path, "cannot write: the features of a scale group must be ordered by image");
+      uint16_t& c = counts[static_cast<size_t>(g) * db.images.size() + f.image];
+      if (c == 65535) throw FileError(path, "cannot write: more than 65535 features of one image in one scale group");
+      ++c;
+    }
+  }
+  // The codes held are written as they are (features are their decoding); a database built in
+  // code from map poses is quantized here.
+  const bool codes_held = db.pose_codes.x.size() == n && db.pose_codes.y.size() == n &&
+                          db.pose_codes.angle.size() == n && db.pose_codes.scale.size() == n;
+  MapDatabase::PoseCodes derived;
+  const MapDatabase::PoseCodes* codes = &db.pose_codes;
+  if (!codes_held) {
+    std::vector<FramePose> poses;
+    for (const DatabaseFeature& f : db.features) {
+      const Sim2& m = db.images[f.image].map_from_frame;
+      const Eigen::Vector2d q = m.Inverse() * Eigen::Vector2d(f.x, f.y);
+      if (!(f.scale > 0)) throw FileError(path, "cannot write: a feature scale is not positive");
+      poses.push_back({q.x(), q.y(), f.angle - m.theta, f.scale / m.scale});
+    }
+    derived = EncodePoses(poses);
+    codes = &derived;
+  }
+  for (double v : {codes->origin_x, codes->origin_y, codes->step_px, codes->log_scale_origin, codes->log_scale_step})
+    w.Put<double>(v);
+  w.PutBytes(counts.data(), counts.size() * sizeof(uint16_t));
+  for (uint32_t i = 0; i < n; ++i) {
+    w.Put<uint16_t>(codes->x[i]);
+    w.Put<uint16_t>(codes->y[i]);
+    w.Put<uint16_t>(codes->angle[i]);
+    w.Put<uint8_t>(codes->scale[i]);
   }
   CV_Assert(db.repeated.empty() || db.repeated.size() == n);
   // Repeat flags: checked or not, then one bit per feature (bit i % 8 of byte i / 8).
@@ -344,8 +439,8 @@ MapDatabase ReadMapDatabase(const std::string& path) {
   if (encoding > 1) throw FileError(path, "unknown descriptor encoding " + std::to_string(encoding));
   db.encoding = static_cast<DescriptorEncoding>(encoding);
   if (groups < 1 || groups > 1000) throw FileError(path, "bad scale group count " + std::to_string(groups));
-  // Each feature needs >= 21 bytes and each image >= 36: reject absurd counts before allocating.
-  if (n > r.remaining() / 21 || num_images > r.remaining() / 36)
+  // Each feature needs >= 8 bytes and each image >= 36: reject absurd counts before allocating.
+  if (n > r.remaining() / 8 || num_images > r.remaining() / 36)
     throw FileError(path, "feature or image count does not fit the file (truncated or corrupt)");
   db.frame_width = r.Get<int32_t>();
   db.frame_height = r.Get<int32_t>();
@@ -417,12 +512,47 @@ MapDatabase ReadMapDatabase(const std::string& path) {
     im.map_from_frame = Sim2(s, theta, Eigen::Vector2d(x, y));
   }
   db.features.resize(n);
+  if (version >= 5) {
+    MapDatabase::PoseCodes& c = db.pose_codes;
+    for (double* v : {&c.origin_x, &c.origin_y, &c.step_px, &c.log_scale_origin, &c.log_scale_step}) *v = r.Get<double>();
+    if (!FiniteWithin(c.origin_x, kMaxCoordinatePx) || !FiniteWithin(c.origin_y, kMaxCoordinatePx) ||
+        !(c.step_px > 0 && c.step_px * 65535 <= 2 * kMaxCoordinatePx) || !FiniteWithin(c.log_scale_origin, 20) ||
+        !(c.log_scale_step > 0 && c.log_scale_origin + c.log_scale_step * 255 <= 20))
+      throw FileError(path, "bad feature pose quantization");
+    if (size_t(groups) * num_images > r.remaining() / 2) throw FileError(path, "feature count table does not fit the file");
+    std::vector<uint16_t> counts(size_t(groups) * num_images);
+    r.GetBytes(counts.data(), counts.size() * sizeof(uint16_t));
+    std::vector<uint32_t> image_of(n);
+    for (uint32_t g = 0; g < groups; ++g) {
+      uint32_t at = db.group_begin[g];
+      for (uint32_t i = 0; i < num_images; ++i) {
+        const uint32_t k = counts[size_t(g) * num_images + i];
+        if (k > db.group_begin[g + 1] - at)
+          throw FileError(path, "feature counts of scale group " + std::to_string(g) + " exceed its size");
+        std::fill(image_of.begin() + at, image_of.begin() + at + k, i);
+        at += k;
+      }
+      if (at != db.group_begin[g + 1])
+        throw FileError(path, "feature counts of scale group " + std::to_string(g) + " do not add up to its size");
+    }
+    if (n > r.remaining() / 7) throw FileError(path, "feature block does not fit the file (truncated or corrupt)");
+    c.x.resize(n), c.y.resize(n), c.angle.resize(n), c.scale.resize(n);
+    for (uint32_t i = 0; i < n; ++i) {
+      c.x[i] = r.Get<uint16_t>();
+      c.y[i] = r.Get<uint16_t>();
+      c.angle[i] = r.Get<uint16_t>();
+      c.scale[i] = r.Get<uint8_t>();
+      db.features[i] = DecodePose(c, i, db.images[image_of[i]], image_of[i]);
+    }
+  }
   for (DatabaseFeature& f : db.features) {
-    f.x = r.Get<float>();
-    f.y = r.Get<float>();
-    f.angle = r.Get<float>();
-    f.scale = r.Get<float>();
-    f.image = r.Get<uint32_t>();
+    if (version < 5) {
+      f.x = r.Get<float>();
+      f.y = r.Get<float>();
+      f.angle = r.Get<float>();
+      f.scale = r.Get<float>();
+      f.image = r.Get<uint32_t>();
+    }
     if (f.image >= num_images) throw FileError(path, "feature refers to image " + std::to_string(f.image) +
                                                          " of " + std::to_string(num_images));
     const size_t at = &f - db.features.data();

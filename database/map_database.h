@@ -2,7 +2,7 @@
 // random sample of its SIFT features, projected onto k principal components, each stored with
 // its pose in the map; features split into scale groups cut at scale quantiles.
 //
-// `.mgpsdb` file: the common header (magic "MGPSMPDB", version 4; versions 1 to 3 are read
+// `.mgpsdb` file: the common header (magic "MGPSMPDB", version 5; versions 1 to 4 are read
 // too), then
 // (little endian)
 //   uint32 dims k, uint32 encoding (0 = float32, 1 = uint8), uint32 images, uint32 features,
@@ -18,7 +18,13 @@
 //     so `locate` always projects queries with the same basis),
 //   float group_cuts[G - 1] (scale upper bounds of groups 0..G-2), uint32 group_begin[G + 1],
 //   images x {string path, double x, y, theta, scale}                 (map_from_frame, px)
-//   features x {float x, y, angle, scale, uint32 image}               (map_from_feature, px)
+//   versions 1 to 4: features x {float x, y, angle, scale, uint32 image} (map_from_feature, px)
+//   version 5 (compact poses, 7 bytes a feature): double origin_x, origin_y, step_px,
+//     log_scale_origin, log_scale_step; uint16 counts[G][images] (the features of image i in
+//     group g: within a group features are ordered by image, so the image index is implied);
+//     features x {uint16 x, y, angle; uint8 scale}, frame-relative: frame px = origin + step_px
+//     * code, angle = code * 2 pi / 65536 - pi, ln(diameter) = log_scale_origin +
+//     log_scale_step * code; map_from_feature = images[i].map_from_frame * frame_from_feature,
 //   version 3: uint8 repeats_checked; when 1, uint8 bits[ceil(features / 8)]: bit i % 8 of
 //     byte i / 8 is set when feature i lies on a pattern the map holds twice (repeats.h),
 //   encoding 1: float offset[k], float step[k]; descriptors features x k uint8 (v = offset+step*q)
@@ -101,6 +107,16 @@ struct MapDatabase {
   // Per feature: nonzero where the map holds the feature's pattern twice (repeats.h); empty
   // when unchecked (files before version 3). The file stores one bit per feature.
   std::vector<uint8_t> repeated;
+  // The compact frame-relative codes of `features` (version 5) and their quantization; empty
+  // for a database built in code from map poses or read from an older file, in which case the
+  // writer derives them. When present, `features` are their decoding (so a freshly built
+  // database answers exactly as the file it writes); code that changes features clears them.
+  struct PoseCodes {
+    double origin_x = 0, origin_y = 0, step_px = 1;
+    double log_scale_origin = 0, log_scale_step = 1;
+    std::vector<uint16_t> x, y, angle;
+    std::vector<uint8_t> scale;
+  } pose_codes;
 
   int num_groups() const { return static_cast<int>(group_begin.size()) - 1; }
   // The group whose scale range holds s.
@@ -115,9 +131,10 @@ struct BuildDbOptions {
   // Features kept per map image (the paper: 50); 0 = as many as bytes_per_image holds.
   int features_per_image = 0;
   // The per-image storage budget that sets the feature count when features_per_image is 0:
-  // 4 KiB, what the paper's 50 features of 16 float32 dims and their poses take. A feature is
-  // its pose (20 bytes) and its descriptor (dims bytes as uint8, 4 dims as float32), so the
-  // budget holds 146 uint8 features of 8 dims, 113 of 16, 48 float32 ones of 16.
+  // 4 KiB, what the paper's 50 features of 16 float32 dims and their poses take. An image
+  // costs 2 bytes per scale group (its feature counts) and a feature its compact pose (7 bytes)
+  // and its descriptor (dims bytes as uint8, 4 dims as float32), so with 10 groups the budget
+  // holds 271 uint8 features of 8 dims, 177 of 16, 57 float32 ones of 16.
   int bytes_per_image = 4096;
   // How they are chosen: "random" (the paper: a seeded uniform sample), "strongest" (by detector
   // response, spread over a 4 x 4 grid of the frame) or "persistent" (those the overlapping map
@@ -164,7 +181,8 @@ void WriteMapDatabase(const std::string& path, const MapDatabase& db);
 // version-mismatched file (header flags must be 0), or contents a valid checksum may still hold
 // that no writer produces: inconsistent counts; group_begin not starting at 0, not monotone or
 // not ending at the feature count; group cuts non-finite or decreasing; a feature's image index
-// >= images; a non-finite basis, quantization or descriptor value or one beyond 1e6; a
+// >= images (versions 1 to 4) or image feature counts that do not add up to their groups; a
+// pose quantization that is not finite, not positive or beyond the coordinate bounds; a non-finite basis, quantization or descriptor value or one beyond 1e6; a
 // quantization step <= 0; an image or feature pose non-finite or beyond kMaxCoordinatePx
 // (core/csv.h); an image scale outside (0, 100]; a feature scale <= 0; a bad mm_per_px, frame
 // size or geo anchor.

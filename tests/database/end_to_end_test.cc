@@ -208,6 +208,11 @@ TEST_F(EndToEnd, LocatesTheTestSessionWithoutWrongVerdicts) {
   const BuildDbStageSummary bs = RunBuildDbStage(b);
   EXPECT_EQ(bs.reused_feature_files, bs.images);
   EXPECT_LT(bs.file_bytes, fs::file_size(D("work/map.mgpsdb")));
+  // The byte budget holds: 4 KiB of features per image, and little besides (the image's pose
+  // and path; the header and basis are shared by the map).
+  const MapDatabase u8 = ReadMapDatabase(b.out);
+  const size_t shared = 2 * 1024 + 128 * 4 * (1 + 8);
+  EXPECT_LE(bs.file_bytes, shared + u8.images.size() * (4096 + 64)) << bs.file_bytes << " bytes for " << u8.images.size();
   o.db = b.out;
   o.out = D("u8.csv");
   const LocateStageSummary u = RunLocateStage(o);

@@ -105,6 +105,82 @@ void ExpectSame(const MapDatabase& a, const MapDatabase& b) {
   }
 }
 
+void ExpectRejected(const std::function<void()>& read, const std::string& path, const std::string& what) {
+  try {
+    read();
+    ADD_FAILURE() << "accepted " << path;
+  } catch (const FileError& e) {
+    const std::string m = e.what();
+    EXPECT_NE(m.find(path), std::string::npos) << m;
+    EXPECT_NE(m.find(what), std::string::npos) << m;
+  }
+}
+
+// Offset of the end of the three strings of a .mgpsdb payload (before the SIFT settings).
+size_t StringsEnd(const std::string& payload) {
+  size_t at = 81;  // counts, seed, frame size, mm per px, geo anchor
+  for (int i = 0; i < 3; ++i) {
+    uint32_t len = 0;
+    std::memcpy(&len, payload.data() + at, 4);
+    at += 4 + len;
+  }
+  return at;
+}
+
+// Offset of the compact pose block (quantization, counts, codes) of the payload of `db`.
+size_t PoseBlock(const std::string& payload, const MapDatabase& db) {
+  size_t at = StringsEnd(payload) + 65 + 4;  // SIFT settings with the keypoint grid
+  uint32_t d = 0;
+  std::memcpy(&d, payload.data() + at, 4);
+  at += 4 + size_t(d) * 4 * (1 + db.dims);                   // basis
+  at += (db.group_cuts.size() + db.group_begin.size()) * 4;  // groups
+  for (size_t i = 0; i < db.images.size(); ++i) {
+    uint32_t len = 0;
+    std::memcpy(&len, payload.data() + at, 4);
+    at += 4 + len + 32;
+  }
+  return at;
+}
+
+// The version 5 payload of `db` rewritten as version 4: the compact pose block replaced by the
+// float map poses and image index of every feature.
+std::string AsVersion4(const std::string& payload, const MapDatabase& db) {
+  const size_t at = PoseBlock(payload, db);
+  const size_t compact = 40 + 2 * size_t(db.num_groups()) * db.images.size() + 7 * db.features.size();
+  std::string floats;
+  for (const DatabaseFeature& f : db.features) {
+    for (float v : {f.x, f.y, f.angle, f.scale}) floats.append(reinterpret_cast<const char*>(&v), 4);
+    floats.append(reinterpret_cast<const char*>(&f.image), 4);
+  }
+  return payload.substr(0, at) + floats + payload.substr(at + compact);
+}
+
+TEST_F(DatabaseFiles, CompactPosesRoundTripAndTheirCountsAreChecked) {
+  const MapDatabase db = SmallDatabase("uint8");
+  WriteMapDatabase(D("c.mgpsdb"), db);
+  const MapDatabase back = ReadMapDatabase(D("c.mgpsdb"));
+  ExpectSame(db, back);
+  // The quantization is as fine as the codes allow over the keypoints' range (the fake
+  // keypoints span 640 x 512 px and 3-43 px): a hundredth of a pixel, 1 % of scale.
+  EXPECT_LE(back.pose_codes.step_px, 640.0 / 65535);
+  EXPECT_LE(back.pose_codes.log_scale_step, std::log(43.0 / 3.0) / 255);
+  EXPECT_EQ(back.pose_codes.x, db.pose_codes.x);
+  EXPECT_EQ(back.pose_codes.angle, db.pose_codes.angle);
+  EXPECT_EQ(back.pose_codes.scale, db.pose_codes.scale);
+  const std::string payload = ReadBinaryFile(D("c.mgpsdb"), "MGPSMPDB", 5, 5);
+  const size_t counts = PoseBlock(payload, db) + 40;
+  uint16_t first = 0;
+  std::memcpy(&first, payload.data() + counts, 2);
+  EXPECT_GT(first, 0);  // image 0 has features in the smallest-scale group
+  for (const int delta : {1, -1}) {
+    std::string bad = payload;
+    const uint16_t v = static_cast<uint16_t>(first + delta);
+    std::memcpy(&bad[counts], &v, 2);
+    WriteBinaryFile(D("counts.mgpsdb"), "MGPSMPDB", 5, bad);
+    ExpectRejected([&] { ReadMapDatabase(D("counts.mgpsdb")); }, D("counts.mgpsdb"), "feature counts of scale group 0");
+  }
+}
+
 TEST_F(DatabaseFiles, SiftSettingsTravelWithTheDatabase) {
   MapDatabase db = SmallDatabase("float32");
   ASSERT_TRUE(db.sift.has_value());
@@ -121,14 +197,14 @@ TEST_F(DatabaseFiles, SiftSettingsTravelWithTheDatabase) {
   EXPECT_TRUE(SameSiftSettings(*back.sift, *db.sift));
   ExpectSame(db, back);
   uint32_t version = 0;
-  std::string payload = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 4, &version);
-  EXPECT_EQ(version, 4u);
-  size_t at = 81;  // counts, seed, frame size, mm per px, geo anchor
-  for (int i = 0; i < 3; ++i) {
-    uint32_t len = 0;
-    std::memcpy(&len, payload.data() + at, 4);
-    at += 4 + len;
-  }
+  std::string payload = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 5, &version);
+  EXPECT_EQ(version, 5u);
+  const size_t at = StringsEnd(payload);
+  // A version 4 file (float feature poses) reads to the same database.
+  payload = AsVersion4(payload, db);
+  WriteBinaryFile(D("v4.mgpsdb"), "MGPSMPDB", 4, payload);
+  const MapDatabase v4 = ReadMapDatabase(D("v4.mgpsdb"));
+  ExpectSame(db, v4);
   // A version 3 file (no keypoint grid after the 65-byte settings block) reads with the grid 0.
   payload.erase(at + 65, 4);
   WriteBinaryFile(D("v3.mgpsdb"), "MGPSMPDB", 3, payload);
@@ -150,15 +226,15 @@ TEST_F(DatabaseFiles, SiftSettingsTravelWithTheDatabase) {
   EXPECT_EQ(old.features.size(), db.features.size());
   EXPECT_EQ(cv::norm(old.descriptors, db.descriptors, cv::NORM_INF), 0.0);
   // A settings block that fails its checks is refused.
-  std::string bad = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 4);
+  std::string bad = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 5);
   const double nan = std::nan("");
   std::memcpy(&bad[at + 1], &nan, sizeof(double));  // downscale
-  WriteBinaryFile(D("bad.mgpsdb"), "MGPSMPDB", 4, bad);
+  WriteBinaryFile(D("bad.mgpsdb"), "MGPSMPDB", 5, bad);
   EXPECT_THROW(ReadMapDatabase(D("bad.mgpsdb")), FileError);
-  std::string bad_grid = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 4);
+  std::string bad_grid = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 5);
   const int32_t grid = -1;
   std::memcpy(&bad_grid[at + 65], &grid, sizeof(grid));
-  WriteBinaryFile(D("bad_grid.mgpsdb"), "MGPSMPDB", 4, bad_grid);
+  WriteBinaryFile(D("bad_grid.mgpsdb"), "MGPSMPDB", 5, bad_grid);
   EXPECT_THROW(ReadMapDatabase(D("bad_grid.mgpsdb")), FileError);
 }
 
@@ -177,22 +253,22 @@ TEST_F(DatabaseFiles, RepeatFlagsRoundTripAndAreChecked) {
   WriteMapDatabase(D("u.mgpsdb"), db);
   EXPECT_TRUE(ReadMapDatabase(D("u.mgpsdb")).repeated.empty());
   // A flag beyond the last feature, a bad checked byte, or a cut bit block is refused.
-  const std::string payload = ReadBinaryFile(D("r.mgpsdb"), "MGPSMPDB", 4, 4);
+  const std::string payload = ReadBinaryFile(D("r.mgpsdb"), "MGPSMPDB", 5, 5);
   const size_t bits = (n + 7) / 8;
   const size_t tail = 2 * db.dims * sizeof(float) + n * db.dims;  // uint8 codes and their scales
   const size_t last = payload.size() - tail - 1, flag = last - bits;
   ASSERT_EQ(payload[flag], 1);
   std::string beyond = payload;
   beyond[last] = static_cast<char>(0xff);
-  WriteBinaryFile(D("beyond.mgpsdb"), "MGPSMPDB", 4, beyond);
+  WriteBinaryFile(D("beyond.mgpsdb"), "MGPSMPDB", 5, beyond);
   EXPECT_THROW(ReadMapDatabase(D("beyond.mgpsdb")), FileError);
   std::string two = payload;
   two[flag] = 2;
-  WriteBinaryFile(D("two.mgpsdb"), "MGPSMPDB", 4, two);
+  WriteBinaryFile(D("two.mgpsdb"), "MGPSMPDB", 5, two);
   EXPECT_THROW(ReadMapDatabase(D("two.mgpsdb")), FileError);
   std::string cut = payload;
   cut.erase(flag + 1, 1);
-  WriteBinaryFile(D("cut.mgpsdb"), "MGPSMPDB", 4, cut);
+  WriteBinaryFile(D("cut.mgpsdb"), "MGPSMPDB", 5, cut);
   EXPECT_THROW(ReadMapDatabase(D("cut.mgpsdb")), FileError);
 }
 
@@ -201,11 +277,12 @@ TEST(BuildDbOptions, TheByteBudgetSetsTheFeatureCount) {
   EXPECT_EQ(o.features_per_image, 0);
   o.dims = 8;
   o.encoding = "uint8";
-  EXPECT_EQ(o.FeaturesPerImage(), 4096 / 28);
+  // Less 2 bytes per scale group for the image's counts; 7 bytes of pose a feature.
+  EXPECT_EQ(o.FeaturesPerImage(), (4096 - 20) / 15);
   o.dims = 16;
-  EXPECT_EQ(o.FeaturesPerImage(), 4096 / 36);
+  EXPECT_EQ(o.FeaturesPerImage(), (4096 - 20) / 23);
   o.encoding = "float32";
-  EXPECT_EQ(o.FeaturesPerImage(), 4096 / 84);  // about the paper's 50
+  EXPECT_EQ(o.FeaturesPerImage(), (4096 - 20) / 71);  // about the paper's 50
   o.features_per_image = 50;
   EXPECT_EQ(o.FeaturesPerImage(), 50);
   o.features_per_image = 0;
@@ -218,7 +295,8 @@ TEST_F(DatabaseFiles, BuildSamplesGroupsAndIsDeterministic) {
   EXPECT_EQ(a.features.size(), 150u);  // 50 of 80 per image
   EXPECT_EQ(a.num_groups(), 10);
   for (int g = 0; g < a.num_groups(); ++g) {
-    EXPECT_EQ(a.group_begin[g + 1] - a.group_begin[g], 15u);  // quantile cuts
+    // Quantile cuts: 15 each, give or take the features that share a (quantized) scale.
+    EXPECT_NEAR(static_cast<double>(a.group_begin[g + 1] - a.group_begin[g]), 15.0, 2.0);
     for (uint32_t i = a.group_begin[g]; i < a.group_begin[g + 1]; ++i) EXPECT_EQ(a.GroupOfScale(a.features[i].scale), g);
   }
   const MapDatabase b = SmallDatabase("float32");
@@ -265,16 +343,6 @@ TEST_F(DatabaseFiles, ShippedUniversalBasisLoads) {
   EXPECT_GE(b.max_dims(), 16);
 }
 
-void ExpectRejected(const std::function<void()>& read, const std::string& path, const std::string& what) {
-  try {
-    read();
-    ADD_FAILURE() << "accepted " << path;
-  } catch (const FileError& e) {
-    const std::string m = e.what();
-    EXPECT_NE(m.find(path), std::string::npos) << m;
-    EXPECT_NE(m.find(what), std::string::npos) << m;
-  }
-}
 
 TEST_F(DatabaseFiles, BadFilesAreRejected) {
   WriteMapDatabase(D("map.mgpsdb"), SmallDatabase("float32"));
@@ -352,22 +420,20 @@ TEST_F(DatabaseFiles, HostileValuesBehindAValidChecksumAreRefused) {
       {"quantization offset NaN", "uint8", [&](MapDatabase* db) { db->quant_offset[2] = nan; }, "quantization offset"},
       {"quantization step inf", "uint8", [&](MapDatabase* db) { db->quant_step[0] = inf; }, "quantization step"},
       {"quantization step 0", "uint8", [&](MapDatabase* db) { db->quant_step[1] = 0; }, "quantization step"},
-      {"feature x NaN", "float32", [&](MapDatabase* db) { db->features[3].x = nan; }, "feature 3"},
-      {"feature y 1e8", "float32", [&](MapDatabase* db) { db->features[4].y = 1e8f; }, "feature 4"},
-      {"feature angle inf", "float32", [&](MapDatabase* db) { db->features[0].angle = inf; }, "feature 0"},
-      {"feature scale 0", "float32", [&](MapDatabase* db) { db->features[7].scale = 0; }, "feature 7 has scale"},
-      {"feature scale NaN", "float32", [&](MapDatabase* db) { db->features[7].scale = nan; }, "feature 7 has scale"},
-      {"feature image index", "float32", [&](MapDatabase* db) { db->features[1].image = 3; }, "refers to image 3"},
+      {"pose step NaN", "float32", [&](MapDatabase* db) { db->pose_codes.step_px = nan; }, "pose quantization"},
+      {"pose step 0", "uint8", [&](MapDatabase* db) { db->pose_codes.step_px = 0; }, "pose quantization"},
+      {"pose origin 1e8", "float32", [&](MapDatabase* db) { db->pose_codes.origin_y = 1e8; }, "pose quantization"},
+      {"pose origin inf", "float32", [&](MapDatabase* db) { db->pose_codes.origin_x = inf; }, "pose quantization"},
+      {"log scale step inf", "float32", [&](MapDatabase* db) { db->pose_codes.log_scale_step = inf; },
+       "pose quantization"},
+      {"log scale origin -30", "float32",
+       [&](MapDatabase* db) { db->pose_codes.log_scale_origin = -30; }, "pose quantization"},
       {"image x inf", "float32", [&](MapDatabase* db) { db->images[1].map_from_frame.t.x() = inf; }, "image 1"},
       {"image y 1e8", "float32", [&](MapDatabase* db) { db->images[2].map_from_frame.t.y() = -1e8; }, "image 2"},
       {"image theta NaN", "float32", [&](MapDatabase* db) { db->images[0].map_from_frame.theta = nan; }, "image 0"},
       {"image scale 0", "float32", [&](MapDatabase* db) { db->images[0].map_from_frame.scale = 0; }, "scale"},
       {"group cut NaN", "float32", [&](MapDatabase* db) { db->group_cuts[1] = nan; }, "scale groups"},
       {"group cuts decreasing", "float32", [&](MapDatabase* db) { std::swap(db->group_cuts[0], db->group_cuts[2]); },
-       "scale groups"},
-      {"group_begin not monotone", "float32",
-       [&](MapDatabase* db) { std::swap(db->group_begin[1], db->group_begin[3]); }, "scale groups"},
-      {"group_begin short of the features", "float32", [&](MapDatabase* db) { db->group_begin.back() -= 1; },
        "scale groups"},
       {"mm_per_px inf", "float32", [&](MapDatabase* db) { db->mm_per_px = inf; }, "mm_per_px"},
       {"geo anchor NaN", "float32", [&](MapDatabase* db) { db->geo_anchor->latitude_deg = nan; }, "geo anchor"},
@@ -384,6 +450,26 @@ TEST_F(DatabaseFiles, HostileValuesBehindAValidChecksumAreRefused) {
     const std::string path = D("hostile.mgpsdb");
     WriteMapDatabase(path, db);
     ExpectRejected([&] { ReadMapDatabase(path); }, path, c.message);
+  }
+  // Group offsets the writer cannot hold (it counts each image's features per group): patched
+  // into a good file's bytes.
+  WriteMapDatabase(D("good.mgpsdb"), good[0]);
+  const std::string payload = ReadBinaryFile(D("good.mgpsdb"), "MGPSMPDB", 5, 5);
+  const size_t groups_at = PoseBlock(payload, good[0]) - [&] {
+    size_t images = 0;
+    for (const DatabaseImage& im : good[0].images) images += 4 + im.path.size() + 32;
+    return images + good[0].group_begin.size() * 4;
+  }();
+  std::vector<uint32_t> begin(good[0].group_begin.size());
+  std::memcpy(begin.data(), payload.data() + groups_at, begin.size() * 4);
+  ASSERT_EQ(begin, good[0].group_begin);
+  for (int spoil = 0; spoil < 2; ++spoil) {
+    std::vector<uint32_t> b = begin;
+    spoil == 0 ? std::swap(b[1], b[3]) : (void)(b.back() -= 1);  // not monotone; short of the features
+    std::string bad = payload;
+    std::memcpy(&bad[groups_at], b.data(), b.size() * 4);
+    WriteBinaryFile(D("groups.mgpsdb"), "MGPSMPDB", 5, bad);
+    ExpectRejected([&] { ReadMapDatabase(D("groups.mgpsdb")); }, D("groups.mgpsdb"), "scale groups");
   }
   // The unspoilt ones still load (the cases above fail for their value, not the set-up).
   for (const MapDatabase& db : good) {
