@@ -1,6 +1,7 @@
 add_library(mgps_core
   binary_io.cc
   csv.cc
+  deblur.cc
   camera.cc
   error.cc
   features.cc

@@ -203,6 +203,9 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
   p.Add("min-own-distinctness", &l.min_own_distinctness, "verdict: own inliers / a supported competitor's own inliers at least");
   p.Add("max-log10-split", &l.max_log10_split, "verdict: log10 chance of so lopsided a split on a repeated ground");
   p.Add("max-log10-nfa", &l.max_log10_nfa, "verdict: log10 expected chance hypotheses at most");
+  p.Add("deblur-px", &l.deblur_px, "a frame that fails is deconvolved for a motion blur this long (px) and located again (0 = off)");
+  p.Add("deblur-directions", &l.deblur_directions, "blur directions tried in turn, evenly over 180 deg");
+  p.Add("deblur-nsr", &l.deblur_nsr, "Wiener noise-to-signal ratio of the deconvolution");
   p.Add("seed", &l.seed, "RANSAC seed");
   AddSiftFlags(&p, &l.sift);
   if (track) {

@@ -14,6 +14,7 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "core/deblur.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/rigid_fit.h"
@@ -90,6 +91,9 @@ bool LocateOptions::Check() const {
   if (!(min_distinctness >= 1)) return fail("min_distinctness must be >= 1");
   if (!(min_own_distinctness >= 1)) return fail("min_own_distinctness must be >= 1");
   if (!(max_log10_split <= 0)) return fail("max_log10_split must be <= 0");
+  if (!(deblur_px >= 0 && deblur_px <= 100)) return fail("deblur_px must be in [0, 100] (0 = off)");
+  if (deblur_directions < 0 || deblur_directions > 36) return fail("deblur_directions must be in [0, 36]");
+  if (!(deblur_nsr > 0 && deblur_nsr < 10)) return fail("deblur_nsr must be in (0, 10)");
   return sift.Check();
 }
 
@@ -183,12 +187,47 @@ LocateResult Localizer::LocateImage(const std::string& path, const CameraModel* 
 }
 
 LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* camera, VoteMap* votes) const {
+  auto once = [&](const cv::Mat& gray) {
+    const auto t0 = Clock::now();
+    const FeatureSet f = QueryFeatures(gray, options_.sift, camera);
+    const double t_features = Since(t0);
+    LocateResult r = Locate(f, votes, image.size());
+    r.timings.features = t_features;
+    r.timings.total += t_features;
+    return r;
+  };
+  LocateResult r = once(image);
+  const int retries = options_.deblur_px > 0 ? options_.deblur_directions : 0;
+  if (r.localized || retries == 0) return r;
+  // A frame that fails may be motion-blurred: deconvolve it along each direction in turn,
+  // the weakest-gradient direction first, and judge each attempt with the chance of all.
   const auto t0 = Clock::now();
-  const FeatureSet f = QueryFeatures(image, options_.sift, camera);
-  const double t_features = Since(t0);
-  LocateResult r = Locate(f, votes, image.size());
-  r.timings.features = t_features;
-  r.timings.total += t_features;
+  const double first = WeakestGradientDirection(image);
+  LocateTimings spent = r.timings;
+  spent.features += Since(t0);
+  spent.total += Since(t0);
+  auto add = [](LocateTimings* a, const LocateTimings& b) {
+    a->features += b.features, a->projection += b.projection, a->search += b.search;
+    a->voting += b.voting, a->ransac += b.ransac, a->total += b.total;
+  };
+  const double log10_attempts = std::log10(1.0 + retries);
+  for (int k = 0; k < retries; ++k) {
+    const double angle = std::fmod(first + k * M_PI / retries, M_PI);
+    const auto t1 = Clock::now();
+    const cv::Mat sharp = RemoveLineBlur(image, Eigen::Vector2d(std::cos(angle), std::sin(angle)), options_.deblur_px,
+                                         options_.deblur_nsr);
+    const double t_deblur = Since(t1);
+    LocateResult retry = once(sharp);
+    retry.timings.features += t_deblur;
+    retry.timings.total += t_deblur;
+    add(&spent, retry.timings);
+    if (retry.localized && retry.log10_nfa + log10_attempts <= options_.max_log10_nfa) {
+      retry.deblur_deg = angle * 180.0 / M_PI;
+      retry.timings = spent;
+      return retry;
+    }
+  }
+  r.timings = spent;
   return r;
 }
 

@@ -100,6 +100,17 @@ struct LocateOptions {
   double max_log10_split = -2.0;
   // Verdict: log10 of the expected number of chance hypotheses this good at most this.
   double max_log10_nfa = -6.0;
+  // Blurred frames: a frame that is not localized is deconvolved (core/deblur.h) for a motion
+  // blur of deblur_px px along each of deblur_directions directions in turn (spaced evenly over
+  // 180 deg from the direction of its weakest gradients), and located again until one
+  // localizes; each retry's chance count includes all the attempts (log10 NFA + log10 of the
+  // attempts). The length need not be right: 8 px recovers as many frames of a hard day with
+  // 3-11 px of blur as the true length and direction of each frame (docs/evaluation.md).
+  // 0 = off. Costs time only on frames that fail.
+  double deblur_px = 8.0;
+  int deblur_directions = 4;
+  // Wiener noise-to-signal ratio of the deconvolution.
+  double deblur_nsr = 0.05;
   // Seed of RANSAC (deterministic results).
   uint64_t seed = 7;
   // SIFT of the query (must match the database's settings).
@@ -135,6 +146,9 @@ struct LocateResult {
   double scale = 1.0;
   // The perspective refit explained the matches better than the similarity.
   bool perspective = false;
+  // The direction of the motion blur removed before the pose was found (degrees in [0, 180),
+  // image x right, y down); negative when the frame was used as it is.
+  double deblur_deg = -1;
   double rms_px = 0;
   double log10_nfa = 0;
   // In [0, 1]: (1 - min(1, NFA)) * (1 - second_inliers / inliers).
@@ -226,8 +240,8 @@ class Localizer {
   std::string QueryImageProblem(int width, int height, const CameraModel* camera) const;
   // The query image as LocateImage reads it, with the same checks and errors.
   cv::Mat ReadQueryImage(const std::string& path, const CameraModel* camera) const;
-  // The same for an image in memory (8- or 16-bit gray); timings.features is SIFT and
-  // undistortion only.
+  // The same for an image in memory (8- or 16-bit gray), with the blurred-frame retries of
+  // deblur_px; timings.features is SIFT, undistortion and deconvolution only.
   LocateResult LocateFrame(const cv::Mat& gray, const CameraModel* camera, VoteMap* votes = nullptr) const;
 
   // The steps of Locate, each usable alone (see the file comment).

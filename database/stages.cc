@@ -424,7 +424,7 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
                                                           db.geo_anchor->height_m);
   std::ostringstream csv;
   csv << "image,localized,x_px,y_px,theta,scale,x_mm,y_mm,lat,lon,heading_deg,features,matches,peak_votes,"
-         "second_peak_votes,inliers,second_inliers,rms_px,confidence,log10_nfa,reason,t_features_ms,"
+         "second_peak_votes,inliers,second_inliers,rms_px,confidence,log10_nfa,reason,deblur_deg,t_features_ms,"
          "t_projection_ms,t_search_ms,t_voting_ms,t_ransac_ms,t_total_ms";
   if (summary.has_truth) csv << ",err_px,err_deg,correct";
   if (o.track) csv << ",mode";
@@ -457,7 +457,8 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
     }
     csv << "," << r.features << "," << r.matches << "," << r.peak_votes << "," << r.second_peak_votes << ","
         << r.inliers << "," << r.second_inliers << "," << FormatFixed(r.rms_px, 3) << "," << FormatFixed(r.confidence, 4) << ","
-        << FormatFixed(r.log10_nfa, 1) << "," << CsvField(r.reason);
+        << FormatFixed(r.log10_nfa, 1) << "," << CsvField(r.reason) << ","
+        << (r.localized && r.deblur_deg >= 0 ? FormatFixed(r.deblur_deg, 1) : "");
     const LocateTimings& t = r.timings;
     for (double s : {t.features, t.projection, t.search, t.voting, t.ransac, t.total}) csv << "," << FormatFixed(s * 1e3, 2);
     summary.mean.features += t.features;

@@ -127,5 +127,47 @@ TEST_F(HardQuery, RigidModelDoesNotCoverScale) {
   EXPECT_TRUE(!r.localized || error_px > 0.3) << error_px;
 }
 
+// A frame with 24 px of motion blur (more than this small map's features survive): the frame
+// as it is does not localize; the deblurring retry for that length does (within 1 px) and
+// says which direction it removed. A frame that localizes as it is gets no retry.
+TEST_F(HardQuery, MotionBlurredFrameLocalizes) {
+  SynthOptions o = MapOptions();
+  o.session = "test";
+  o.test.wear = false;
+  o.test.occluded_fraction = 0;
+  const CameraModel camera = SynthCamera(o);
+  const SynthGround ground(o, true);
+  PlannedFrame f;
+  f.map_from_frame = Sim2(1.0, 2.2, Eigen::Vector2d::Zero());
+  f.map_from_frame.t = Eigen::Vector2d(115, 98) / o.mm_per_px - f.map_from_frame * Eigen::Vector2d(camera.cx, camera.cy);
+  f.has_hard_day = true;
+  f.hard.motion_blur_px = 24;
+  f.motion_in_map = Eigen::Vector2d(0.6, 0.8);
+  const std::string path = D("query_blur.png");
+  WriteImage(path, RenderFrame(ground, camera, o, true, f, 23));
+  LocateOptions plain;
+  plain.deblur_px = 0;
+  const LocateResult without = Localizer(*db_, plain).LocateImage(path, &camera);
+  LocateOptions retry;
+  retry.deblur_px = 24;
+  const LocateResult with = Localizer(*db_, retry).LocateImage(path, &camera);
+  std::cout << "24 px motion blur: as it is " << (without.localized ? "localized" : without.reason) << " ("
+            << without.inliers << " inliers); with retries " << (with.localized ? "localized" : with.reason) << " ("
+            << with.inliers << " inliers, deblurred along " << with.deblur_deg << " deg)\n";
+  ASSERT_TRUE(with.localized) << with.reason;
+  double error_px = 0, error_rad = 0;
+  PoseError(with.map_from_frame, f.map_from_frame, o.width, o.height, &error_px, &error_rad);
+  EXPECT_LT(error_px, 1.0);
+  EXPECT_FALSE(without.localized);
+  EXPECT_GE(with.deblur_deg, 0);
+  EXPECT_LT(with.deblur_deg, 180);
+  // The same frame, sharp: localized as it is, no retry.
+  f.hard.motion_blur_px = 0;
+  WriteImage(path, RenderFrame(ground, camera, o, true, f, 23));
+  const LocateResult sharp = Localizer(*db_, retry).LocateImage(path, &camera);
+  ASSERT_TRUE(sharp.localized) << sharp.reason;
+  EXPECT_LT(sharp.deblur_deg, 0);
+}
+
 }  // namespace
 }  // namespace mgps
