@@ -46,7 +46,7 @@
 #include "database/stages.h"
 #include "datasets/capture.h"
 #include "datasets/feature_stage.h"
-#include "datasets/synth.h"
+#include "simulation/synth.h"
 
 namespace mgps {
 namespace {

@@ -10,6 +10,7 @@
 #include "datasets/datasets_commands.h"
 #include "eval/eval_commands.h"
 #include "mapping/mapping_commands.h"
+#include "simulation/simulation_commands.h"
 #include "stitching/stitching_commands.h"
 
 namespace {

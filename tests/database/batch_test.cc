@@ -19,7 +19,7 @@
 #include "database/stages.h"
 #include "datasets/feature_stage.h"
 #include "datasets/pose_table.h"
-#include "datasets/synth.h"
+#include "simulation/synth.h"
 #include "tests/database/small_map.h"
 #include "tests/test_util.h"
 

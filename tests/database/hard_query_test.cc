@@ -12,7 +12,7 @@
 #include "core/image_io.h"
 #include "database/stages.h"
 #include "datasets/feature_stage.h"
-#include "datasets/synth.h"
+#include "simulation/synth.h"
 
 namespace mgps {
 namespace {

@@ -6,7 +6,7 @@
 
 #include "database/stages.h"
 #include "datasets/feature_stage.h"
-#include "datasets/synth.h"
+#include "simulation/synth.h"
 
 namespace mgps {
 namespace testing {

@@ -16,7 +16,7 @@
 #include "database/stages.h"
 #include "database/tracker.h"
 #include "datasets/feature_stage.h"
-#include "datasets/synth.h"
+#include "simulation/synth.h"
 #include "tests/database/small_map.h"
 
 namespace mgps {

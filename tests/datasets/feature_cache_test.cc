@@ -12,7 +12,7 @@
 #include "core/error.h"
 #include "core/folder_lock.h"
 #include "datasets/feature_stage.h"
-#include "datasets/synth.h"
+#include "simulation/synth.h"
 #include "tests/test_util.h"
 
 namespace mgps {

@@ -9,7 +9,7 @@
 
 #include "datasets/feature_stage.h"
 #include "datasets/microgps.h"
-#include "datasets/synth.h"
+#include "simulation/synth.h"
 #include "core/binary_io.h"
 #include "core/csv.h"
 #include "core/error.h"

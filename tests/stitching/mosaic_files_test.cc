@@ -10,7 +10,7 @@
 #include "core/binary_io.h"
 #include "core/error.h"
 #include "datasets/pose_table.h"
-#include "datasets/synth.h"
+#include "simulation/synth.h"
 #include "stitching/link.h"
 #include "stitching/mosaic.h"
 

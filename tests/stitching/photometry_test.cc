@@ -7,7 +7,7 @@
 
 #include <gtest/gtest.h>
 
-#include "datasets/synth.h"
+#include "simulation/synth.h"
 #include "stitching/mosaic.h"
 #include "stitching/photometry.h"
 

@@ -21,7 +21,7 @@
 #include "core/error.h"
 #include "core/image_io.h"
 #include "datasets/feature_stage.h"
-#include "datasets/synth.h"
+#include "simulation/synth.h"
 #include "mapping/loop_closure.h"
 #include "mapping/match_stage.h"
 #include "stitching/ate.h"

@@ -13,7 +13,7 @@
 #include "core/matching.h"
 #include "datasets/capture.h"
 #include "datasets/feature_stage.h"
-#include "datasets/synth.h"
+#include "simulation/synth.h"
 
 namespace mgps {
 namespace {

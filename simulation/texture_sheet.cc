@@ -1,4 +1,4 @@
-#include "datasets/texture_sheet.h"
+#include "simulation/texture_sheet.h"
 
 #include <cmath>
 #include <cstdio>

@@ -7,7 +7,7 @@
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "datasets/texture.h"
+#include "simulation/texture.h"
 
 namespace mgps {
 namespace {

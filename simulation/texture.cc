@@ -3,14 +3,14 @@
 // Conventions shared by the families: coordinates in mm; every random attribute comes from a
 // CellRng seeded by the hash of the integer cell that owns the object; edges are smoothstep ramps
 // about kEdgeBlurMm wide (one sample footprint); no noise lattice is finer than 0.16 mm.
-#include "datasets/texture.h"
+#include "simulation/texture.h"
 
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
 #include <string>
 
-#include "datasets/noise.h"
+#include "simulation/noise.h"
 
 namespace mgps {
 namespace {

@@ -9,8 +9,8 @@
 #include <iostream>
 #include <stdexcept>
 
-#include "datasets/noise.h"
-#include "datasets/texture.h"
+#include "simulation/noise.h"
+#include "simulation/texture.h"
 
 namespace mgps {
 namespace {

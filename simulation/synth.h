@@ -21,7 +21,7 @@
 #include "core/progress.h"
 #include "core/rigid2.h"
 #include "datasets/capture.h"
-#include "datasets/texture.h"
+#include "simulation/texture.h"
 
 namespace mgps {
 

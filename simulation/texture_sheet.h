@@ -5,7 +5,7 @@
 
 #include <opencv2/core.hpp>
 
-#include "datasets/texture.h"
+#include "simulation/texture.h"
 
 namespace mgps {
 

@@ -1,5 +1,5 @@
-// Tests of the procedural ground textures (datasets/texture.h) and their rasteriser
-// (datasets/texture_sheet.h): determinism, range, names, photo and worn textures, and the
+// Tests of the procedural ground textures (simulation/texture.h) and their rasteriser
+// (simulation/texture_sheet.h): determinism, range, names, photo and worn textures, and the
 // properties the localizer relies on, measured the way it sees the ground: SIFT (OpenCV
 // defaults) on a 640 x 512 frame at 0.32 mm/px (the 1280 x 1024, 0.16 mm/px camera frame
 // downscaled by 0.5), rendered with 2 x 2 supersampling.
@@ -19,8 +19,8 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "datasets/texture.h"
-#include "datasets/texture_sheet.h"
+#include "simulation/texture.h"
+#include "simulation/texture_sheet.h"
 
 namespace mgps {
 namespace {
@@ -222,7 +222,7 @@ TEST_P(FamilyTest, YieldsSiftFeaturesInTheFamilysRange) {
   const cv::Mat frame =
       RenderTexturePatch(*texture, 500.0, 300.0, kFrameWidth, kFrameHeight, kMmPerPx, kSupersample);
   const size_t count = DetectSift(frame).keypoints.size();
-  // The bands of the brief (datasets/texture.h families): the hard cases have clearly fewer.
+  // The bands of the brief (simulation/texture.h families): the hard cases have clearly fewer.
   size_t lo = 150;
   size_t hi = 5000;
   switch (GetParam()) {

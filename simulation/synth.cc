@@ -1,4 +1,4 @@
-#include "datasets/synth.h"
+#include "simulation/synth.h"
 
 #include <algorithm>
 #include <cmath>
@@ -16,7 +16,7 @@
 #include "core/image_io.h"
 #include "core/log.h"
 #include "core/parallel.h"
-#include "datasets/noise.h"
+#include "simulation/noise.h"
 
 namespace mgps {
 namespace fs = std::filesystem;
