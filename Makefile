@@ -4,7 +4,8 @@ BUILD ?= build
 JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 MGPS := $(abspath $(BUILD))/mgps
 
-.PHONY: all deps configure build test test-asan demo clean help paper-table1 paper-table2 robustness robustness-hard
+.PHONY: all deps configure build test test-asan demo clean help paper-table1 paper-table2 robustness robustness-hard \
+        simulate-path simulate-path-hard
 
 all: build
 
@@ -14,6 +15,7 @@ help:
 	@echo "make test-asan - the hostile-input tests under AddressSanitizer + UBSan, in $(ASAN_BUILD)/"
 	@echo "make build  - configure and build into $(BUILD)/"
 	@echo "make paper-table1 | paper-table2 | robustness | robustness-hard - the paper's experiments (docs/evaluation.md)"
+	@echo "make simulate-path | simulate-path-hard - the path-following robot on mgps fixes (docs/tracking.md)"
 
 deps:
 	bash scripts/install-deps.sh
@@ -51,7 +53,7 @@ demo: build
 	$(MAKE) -f scripts/pipeline.mk MGPS=$(MGPS) all
 
 # The paper's experiments (docs/evaluation.md); pass AREA=, TEST_FRAMES=, POSES=truth to scale.
-paper-table1 paper-table2 robustness robustness-hard: build
+paper-table1 paper-table2 robustness robustness-hard simulate-path simulate-path-hard: build
 	$(MAKE) -f scripts/experiments.mk MGPS=$(MGPS) $@
 
 clean:

@@ -30,11 +30,13 @@ T1 := $(EXP)/table1
 T2 := $(EXP)/table2
 RB := $(EXP)/robustness
 
-.PHONY: paper-table1 paper-table2 robustness robustness-hard
+.PHONY: paper-table1 paper-table2 robustness robustness-hard simulate-path simulate-path-hard
 paper-table1: $(T1)/summary.md
 paper-table2: $(T2)/summary.md
 robustness: $(RB)/occlusion/summary.md $(RB)/blur/summary.md
 robustness-hard: $(EXP)/robustness-hard/summary.md
+simulate-path: $(EXP)/simulate-path/summary.json
+simulate-path-hard: $(EXP)/simulate-path-hard/summary.json
 
 # Table 1: every texture, a database and a test session on another day, 8 and 16 dims.
 $(T1)/%/run-8/eval/eval.json:
@@ -131,3 +133,16 @@ HARD_EVALS := $(foreach s,$(HARD_SETS),$(HD)/$(s)/run-8/eval/eval.json $(HD)/$(s
 $(HD)/summary.md: $(HARD_EVALS)
 	$(MGPS) report --summary $(call commas,$^) --out $(HD) \
 	  --title "mgps on a hard day: success per texture, and per condition"
+
+# The robot that follows a path on mgps fixes (docs/tracking.md, "Following a path"): mgps
+# simulate-path's defaults, a 20 m figure-eight (radius 300 mm) over 1.37 x 0.77 m of asphalt mapped
+# from the truth, 640x480 frames at 0.16 mm per pixel at 10 Hz, 500 mm/s, wheel odometry 2 % and
+# 1.5 % off per wheel with a 0.002 rad/m heading bias; the same robot on odometry alone beside it.
+# simulate-path-hard: the robot's frames on a hard day, on the same map (--map).
+#   make -f scripts/experiments.mk MGPS=build/mgps simulate-path      (or: make simulate-path)
+SIM_FLAGS ?=
+$(EXP)/simulate-path/summary.json:
+	$(MGPS) simulate-path --out $(EXP)/simulate-path --threads $(THREADS) $(SIM_FLAGS)
+$(EXP)/simulate-path-hard/summary.json: $(EXP)/simulate-path/summary.json
+	$(MGPS) simulate-path --out $(EXP)/simulate-path-hard --map $(EXP)/simulate-path/map --hard-day \
+	  --threads $(THREADS) $(SIM_FLAGS)

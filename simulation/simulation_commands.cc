@@ -2,6 +2,7 @@
 
 #include <cstdio>
 #include <filesystem>
+#include <memory>
 #include <sstream>
 
 #include "core/binary_io.h"
@@ -11,6 +12,7 @@
 #include "core/options.h"
 #include "core/progress.h"
 #include "datasets/capture.h"
+#include "simulation/path_sim.h"
 #include "simulation/synth.h"
 #include "simulation/texture.h"
 #include "simulation/texture_sheet.h"
@@ -215,6 +217,93 @@ int TexturesCommand(int argc, const char* const* argv) {
   if (tile < 16) throw UsageError("--tile must be >= 16");
   WriteImage(out, RenderContactSheet(seed, tile, mm_per_px));
   LogSummary("textures: wrote " + out);
+  return 0;
+}
+
+int SimulatePathCommand(int argc, const char* const* argv) {
+  PathSimOptions o;
+  bool hard_day = false;
+  ArgParser p("mgps simulate-path --out DIR [--path figure-eight|lawn-mower|WAYPOINTS.csv] [options]",
+              "Simulates a differential-drive robot that follows a path on mgps fixes (docs/tracking.md).\n"
+              "It builds a map of a synthetic ground around the path (a database sweep, its features and\n"
+              "a database from the truth poses, in DIR/map; reused when built with the same ground), then\n"
+              "drives the path twice with the same wheel slip and encoder noise: once steering by pure\n"
+              "pursuit on the fused estimate (each camera frame is rendered from the ground on another\n"
+              "day, optionally a hard day, and tracked with the odometry's motion as the prediction; a fix\n"
+              "replaces the estimate, the odometry dead-reckons between fixes and while lost), and once on\n"
+              "the wheel odometry alone. Writes DIR/truth.csv, fused.csv (per step: time, pose, frame,\n"
+              "mode), odometry.csv (the odometry-only run: dead reckoning and truth), cross_track.csv (the\n"
+              "true robot's cross-track error over time, both runs), summary.json, summary.txt and\n"
+              "paths.png (the paths over the ground and the error over time). Ground mm: x right, y down.\n"
+              "--path takes figure-eight or lawn-mower (generated, --length-m long) or a CSV with columns\n"
+              "x_mm,y_mm, waypoints at least half a frame diagonal plus --margin-mm from 0,0.");
+  p.AddRequired("out", &o.out, "output folder");
+  p.Add("path", &o.path, "figure-eight, lawn-mower, or a waypoint CSV (columns x_mm,y_mm)");
+  p.Add("length-m", &o.length_m, "length of a generated path, m");
+  p.Add("radius-mm", &o.figure_eight_radius_mm, "figure-eight: radius of its two circles, mm");
+  p.Add("row-length-mm", &o.row_length_mm, "lawn-mower: row length, mm");
+  p.Add("row-spacing-mm", &o.row_spacing_mm, "lawn-mower: distance between rows (half-circle turns), mm");
+  p.Add("margin-mm", &o.margin_mm, "mapped ground beyond half a frame diagonal around the path, mm");
+  p.Add("texture", &o.ground.texture, "texture family of the ground");
+  p.Add("photo", &o.ground.photo, "use this photograph as the ground instead of a texture");
+  p.Add("photo-mm-per-px", &o.ground.photo_mm_per_px, "ground mm per photo pixel");
+  p.Add("seed", &o.ground.seed, "seed of the ground (as mgps synth)");
+  p.Add("width", &o.ground.width, "camera frame width, px");
+  p.Add("height", &o.ground.height, "camera frame height, px");
+  p.Add("mm-per-px", &o.ground.mm_per_px, "ground mm per pixel at the nominal height");
+  p.Add("supersample", &o.ground.supersample, "anti-aliasing samples per pixel side when rendering");
+  p.Add("hard-day", &hard_day, "the robot's frames on a hard day (every condition of mgps synth --hard-day)");
+  p.Add("hard-day-run-frames", &o.hard_day_run_frames, "hard day: the camera height changes every N frames");
+  p.Add("camera-rate-hz", &o.camera_rate_hz, "camera frames per second");
+  p.Add("control-steps", &o.control_steps_per_frame, "odometry and steering steps per camera frame");
+  p.Add("speed-mm-s", &o.pursuit.speed_mm_s, "forward speed, mm/s");
+  p.Add("lookahead-mm", &o.pursuit.lookahead_mm, "pure pursuit look-ahead along the path, mm");
+  p.Add("max-turn-rate", &o.pursuit.max_turn_rate, "largest turn rate, rad/s");
+  p.Add("wheel-base-mm", &o.drive.wheel_base_mm, "distance between the wheels, mm");
+  p.Add("slip-noise", &o.drive.slip_noise, "true wheel slip per step, relative std (unseen by the encoders)");
+  p.Add("left-scale-error", &o.odometry.left_scale_error, "left encoder reads (1 + this) x its travel (0.02 = 2 %)");
+  p.Add("right-scale-error", &o.odometry.right_scale_error, "right encoder reads (1 + this) x its travel");
+  p.Add("heading-bias", &o.odometry.heading_bias_rad_per_m, "odometry heading bias, rad per metre driven");
+  p.Add("encoder-noise", &o.odometry.noise, "encoder noise per step, relative std");
+  p.Add("noise-seed", &o.seed, "seed of the slip, encoder noise and camera noise");
+  p.Add("search-radius-px", &o.tracking.search_radius_px, "tracking: map features searched near the prediction, px (0 = auto)");
+  p.Add("gate-px", &o.tracking.gate_px, "tracking: largest distance of a tracked pose from the prediction, px (0 = auto)");
+  p.Add("max-coast-frames", &o.tracking.max_coast_frames, "tracking: lost frames still predicted before going global");
+  p.Add("global-fallback", &o.tracking.global_fallback, "tracking: localize globally when tracking fails");
+  p.Add("map", &o.map_dir, "folder of the map (empty = DIR/map); runs on one ground can share it");
+  p.Add("reuse-map", &o.reuse_map, "reuse the map when its map.txt matches the ground and camera (else rebuild)");
+  p.Add("plot-mm-per-px", &o.plot_mm_per_px, "ground mm per pixel of paths.png");
+  p.Add("threads", &o.threads, "threads for the map and the rendering (0 = all)");
+  if (!p.Parse(argc, argv)) return 0;
+  if (hard_day) o.ground.test.hard.EnableAll();
+  if (!o.Check()) throw UsageError("simulate-path: invalid options (see message above)");
+  LogHeading("simulate-path " + o.path + " over " + (o.ground.photo.empty() ? o.ground.texture : "photo " + o.ground.photo) +
+             (hard_day ? " (hard day)" : ""));
+  std::unique_ptr<Progress> map_progress, feature_progress, db_progress, repeat_progress, drive_progress;
+  PathSimProgress progress;
+  auto callback = [](std::unique_ptr<Progress>* holder, const char* label) {
+    return [holder, label](size_t done, size_t total) {
+      if (!*holder) *holder = std::make_unique<Progress>(label, total);
+      (*holder)->Callback()(done, total);
+      if (done == total) (*holder)->Finish();
+    };
+  };
+  progress.map_frames = callback(&map_progress, "map frames");
+  progress.features = callback(&feature_progress, "map features");
+  progress.database = callback(&db_progress, "database images");
+  progress.repeats = callback(&repeat_progress, "repeat check");
+  progress.drive = callback(&drive_progress, "control steps");
+  const PathSimSummary s = RunPathSimStage(o, progress);
+  for (auto* holder : {&map_progress, &feature_progress, &db_progress, &repeat_progress, &drive_progress})
+    if (*holder) (*holder)->Finish();
+  LogInfo("map: " + std::to_string(s.map_frames) + " frames over " + FormatFixed(s.area_width_mm / 1000, 2) + " x " +
+          FormatFixed(s.area_height_mm / 1000, 2) + " m, " + (s.map_reused ? "reused" : "built") + " in " +
+          FormatDuration(s.map_seconds) + "; both runs in " + FormatDuration(s.drive_seconds));
+  LogSummary("simulate-path: " + FormatFixed(s.path_length_mm / 1000, 2) + " m, " + std::to_string(s.frames) +
+             " frames (" + std::to_string(s.tracked) + " tracked, " + std::to_string(s.global) + " global, " +
+             std::to_string(s.lost) + " lost); cross-track RMS " + FormatFixed(s.fused.rms_mm, 2) + " mm (max " +
+             FormatFixed(s.fused.max_mm, 2) + ") on fixes vs " + FormatFixed(s.odometry_only.rms_mm, 1) +
+             " mm (max " + FormatFixed(s.odometry_only.max_mm, 1) + ") on odometry alone -> " + o.out);
   return 0;
 }
 

@@ -7,5 +7,6 @@ namespace mgps {
 
 int SynthCommand(int argc, const char* const* argv);
 int TexturesCommand(int argc, const char* const* argv);
+int SimulatePathCommand(int argc, const char* const* argv);
 
 }  // namespace mgps

@@ -431,10 +431,10 @@ void SetScaleAboutCentre(const SynthOptions& options, double scale, PlannedFrame
   f->map_from_frame.t = centre_map - f->map_from_frame * centre_px;
 }
 
-// The hard-day draws of every test frame (HardDayOptions). Each condition has its own stream,
-// keyed by the frame (or run) index.
-void PlanHardDay(const SynthOptions& options, const std::vector<int>& run_of_frame,
-                 std::vector<PlannedFrame>* frames) {
+}  // namespace
+
+void DrawHardDay(const SynthOptions& options, int64_t k, int run, PlannedFrame* frame) {
+  PlannedFrame& f = *frame;
   const HardDayOptions& o = options.test.hard;
   const uint64_t seed = options.seed;
   auto stream = [&](uint64_t layer, int64_t i) { return CellRng(HashCell(i, SubSeed(seed, layer))); };
@@ -446,79 +446,84 @@ void PlanHardDay(const SynthOptions& options, const std::vector<int>& run_of_fra
   const double mount_angle = o.tilt_mount_deg * kRad * mount.Uniform();
   const double mount_dir = 2 * M_PI * mount.Uniform();
   const Eigen::Vector2d mount_tilt = mount_angle * Eigen::Vector2d(std::cos(mount_dir), std::sin(mount_dir));
-  for (size_t i = 0; i < frames->size(); ++i) {
-    PlannedFrame& f = (*frames)[i];
-    HardDayFrame& d = f.hard;
-    f.has_hard_day = true;
-    const int64_t k = static_cast<int64_t>(i);
-    if (o.run_height) {
-      CellRng r = stream(kRunHeightLayer, run_of_frame[i]);
-      const double run_scale = 1.0 + o.run_height_range * (2 * r.Uniform() - 1);
-      const double sigma = r.Uniform(o.frame_height_jitter_min, o.frame_height_jitter_max);
-      const double n = NormalFromHash(HashCell(k, SubSeed(seed, kFrameHeightLayer)));
-      SetScaleAboutCentre(options, run_scale * (1.0 + sigma * n), &f);
-    }
-    if (o.tilt) {
-      CellRng r = stream(kTiltRockLayer, k);
-      const double rock = o.tilt_rock_deg * kRad * std::sqrt(r.Uniform());
-      const double rock_dir = 2 * M_PI * r.Uniform();
-      const Eigen::Vector2d v = mount_tilt + rock * Eigen::Vector2d(std::cos(rock_dir), std::sin(rock_dir));
-      d.tilt = v.norm();
-      d.tilt_dir = d.tilt > 0 ? std::atan2(v.y(), v.x()) : 0.0;
-    }
-    if (o.cart_light) {
-      CellRng r = stream(kCartLightLayer, k);
-      d.light = r.Uniform(o.cart_light_min, o.cart_light_max);
-      const double off = o.cart_light_offset * half_diagonal * std::sqrt(r.Uniform());
-      const double dir = 2 * M_PI * r.Uniform();
-      d.light_centre_px = Eigen::Vector2d(0.5 * (w - 1) + off * std::cos(dir), 0.5 * (h - 1) + off * std::sin(dir));
-    }
-    if (o.sun) {
-      CellRng r = stream(kSunLayer, k);
-      d.sun = r.Uniform(o.sun_min, o.sun_max);
-      d.sun_dir = 2 * M_PI * r.Uniform();
-    }
-    if (o.shadows) {
-      CellRng r = stream(kShadowLayer, k);
-      if (r.Bernoulli(o.shadow_probability)) {
-        d.shadow = r.Uniform(o.shadow_min, o.shadow_max);
-        d.shadow_blob = r.Bernoulli(0.5);
-        // The edge crosses the middle part of the frame, so the shadow covers part of it.
-        d.shadow_point = Eigen::Vector2d(w * r.Uniform(0.25, 0.75), h * r.Uniform(0.25, 0.75));
-        d.shadow_angle = 2 * M_PI * r.Uniform();
-        d.shadow_radii = std::min(w, h) * Eigen::Vector2d(r.Uniform(0.2, 0.6), r.Uniform(0.15, 0.4));
-        d.shadow_edge_px = half_diagonal * r.Uniform(0.02, 0.12);
-      }
-    }
-    if (o.frame_gain) d.gain = stream(kGainLayer, k).Uniform(o.frame_gain_min, o.frame_gain_max);
-    if (o.frame_gamma) d.gamma = stream(kGammaLayer, k).Uniform(o.frame_gamma_min, o.frame_gamma_max);
-    if (o.frame_noise) d.noise_sigma = stream(kFrameNoiseLayer, k).Uniform(o.frame_noise_min, o.frame_noise_max);
-    if (o.frame_motion_blur) {
-      CellRng r = stream(kMotionBlurLayer, k);
-      if (r.Bernoulli(o.frame_motion_blur_probability))
-        d.motion_blur_px = r.Uniform(o.frame_motion_blur_min_px, o.frame_motion_blur_max_px);
-    }
-    if (o.frame_defocus) {
-      CellRng r = stream(kDefocusLayer, k);
-      if (r.Bernoulli(o.frame_defocus_probability))
-        d.defocus_px = r.Uniform(o.frame_defocus_min_px, o.frame_defocus_max_px);
-    }
-    if (o.jpeg) {
-      CellRng r = stream(kJpegLayer, k);
-      if (r.Bernoulli(o.jpeg_probability)) {
-        d.jpeg_quality = std::min(o.jpeg_quality_max,
-                                  o.jpeg_quality_min + static_cast<int>(r.Uniform() *
-                                                                        (o.jpeg_quality_max - o.jpeg_quality_min + 1)));
-      }
-    }
-    if (o.occluders) {
-      CellRng r = stream(kOccluderLayer, k);
-      if (r.Bernoulli(o.occluder_probability)) {
-        d.occluder_target = r.Uniform(o.occluder_min, o.occluder_max);
-        d.occluder_seed = r.NextU64();
-      }
+  HardDayFrame& d = f.hard;
+  f.has_hard_day = true;
+  if (o.run_height) {
+    CellRng r = stream(kRunHeightLayer, run);
+    const double run_scale = 1.0 + o.run_height_range * (2 * r.Uniform() - 1);
+    const double sigma = r.Uniform(o.frame_height_jitter_min, o.frame_height_jitter_max);
+    const double n = NormalFromHash(HashCell(k, SubSeed(seed, kFrameHeightLayer)));
+    SetScaleAboutCentre(options, run_scale * (1.0 + sigma * n), &f);
+  }
+  if (o.tilt) {
+    CellRng r = stream(kTiltRockLayer, k);
+    const double rock = o.tilt_rock_deg * kRad * std::sqrt(r.Uniform());
+    const double rock_dir = 2 * M_PI * r.Uniform();
+    const Eigen::Vector2d v = mount_tilt + rock * Eigen::Vector2d(std::cos(rock_dir), std::sin(rock_dir));
+    d.tilt = v.norm();
+    d.tilt_dir = d.tilt > 0 ? std::atan2(v.y(), v.x()) : 0.0;
+  }
+  if (o.cart_light) {
+    CellRng r = stream(kCartLightLayer, k);
+    d.light = r.Uniform(o.cart_light_min, o.cart_light_max);
+    const double off = o.cart_light_offset * half_diagonal * std::sqrt(r.Uniform());
+    const double dir = 2 * M_PI * r.Uniform();
+    d.light_centre_px = Eigen::Vector2d(0.5 * (w - 1) + off * std::cos(dir), 0.5 * (h - 1) + off * std::sin(dir));
+  }
+  if (o.sun) {
+    CellRng r = stream(kSunLayer, k);
+    d.sun = r.Uniform(o.sun_min, o.sun_max);
+    d.sun_dir = 2 * M_PI * r.Uniform();
+  }
+  if (o.shadows) {
+    CellRng r = stream(kShadowLayer, k);
+    if (r.Bernoulli(o.shadow_probability)) {
+      d.shadow = r.Uniform(o.shadow_min, o.shadow_max);
+      d.shadow_blob = r.Bernoulli(0.5);
+      // The edge crosses the middle part of the frame, so the shadow covers part of it.
+      d.shadow_point = Eigen::Vector2d(w * r.Uniform(0.25, 0.75), h * r.Uniform(0.25, 0.75));
+      d.shadow_angle = 2 * M_PI * r.Uniform();
+      d.shadow_radii = std::min(w, h) * Eigen::Vector2d(r.Uniform(0.2, 0.6), r.Uniform(0.15, 0.4));
+      d.shadow_edge_px = half_diagonal * r.Uniform(0.02, 0.12);
     }
   }
+  if (o.frame_gain) d.gain = stream(kGainLayer, k).Uniform(o.frame_gain_min, o.frame_gain_max);
+  if (o.frame_gamma) d.gamma = stream(kGammaLayer, k).Uniform(o.frame_gamma_min, o.frame_gamma_max);
+  if (o.frame_noise) d.noise_sigma = stream(kFrameNoiseLayer, k).Uniform(o.frame_noise_min, o.frame_noise_max);
+  if (o.frame_motion_blur) {
+    CellRng r = stream(kMotionBlurLayer, k);
+    if (r.Bernoulli(o.frame_motion_blur_probability))
+      d.motion_blur_px = r.Uniform(o.frame_motion_blur_min_px, o.frame_motion_blur_max_px);
+  }
+  if (o.frame_defocus) {
+    CellRng r = stream(kDefocusLayer, k);
+    if (r.Bernoulli(o.frame_defocus_probability))
+      d.defocus_px = r.Uniform(o.frame_defocus_min_px, o.frame_defocus_max_px);
+  }
+  if (o.jpeg) {
+    CellRng r = stream(kJpegLayer, k);
+    if (r.Bernoulli(o.jpeg_probability)) {
+      d.jpeg_quality = std::min(o.jpeg_quality_max,
+                                o.jpeg_quality_min + static_cast<int>(r.Uniform() *
+                                                                      (o.jpeg_quality_max - o.jpeg_quality_min + 1)));
+    }
+  }
+  if (o.occluders) {
+    CellRng r = stream(kOccluderLayer, k);
+    if (r.Bernoulli(o.occluder_probability)) {
+      d.occluder_target = r.Uniform(o.occluder_min, o.occluder_max);
+      d.occluder_seed = r.NextU64();
+    }
+  }
+}
+
+namespace {
+
+// The hard-day draws of every test frame (HardDayOptions), frame by frame (DrawHardDay).
+void PlanHardDay(const SynthOptions& options, const std::vector<int>& run_of_frame,
+                 std::vector<PlannedFrame>* frames) {
+  for (size_t i = 0; i < frames->size(); ++i)
+    DrawHardDay(options, static_cast<int64_t>(i), run_of_frame[i], &(*frames)[i]);
 }
 
 }  // namespace

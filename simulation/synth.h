@@ -317,6 +317,13 @@ class SynthGround {
 // The camera a synthetic capture records with (distortion from the effects options).
 CameraModel SynthCamera(const SynthOptions& options);
 
+// The hard-day conditions (options.test.hard) of test frame `index` of a session, in straight run
+// `run` of its path: sets frame->hard and has_hard_day and, with run_height, the camera height
+// (frame->map_from_frame's scale about the frame centre). Each condition is a pure function of
+// the seed and the frame (or run) index; PlanSession draws every test frame so, and a simulated
+// robot's frames (simulation/path_sim.h) the same way.
+void DrawHardDay(const SynthOptions& options, int64_t index, int run, PlannedFrame* frame);
+
 // The frames of a session (no rendering). Deterministic for the options.
 std::vector<PlannedFrame> PlanSession(const SynthOptions& options);
 

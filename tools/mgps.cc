@@ -44,6 +44,8 @@ const Stage kStages[] = {
     {"locate", "localize query frames in a .mgpsdb map with no initial guess", mgps::LocateCommand},
     {"track", "localize a sequence frame by frame near the previous poses (global when lost)",
      mgps::TrackCommand},
+    {"simulate-path", "simulate a robot that follows a path on mgps fixes and drifting wheel odometry",
+     mgps::SimulatePathCommand},
     {"eval", "check localized poses with the paper's protocol (and the truth when known)",
      mgps::EvalCommand},
     {"report", "write the report of an evaluation (md, html, json, figures), or a summary table",
