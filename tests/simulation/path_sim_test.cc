@@ -132,6 +132,22 @@ TEST(PathSim, OptionsAreChecked) {
   EXPECT_FALSE(o.Check());
 }
 
+TEST(PathSim, TheCommandExplainsItselfAndRefusesABadWaypointFile) {
+  const ::mgps::testing::RunResult help = ::mgps::testing::RunMgps("simulate-path --help");
+  EXPECT_EQ(help.exit_code, 0);
+  for (const char* flag : {"--path", "--hard-day", "--left-scale-error", "--lookahead-mm", "--map"})
+    EXPECT_NE(help.output.find(flag), std::string::npos) << flag;
+  const fs::path dir = ::mgps::testing::FreshTempDir("path_sim_cli");
+  const std::string bad = (dir / "waypoints.csv").string();
+  std::ofstream(bad) << "x_mm,y_mm\n100,100\n300,abc\n";
+  const ::mgps::testing::RunResult r =
+      ::mgps::testing::RunMgps("simulate-path --out " + (dir / "out").string() + " --path " + bad);
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_NE(r.output.find("waypoints.csv:3"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(dir / "out" / "summary.json"));
+  fs::remove_all(dir);
+}
+
 // A short run on a small map: a 1 m figure-eight of 320 x 256 frames.
 TEST(PathSim, FixesKeepTheRobotOnThePathWhereOdometryDrifts) {
   const fs::path dir = ::mgps::testing::FreshTempDir("path_sim");
