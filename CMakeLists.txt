@@ -19,7 +19,20 @@ if(MGPS_BUILD_TESTS)
   enable_testing()
 endif()
 
-# Registers tests/<module>/*_test.cc as one gtest binary per module, named module/test in ctest.
+# Tests that take seconds each (they build a synthetic map, run a pipeline or the mgps program
+# many times) are labelled `slow`, all others `fast`: `make test-fast` runs the fast ones (ctest
+# -L fast, docs/usage.md#testing), `make test` all. gtest filters per module, by suite or test.
+set(MGPS_SLOW_TESTS_core "Sift.*")
+set(MGPS_SLOW_TESTS_datasets "Synth.*:SynthHardDay.*:WornTexture.*:GroundTexture.*:RenderTexturePatch.*")
+set(MGPS_SLOW_TESTS_database
+    "Tracking.*:EndToEnd.*:HardQuery.*:Batch.*:Mutations.*:CommandLine.*")
+set(MGPS_SLOW_TESTS_stitching "BadInput.*:Photometry.*:CommandLine.*:EndToEnd.*")
+set(MGPS_SLOW_TESTS_eval "ProtocolTest.*")
+set(MGPS_SLOW_TESTS_tools "*")
+
+# Registers tests/<module>/*_test.cc as one gtest binary per module, named module/test in ctest,
+# labelled fast or slow (MGPS_SLOW_TESTS_<module>). A binary whose tests run the mgps program
+# depends on it, so that `ctest` never runs an older mgps than the tests.
 function(mgps_add_module_tests module)
   if(NOT MGPS_BUILD_TESTS)
     return()
@@ -31,13 +44,35 @@ function(mgps_add_module_tests module)
   add_executable(${module}_tests ${test_sources})
   target_link_libraries(${module}_tests PRIVATE ${ARGN} mgps_test_main)
   target_compile_definitions(${module}_tests PRIVATE MGPS_BINARY_DIR="${CMAKE_BINARY_DIR}")
+  foreach(source ${test_sources})
+    file(READ ${source} text)
+    if(text MATCHES "RunMgps|MgpsBinary")
+      add_dependencies(${module}_tests mgps)
+      break()
+    endif()
+  endforeach()
   include(GoogleTest)
-  gtest_discover_tests(${module}_tests TEST_PREFIX "${module}/" DISCOVERY_TIMEOUT 60
-                       PROPERTIES ENVIRONMENT "MGPS_BIN=$<TARGET_FILE:mgps>")
+  set(env "MGPS_BIN=$<TARGET_FILE:mgps>")
+  set(slow "${MGPS_SLOW_TESTS_${module}}")
+  if(slow STREQUAL "*")
+    gtest_discover_tests(${module}_tests TEST_PREFIX "${module}/" DISCOVERY_TIMEOUT 60
+                         PROPERTIES ENVIRONMENT "${env}" LABELS slow)
+  elseif(slow)
+    gtest_discover_tests(${module}_tests TEST_PREFIX "${module}/" DISCOVERY_TIMEOUT 60 TEST_FILTER "${slow}"
+                         PROPERTIES ENVIRONMENT "${env}" LABELS slow)
+    gtest_discover_tests(${module}_tests TEST_PREFIX "${module}/" DISCOVERY_TIMEOUT 60 TEST_FILTER "-${slow}"
+                         PROPERTIES ENVIRONMENT "${env}" LABELS fast)
+  else()
+    gtest_discover_tests(${module}_tests TEST_PREFIX "${module}/" DISCOVERY_TIMEOUT 60
+                         PROPERTIES ENVIRONMENT "${env}" LABELS fast)
+  endif()
 endfunction()
 
-# The program first, so that each module's CMakeLists can link its stage commands into it.
-add_executable(mgps tools/mgps.cc)
+# The program: the dispatcher and one commands file per module (tools/), which only parse flags,
+# call a stage of the module's library and print its summary. The datasets module's commands
+# (synth, import/export, textures) are still in datasets/datasets_commands.cc.
+add_executable(mgps tools/mgps.cc tools/command.cc tools/mapping_commands.cc tools/stitching_commands.cc
+                    tools/database_commands.cc tools/eval_commands.cc)
 
 add_subdirectory(core)
 add_subdirectory(datasets)
@@ -58,10 +93,12 @@ if(MGPS_BUILD_TESTS)
   add_library(mgps_test_main STATIC tests/test_main.cc)
   target_link_libraries(mgps_test_main PUBLIC mgps_core GTest::gtest GTest::gmock)
   mgps_add_module_tests(core mgps_core)
-  mgps_add_module_tests(datasets mgps_datasets)
-  foreach(module ${MGPS_OPTIONAL_MODULES})
-    if(TARGET mgps_${module})
-      mgps_add_module_tests(${module} mgps_${module})
-    endif()
-  endforeach()
+  # The datasets and database tests make their WORK/features with the features stage (mapping).
+  mgps_add_module_tests(datasets mgps_datasets mgps_mapping)
+  mgps_add_module_tests(mapping mgps_mapping)
+  mgps_add_module_tests(stitching mgps_stitching)
+  mgps_add_module_tests(database mgps_database mgps_mapping)
+  mgps_add_module_tests(eval mgps_eval)
+  # The command-line tests of the mgps program, every stage.
+  mgps_add_module_tests(tools mgps_eval)
 endif()

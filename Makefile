@@ -4,13 +4,14 @@ BUILD ?= build
 JOBS ?= $(shell nproc 2>/dev/null || echo 2)
 MGPS := $(abspath $(BUILD))/mgps
 
-.PHONY: all deps configure build test test-asan demo clean help paper-table1 paper-table2 robustness robustness-hard
+.PHONY: all deps configure build test test-fast test-asan demo clean help paper-table1 paper-table2 robustness robustness-hard
 
 all: build
 
 help:
 	@echo "make demo   - install deps, build, generate + process the synthetic demo capture"
 	@echo "make test   - install deps, build, run every test (ctest)"
+	@echo "make test-fast - build, run the tests labelled fast (under a minute; ctest -L fast)"
 	@echo "make test-asan - the hostile-input tests under AddressSanitizer + UBSan, in $(ASAN_BUILD)/"
 	@echo "make build  - configure and build into $(BUILD)/"
 	@echo "make paper-table1 | paper-table2 | robustness | robustness-hard - the paper's experiments (docs/evaluation.md)"
@@ -27,6 +28,10 @@ build: configure
 test: build
 	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
 
+# The tests labelled fast (CMakeLists.txt MGPS_SLOW_TESTS_*): the ones to run after each change.
+test-fast: build
+	cd $(BUILD) && ctest --output-on-failure -j $(JOBS) -L fast
+
 # The hostile-input tests (readers of every format, the mutation harness, devices and FIFOs,
 # bad frames in a batch, the features cache) built with AddressSanitizer and
 # UndefinedBehaviorSanitizer in their own folder; any report fails the run. The test binaries
@@ -36,15 +41,17 @@ ASAN_BUILD ?= build-asan
 ASAN_FLAGS := -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all -fno-omit-frame-pointer
 ASAN_ENV := ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 ASAN_CORE := Hostile.*:TempDir.*:Outputs.*
-ASAN_DATASETS := CaptureFiles.*:FeatureCache.*
+ASAN_DATASETS := CaptureFiles.*
+ASAN_MAPPING := FeatureCache.*
 ASAN_DATABASE := Mutations.*:DatabaseFiles.*:Batch.*
 
 test-asan: deps
 	cmake -S . -B $(ASAN_BUILD) -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS="$(ASAN_FLAGS)" \
 	  -DCMAKE_EXE_LINKER_FLAGS="$(ASAN_FLAGS)"
-	cmake --build $(ASAN_BUILD) -j $(JOBS) --target core_tests datasets_tests database_tests
+	cmake --build $(ASAN_BUILD) -j $(JOBS) --target core_tests datasets_tests mapping_tests database_tests
 	$(ASAN_ENV) $(ASAN_BUILD)/core_tests --gtest_filter='$(ASAN_CORE)'
 	$(ASAN_ENV) $(ASAN_BUILD)/datasets_tests --gtest_filter='$(ASAN_DATASETS)'
+	$(ASAN_ENV) $(ASAN_BUILD)/mapping_tests --gtest_filter='$(ASAN_MAPPING)'
 	$(ASAN_ENV) $(ASAN_BUILD)/database_tests --gtest_filter='$(ASAN_DATABASE)'
 
 demo: build

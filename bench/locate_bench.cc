@@ -45,8 +45,8 @@
 #include "database/repeats.h"
 #include "database/stages.h"
 #include "datasets/capture.h"
-#include "datasets/feature_stage.h"
 #include "datasets/synth.h"
+#include "core/pose_error.h"
 
 namespace mgps {
 namespace {
@@ -240,9 +240,9 @@ void BM_Locate(benchmark::State& state, const std::string& map, const Profile& p
     sum.total += r.timings.total;
     ++runs;
     if (r.localized) {
-      double e_px, e_rad;
-      PoseError(r.map_from_frame, qs[q].truth, qs[q].gray.cols, qs[q].gray.rows, &e_px, &e_rad);
-      verdict[q] = e_px <= 30.0 && e_rad <= 1.5 * M_PI / 180.0 ? 1 : 2;
+      const PoseError e =
+          ComputePoseError(r.map_from_frame, qs[q].truth, FrameCentre(qs[q].gray.cols, qs[q].gray.rows));
+      verdict[q] = CorrectPoseThresholds().IsCorrect(e) ? 1 : 2;
     } else {
       verdict[q] = 0;
     }

@@ -9,6 +9,7 @@ add_library(mgps_core
   log.cc
   matching.cc
   options.cc
+  pose_error.cc
   progress.cc
   rigid2.cc
   rigid_fit.cc

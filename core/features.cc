@@ -14,6 +14,7 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "core/image_io.h"
 #include "core/options.h"
 
 namespace mgps {
@@ -369,6 +370,44 @@ FeatureSet ReadFeatures(const std::string& path, uint32_t* settings_tag) {
   }
   if (encoding == kEncodingUint8) NormalizeRows(&out.descriptors);
   return out;
+}
+
+FeatureSet ExtractFrameFeatures(const std::string& image_path, const CameraModel& camera,
+                                const SiftOptions& sift) {
+  const cv::Mat image = ReadGrayImage(image_path);
+  const std::string small = SiftImageProblem(image.cols, image.rows, sift);
+  if (!small.empty()) throw FileError(image_path, small);
+  if (image.cols != camera.width || image.rows != camera.height) {
+    throw FileError(image_path, "image is " + std::to_string(image.cols) + "x" +
+                                    std::to_string(image.rows) + ", the camera is " +
+                                    std::to_string(camera.width) + "x" +
+                                    std::to_string(camera.height));
+  }
+  FeatureSet features = ExtractSift(image, sift);
+  if (camera.HasDistortion()) {
+    for (Keypoint& k : features.keypoints) {
+      const Eigen::Vector2d p = camera.Undistort(Eigen::Vector2d(k.x, k.y));
+      k.x = static_cast<float>(p.x());
+      k.y = static_cast<float>(p.y());
+    }
+  }
+  return features;
+}
+
+std::string FeatureSettingsText(const SiftOptions& s, const CameraModel& c) {
+  std::ostringstream t;
+  t.precision(12);
+  t << "mgps features v3\ndownscale " << s.downscale << "\nmax_features " << s.max_features;
+  // Only when set, so that the settings of features made before the option still match.
+  if (s.keypoint_grid != 0) t << "\nkeypoint_grid " << s.keypoint_grid;
+  t
+    << "\noctave_layers " << s.octave_layers << "\ncontrast_threshold " << s.contrast_threshold
+    << "\nmin_features_per_mpx " << s.min_features_per_mpx << "\nadaptive_fill " << s.adaptive_fill
+    << "\nmin_contrast_threshold " << s.min_contrast_threshold
+    << "\nedge_threshold " << s.edge_threshold << "\nsigma " << s.sigma << "\ncamera " << c.width
+    << " " << c.height << " " << c.fx << " " << c.fy << " " << c.cx << " " << c.cy << " " << c.k1
+    << " " << c.k2 << " " << c.p1 << " " << c.p2 << " " << c.k3 << "\n";
+  return t.str();
 }
 
 }  // namespace mgps

@@ -10,6 +10,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "core/camera.h"
 #include "core/csv.h"  // kMaxCoordinatePx
 
 namespace mgps {
@@ -97,6 +98,17 @@ std::string SiftImageProblem(int width, int height, const SiftOptions& options);
 // (features_test checks 1 against 4 OpenCV threads). Throws std::invalid_argument for an image SiftImageProblem refuses (callers that
 // know the file check first and name it).
 FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options);
+
+// The features of one image file as every stage makes them: read, SIFT, keypoints undistorted
+// to the camera's ideal pixels. Throws FileError naming the image when it cannot be read, is
+// too small for SIFT or is not the camera's size.
+FeatureSet ExtractFrameFeatures(const std::string& image_path, const CameraModel& camera,
+                                const SiftOptions& sift);
+
+// The text of WORK/features/settings.txt: the SIFT settings and the camera its .feat files were
+// made with. A reader of .feat files compares it with its own settings (and its tag,
+// FeatureSettingsTag, with each file's).
+std::string FeatureSettingsText(const SiftOptions& sift, const CameraModel& camera);
 
 // `.feat` file: the common header (magic "MGPSFEAT", version 1), then
 //   uint32 n, uint32 dim, uint32 descriptor_encoding (0 = float32, 1 = uint8 of 512 * unit value),

@@ -1,4 +1,5 @@
 #include "core/matching.h"
+#include "core/options.h"
 
 #include <iostream>
 
@@ -7,10 +8,7 @@
 namespace mgps {
 
 bool MatchOptions::Check() const {
-  if (!(ratio > 0 && ratio <= 1)) {
-    std::cerr << "match options: ratio must be in (0, 1]\n";
-    return false;
-  }
+  if (!(ratio > 0 && ratio <= 1)) return OptionError("match options: ratio must be in (0, 1]");
   return true;
 }
 

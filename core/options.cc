@@ -16,6 +16,12 @@
 #include "core/log.h"
 
 namespace mgps {
+
+bool OptionError(const std::string& message) {
+  std::cerr << message << "\n";
+  return false;
+}
+
 namespace {
 
 std::string Trim(const std::string& s) {

@@ -10,6 +10,10 @@
 
 namespace mgps {
 
+// For an options struct's Check(): prints `message` (which names the stage and the option, e.g.
+// "match: window must be >= 1") on its own line to stderr and returns false.
+bool OptionError(const std::string& message);
+
 class ArgParser {
  public:
   // usage: "mgps synth [options]"; description: a paragraph printed under it by --help.

@@ -9,6 +9,8 @@
 #include <thread>
 #include <vector>
 
+#include <opencv2/core/utility.hpp>
+
 namespace mgps {
 
 // Threads to use for `requested` (0 = all hardware threads).
@@ -48,5 +50,31 @@ void ParallelFor(size_t n, int threads, Fn&& fn) {
   for (auto& th : pool) th.join();
   if (error) std::rethrow_exception(error);
 }
+
+// ParallelFor that calls progress(done, n) after each finished item, when progress is set (done
+// counts the items finished so far, whatever their order).
+template <typename ProgressFn, typename Fn>
+void ParallelForWithProgress(size_t n, int threads, const ProgressFn& progress, Fn&& fn) {
+  std::atomic<size_t> done{0};
+  ParallelFor(n, threads, [&](size_t i) {
+    fn(i);
+    const size_t d = ++done;
+    if (progress) progress(d, n);
+  });
+}
+
+// While it lives, OpenCV runs single-threaded: a loop that parallelizes over frames itself would
+// only have OpenCV's threads compete with its own. Restores the previous count on destruction,
+// also when the loop throws.
+class SingleThreadedOpenCv {
+ public:
+  SingleThreadedOpenCv() : saved_(cv::getNumThreads()) { cv::setNumThreads(1); }
+  ~SingleThreadedOpenCv() { cv::setNumThreads(saved_); }
+  SingleThreadedOpenCv(const SingleThreadedOpenCv&) = delete;
+  SingleThreadedOpenCv& operator=(const SingleThreadedOpenCv&) = delete;
+
+ private:
+  int saved_;
+};
 
 }  // namespace mgps

@@ -1,4 +1,5 @@
 #include "core/rigid_fit.h"
+#include "core/options.h"
 
 #include <algorithm>
 #include <cmath>
@@ -52,26 +53,11 @@ Sim2 FitSim2(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::V
 }
 
 bool RansacOptions::Check() const {
-  if (!(threshold > 0)) {
-    std::cerr << "ransac: threshold must be positive\n";
-    return false;
-  }
-  if (max_iterations < 1) {
-    std::cerr << "ransac: max_iterations must be >= 1\n";
-    return false;
-  }
-  if (!(confidence > 0 && confidence < 1)) {
-    std::cerr << "ransac: confidence must be in (0, 1)\n";
-    return false;
-  }
-  if (!(min_scale > 0 && max_scale >= min_scale)) {
-    std::cerr << "ransac: need 0 < min_scale <= max_scale\n";
-    return false;
-  }
-  if (min_inliers < 2) {
-    std::cerr << "ransac: min_inliers must be >= 2\n";
-    return false;
-  }
+  if (!(threshold > 0)) return OptionError("ransac: threshold must be positive");
+  if (max_iterations < 1) return OptionError("ransac: max_iterations must be >= 1");
+  if (!(confidence > 0 && confidence < 1)) return OptionError("ransac: confidence must be in (0, 1)");
+  if (!(min_scale > 0 && max_scale >= min_scale)) return OptionError("ransac: need 0 < min_scale <= max_scale");
+  if (min_inliers < 2) return OptionError("ransac: min_inliers must be >= 2");
   return true;
 }
 
@@ -114,6 +100,22 @@ auto FitSubset(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen:
   return fit(a, b);
 }
 
+// The result of RANSAC's final model on its inliers: success with their RMS residual, or no
+// success when fewer than min_inliers remain.
+template <typename Result, typename Model>
+Result Accepted(const std::vector<Eigen::Vector2d>& src, const std::vector<Eigen::Vector2d>& dst, const Model& model,
+                std::vector<int> inliers, int min_inliers) {
+  Result result;
+  if (static_cast<int>(inliers.size()) < min_inliers) return result;
+  double sum2 = 0;
+  for (int i : inliers) sum2 += (model * src[i] - dst[i]).squaredNorm();
+  result.success = true;
+  result.model = model;
+  result.rms = std::sqrt(sum2 / inliers.size());
+  result.inliers = std::move(inliers);
+  return result;
+}
+
 }  // namespace
 
 RansacResult RansacRigid2(const std::vector<Eigen::Vector2d>& src,
@@ -149,14 +151,7 @@ RansacResult RansacRigid2(const std::vector<Eigen::Vector2d>& src,
     best = std::move(refined);
     model = FitSubset(src, dst, best, FitRigid2);
   }
-  if (static_cast<int>(best.size()) < options.min_inliers) return result;
-  double sum2 = 0;
-  for (int i : best) sum2 += (model * src[i] - dst[i]).squaredNorm();
-  result.success = true;
-  result.model = model;
-  result.rms = std::sqrt(sum2 / best.size());
-  result.inliers = std::move(best);
-  return result;
+  return Accepted<decltype(result)>(src, dst, model, std::move(best), options.min_inliers);
 }
 
 RansacSim2Result RansacSim2(const std::vector<Eigen::Vector2d>& src,
@@ -203,14 +198,7 @@ RansacSim2Result RansacSim2(const std::vector<Eigen::Vector2d>& src,
     best = std::move(refined);
     model = FitSubset(src, dst, best, FitSim2);
   }
-  if (static_cast<int>(best.size()) < options.min_inliers) return result;
-  double sum2 = 0;
-  for (int i : best) sum2 += (model * src[i] - dst[i]).squaredNorm();
-  result.success = true;
-  result.model = model;
-  result.rms = std::sqrt(sum2 / best.size());
-  result.inliers = std::move(best);
-  return result;
+  return Accepted<decltype(result)>(src, dst, model, std::move(best), options.min_inliers);
 }
 
 }  // namespace mgps

@@ -118,6 +118,11 @@ struct LocateTimings {
   double total = 0;
 };
 
+// The steps of LocateTimings in order (total last), for sums and means over queries.
+inline constexpr double LocateTimings::*kLocateSteps[] = {&LocateTimings::features, &LocateTimings::projection,
+                                                          &LocateTimings::search,   &LocateTimings::voting,
+                                                          &LocateTimings::ransac,   &LocateTimings::total};
+
 struct LocateResult {
   bool localized = false;
   // Why the verdict is "not localized" (empty when localized).

@@ -156,8 +156,7 @@ MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const F
   std::vector<PerImage> per_image(sources.size());
   std::vector<std::vector<int>> redetections;
   if (options.sampling == "persistent") redetections = CountRedetections(sources, load, options.persistence, options.threads);
-  std::atomic<size_t> done{0};
-  ParallelFor(sources.size(), options.threads, [&](size_t i) {
+  ParallelForWithProgress(sources.size(), options.threads, progress, [&](size_t i) {
     const FeatureSet f = load(i);
     if (f.size() && f.dim() != basis.input_dim())
       throw FileError(sources[i].path, "descriptors have " + std::to_string(f.dim()) +
@@ -193,8 +192,6 @@ MapDatabase BuildMapDatabase(const std::vector<DatabaseSource>& sources, const F
       out.features.push_back(d);
     }
     out.descriptors = db.basis.Project(picked, options.dims);
-    const size_t n = ++done;
-    if (progress) progress(n, sources.size());
   });
 
   std::vector<DatabaseFeature> all;

@@ -12,7 +12,6 @@
 #include "core/parallel.h"
 #include "database/sampling.h"
 #include "datasets/capture.h"
-#include "datasets/feature_stage.h"
 
 #ifndef MGPS_SOURCE_DIR
 #define MGPS_SOURCE_DIR "."
@@ -151,6 +150,12 @@ bool PcaStageOptions::Check() const {
 PcaBasis RunPcaStage(const PcaStageOptions& options, PcaStageSummary* summary,
                      const ProgressCallback& progress) {
   if (!options.Check()) throw UsageError("pca: invalid options (see message above)");
+  if (!options.out.empty()) {
+    std::vector<std::string> inputs;
+    for (const std::string& c : options.captures)
+      for (const std::string& f : CaptureIndexFiles(c)) inputs.push_back(f);
+    RefuseOutputIsInput(options.out, inputs, "pca");
+  }
   struct Job {
     const Capture* capture;
     const FrameRecord* frame;
@@ -174,9 +179,8 @@ PcaBasis RunPcaStage(const PcaStageOptions& options, PcaStageSummary* summary,
   std::vector<cv::Mat> rows(jobs.size());
   std::mutex mutex;
   size_t done = 0;
-  const int cv_threads = cv::getNumThreads();
-  cv::setNumThreads(1);
-  try {
+  {
+    const SingleThreadedOpenCv cv_threads;
     ParallelFor(jobs.size(), options.threads, [&](size_t i) {
       const Job& job = jobs[i];
       const FeatureSet f = ExtractFrameFeatures(job.capture->ImagePath(*job.frame),
@@ -189,11 +193,7 @@ PcaBasis RunPcaStage(const PcaStageOptions& options, PcaStageSummary* summary,
       ++done;
       if (progress) progress(done, jobs.size());
     });
-  } catch (...) {
-    cv::setNumThreads(cv_threads);
-    throw;
   }
-  cv::setNumThreads(cv_threads);
   cv::Mat all;
   for (const cv::Mat& m : rows)
     if (!m.empty()) all.push_back(m);
@@ -219,6 +219,7 @@ PcaBasis RunPcaStage(const PcaStageOptions& options, PcaStageSummary* summary,
     summary->variance_8 = total > 0 ? s8 / total : 0;
     summary->variance_16 = total > 0 ? s16 / total : 0;
   }
+  if (!options.out.empty()) WritePcaBasis(options.out, basis);
   return basis;
 }
 

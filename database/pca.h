@@ -67,6 +67,8 @@ struct PcaStageOptions {
   // Threads over frames (0 = all).
   int threads = 0;
   SiftOptions sift;
+  // Where the basis is written (WritePcaBasis; empty = not written, only returned).
+  std::string out;
 
   bool Check() const;
 };
@@ -80,7 +82,9 @@ struct PcaStageSummary {
 };
 
 // Samples descriptors (SIFT of the frames, as `mgps features` extracts them) and trains the
-// basis. Deterministic for the options. Throws FileError for unreadable captures or images.
+// basis, and writes it to options.out. Deterministic for the options. Throws FileError for
+// unreadable captures or images, and UsageError, before any work, when out is one of the
+// captures' index files.
 PcaBasis RunPcaStage(const PcaStageOptions& options, PcaStageSummary* summary = nullptr,
                      const ProgressCallback& progress = nullptr);
 

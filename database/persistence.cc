@@ -7,6 +7,7 @@
 #include <numeric>
 #include <unordered_map>
 
+#include "core/options.h"
 #include "core/parallel.h"
 #include "database/map_database.h"
 
@@ -25,10 +26,7 @@ int64_t GridKey(int64_t i, int64_t j) { return (j << 32) ^ (i & 0xffffffffll); }
 }  // namespace
 
 bool PersistenceOptions::Check() const {
-  if (candidates < 1) {
-    std::cerr << "persistence: candidates must be >= 1\n";
-    return false;
-  }
+  if (candidates < 1) return OptionError("persistence: candidates must be >= 1");
   if (!(position_tolerance_px > 0 && position_tolerance_scale >= 0 && max_scale_ratio >= 1 &&
         max_descriptor_distance > 0)) {
     std::cerr << "persistence: tolerances must be positive\n";

@@ -3,19 +3,14 @@
 #include <iostream>
 #include <mutex>
 
+#include "core/options.h"
 #include "core/parallel.h"
 
 namespace mgps {
 
 bool RepeatCheckOptions::Check() const {
-  if (!(margin_px >= 0)) {
-    std::cerr << "repeat check: margin_px must be >= 0\n";
-    return false;
-  }
-  if (threads < 0) {
-    std::cerr << "repeat check: threads must be >= 0\n";
-    return false;
-  }
+  if (!(margin_px >= 0)) return OptionError("repeat check: margin_px must be >= 0");
+  if (threads < 0) return OptionError("repeat check: threads must be >= 0");
   return locate.Check();
 }
 

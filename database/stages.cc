@@ -12,8 +12,6 @@
 #include <map>
 #include <sstream>
 
-#include <GeographicLib/LocalCartesian.hpp>
-#include <opencv2/core/utility.hpp>
 
 #include "core/binary_io.h"
 #include "core/csv.h"
@@ -22,12 +20,14 @@
 #include "core/image_io.h"
 #include "core/log.h"
 #include "core/parallel.h"
+#include "core/pose_error.h"
+#include "database/results_file.h"
 #include "datasets/capture.h"
-#include "datasets/feature_stage.h"
 #include "datasets/geo_anchor.h"
 #include "datasets/trajectory.h"
 #include "datasets/microgps.h"
 #include "datasets/pose_table.h"
+#include "datasets/work_dir.h"
 
 namespace mgps {
 namespace fs = std::filesystem;
@@ -37,15 +37,6 @@ using Clock = std::chrono::steady_clock;
 // Failed frames named one by one on stderr, the rest counted.
 constexpr size_t kMaxFailureWarnings = 20;
 double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
-
-std::string CsvField(const std::string& s) { return CsvQuote(s); }
-
-// RAII: OpenCV's own threads off while we parallelize over frames.
-struct SingleThreadedOpenCv {
-  int saved = cv::getNumThreads();
-  SingleThreadedOpenCv() { cv::setNumThreads(1); }
-  ~SingleThreadedOpenCv() { cv::setNumThreads(saved); }
-};
 
 }  // namespace
 
@@ -67,17 +58,17 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
   if (!o.Check()) throw UsageError("build-db: invalid options (see message above)");
   const auto t0 = Clock::now();
   const std::string basis_path = o.basis.empty() ? UniversalBasisPath() : o.basis;
-  const std::string out = !o.out.empty() ? o.out : (fs::path(o.work) / "map.mgpsdb").string();
+  const std::string out = !o.out.empty() ? o.out : WorkDir(o.work).Database();
+  const MapPosesSource poses_source = MapPosesSource::FromFlag(o.poses, o.work);
   {
     // Refused before any work: the output must not be one of the files this stage reads.
     std::vector<std::string> inputs = CaptureIndexFiles(o.capture);
     inputs.push_back(basis_path);
-    if (o.poses != "truth")
-      inputs.push_back(!o.poses.empty() ? o.poses : o.work.empty() ? "" : (fs::path(o.work) / "poses.csv").string());
-    if (!o.work.empty()) inputs.push_back(FeatureSettingsPath(o.work));
+    inputs.push_back(poses_source.path);
+    if (!o.work.empty()) inputs.push_back(WorkDir(o.work).FeatureSettings());
     if (!o.microgps.empty()) {
       inputs.push_back(o.microgps);
-      inputs.push_back((fs::path(o.microgps) / "database.txt").string());
+      inputs.push_back(MicroGpsDatabasePath(o.microgps));
     }
     RefuseOutputIsInput(out, inputs, "build-db");
   }
@@ -101,34 +92,24 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
     geo = capture.info.geo_anchor;
     name = capture.info.name;
     texture = capture.info.texture;
-    std::string poses = o.poses;
-    if (poses.empty()) {
-      poses = (fs::path(o.work) / "poses.csv").string();
-      if (o.work.empty() || !fs::exists(poses))
-        throw FileError(poses, "no map poses yet (run mapping first, or build from the capture's "
-                               "ground truth with --poses truth)");
+    const std::string& poses = poses_source.path;
+    std::vector<const FrameRecord*> frames;
+    // One map: the largest component (0); the others have unrelated coordinates.
+    size_t other_maps = 0;
+    for (const MapFramePose& p : ReadMapPoses(capture, poses_source)) {
+      if (p.component != 0) {
+        ++other_maps;
+        continue;
+      }
+      sources.push_back({p.frame->file, p.map_from_frame});
+      frames.push_back(p.frame);
     }
-    std::map<FrameId, Sim2> pose_of;
-    if (poses == "truth") {
-      if (!capture.HasTruth())
-        throw FileError(o.capture + "/frames.csv", "--poses truth: the capture has no ground-truth poses");
-      for (const FrameRecord& f : capture.frames)
-        if (f.has_truth)
-          pose_of[f.index] = Sim2(f.truth_scale, f.truth_map_from_frame.theta, f.truth_map_from_frame.t);
+    if (other_maps)
+      LogWarning("build-db: " + std::to_string(other_maps) + " frames of " + poses +
+                 " belong to smaller maps (components > 0) and are left out");
+    if (poses_source.truth) {
       source = "truth (" + (capture.info.truth_source.empty() ? std::string("capture") : capture.info.truth_source) + ")";
     } else {
-      // One map: the largest component (0); the others have unrelated coordinates.
-      size_t other_maps = 0;
-      for (const FramePose& p : ReadPoseTable(poses)) {
-        if (p.component != 0) {
-          ++other_maps;
-          continue;
-        }
-        pose_of[p.index] = Sim2(p.scale, p.map_from_frame.theta, p.map_from_frame.t);
-      }
-      if (other_maps)
-        LogWarning("build-db: " + std::to_string(other_maps) + " frames of " + poses +
-                   " belong to smaller maps (components > 0) and are left out");
       // The file's name only: the same map built in another folder gives the same bytes.
       source = "poses " + fs::path(poses).filename().string();
       // A map from the mapping stages sits on the globe by `mgps georef` (its pixel frame is
@@ -136,20 +117,13 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
       std::error_code ec;
       if (!o.work.empty() && fs::weakly_canonical(fs::path(poses).parent_path(), ec) == fs::weakly_canonical(o.work, ec)) {
         const bool capture_anchor = geo.has_value();
-        geo = ReadGeoAnchor(GeoAnchorPath(o.work));
+        geo = ReadGeoAnchor(WorkDir(o.work).GeoAnchor());
         if (geo)
-          LogInfo("build-db: geo anchor from " + GeoAnchorPath(o.work));
+          LogInfo("build-db: geo anchor from " + WorkDir(o.work).GeoAnchor());
         else if (capture_anchor)
           LogWarning("build-db: the capture's geo anchor is for its truth poses, not for the mapped " + poses +
                      "; the map has none (run mgps georef)");
       }
-    }
-    std::vector<const FrameRecord*> frames;
-    for (const FrameRecord& f : capture.frames) {
-      auto it = pose_of.find(f.index);
-      if (it == pose_of.end()) continue;
-      sources.push_back({f.file, it->second});
-      frames.push_back(&f);
     }
     if (sources.size() < capture.frames.size())
       LogWarning("build-db: " + std::to_string(capture.frames.size() - sources.size()) +
@@ -158,9 +132,9 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
     if (!o.work.empty() && o.reuse_features) {
       // Reused .feat files must have been made with this stage's SIFT settings, and no features
       // stage may be writing them meanwhile.
-      features_lock = std::make_unique<FolderLock>((fs::path(o.work) / "features").string(),
+      features_lock = std::make_unique<FolderLock>(WorkDir(o.work).FeaturesDir(),
                                                    FolderLock::Mode::kShared, "build-db");
-      const std::string settings = FeatureSettingsPath(o.work);
+      const std::string settings = WorkDir(o.work).FeatureSettings();
       if (fs::exists(settings) && ReadFileBytes(settings) != settings_text)
         throw UsageError("build-db: " + settings + " records other SIFT settings or another camera than this build-db's (" +
                          DescribeSift(o.db.sift) + "); run `mgps features` again with these settings, or give build-db "
@@ -170,7 +144,7 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
     loader = [&, frames, tag](size_t i) {
       const FrameRecord& f = *frames[i];
       if (!o.work.empty() && o.reuse_features) {
-        const std::string feat = FeaturePath(o.work, f);
+        const std::string feat = WorkDir(o.work).Features(f);
         if (fs::exists(feat)) {
           ++reused;
           uint32_t file_tag = 0;
@@ -185,7 +159,7 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
     };
   } else {
     root = o.microgps;
-    const std::string list = (fs::path(root) / "database.txt").string();
+    const std::string list = MicroGpsDatabasePath(root);
     for (const MicroGpsImage& im : ReadMicroGpsDatabase(list)) sources.push_back({im.path, Sim2(im.map_from_frame)});
     source = "microgps database.txt";
     name = fs::path(root).lexically_normal().filename().string();
@@ -253,17 +227,10 @@ bool LocateStageOptions::Check() const {
   return locate.Check() && tracking.Check();
 }
 
-void PoseError(const Rigid2& estimate, const Sim2& truth, int width, int height, double* error_px,
-               double* error_rad) {
-  const Eigen::Vector2d c(0.5 * (width - 1), 0.5 * (height - 1));
-  *error_px = (estimate * c - truth * c).norm();
-  *error_rad = AngleDistance(estimate.theta, truth.theta);
-}
-
 std::map<int64_t, Rigid2> ReadOdometry(const std::string& path, double mm_per_px, int width, int height) {
   const CsvTable table = CsvTable::Read(path, "timestamp_us");
   table.Require({"timestamp_us", "dx_mm", "dy_mm", "dtheta_rad"}, "odometry");
-  const Eigen::Vector2d c(0.5 * (width - 1), 0.5 * (height - 1));
+  const Eigen::Vector2d c = FrameCentre(width, height);
   std::map<int64_t, Rigid2> out;
   for (const CsvRow& row : table.rows()) {
     const int64_t t = row.Integer("timestamp_us", std::numeric_limits<int64_t>::min(), std::numeric_limits<int64_t>::max());
@@ -279,6 +246,197 @@ std::map<int64_t, Rigid2> ReadOdometry(const std::string& path, double mm_per_px
   return out;
 }
 
+namespace {
+
+// One query of the locate stage.
+struct Query {
+  std::string shown;  // as given in the list / capture
+  std::string path;   // to read
+  const FrameRecord* frame = nullptr;
+};
+
+// The queries of a locate run and how to read them.
+struct QuerySet {
+  std::vector<Query> queries;
+  Capture capture;         // of --capture
+  Capture camera_capture;  // of --camera
+  const CameraModel* camera = nullptr;
+  int width = 0, height = 0;
+};
+
+// The localizer's settings with the SIFT settings the database records: queries are extracted
+// as the map's features were, and a SIFT flag that differs from them is refused.
+LocateOptions SettingsFromDatabase(const LocateStageOptions& o, const MapDatabase& db) {
+  LocateOptions locate = o.locate;
+  if (db.sift) {
+    if (o.sift_given && !SameSiftSettings(o.locate.sift, *db.sift))
+      throw UsageError("locate: the SIFT flags (" + DescribeSift(o.locate.sift) + ") differ from those " + o.db +
+                       " was built with (" + DescribeSift(*db.sift) + "); leave them out, locate uses the database's");
+    locate.sift = *db.sift;
+  }
+  return locate;
+}
+
+QuerySet ReadQueries(const LocateStageOptions& o, const MapDatabase& db, LocateStageSummary* summary) {
+  QuerySet set;
+  set.width = db.frame_width;
+  set.height = db.frame_height;
+  if (!o.camera_from.empty() && o.capture.empty()) {
+    set.camera_capture = ReadCapture(o.camera_from);
+    set.camera = &set.camera_capture.info.camera;
+  }
+  if (!o.image.empty()) {
+    set.queries.push_back({o.image, o.image, nullptr});
+  } else if (!o.list.empty()) {
+    const fs::path dir = fs::path(o.list).parent_path();
+    for (const std::string& p : ReadTestList(o.list)) set.queries.push_back({p, (dir / p).string(), nullptr});
+  } else {
+    // A missing frame is one bad frame (its row says so), not a bad capture.
+    set.capture = ReadCapture(o.capture, /*require_images=*/false);
+    set.camera = &set.capture.info.camera;
+    set.width = set.camera->width;
+    set.height = set.camera->height;
+    if (std::abs(set.camera->mm_per_px - db.mm_per_px) > 1e-3 * db.mm_per_px)
+      LogWarning("locate: the capture has " + FormatFixed(set.camera->mm_per_px, 4) + " mm/px, the map " +
+                 FormatFixed(db.mm_per_px, 4) + ": feature scales will not match");
+    for (const FrameRecord& f : set.capture.frames) set.queries.push_back({f.file, set.capture.ImagePath(f), &f});
+    // The truth is comparable only with a map built in the truth's frame; a mapped map has its
+    // own origin (mgps eval aligns the two).
+    summary->has_truth = set.capture.HasTruth() && db.source.rfind("truth", 0) == 0;
+    if (set.capture.HasTruth() && !summary->has_truth)
+      LogInfo("locate: the map's poses are not the truth's frame; compare with the truth through mgps eval");
+  }
+  return set;
+}
+
+// Runs localize() for query i; a frame that cannot be read or is refused does not stop the
+// batch: its row says why (reason) and failure[i] names it.
+template <typename Fn>
+void Attempt(size_t i, const QuerySet& set, std::vector<ResultRow>* rows, std::vector<std::string>* failure,
+             const Fn& localize) {
+  LocateResult& r = (*rows)[i].locate;
+  try {
+    localize();
+  } catch (const QueryImageError& e) {
+    r = LocateResult();
+    r.reason = "refused image: " + e.problem();
+    (*failure)[i] = e.what();
+  } catch (const FileError& e) {
+    r = LocateResult();
+    r.reason = "unreadable image: " + e.problem();
+    (*failure)[i] = e.what();
+  } catch (const cv::Exception& e) {
+    r = LocateResult();
+    r.reason = std::string("unreadable image: OpenCV: ") + e.what();
+    (*failure)[i] = set.queries[i].path + ": " + r.reason;
+  }
+}
+
+// Every query on its own, in parallel; the first votes go to heat maps.
+void LocateEach(const LocateStageOptions& o, const Localizer& localizer, const QuerySet& set,
+                std::vector<ResultRow>* rows, std::vector<std::string>* failure, std::vector<VoteMap>* votes,
+                const ProgressCallback& progress) {
+  const SingleThreadedOpenCv cv_threads;
+  ParallelForWithProgress(set.queries.size(), o.threads, progress, [&](size_t i) {
+    Attempt(i, set, rows, failure, [&]() {
+      VoteMap* heat_map = i < votes->size() ? &(*votes)[i] : nullptr;
+      (*rows)[i].locate = localizer.LocateImage(set.queries[i].path, set.camera, heat_map);
+    });
+  });
+}
+
+// One sequence, in order: each frame predicted from the ones before (and the odometry).
+void TrackSequence(const LocateStageOptions& o, const Localizer& localizer, const LocateOptions& locate,
+                   const MapDatabase& db, const QuerySet& set, std::vector<ResultRow>* rows,
+                   std::vector<std::string>* failure, LocateStageSummary* summary, const ProgressCallback& progress) {
+  Tracker tracker(localizer, o.tracking);
+  const std::map<int64_t, Rigid2> odometry = o.odometry.empty()
+      ? std::map<int64_t, Rigid2>() : ReadOdometry(o.odometry, db.mm_per_px, set.width, set.height);
+  for (size_t i = 0; i < set.queries.size(); ++i) {
+    (*rows)[i].mode = TrackModeName(TrackMode::kLost);
+    Attempt(i, set, rows, failure, [&]() {
+      const auto t_read = Clock::now();
+      const cv::Mat image = localizer.ReadQueryImage(set.queries[i].path, set.camera);
+      const FeatureSet features = QueryFeatures(image, locate.sift, set.camera);
+      const double t_features = Since(t_read);
+      const Rigid2* motion = nullptr;
+      if (set.queries[i].frame) {
+        auto it = odometry.find(set.queries[i].frame->timestamp_us);
+        if (it != odometry.end()) motion = &it->second;
+      }
+      TrackResult r = tracker.Track(features, image.size(), motion);
+      r.locate.timings.features = t_features;
+      r.locate.timings.total += t_features;
+      summary->tracked += r.mode == TrackMode::kTracked;
+      (*rows)[i].mode = TrackModeName(r.mode);
+      (*rows)[i].locate = std::move(r.locate);
+    });
+    if (progress) progress(i + 1, set.queries.size());
+  }
+}
+
+// Names the failed frames (the first kMaxFailureWarnings) and counts them.
+void ReportFailures(const std::vector<std::string>& failure, LocateStageSummary* summary) {
+  for (const std::string& f : failure) {
+    if (f.empty()) continue;
+    if (++summary->failed <= kMaxFailureWarnings) LogWarning("locate: " + f);
+  }
+  if (summary->failed > kMaxFailureWarnings)
+    LogWarning("locate: " + std::to_string(summary->failed - kMaxFailureWarnings) +
+               " more frames failed (the reason column of the results says why)");
+}
+
+// The counts, mean timings and, against the truth, the error of every localized query.
+void Tally(const QuerySet& set, std::vector<ResultRow>* rows, LocateStageSummary* summary) {
+  const CorrectPoseThresholds correct;
+  const Eigen::Vector2d centre = FrameCentre(set.width, set.height);
+  std::vector<double> errors;
+  for (size_t i = 0; i < rows->size(); ++i) {
+    ResultRow& row = (*rows)[i];
+    const LocateResult& r = row.locate;
+    for (double LocateTimings::*step : kLocateSteps) summary->mean.*step += r.timings.*step;
+    if (r.localized) ++summary->localized;
+    if (!summary->has_truth) continue;
+    const FrameRecord& f = *set.queries[i].frame;
+    if (!(f.has_truth && r.localized)) continue;
+    row.error = ComputePoseError(r.map_from_frame, f.TruthSimilarity(), centre);
+    row.correct = correct.IsCorrect(*row.error);
+    if (row.correct) {
+      ++summary->correct;
+      errors.push_back(row.error->px);
+    } else {
+      ++summary->wrong_localized;
+    }
+  }
+  if (!rows->empty())
+    for (double LocateTimings::*step : kLocateSteps) summary->mean.*step /= static_cast<double>(rows->size());
+  if (!errors.empty()) {
+    std::nth_element(errors.begin(), errors.begin() + errors.size() / 2, errors.end());
+    summary->median_error_px = errors[errors.size() / 2];
+  }
+}
+
+// The localized poses as a TUM trajectory: times from the capture's timestamps, else the
+// query's index in seconds.
+std::string TumResults(const LocateStageOptions& o, const MapDatabase& db, const QuerySet& set,
+                       const std::vector<ResultRow>& rows) {
+  std::vector<TrajectoryPose> trajectory;
+  for (size_t i = 0; i < rows.size(); ++i) {
+    if (!rows[i].locate.localized) continue;
+    const double t = set.queries[i].frame ? set.queries[i].frame->timestamp_us * 1e-6 : static_cast<double>(i);
+    trajectory.push_back(CameraPose(t, rows[i].locate.map_from_frame, set.width, set.height));
+  }
+  return TumText(trajectory, db.mm_per_px, (o.track ? "mgps track in " : "mgps locate in ") + o.db);
+}
+
+double PeakRssBytes() {
+  struct rusage ru;
+  getrusage(RUSAGE_SELF, &ru);
+  return ru.ru_maxrss * 1024.0;  // kilobytes on Linux
+}
+
+}  // namespace
+
 LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCallback& progress) {
   if (!o.Check()) throw UsageError("locate: invalid options (see message above)");
   {
@@ -292,221 +450,36 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
   const MapDatabase db = ReadMapDatabase(o.db);
   summary.load_seconds = Since(t0);
   summary.db_bytes_per_image = static_cast<double>(fs::file_size(o.db)) / std::max<size_t>(db.images.size(), 1);
-  LocateOptions locate = o.locate;
-  if (db.sift) {
-    // Queries are extracted as the map's features were.
-    if (o.sift_given && !SameSiftSettings(o.locate.sift, *db.sift))
-      throw UsageError("locate: the SIFT flags (" + DescribeSift(o.locate.sift) + ") differ from those " + o.db +
-                       " was built with (" + DescribeSift(*db.sift) + "); leave them out, locate uses the database's");
-    locate.sift = *db.sift;
-  }
+  const LocateOptions locate = SettingsFromDatabase(o, db);
   const Localizer localizer(db, locate);
   summary.index_seconds = localizer.index_seconds();
+  const QuerySet set = ReadQueries(o, db, &summary);
+  summary.queries = set.queries.size();
 
-  struct Query {
-    std::string shown;  // as given in the list / capture
-    std::string path;   // to read
-    const FrameRecord* frame = nullptr;
-  };
-  std::vector<Query> queries;
-  Capture capture;
-  const CameraModel* camera = nullptr;
-  int width = db.frame_width, height = db.frame_height;
-  Capture camera_capture;
-  if (!o.camera_from.empty() && o.capture.empty()) {
-    camera_capture = ReadCapture(o.camera_from);
-    camera = &camera_capture.info.camera;
-  }
-  if (!o.image.empty()) {
-    queries.push_back({o.image, o.image, nullptr});
-  } else if (!o.list.empty()) {
-    const fs::path dir = fs::path(o.list).parent_path();
-    for (const std::string& p : ReadTestList(o.list)) queries.push_back({p, (dir / p).string(), nullptr});
-  } else {
-    // A missing frame is one bad frame (its row says so), not a bad capture.
-    capture = ReadCapture(o.capture, /*require_images=*/false);
-    camera = &capture.info.camera;
-    width = camera->width;
-    height = camera->height;
-    if (std::abs(camera->mm_per_px - db.mm_per_px) > 1e-3 * db.mm_per_px)
-      LogWarning("locate: the capture has " + FormatFixed(camera->mm_per_px, 4) + " mm/px, the map " +
-                 FormatFixed(db.mm_per_px, 4) + ": feature scales will not match");
-    for (const FrameRecord& f : capture.frames) queries.push_back({f.file, capture.ImagePath(f), &f});
-    // The truth is comparable only with a map built in the truth's frame; a mapped map has its
-    // own origin (mgps eval aligns the two).
-    summary.has_truth = capture.HasTruth() && db.source.rfind("truth", 0) == 0;
-    if (capture.HasTruth() && !summary.has_truth)
-      LogInfo("locate: the map's poses are not the truth's frame; compare with the truth through mgps eval");
-  }
-  summary.queries = queries.size();
-
-  std::vector<LocateResult> results(queries.size());
-  std::vector<std::string> failure(queries.size());  // "FILE: problem" of a frame that failed
-  std::vector<VoteMap> votes(std::min<size_t>(queries.size(), o.debug_dir.empty() ? 0 : o.debug_max));
-  std::atomic<size_t> done{0};
+  std::vector<ResultRow> rows(set.queries.size());
+  for (size_t i = 0; i < rows.size(); ++i) rows[i].image = set.queries[i].shown;
+  std::vector<std::string> failure(rows.size());  // "FILE: problem" of a frame that failed
+  std::vector<VoteMap> votes(std::min<size_t>(rows.size(), o.debug_dir.empty() ? 0 : o.debug_max));
   t0 = Clock::now();
-  // One bad frame does not stop the batch: its row says why, the summary counts it.
-  auto attempt = [&](size_t i, const auto& localize) {
-    try {
-      localize();
-    } catch (const QueryImageError& e) {
-      results[i] = LocateResult();
-      results[i].reason = "refused image: " + e.problem();
-      failure[i] = e.what();
-    } catch (const FileError& e) {
-      results[i] = LocateResult();
-      results[i].reason = "unreadable image: " + e.problem();
-      failure[i] = e.what();
-    } catch (const cv::Exception& e) {
-      results[i] = LocateResult();
-      results[i].reason = std::string("unreadable image: OpenCV: ") + e.what();
-      failure[i] = queries[i].path + ": " + results[i].reason;
-    }
-  };
-  std::vector<TrackMode> modes(queries.size(), TrackMode::kLost);
-  if (o.track) {
-    // One sequence, in order: each frame predicted from the ones before.
-    Tracker tracker(localizer, o.tracking);
-    const std::map<int64_t, Rigid2> odometry =
-        o.odometry.empty() ? std::map<int64_t, Rigid2>() : ReadOdometry(o.odometry, db.mm_per_px, width, height);
-    for (size_t i = 0; i < queries.size(); ++i) {
-      attempt(i, [&]() {
-        const auto t_read = Clock::now();
-        const cv::Mat image = localizer.ReadQueryImage(queries[i].path, camera);
-        const FeatureSet features = QueryFeatures(image, locate.sift, camera);
-        const double t_features = Since(t_read);
-        const Rigid2* motion = nullptr;
-        if (queries[i].frame) {
-          auto it = odometry.find(queries[i].frame->timestamp_us);
-          if (it != odometry.end()) motion = &it->second;
-        }
-        TrackResult r = tracker.Track(features, image.size(), motion);
-        r.locate.timings.features = t_features;
-        r.locate.timings.total += t_features;
-        summary.tracked += r.mode == TrackMode::kTracked;
-        modes[i] = r.mode;
-        results[i] = std::move(r.locate);
-      });
-      if (progress) progress(i + 1, queries.size());
-    }
-  } else {
-    SingleThreadedOpenCv cv_threads;
-    ParallelFor(queries.size(), o.threads, [&](size_t i) {
-      attempt(i, [&]() {
-        results[i] = localizer.LocateImage(queries[i].path, camera, i < votes.size() ? &votes[i] : nullptr);
-      });
-      const size_t d = ++done;
-      if (progress) progress(d, queries.size());
-    });
-  }
+  if (o.track)
+    TrackSequence(o, localizer, locate, db, set, &rows, &failure, &summary, progress);
+  else
+    LocateEach(o, localizer, set, &rows, &failure, &votes, progress);
   summary.wall_seconds = Since(t0);
-  for (size_t i = 0; i < queries.size(); ++i) {
-    if (failure[i].empty()) continue;
-    if (++summary.failed <= kMaxFailureWarnings) LogWarning("locate: " + failure[i]);
-  }
-  if (summary.failed > kMaxFailureWarnings)
-    LogWarning("locate: " + std::to_string(summary.failed - kMaxFailureWarnings) +
-               " more frames failed (the reason column of the results says why)");
-  {
-    struct rusage ru;
-    getrusage(RUSAGE_SELF, &ru);
-    summary.peak_rss_bytes = ru.ru_maxrss * 1024.0;  // kilobytes on Linux
-  }
+  ReportFailures(failure, &summary);
+  summary.peak_rss_bytes = PeakRssBytes();
   for (size_t i = 0; i < votes.size(); ++i) {
-    const std::string stem = fs::path(queries[i].shown).stem().string();
+    const std::string stem = fs::path(set.queries[i].shown).stem().string();
     WriteImage((fs::path(o.debug_dir) / (stem + "_votes.png")).string(),
                RenderVoteHeatMap(db, votes[i], o.locate.cell_px));
   }
-
-  std::unique_ptr<GeographicLib::LocalCartesian> geo;
-  if (db.geo_anchor)
-    geo = std::make_unique<GeographicLib::LocalCartesian>(db.geo_anchor->latitude_deg, db.geo_anchor->longitude_deg,
-                                                          db.geo_anchor->height_m);
-  std::ostringstream csv;
-  csv << "image,localized,x_px,y_px,theta,scale,x_mm,y_mm,lat,lon,heading_deg,features,matches,peak_votes,"
-         "second_peak_votes,inliers,second_inliers,rms_px,confidence,log10_nfa,reason,t_features_ms,"
-         "t_projection_ms,t_search_ms,t_voting_ms,t_ransac_ms,t_total_ms";
-  if (summary.has_truth) csv << ",err_px,err_deg,correct";
-  if (o.track) csv << ",mode";
-  csv << "\n";
-  std::vector<double> errors;
-  for (size_t i = 0; i < queries.size(); ++i) {
-    const LocateResult& r = results[i];
-    csv << CsvField(queries[i].shown) << "," << (r.localized ? 1 : 0);
-    if (r.localized) {
-      const Rigid2& m = r.map_from_frame;
-      csv << "," << FormatFixed(m.t.x(), 3) << "," << FormatFixed(m.t.y(), 3) << "," << FormatFixed(m.theta, 6) << ","
-          << FormatFixed(r.scale, 5) << ","
-          << FormatFixed(m.t.x() * db.mm_per_px, 3) << "," << FormatFixed(m.t.y() * db.mm_per_px, 3);
-      if (geo) {
-        // Map x axis at azimuth az (clockwise from north), map y 90 degrees clockwise from it.
-        const double az = db.geo_anchor->azimuth_deg * M_PI / 180.0;
-        const double x = m.t.x() * db.mm_per_px * 1e-3, y = m.t.y() * db.mm_per_px * 1e-3;
-        const double east = x * std::sin(az) + y * std::cos(az);
-        const double north = x * std::cos(az) - y * std::sin(az);
-        double lat, lon, h;
-        geo->Reverse(east, north, 0.0, lat, lon, h);
-        double heading = std::fmod(db.geo_anchor->azimuth_deg + m.theta * 180.0 / M_PI, 360.0);
-        if (heading < 0) heading += 360.0;
-        csv << "," << FormatFixed(lat, 9) << "," << FormatFixed(lon, 9) << "," << FormatFixed(heading, 4);
-      } else {
-        csv << ",,,";
-      }
-    } else {
-      csv << ",,,,,,,,,";
-    }
-    csv << "," << r.features << "," << r.matches << "," << r.peak_votes << "," << r.second_peak_votes << ","
-        << r.inliers << "," << r.second_inliers << "," << FormatFixed(r.rms_px, 3) << "," << FormatFixed(r.confidence, 4) << ","
-        << FormatFixed(r.log10_nfa, 1) << "," << CsvField(r.reason);
-    const LocateTimings& t = r.timings;
-    for (double s : {t.features, t.projection, t.search, t.voting, t.ransac, t.total}) csv << "," << FormatFixed(s * 1e3, 2);
-    summary.mean.features += t.features;
-    summary.mean.projection += t.projection;
-    summary.mean.search += t.search;
-    summary.mean.voting += t.voting;
-    summary.mean.ransac += t.ransac;
-    summary.mean.total += t.total;
-    if (r.localized) ++summary.localized;
-    if (summary.has_truth) {
-      const FrameRecord& f = *queries[i].frame;
-      if (f.has_truth && r.localized) {
-        double e_px, e_rad;
-        PoseError(r.map_from_frame, Sim2(f.truth_scale, f.truth_map_from_frame.theta, f.truth_map_from_frame.t),
-                  width, height, &e_px, &e_rad);
-        const bool ok = e_px <= 30.0 && e_rad <= 1.5 * M_PI / 180.0;
-        csv << "," << FormatFixed(e_px, 3) << "," << FormatFixed(e_rad * 180.0 / M_PI, 4) << "," << (ok ? 1 : 0);
-        if (ok) {
-          ++summary.correct;
-          errors.push_back(e_px);
-        } else {
-          ++summary.wrong_localized;
-        }
-      } else {
-        csv << ",,,0";
-      }
-    }
-    if (o.track) csv << "," << TrackModeName(modes[i]);
-    csv << "\n";
-  }
-  if (!queries.empty()) {
-    const double n = static_cast<double>(queries.size());
-    LocateTimings& m = summary.mean;
-    m.features /= n, m.projection /= n, m.search /= n, m.voting /= n, m.ransac /= n, m.total /= n;
-  }
-  if (!errors.empty()) {
-    std::nth_element(errors.begin(), errors.begin() + errors.size() / 2, errors.end());
-    summary.median_error_px = errors[errors.size() / 2];
-  }
-  std::string text = csv.str();
-  if (o.format == "tum") {
-    std::vector<TrajectoryPose> trajectory;
-    for (size_t i = 0; i < queries.size(); ++i) {
-      if (!results[i].localized) continue;
-      const double t = queries[i].frame ? queries[i].frame->timestamp_us * 1e-6 : static_cast<double>(i);
-      trajectory.push_back(CameraPose(t, results[i].map_from_frame, width, height));
-    }
-    text = TumText(trajectory, db.mm_per_px, (o.track ? "mgps track in " : "mgps locate in ") + o.db);
-  }
+  Tally(set, &rows, &summary);
+  ResultsLayout layout;
+  layout.mm_per_px = db.mm_per_px;
+  layout.geo_anchor = db.geo_anchor;
+  layout.truth = summary.has_truth;
+  layout.mode = o.track;
+  const std::string text = o.format == "tum" ? TumResults(o, db, set, rows) : ResultsCsvText(rows, layout);
   if (o.out.empty()) {
     std::fputs(text.c_str(), stdout);
   } else {

@@ -106,7 +106,7 @@ struct LocateStageSummary {
   // localized" with the reason ("unreadable image: ...", "refused image: ..."); `mgps locate`
   // then exits with kLocateSomeFramesFailed.
   size_t failed = 0;
-  // Against ground truth (capture queries with truth): within 30 px and 1.5 deg.
+  // Against ground truth (capture queries with truth): correct by CorrectPoseThresholds.
   bool has_truth = false;
   size_t correct = 0;
   size_t wrong_localized = 0;
@@ -121,12 +121,6 @@ struct LocateStageSummary {
   double db_bytes_per_image = 0;
   double peak_rss_bytes = 0;
 };
-
-// Position error of a pose at the frame centre, px, and rotation error, radians: how far the
-// camera is from where it was (at the origin pixel a rigid pose also absorbs the true frame's
-// height-jitter scale).
-void PoseError(const Rigid2& estimate, const Sim2& truth, int width, int height, double* error_px,
-               double* error_rad);
 
 // The exit code of `mgps locate` when the results were written but some frames failed (1 is
 // bad input that stopped the stage, 2 bad options).

@@ -1,4 +1,5 @@
 #include "database/tracker.h"
+#include "core/options.h"
 
 #include <algorithm>
 #include <chrono>
@@ -34,22 +35,11 @@ FeatureSet Strongest(const FeatureSet& f, int n) {
 }  // namespace
 
 bool TrackOptions::Check() const {
-  if (!(search_radius_px >= 0 && search_radius_px < 1e7) || !(gate_px >= 0 && gate_px < 1e7)) {
-    std::cerr << "track: search-radius-px and gate-px must be in [0, 1e7)\n";
-    return false;
-  }
-  if (max_coast_frames < 0) {
-    std::cerr << "track: max-coast-frames must be >= 0\n";
-    return false;
-  }
-  if (max_query_features < 0) {
-    std::cerr << "track: max-query-features must be >= 0\n";
-    return false;
-  }
-  if (!(gate_deg > 0 && gate_deg <= 180)) {
-    std::cerr << "track: gate-deg must be in (0, 180]\n";
-    return false;
-  }
+  if (!(search_radius_px >= 0 && search_radius_px < 1e7) || !(gate_px >= 0 && gate_px < 1e7))
+    return OptionError("track: search-radius-px and gate-px must be in [0, 1e7)");
+  if (max_coast_frames < 0) return OptionError("track: max-coast-frames must be >= 0");
+  if (max_query_features < 0) return OptionError("track: max-query-features must be >= 0");
+  if (!(gate_deg > 0 && gate_deg <= 180)) return OptionError("track: gate-deg must be in (0, 180]");
   return true;
 }
 

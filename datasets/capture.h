@@ -93,6 +93,9 @@ struct FrameRecord {
   double occluded = -1.0;
   // Imaging conditions (synthetic hard-day test sessions); all unknown otherwise.
   FrameConditions conditions;
+
+  // truth_map_from_frame with the frame's truth scale (meaningful only when has_truth).
+  Sim2 TruthSimilarity() const { return Sim2(truth_scale, truth_map_from_frame.theta, truth_map_from_frame.t); }
 };
 
 struct CaptureInfo {

@@ -11,7 +11,6 @@
 #include "core/options.h"
 #include "core/progress.h"
 #include "datasets/capture.h"
-#include "datasets/feature_stage.h"
 #include "datasets/microgps.h"
 #include "datasets/synth.h"
 #include "datasets/texture.h"
@@ -199,37 +198,6 @@ int SynthCommand(int argc, const char* const* argv) {
   LogSummary("synth: wrote " + std::to_string(c.frames.size()) + " frames (" +
              std::to_string(o.width) + "x" + std::to_string(o.height) + ") to " + out + " in " +
              FormatDuration(s) + " (" + FormatFixed(c.frames.size() / std::max(s, 1e-9), 2) + " frames/s)");
-  return 0;
-}
-
-int FeaturesCommand(int argc, const char* const* argv) {
-  FeatureStageOptions o;
-  std::string capture_dir, work;
-  ArgParser p("mgps features --capture CAPTURE_DIR --work WORK_DIR [options]",
-              "Extracts SIFT features (paper settings: frame downscaled by --downscale, keypoints\n"
-              "at full resolution and undistorted, unit-norm descriptors) of every frame into\n"
-              "WORK_DIR/features/<frame>.feat. Frames whose .feat is up to date (newer than the\n"
-              "image, whole, made with these settings) are skipped; a truncated one or one of other\n"
-              "settings is made again. The run holds WORK_DIR/features locked: a second features\n"
-              "run into the same work folder fails at once.");
-  p.AddRequired("capture", &capture_dir, "capture folder");
-  p.AddRequired("work", &work, "work folder");
-  AddSiftFlags(&p, &o.sift);
-  p.Add("threads", &o.threads, "threads over frames (0 = all)");
-  p.Add("force", &o.force, "recompute every frame");
-  if (!p.Parse(argc, argv)) return 0;
-  if (!o.Check()) throw UsageError("features: invalid options (see message above)");
-  const Capture capture = ReadCapture(capture_dir);
-  LogHeading("features of " + std::to_string(capture.frames.size()) + " frames of " + capture_dir);
-  Progress progress("frames", capture.frames.size());
-  const FeatureStageSummary s = RunFeatureStage(capture, work, o, progress.Callback());
-  progress.Finish();
-  LogSummary("features: " + std::to_string(s.extracted) + " extracted, " +
-             std::to_string(s.skipped) + " up to date, " +
-             (s.repaired ? std::to_string(s.repaired) + " damaged or of other settings made again, " : std::string()) +
-             (s.extracted ? FormatFixed(double(s.keypoints) / s.extracted, 0) : std::string("0")) +
-             " keypoints per frame, " + FormatFixed(s.extracted / std::max(s.seconds, 1e-9), 2) +
-             " frames/s -> " + (fs::path(work) / "features").string());
   return 0;
 }
 

@@ -6,7 +6,6 @@
 namespace mgps {
 
 int SynthCommand(int argc, const char* const* argv);
-int FeaturesCommand(int argc, const char* const* argv);
 int ImportMicroGpsCommand(int argc, const char* const* argv);
 int ExportMicroGpsCommand(int argc, const char* const* argv);
 int TexturesCommand(int argc, const char* const* argv);

@@ -13,7 +13,6 @@
 namespace mgps {
 namespace fs = std::filesystem;
 
-std::string GeoAnchorPath(const std::string& work_dir) { return (fs::path(work_dir) / "geo_anchor.txt").string(); }
 
 void WriteGeoAnchor(const std::string& path, const GeoAnchor& a, const std::vector<std::string>& comment) {
   std::ostringstream t;

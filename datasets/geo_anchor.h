@@ -12,7 +12,6 @@
 
 namespace mgps {
 
-std::string GeoAnchorPath(const std::string& work_dir);
 void WriteGeoAnchor(const std::string& path, const GeoAnchor& anchor, const std::vector<std::string>& comment);
 // nullopt if there is no file; throws FileError for a malformed one or values out of range
 // (GeoAnchorProblem).

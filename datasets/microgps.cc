@@ -46,6 +46,8 @@ void PlaceFile(const std::string& src, const std::string& dst, bool link) {
 
 }  // namespace
 
+std::string MicroGpsDatabasePath(const std::string& root) { return (fs::path(root) / "database.txt").string(); }
+
 std::vector<MicroGpsImage> ReadMicroGpsDatabase(const std::string& path) {
   std::istringstream in(ReadFileBytes(path));  // bounded: a device or FIFO cannot read forever
   // The layout has no header: non-blank lines alternate image path and matrix.
@@ -178,7 +180,7 @@ Capture ImportMicroGps(const ImportMicroGpsOptions& options) {
   std::vector<MicroGpsImage> images;
   std::string list_dir = options.root;
   if (options.test_list.empty()) {
-    images = ReadMicroGpsDatabase((fs::path(options.root) / "database.txt").string());
+    images = ReadMicroGpsDatabase(MicroGpsDatabasePath(options.root));
     capture.info.session = "database";
     capture.info.truth_source = "microgps-database";
   } else {
@@ -234,7 +236,7 @@ void ExportMicroGps(const ExportMicroGpsOptions& options) {
     images.push_back({rel, it->second});
   }
   if (images.empty()) throw FileError(options.capture, "no frame has a pose to export");
-  WriteMicroGpsDatabase((fs::path(options.out) / "database.txt").string(), images);
+  WriteMicroGpsDatabase(MicroGpsDatabasePath(options.out), images);
   LogInfo("wrote " + std::to_string(images.size()) + " database images to " + options.out);
   if (!options.test_capture.empty()) {
     const Capture test = ReadCapture(options.test_capture);

@@ -25,6 +25,8 @@ struct MicroGpsImage {
 // that is not 9 finite numbers or not rigid (last row must be 0 0 1), or a translation beyond
 // kMaxCoordinatePx (core/csv.h).
 std::vector<MicroGpsImage> ReadMicroGpsDatabase(const std::string& path);
+// ROOT/database.txt of a dataset root.
+std::string MicroGpsDatabasePath(const std::string& root);
 void WriteMicroGpsDatabase(const std::string& path, const std::vector<MicroGpsImage>& images);
 
 // Image paths of a .test list (as written, relative to the list's folder).

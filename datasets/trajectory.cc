@@ -6,13 +6,14 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "core/pose_error.h"
 
 namespace mgps {
 
 TrajectoryPose CameraPose(double time_s, const Rigid2& map_from_frame, int width, int height) {
   TrajectoryPose p;
   p.time_s = time_s;
-  p.centre_px = map_from_frame * Eigen::Vector2d(0.5 * (width - 1), 0.5 * (height - 1));
+  p.centre_px = map_from_frame * FrameCentre(width, height);
   p.theta = map_from_frame.theta;
   return p;
 }

@@ -1,4 +1,5 @@
 #include "eval/coherence.h"
+#include "core/options.h"
 
 #include <algorithm>
 #include <iostream>
@@ -6,10 +7,8 @@
 namespace mgps {
 
 bool CoherenceOptions::Check() const {
-  if (!(jump_factor > 1) || !(min_jump_px >= 0) || window < 1) {
-    std::cerr << "coherence: jump-factor must be > 1, min-jump-px >= 0, window >= 1\n";
-    return false;
-  }
+  if (!(jump_factor > 1) || !(min_jump_px >= 0) || window < 1)
+    return OptionError("coherence: jump-factor must be > 1, min-jump-px >= 0, window >= 1");
   return true;
 }
 

@@ -9,7 +9,6 @@
 #include <sstream>
 
 #include <nlohmann/json.hpp>
-#include <opencv2/core/utility.hpp>
 
 #include "core/binary_io.h"
 #include "core/csv.h"
@@ -17,8 +16,9 @@
 #include "core/log.h"
 #include "core/image_io.h"
 #include "core/parallel.h"
+#include "database/map_database.h"
 #include "datasets/capture.h"
-#include "datasets/feature_stage.h"
+#include "datasets/work_dir.h"
 #include "stitching/ate.h"
 
 namespace mgps {
@@ -34,7 +34,7 @@ bool EvalStageOptions::Check() const {
   if (!capture.empty() && work.empty()) return fail("--capture needs --work");
   if (test_capture.empty() == list.empty()) return fail("give the queries as --test-capture or --list");
   if (out_dir.empty()) return fail("--out is required");
-  if (!(truth_translation_px > 0 && truth_rotation_deg > 0)) return fail("truth thresholds must be positive");
+  if (!truth.Check()) return fail("truth thresholds must be positive");
   return protocol.Check() && coherence.Check() && sift.Check();
 }
 
@@ -52,63 +52,50 @@ struct QuerySource {
   const FrameRecord* frame = nullptr;
 };
 
-}  // namespace
+// The map the results are checked against, and how it sits in the truth's frame.
+struct EvalMap {
+  std::unique_ptr<MapView> view;
+  Capture capture;
+  // Identity when the map is in the truth's frame.
+  Rigid2 map_from_truth;
+};
 
-EvalResult RunEvalStage(const EvalStageOptions& o, const ProgressCallback& progress) {
-  if (!o.Check()) throw UsageError("eval: invalid options (see message above)");
-  for (const char* name : {"eval.csv", "eval.json"})
-    RefuseOutputIsInput((fs::path(o.out_dir) / name).string(),
-                        {o.results, o.list, o.poses == "truth" ? "" : o.poses}, "eval");
-  EvalResult result;
-  EvalSummary& s = result.summary;
-  const std::vector<QueryOutcome> outcomes = ReadResultsCsv(o.results);
-
-  // The map.
-  std::unique_ptr<MapView> map;
-  Capture map_capture;
-  Rigid2 map_from_truth;  // identity when the map is in the truth's frame
-  if (!o.capture.empty()) {
-    map_capture = ReadCapture(o.capture);
-    std::string poses = o.poses;
-    if (poses.empty()) {
-      poses = (fs::path(o.work) / "poses.csv").string();
-      if (!fs::exists(poses))
-        throw FileError(poses, "no map poses (run mgps link, or pass --poses truth for a synthetic capture)");
-    }
-    map = MapView::FromCapture(map_capture, o.work, poses);
-    s.mm_per_px = map_capture.info.camera.mm_per_px;
-    // A mapped map has its own origin: align it to the truth once (SE(2) over the map frames,
-    // as the ATE does) so that query errors measure localization, not the map's gauge.
-    if (poses != "truth" && map_capture.info.truth_source == "synthetic" && map_capture.HasTruth()) {
-      std::map<FrameId, const FrameRecord*> by_id;
-      for (const FrameRecord& f : map_capture.frames) by_id[f.index] = &f;
-      std::vector<Sim2> estimate, truth;
-      for (size_t k = 0; k < map->size(); ++k) {
-        const FrameRecord* f = by_id.at(map->image(k).id);
-        const MapView::Image& m = map->image(k);
-        estimate.push_back(Sim2(m.scale, m.map_from_frame.theta, m.map_from_frame.t));
-        truth.push_back(Sim2(f->truth_scale, f->truth_map_from_frame.theta, f->truth_map_from_frame.t));
-      }
-      if (estimate.size() >= 2) {
-        const AteResult ate = ComputeAte(estimate, truth,
-                                         Eigen::Vector2d(0.5 * (map->width() - 1), 0.5 * (map->height() - 1)));
-        map_from_truth = ate.truth_from_estimate.Inverse();
-        s.map_ate_rmse_px = ate.rmse_px;
-      }
-    }
-  } else {
-    map = MapView::FromMicroGps(o.microgps, o.sift);
+// A mapped map has its own origin: align it to the truth once (SE(2) over the map frames, as
+// the ATE does) so that query errors measure localization, not the map's gauge.
+void AlignToTruth(EvalMap* map, EvalSummary* s) {
+  std::map<FrameId, const FrameRecord*> by_id;
+  for (const FrameRecord& f : map->capture.frames) by_id[f.index] = &f;
+  std::vector<Sim2> estimate, truth;
+  for (size_t k = 0; k < map->view->size(); ++k) {
+    const MapView::Image& m = map->view->image(k);
+    estimate.push_back(Sim2(m.scale, m.map_from_frame.theta, m.map_from_frame.t));
+    truth.push_back(by_id.at(m.id)->TruthSimilarity());
   }
-  s.frame_width = map->width();
-  s.frame_height = map->height();
+  if (estimate.size() < 2) return;
+  const AteResult ate = ComputeAte(estimate, truth, FrameCentre(map->view->width(), map->view->height()));
+  map->map_from_truth = ate.truth_from_estimate.Inverse();
+  s->map_ate_rmse_px = ate.rmse_px;
+}
 
-  // The queries, in the order of the results.
-  Capture test;
-  CameraModel query_camera = CameraModel::Nominal(map->width(), map->height(), s.mm_per_px, 260.0);
+EvalMap LoadMap(const EvalStageOptions& o, EvalSummary* s) {
+  EvalMap map;
+  if (o.capture.empty()) {
+    map.view = MapView::FromMicroGps(o.microgps, o.sift);
+    return map;
+  }
+  map.capture = ReadCapture(o.capture);
+  const MapPosesSource poses = MapPosesSource::FromFlag(o.poses, o.work);
+  map.view = MapView::FromCapture(map.capture, o.work, poses);
+  s->mm_per_px = map.capture.info.camera.mm_per_px;
+  if (!poses.truth && map.capture.info.truth_source == "synthetic" && map.capture.HasTruth()) AlignToTruth(&map, s);
+  return map;
+}
+
+// Where each result's query is (in the order of the results), and the run's label.
+std::vector<QuerySource> FindQueries(const EvalStageOptions& o, const std::vector<ResultRow>& outcomes,
+                                     const Capture& test, EvalSummary* s) {
   std::vector<QuerySource> sources(outcomes.size());
   if (!o.test_capture.empty()) {
-    test = ReadCapture(o.test_capture);
-    query_camera = test.info.camera;
     std::map<std::string, const FrameRecord*> by_file;
     for (const FrameRecord& f : test.frames) by_file[f.file] = &f;
     for (size_t i = 0; i < outcomes.size(); ++i) {
@@ -118,113 +105,145 @@ EvalResult RunEvalStage(const EvalStageOptions& o, const ProgressCallback& progr
       sources[i].frame = it->second;
       sources[i].image_path = test.ImagePath(*it->second);
       if (!o.test_work.empty()) {
-        const std::string feat = FeaturePath(o.test_work, *it->second);
+        const std::string feat = WorkDir(o.test_work).Features(*it->second);
         if (fs::exists(feat)) sources[i].feature_path = feat;
       }
     }
-    s.label = test.info.texture;
+    s->label = test.info.texture;
   } else {
     const fs::path dir = fs::path(o.list).parent_path();
     for (size_t i = 0; i < outcomes.size(); ++i) sources[i].image_path = (dir / outcomes[i].image).string();
-    s.label = fs::path(o.list).stem().string();
+    s->label = fs::path(o.list).stem().string();
   }
-  if (!o.label.empty()) s.label = o.label;
-  s.dims = o.dims;
-  s.variant = o.variant;
-  s.map_capture = o.capture.empty() ? "" : fs::absolute(o.capture).string();
-  s.map_work = o.work.empty() ? "" : fs::absolute(o.work).string();
-  s.map_poses = o.poses.empty() || o.poses == "truth" ? o.poses : fs::absolute(o.poses).string();
-  s.map_microgps = o.microgps.empty() ? "" : fs::absolute(o.microgps).string();
+  if (!o.label.empty()) s->label = o.label;
+  return sources;
+}
 
-  const Eigen::Vector2d centre(0.5 * (map->width() - 1), 0.5 * (map->height() - 1));
-  result.queries.resize(outcomes.size());
-  std::atomic<size_t> done{0};
-  const int cv_threads = cv::getNumThreads();
-  cv::setNumThreads(1);
-  try {
-    ParallelFor(outcomes.size(), o.threads, [&](size_t i) {
-      QueryEvaluation& q = result.queries[i];
-      q.outcome = outcomes[i];
-      if (q.outcome.localized) {
-        const FeatureSet features = sources[i].feature_path.empty()
-                                        ? ExtractFrameFeatures(sources[i].image_path, query_camera, o.sift)
-                                        : ReadFeatures(sources[i].feature_path);
-        q.protocol = VerifyPrediction(features, q.outcome.map_from_frame, *map, o.protocol);
+// The run's metadata for the reports: where the map came from and the database's dims.
+void Describe(const EvalStageOptions& o, EvalSummary* s) {
+  s->dims = o.db.empty() ? 0 : ReadMapDatabase(o.db).dims;
+  s->variant = o.variant;
+  s->map_capture = o.capture.empty() ? "" : fs::absolute(o.capture).string();
+  s->map_work = o.work.empty() ? "" : fs::absolute(o.work).string();
+  s->map_poses = o.poses.empty() || o.poses == "truth" ? o.poses : fs::absolute(o.poses).string();
+  s->map_microgps = o.microgps.empty() ? "" : fs::absolute(o.microgps).string();
+}
+
+// The protocol's verdict and, with truth, the true error of every query (in parallel).
+void CheckQueries(const EvalStageOptions& o, const EvalMap& map, const Capture& test, const CameraModel& query_camera,
+                  const std::vector<ResultRow>& outcomes, const std::vector<QuerySource>& sources,
+                  std::vector<QueryEvaluation>* queries, const ProgressCallback& progress) {
+  const Eigen::Vector2d centre = FrameCentre(map.view->width(), map.view->height());
+  queries->resize(outcomes.size());
+  const SingleThreadedOpenCv cv_threads;
+  ParallelForWithProgress(outcomes.size(), o.threads, progress, [&](size_t i) {
+    QueryEvaluation& q = (*queries)[i];
+    q.outcome = outcomes[i];
+    const LocateResult& r = q.outcome.locate;
+    if (r.localized) {
+      const FeatureSet features = sources[i].feature_path.empty()
+                                      ? ExtractFrameFeatures(sources[i].image_path, query_camera, o.sift)
+                                      : ReadFeatures(sources[i].feature_path);
+      q.protocol = VerifyPrediction(features, r.map_from_frame, *map.view, o.protocol);
+    }
+    const FrameRecord* f = sources[i].frame;
+    if (f && f->has_truth && test.info.truth_source == "synthetic") {
+      q.has_truth = true;
+      // The truth in the map's frame; it may carry a scale (camera height): compare at the
+      // frame centre.
+      const Sim2 truth = Sim2(map.map_from_truth) * f->TruthSimilarity();
+      q.truth_map_from_frame = truth.ToRigid();
+      if (r.localized) {
+        q.error = ComputePoseError(r.map_from_frame, truth, centre);
+        q.truly_correct = o.truth.IsCorrect(q.error);
       }
-      const FrameRecord* f = sources[i].frame;
-      if (f && f->has_truth && test.info.truth_source == "synthetic") {
-        q.has_truth = true;
-        // The truth in the map's frame; it may carry a scale (camera height): compare at the
-        // frame centre.
-        const Sim2 truth = Sim2(map_from_truth) *
-                           Sim2(f->truth_scale, f->truth_map_from_frame.theta, f->truth_map_from_frame.t);
-        q.truth_map_from_frame = truth.ToRigid();
-        if (q.outcome.localized) {
-          q.error_px = (q.outcome.map_from_frame * centre - truth * centre).norm();
-          q.error_deg = AngleDistance(q.outcome.map_from_frame.theta, truth.theta) * 180.0 / M_PI;
-          q.truly_correct = q.error_px <= o.truth_translation_px && q.error_deg <= o.truth_rotation_deg;
-        }
-      }
-      const size_t d = ++done;
-      if (progress) progress(d, outcomes.size());
-    });
-  } catch (...) {
-    cv::setNumThreads(cv_threads);
-    throw;
+    }
+  });
+}
+
+// Counts, confusion of the protocol against the truth, medians and mean times.
+void Summarize(std::vector<QueryEvaluation>* queries, const std::vector<Coherence>& coherence, EvalSummary* s) {
+  std::vector<double> errors_px, errors_deg;
+  s->queries = queries->size();
+  for (size_t i = 0; i < queries->size(); ++i) {
+    QueryEvaluation& q = (*queries)[i];
+    q.coherence = coherence[i];
+    s->jumps += q.coherence == Coherence::kJump;
+    for (double LocateTimings::*step : kLocateSteps)
+      s->mean_times.*step += q.outcome.locate.timings.*step / static_cast<double>(s->queries);
+    if (q.has_truth) s->has_truth = true;
+    if (!q.outcome.locate.localized) continue;
+    ++s->localized;
+    const bool pass = q.protocol && q.protocol->pass;
+    s->protocol_pass += pass;
+    if (!q.has_truth) continue;
+    if (q.truly_correct) {
+      ++s->truly_correct;
+      errors_px.push_back(q.error.px);
+      errors_deg.push_back(q.error.deg);
+    } else {
+      ++s->wrong_localized;
+    }
+    (pass ? (q.truly_correct ? s->pass_correct : s->pass_wrong)
+          : (q.truly_correct ? s->fail_correct : s->fail_wrong))++;
   }
-  cv::setNumThreads(cv_threads);
+  s->median_error_px = Median(errors_px);
+  s->median_error_deg = Median(errors_deg);
+}
+
+// Success per hard-day condition, when the test capture records conditions.
+std::vector<ConditionSuccess> PerCondition(const std::vector<QueryEvaluation>& queries,
+                                           const std::vector<QuerySource>& sources, bool has_truth) {
+  bool conditions = false;
+  for (const QuerySource& q : sources) conditions |= q.frame && q.frame->conditions.Any();
+  if (!conditions) return {};
+  std::vector<const FrameRecord*> frames;
+  std::vector<bool> correct, pass;
+  for (size_t i = 0; i < queries.size(); ++i) {
+    const QueryEvaluation& q = queries[i];
+    const bool passed = q.protocol && q.protocol->pass;
+    frames.push_back(sources[i].frame);
+    pass.push_back(passed);
+    correct.push_back(has_truth ? q.truly_correct : passed);
+  }
+  return TallyConditions(frames, correct, pass);
+}
+
+}  // namespace
+
+EvalResult RunEvalStage(const EvalStageOptions& o, const ProgressCallback& progress) {
+  if (!o.Check()) throw UsageError("eval: invalid options (see message above)");
+  const EvalDir out(o.out_dir);
+  for (const std::string& path : {out.Csv(), out.Json()})
+    RefuseOutputIsInput(path, {o.results, o.list, MapPosesSource::FromFlag(o.poses, o.work).path, o.db}, "eval");
+  EvalResult result;
+  EvalSummary& s = result.summary;
+  const std::vector<ResultRow> outcomes = ReadResultsCsv(o.results);
+  const EvalMap map = LoadMap(o, &s);
+  s.frame_width = map.view->width();
+  s.frame_height = map.view->height();
+
+  // The queries, in the order of the results.
+  Capture test;
+  CameraModel query_camera = CameraModel::Nominal(map.view->width(), map.view->height(), s.mm_per_px, 260.0);
+  if (!o.test_capture.empty()) {
+    test = ReadCapture(o.test_capture);
+    query_camera = test.info.camera;
+  }
+  const std::vector<QuerySource> sources = FindQueries(o, outcomes, test, &s);
+  Describe(o, &s);
+  CheckQueries(o, map, test, query_camera, outcomes, sources, &result.queries, progress);
 
   std::vector<std::optional<Rigid2>> sequence;
   for (const QueryEvaluation& q : result.queries)
-    sequence.push_back(q.outcome.localized ? std::optional<Rigid2>(q.outcome.map_from_frame) : std::nullopt);
-  const std::vector<Coherence> coherence = CheckCoherence(sequence, centre, o.coherence);
-
-  std::vector<double> errors_px, errors_deg;
-  s.queries = result.queries.size();
-  for (size_t i = 0; i < result.queries.size(); ++i) {
-    QueryEvaluation& q = result.queries[i];
-    q.coherence = coherence[i];
-    s.jumps += q.coherence == Coherence::kJump;
-    const StepTimes& t = q.outcome.times_ms;
-    s.mean_times_ms.features += t.features / s.queries;
-    s.mean_times_ms.projection += t.projection / s.queries;
-    s.mean_times_ms.search += t.search / s.queries;
-    s.mean_times_ms.voting += t.voting / s.queries;
-    s.mean_times_ms.ransac += t.ransac / s.queries;
-    s.mean_times_ms.total += t.total / s.queries;
-    if (q.has_truth) s.has_truth = true;
-    if (!q.outcome.localized) continue;
-    ++s.localized;
-    const bool pass = q.protocol && q.protocol->pass;
-    s.protocol_pass += pass;
-    if (!q.has_truth) continue;
-    if (q.truly_correct) {
-      ++s.truly_correct;
-      errors_px.push_back(q.error_px);
-      errors_deg.push_back(q.error_deg);
-    } else {
-      ++s.wrong_localized;
-    }
-    (pass ? (q.truly_correct ? s.pass_correct : s.pass_wrong)
-          : (q.truly_correct ? s.fail_correct : s.fail_wrong))++;
-  }
-  s.median_error_px = Median(errors_px);
-  s.median_error_deg = Median(errors_deg);
-
-  bool conditions = false;
-  for (const QuerySource& q : sources) conditions |= q.frame && q.frame->conditions.Any();
-  if (conditions) {
-    std::vector<const FrameRecord*> frames;
-    std::vector<bool> correct, pass;
-    for (size_t i = 0; i < result.queries.size(); ++i) {
-      const QueryEvaluation& q = result.queries[i];
-      const bool passed = q.protocol && q.protocol->pass;
-      frames.push_back(sources[i].frame);
-      pass.push_back(passed);
-      correct.push_back(s.has_truth ? q.truly_correct : passed);
-    }
-    s.conditions = TallyConditions(frames, correct, pass);
-  }
+    sequence.push_back(q.outcome.locate.localized ? std::optional<Rigid2>(q.outcome.locate.map_from_frame)
+                                                  : std::nullopt);
+  const Eigen::Vector2d centre = FrameCentre(map.view->width(), map.view->height());
+  Summarize(&result.queries, CheckCoherence(sequence, centre, o.coherence), &s);
+  s.conditions = PerCondition(result.queries, sources, s.has_truth);
+  fs::create_directories(o.out_dir);
+  WriteEvalCsv(out.Csv(), result);
+  WriteEvalJson(out.Json(), result);
   return result;
 }
 
@@ -246,10 +265,11 @@ void WriteEvalCsv(const std::string& path, const EvalResult& result) {
          "correspondences,protocol_dt_px,protocol_dr_deg,coherence,truth_x_px,truth_y_px,"
          "truth_theta,error_px,error_deg,truly_correct,t_total_ms\n";
   for (const QueryEvaluation& q : result.queries) {
-    csv << CsvQuote(q.outcome.image, true) << "," << (q.outcome.localized ? 1 : 0) << ",";
-    if (q.outcome.localized) {
-      csv << FormatFixed(q.outcome.map_from_frame.t.x(), 3) << "," << FormatFixed(q.outcome.map_from_frame.t.y(), 3) << ","
-          << FormatFixed(q.outcome.map_from_frame.theta, 6) << ",";
+    const LocateResult& r = q.outcome.locate;
+    csv << CsvQuote(q.outcome.image, true) << "," << (r.localized ? 1 : 0) << ",";
+    if (r.localized) {
+      csv << FormatFixed(r.map_from_frame.t.x(), 3) << "," << FormatFixed(r.map_from_frame.t.y(), 3) << ","
+          << FormatFixed(r.map_from_frame.theta, 6) << ",";
     } else {
       csv << ",,,";
     }
@@ -264,15 +284,15 @@ void WriteEvalCsv(const std::string& path, const EvalResult& result) {
     if (q.has_truth) {
       csv << FormatFixed(q.truth_map_from_frame.t.x(), 3) << "," << FormatFixed(q.truth_map_from_frame.t.y(), 3) << ","
           << FormatFixed(q.truth_map_from_frame.theta, 6) << ",";
-      if (q.outcome.localized) {
-        csv << FormatFixed(q.error_px, 3) << "," << FormatFixed(q.error_deg, 4) << "," << (q.truly_correct ? 1 : 0);
+      if (r.localized) {
+        csv << FormatFixed(q.error.px, 3) << "," << FormatFixed(q.error.deg, 4) << "," << (q.truly_correct ? 1 : 0);
       } else {
         csv << ",,0";
       }
     } else {
       csv << ",,,,,";
     }
-    csv << "," << FormatFixed(q.outcome.times_ms.total, 2) << "\n";
+    csv << "," << FormatFixed(r.timings.total * 1e3, 2) << "\n";
   }
   WriteFileAtomic(path, csv.str());
 }
@@ -319,9 +339,10 @@ void WriteEvalJson(const std::string& path, const EvalResult& result) {
                    {"success_rate", k.success_rate()}});
     j["conditions"] = c;
   }
-  const StepTimes& t = s.mean_times_ms;
-  j["mean_times_ms"] = {{"features", t.features}, {"projection", t.projection}, {"search", t.search},
-                        {"voting", t.voting},     {"ransac", t.ransac},         {"total", t.total}};
+  const LocateTimings& t = s.mean_times;
+  j["mean_times_ms"] = {{"features", t.features * 1e3}, {"projection", t.projection * 1e3},
+                        {"search", t.search * 1e3},     {"voting", t.voting * 1e3},
+                        {"ransac", t.ransac * 1e3},     {"total", t.total * 1e3}};
   WriteFileAtomic(path, j.dump(2) + "\n");
 }
 

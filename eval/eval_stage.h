@@ -12,8 +12,9 @@
 #include "core/progress.h"
 #include "eval/coherence.h"
 #include "eval/conditions.h"
+#include "core/pose_error.h"
+#include "database/results_file.h"
 #include "eval/protocol.h"
-#include "eval/results.h"
 
 namespace mgps {
 
@@ -36,17 +37,16 @@ struct EvalStageOptions {
   std::string out_dir;
   // Label of this run in reports (default: the test capture's texture).
   std::string label;
-  // Descriptor dimensions of the database that produced the results (metadata for reports;
-  // 0 = unknown).
-  int dims = 0;
+  // The .mgpsdb that produced the results (optional): its descriptor dims are recorded for the
+  // reports (0 = unknown without it).
+  std::string db;
   // Free text naming the experiment's variable (e.g. "basis granite", "occluded 0.3"), for the
   // summary matrix of `mgps report --summary --matrix`.
   std::string variant;
   // Threads over queries (0 = all).
   int threads = 0;
   // Truth criterion of a correct pose (the paper's thresholds).
-  double truth_translation_px = 30.0;
-  double truth_rotation_deg = 1.5;
+  CorrectPoseThresholds truth;
   ProtocolOptions protocol;
   CoherenceOptions coherence;
   SiftOptions sift;
@@ -56,7 +56,7 @@ struct EvalStageOptions {
 
 // Everything known about one query after evaluation.
 struct QueryEvaluation {
-  QueryOutcome outcome;
+  ResultRow outcome;
   // The protocol's verdict (only for localized queries).
   std::optional<ProtocolVerdict> protocol;
   Coherence coherence = Coherence::kUnknown;
@@ -64,8 +64,7 @@ struct QueryEvaluation {
   bool has_truth = false;
   // The truth pose, in the map's frame (a mapped map is aligned to the truth first).
   Rigid2 truth_map_from_frame;
-  double error_px = -1;
-  double error_deg = -1;
+  PoseError error{-1, -1};
   bool truly_correct = false;
 };
 
@@ -90,7 +89,8 @@ struct EvalSummary {
   double mm_per_px = 0.16;
   // ATE of the map against the truth after alignment (-1: the map is the truth's frame).
   double map_ate_rmse_px = -1;
-  StepTimes mean_times_ms;
+  // Mean seconds per query and step (from the results).
+  LocateTimings mean_times;
   int frame_width = 0, frame_height = 0;
   // Success per hard-day condition (conditions.h); empty unless the test capture's frames.csv
   // records conditions.
@@ -102,12 +102,12 @@ struct EvalResult {
   std::vector<QueryEvaluation> queries;
 };
 
-// Evaluates the results (the caller writes OUT/eval.csv and OUT/eval.json: WriteEvalCsv,
-// WriteEvalJson). Throws UsageError, before any work, when one of those outputs is an input
-// (--results, --list, --poses).
+// Evaluates the results and writes OUT/eval.csv and OUT/eval.json (EvalDir). Throws
+// UsageError, before any work, when one of those outputs is an input (--results, --list,
+// --poses, --db).
 EvalResult RunEvalStage(const EvalStageOptions& options, const ProgressCallback& progress = nullptr);
 
-// eval.csv / eval.json writers and the reader of eval.json's summary (for reports).
+// The eval.csv and eval.json writers (RunEvalStage calls them).
 void WriteEvalCsv(const std::string& path, const EvalResult& result);
 void WriteEvalJson(const std::string& path, const EvalResult& result);
 

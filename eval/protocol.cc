@@ -7,9 +7,11 @@
 
 #include "core/error.h"
 #include "core/image_io.h"
-#include "datasets/feature_stage.h"
+#include "core/pose_error.h"
+#include "core/options.h"
 #include "datasets/microgps.h"
 #include "datasets/pose_table.h"
+#include "datasets/work_dir.h"
 
 namespace mgps {
 namespace fs = std::filesystem;
@@ -21,27 +23,12 @@ MapView::MapView(std::vector<Image> images, int width, int height,
 }
 
 std::unique_ptr<MapView> MapView::FromCapture(const Capture& capture, const std::string& work_dir,
-                             const std::string& poses_csv) {
+                                              const MapPosesSource& poses) {
   std::vector<Image> images;
   std::vector<std::string> feature_paths;
-  auto add = [&](const FrameRecord& f, const Rigid2& pose, double scale) {
-    images.push_back({f.index, f.file, pose, scale});
-    feature_paths.push_back(FeaturePath(work_dir, f));
-  };
-  if (poses_csv == "truth") {
-    if (!capture.HasTruth())
-      throw FileError(capture.dir, "capture has no ground truth poses for the map");
-    for (const FrameRecord& f : capture.frames)
-      add(f, f.truth_map_from_frame, f.truth_scale);
-  } else {
-    std::map<FrameId, const FrameRecord*> by_id;
-    for (const FrameRecord& f : capture.frames) by_id[f.index] = &f;
-    for (const FramePose& p : ReadPoseTable(poses_csv)) {
-      auto it = by_id.find(p.index);
-      if (it == by_id.end())
-        throw FileError(poses_csv, "frame " + std::to_string(p.index) + " is not in the capture");
-      add(*it->second, p.map_from_frame, p.scale);
-    }
+  for (const MapFramePose& p : ReadMapPoses(capture, poses)) {
+    images.push_back({p.frame->index, p.frame->file, p.map_from_frame.ToRigid(), p.map_from_frame.scale});
+    feature_paths.push_back(WorkDir(work_dir).Features(*p.frame));
   }
   for (const std::string& p : feature_paths)
     if (!fs::exists(p)) throw FileError(p, "map features missing (run mgps features first)");
@@ -51,7 +38,7 @@ std::unique_ptr<MapView> MapView::FromCapture(const Capture& capture, const std:
 }
 
 std::unique_ptr<MapView> MapView::FromMicroGps(const std::string& root, const SiftOptions& sift) {
-  const std::vector<MicroGpsImage> db = ReadMicroGpsDatabase((fs::path(root) / "database.txt").string());
+  const std::vector<MicroGpsImage> db = ReadMicroGpsDatabase(MicroGpsDatabasePath(root));
   std::vector<Image> images;
   std::vector<std::string> paths;
   for (size_t i = 0; i < db.size(); ++i) {
@@ -73,7 +60,7 @@ int MapView::MostOverlapping(const Rigid2& map_from_query, double* fraction) con
   for (int j = 0; j < kGrid; ++j)
     for (int i = 0; i < kGrid; ++i)
       samples.push_back(map_from_query * Eigen::Vector2d((i + 0.5) * width_ / kGrid, (j + 0.5) * height_ / kGrid));
-  const Eigen::Vector2d centre(0.5 * (width_ - 1), 0.5 * (height_ - 1));
+  const Eigen::Vector2d centre = FrameCentre(width_, height_);
   const Eigen::Vector2d query_centre = map_from_query * centre;
   const double reach2 = std::pow(std::hypot(width_, height_), 2);
   int best = -1, best_count = 0;
@@ -106,25 +93,10 @@ std::shared_ptr<const FeatureSet> MapView::Features(size_t k) const {
 }
 
 bool ProtocolOptions::Check() const {
-  if (!(max_translation_px > 0) || !(max_rotation_deg > 0)) {
-    std::cerr << "eval: thresholds must be positive\n";
-    return false;
-  }
-  if (min_correspondences < 3) {
-    std::cerr << "eval: min-correspondences must be >= 3\n";
-    return false;
-  }
-  if (!(min_overlap >= 0 && min_overlap <= 1)) {
-    std::cerr << "eval: min-overlap must be in [0, 1]\n";
-    return false;
-  }
+  if (!(max_translation_px > 0) || !(max_rotation_deg > 0)) return OptionError("eval: thresholds must be positive");
+  if (min_correspondences < 3) return OptionError("eval: min-correspondences must be >= 3");
+  if (!(min_overlap >= 0 && min_overlap <= 1)) return OptionError("eval: min-overlap must be in [0, 1]");
   return match.Check() && ransac.Check();
-}
-
-void PoseDifference(const Rigid2& a, const Rigid2& b, const Eigen::Vector2d& centre,
-                    double* translation_px, double* rotation_deg) {
-  *translation_px = (a * centre - b * centre).norm();
-  *rotation_deg = AngleDistance(a.theta, b.theta) * 180.0 / M_PI;
 }
 
 ProtocolVerdict VerifyPrediction(const FeatureSet& query, const Rigid2& predicted,
@@ -138,7 +110,7 @@ ProtocolVerdict VerifyPrediction(const FeatureSet& query, const Rigid2& predicte
   const std::shared_ptr<const FeatureSet> image = map.Features(v.map_image);
   RansacOptions ransac = options.ransac;
   ransac.min_inliers = std::min(ransac.min_inliers, options.min_correspondences);
-  const Eigen::Vector2d centre(0.5 * (map.width() - 1), 0.5 * (map.height() - 1));
+  const Eigen::Vector2d centre = FrameCentre(map.width(), map.height());
   const PairFit fit = FitFramePair(query, *image, options.match, ransac, options.similarity, centre);
   v.correspondences = fit.ransac.success ? static_cast<int>(fit.ransac.inliers.size()) : 0;
   if (v.correspondences < options.min_correspondences) {
@@ -147,7 +119,9 @@ ProtocolVerdict VerifyPrediction(const FeatureSet& query, const Rigid2& predicte
   }
   const MapView::Image& m = map.image(v.map_image);
   v.fitted = RigidAtPoint(Sim2(m.scale, m.map_from_frame.theta, m.map_from_frame.t) * fit.similarity, centre);
-  PoseDifference(v.fitted, predicted, centre, &v.translation_px, &v.rotation_deg);
+  const PoseError difference = ComputePoseError(v.fitted, Sim2(predicted), centre);
+  v.translation_px = difference.px;
+  v.rotation_deg = difference.deg;
   if (v.translation_px > options.max_translation_px) {
     v.reason = "translation";
   } else if (v.rotation_deg > options.max_rotation_deg) {

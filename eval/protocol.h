@@ -16,6 +16,7 @@
 #include "core/rigid2.h"
 #include "core/rigid_fit.h"
 #include "datasets/capture.h"
+#include "datasets/work_dir.h"
 
 namespace mgps {
 
@@ -33,10 +34,10 @@ class MapView {
   MapView(std::vector<Image> images, int width, int height,
           std::function<FeatureSet(size_t)> load);
 
-  // A capture's frames with poses (truth when poses_csv is "truth", else a poses.csv whose
-  // first columns are index,x,y,theta) and their WORK/features/*.feat.
+  // A capture's frames with their map poses (ReadMapPoses: the truth or a poses.csv, every
+  // component) and their WORK/features/*.feat. Throws FileError for a missing .feat.
   static std::unique_ptr<MapView> FromCapture(const Capture& capture, const std::string& work_dir,
-                             const std::string& poses_csv);
+                                              const MapPosesSource& poses);
   // A Micro-GPS dataset root: database.txt poses; features are extracted from the images.
   static std::unique_ptr<MapView> FromMicroGps(const std::string& root, const SiftOptions& sift);
 
@@ -95,8 +96,5 @@ struct ProtocolVerdict {
 ProtocolVerdict VerifyPrediction(const FeatureSet& query, const Rigid2& predicted_map_from_query,
                                  const MapView& map, const ProtocolOptions& options);
 
-// Position and heading difference of two poses of a frame, measured at `centre` (frame px).
-void PoseDifference(const Rigid2& a, const Rigid2& b, const Eigen::Vector2d& centre,
-                    double* translation_px, double* rotation_deg);
 
 }  // namespace mgps

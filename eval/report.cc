@@ -19,9 +19,10 @@
 #include "core/error.h"
 #include "core/log.h"
 #include "core/image_io.h"
+#include "core/options.h"
+#include "core/pose_error.h"
 #include "eval/conditions.h"
 #include "eval/protocol.h"
-#include "eval/results.h"
 #include "stitching/mosaic.h"
 
 namespace mgps {
@@ -29,22 +30,13 @@ namespace fs = std::filesystem;
 using nlohmann::json;
 
 bool ReportOptions::Check() const {
-  if (eval_dir.empty() || out_dir.empty()) {
-    std::cerr << "report: --eval and --out are required\n";
-    return false;
-  }
-  if (poses_figure_px < 100) {
-    std::cerr << "report: poses-figure-px must be >= 100\n";
-    return false;
-  }
+  if (eval_dir.empty() || out_dir.empty()) return OptionError("report: --eval and --out are required");
+  if (poses_figure_px < 100) return OptionError("report: poses-figure-px must be >= 100");
   return true;
 }
 
 bool SummaryOptions::Check() const {
-  if (evals.empty() || out_dir.empty()) {
-    std::cerr << "report --summary: give eval.json files and --out\n";
-    return false;
-  }
+  if (evals.empty() || out_dir.empty()) return OptionError("report --summary: give eval.json files and --out");
   return true;
 }
 
@@ -151,7 +143,7 @@ cv::Mat PosesFigure(const std::vector<Row>& rows, const Capture& capture,
     for (const auto& c : corners) poly.push_back(to_px(pose * c));
     cv::polylines(fig, poly, true, colour, thickness, cv::LINE_AA);
     // A tick from the centre along the frame's x axis shows the heading.
-    const Eigen::Vector2d centre(0.5 * (cam.width - 1), 0.5 * (cam.height - 1));
+    const Eigen::Vector2d centre = FrameCentre(cam.width, cam.height);
     cv::line(fig, to_px(pose * centre), to_px(pose * (centre + Eigen::Vector2d(0.3 * cam.width, 0))), colour,
              thickness, cv::LINE_AA);
   };
@@ -291,19 +283,19 @@ const char* kHtmlStyle =
 
 std::string WriteReport(const ReportOptions& o) {
   if (!o.Check()) throw UsageError("report: invalid options (see message above)");
-  const json summary = ReadJson((fs::path(o.eval_dir) / "eval.json").string());
+  const EvalDir eval(o.eval_dir);
+  const json summary = ReadJson(eval.Json());
   {
     std::string poses = o.poses;
     if (poses.empty() && summary.contains("map")) poses = summary["map"].value("poses", std::string());
-    const std::vector<std::string> inputs = {(fs::path(o.eval_dir) / "eval.json").string(),
-                                             (fs::path(o.eval_dir) / "eval.csv").string(), o.heatmap,
-                                             poses == "truth" ? "" : poses};
+    const std::vector<std::string> inputs = {eval.Json(), eval.Csv(), o.heatmap,
+                                             MapPosesSource::FromFlag(poses, "").path};
     for (const char* name : {"report.md", "report.html", "report.json", "poses.png", "errors.dat", "errors.gp",
                              "errors.png", "sequence.dat", "sequence.gp", "sequence.png", "timing.dat", "timing.gp",
                              "timing.png", "heatmap.png"})
       RefuseOutputIsInput((fs::path(o.out_dir) / name).string(), inputs, "report");
   }
-  const std::vector<Row> rows = ReadEvalRows((fs::path(o.eval_dir) / "eval.csv").string());
+  const std::vector<Row> rows = ReadEvalRows(eval.Csv());
   fs::create_directories(o.out_dir);
   const fs::path out(o.out_dir);
   const std::string label = summary.value("label", std::string("run"));
@@ -319,11 +311,11 @@ std::string WriteReport(const ReportOptions& o) {
   // Poses over the mosaic.
   const std::string capture = !o.capture.empty() ? o.capture : summary["map"].value("capture", std::string());
   const std::string work = !o.work.empty() ? o.work : summary["map"].value("work", std::string());
-  std::string poses = !o.poses.empty() ? o.poses : summary["map"].value("poses", std::string());
+  const std::string poses = !o.poses.empty() ? o.poses : summary["map"].value("poses", std::string());
   if (!capture.empty() && !work.empty()) {
-    if (poses.empty()) poses = (fs::path(work) / "poses.csv").string();
     const Capture map_capture = ReadCapture(capture);
-    const std::unique_ptr<MapView> map = MapView::FromCapture(map_capture, work, poses);
+    const std::unique_ptr<MapView> map =
+        MapView::FromCapture(map_capture, work, MapPosesSource::FromFlag(poses, work));
     std::vector<MapView::Image> images;
     for (size_t k = 0; k < map->size(); ++k) images.push_back(map->image(k));
     WriteImage((out / "poses.png").string(), PosesFigure(rows, map_capture, images, o.poses_figure_px));

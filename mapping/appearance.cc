@@ -7,6 +7,7 @@
 #include <set>
 #include <unordered_map>
 
+#include "core/options.h"
 #include "core/parallel.h"
 #include "database/pca.h"
 #include "mapping/match_graph.h"
@@ -19,14 +20,8 @@ AppearanceOptions::AppearanceOptions() {
 }
 
 bool AppearanceOptions::Check() const {
-  if (max_per_frame < 1) {
-    std::cerr << "loops: appearance max-per-frame must be >= 1\n";
-    return false;
-  }
-  if (min_frame_inliers < 3) {
-    std::cerr << "loops: appearance min-frame-inliers must be >= 3\n";
-    return false;
-  }
+  if (max_per_frame < 1) return OptionError("loops: appearance max-per-frame must be >= 1");
+  if (min_frame_inliers < 3) return OptionError("loops: appearance min-frame-inliers must be >= 3");
   return database.Check() && locate.Check();
 }
 

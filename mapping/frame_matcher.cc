@@ -1,4 +1,5 @@
 #include "mapping/frame_matcher.h"
+#include "core/options.h"
 
 #include <algorithm>
 #include <cmath>
@@ -15,30 +16,14 @@
 namespace mgps {
 
 bool FrameMatchOptions::Check() const {
-  if (min_inliers < 2) {
-    std::cerr << "match: min-inliers must be >= 2\n";
-    return false;
-  }
-  if (!(max_rms > 0)) {
-    std::cerr << "match: max-rms must be positive\n";
-    return false;
-  }
-  if (!(min_inlier_ratio >= 0 && min_inlier_ratio <= 1)) {
-    std::cerr << "match: min-inlier-ratio must be in [0, 1]\n";
-    return false;
-  }
-  if (max_features < 0) {
-    std::cerr << "match: max-features must be >= 0\n";
-    return false;
-  }
-  if (kdtree_min_features < 0 || kdtree_trees < 1 || kdtree_checks < 1) {
-    std::cerr << "match: kdtree-min-features must be >= 0, kdtree trees and checks >= 1\n";
-    return false;
-  }
-  if (!(min_overlap >= 0 && min_overlap <= 1)) {
-    std::cerr << "match: min-overlap must be in [0, 1]\n";
-    return false;
-  }
+  if (min_inliers < 2) return OptionError("match: min-inliers must be >= 2");
+  if (!(max_rms > 0)) return OptionError("match: max-rms must be positive");
+  if (!(min_inlier_ratio >= 0 && min_inlier_ratio <= 1))
+    return OptionError("match: min-inlier-ratio must be in [0, 1]");
+  if (max_features < 0) return OptionError("match: max-features must be >= 0");
+  if (kdtree_min_features < 0 || kdtree_trees < 1 || kdtree_checks < 1)
+    return OptionError("match: kdtree-min-features must be >= 0, kdtree trees and checks >= 1");
+  if (!(min_overlap >= 0 && min_overlap <= 1)) return OptionError("match: min-overlap must be in [0, 1]");
   return match.Check() && ransac.Check();
 }
 

@@ -11,41 +11,27 @@
 #include <opencv2/core/utility.hpp>
 
 #include "core/error.h"
+#include "core/options.h"
 #include "core/parallel.h"
+#include "core/pose_error.h"
+#include "datasets/work_dir.h"
 #include "mapping/match_graph.h"
 #include "mapping/match_stage.h"
 
 namespace mgps {
 
 bool LoopCandidateOptions::Check() const {
-  if (min_sequence_gap < 1) {
-    std::cerr << "loops: min-sequence-gap must be >= 1\n";
-    return false;
-  }
-  if (!(min_overlap > 0 && min_overlap <= 1)) {
-    std::cerr << "loops: min-overlap must be in (0, 1]\n";
-    return false;
-  }
-  if (max_per_frame < 0) {
-    std::cerr << "loops: max-per-frame must be >= 0\n";
-    return false;
-  }
+  if (min_sequence_gap < 1) return OptionError("loops: min-sequence-gap must be >= 1");
+  if (!(min_overlap > 0 && min_overlap <= 1)) return OptionError("loops: min-overlap must be in (0, 1]");
+  if (max_per_frame < 0) return OptionError("loops: max-per-frame must be >= 0");
   return true;
 }
 
 bool LoopStageOptions::Check() const {
-  if (!(max_deviation_px > 0) || !(max_deviation_deg > 0)) {
-    std::cerr << "loops: max-deviation-px and max-deviation-deg must be positive\n";
-    return false;
-  }
-  if (threads < 0) {
-    std::cerr << "loops: threads must be >= 0\n";
-    return false;
-  }
-  if (max_rounds < 1) {
-    std::cerr << "loops: max-rounds must be >= 1\n";
-    return false;
-  }
+  if (!(max_deviation_px > 0) || !(max_deviation_deg > 0))
+    return OptionError("loops: max-deviation-px and max-deviation-deg must be positive");
+  if (threads < 0) return OptionError("loops: threads must be >= 0");
+  if (max_rounds < 1) return OptionError("loops: max-rounds must be >= 1");
   return candidates.Check() && appearance.Check() && pair.Check();
 }
 
@@ -274,15 +260,13 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
 
   LoopStageResult result;
   result.loops.kind = PairKind::kLoop;
-  const Eigen::Vector2d c((w - 1) * 0.5, (h - 1) * 0.5);
+  const Eigen::Vector2d c = FrameCentre(w, h);
   // Matches each candidate and checks it against its prediction; adds the verified ones.
   auto verify = [&](const std::vector<LoopCandidate>& cands) {
     std::vector<std::optional<FramePair>> verified(cands.size());
-    std::atomic<size_t> done{0};
-    const int cv_threads = cv::getNumThreads();
-    cv::setNumThreads(1);
-    try {
-      ParallelFor(cands.size(), options.threads, [&](size_t k) {
+    {
+      const SingleThreadedOpenCv cv_threads;
+      ParallelForWithProgress(cands.size(), options.threads, progress, [&](size_t k) {
         const LoopCandidate& cand = cands[k];
         const FeatureSet fi = LoadFrameFeatures(work_dir, capture.frames[position[cand.i]]);
         const FeatureSet fj = LoadFrameFeatures(work_dir, capture.frames[position[cand.j]]);
@@ -293,14 +277,8 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
           if (dev <= options.max_deviation_px && turn <= options.max_deviation_deg * M_PI / 180.0)
             verified[k] = std::move(pair);
         }
-        const size_t d = ++done;
-        if (progress) progress(d, cands.size());
       });
-    } catch (...) {
-      cv::setNumThreads(cv_threads);
-      throw;
     }
-    cv::setNumThreads(cv_threads);
     size_t added = 0;
     for (size_t k = 0; k < cands.size(); ++k) {
       if (verified[k]) {
@@ -388,10 +366,10 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
 
 LoopStageResult RunLoopStage(const Capture& capture, const std::string& work_dir,
                              const LoopStageOptions& options, const ProgressCallback& progress) {
-  const PairsFile sequential = ReadPairs(SequentialPairsPath(work_dir));
-  const std::vector<FramePose> poses = ReadPoseTable(InitialPosesPath(work_dir));
+  const PairsFile sequential = ReadPairs(WorkDir(work_dir).SequentialPairs());
+  const std::vector<FramePose> poses = ReadPoseTable(WorkDir(work_dir).InitialPoses());
   LoopStageResult r = CloseLoops(capture, work_dir, poses, sequential, options, progress);
-  WritePairs(LoopPairsPath(work_dir), r.loops);
+  WritePairs(WorkDir(work_dir).LoopPairs(), r.loops);
   return r;
 }
 

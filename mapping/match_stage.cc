@@ -12,31 +12,23 @@
 #include <opencv2/core/utility.hpp>
 
 #include "core/error.h"
+#include "core/options.h"
 #include "core/parallel.h"
-#include "datasets/feature_stage.h"
+#include "datasets/work_dir.h"
 #include "mapping/match_graph.h"
 
 namespace mgps {
 namespace fs = std::filesystem;
 
 bool MatchStageOptions::Check() const {
-  if (window < 1) {
-    std::cerr << "match: window must be >= 1\n";
-    return false;
-  }
-  if (stop_after < 0) {
-    std::cerr << "match: stop-after must be >= 0\n";
-    return false;
-  }
-  if (threads < 0) {
-    std::cerr << "match: threads must be >= 0\n";
-    return false;
-  }
+  if (window < 1) return OptionError("match: window must be >= 1");
+  if (stop_after < 0) return OptionError("match: stop-after must be >= 0");
+  if (threads < 0) return OptionError("match: threads must be >= 0");
   return pair.Check();
 }
 
 FeatureSet LoadFrameFeatures(const std::string& work_dir, const FrameRecord& frame) {
-  const std::string path = FeaturePath(work_dir, frame);
+  const std::string path = WorkDir(work_dir).Features(frame);
   if (!fs::exists(path)) throw FileError(path, "no such file (run mgps features first)");
   return ReadFeatures(path);
 }
@@ -91,11 +83,11 @@ MatchStageResult MatchSequence(const Capture& capture, const std::string& work_d
   MatchStageResult result;
   result.pairs.kind = PairKind::kSequential;
   std::vector<std::vector<FramePair>> found(n);
-  std::atomic<size_t> done{0}, tried{0};
-  const int cv_threads = cv::getNumThreads();
-  cv::setNumThreads(1);
-  try {
-    ParallelFor(n, options.threads, [&](size_t a) {
+  std::atomic<size_t> tried{0};
+  // OpenCV single-threaded over both passes: the frames are the parallel unit.
+  const SingleThreadedOpenCv cv_threads;
+  {
+    ParallelForWithProgress(n, options.threads, progress, [&](size_t a) {
       const FrameRecord& fi = capture.frames[a];
       const FeatureSet features_i = LoadFrameFeatures(work_dir, fi);
       for (int b = static_cast<int>(a) + 1; b < std::min(n, static_cast<int>(a) + 1 + options.window); ++b) {
@@ -107,12 +99,7 @@ MatchStageResult MatchSequence(const Capture& capture, const std::string& work_d
         if (pair) found[a].push_back(std::move(*pair));
         if (options.stop_after > 0 && static_cast<int>(found[a].size()) >= options.stop_after) break;
       }
-      const size_t d = ++done;
-      if (progress) progress(d, n);
     });
-  } catch (...) {
-    cv::setNumThreads(cv_threads);
-    throw;
   }
   // Second pass: where no accepted pair spans the step between frames k and k+1 (stop_after
   // skipped pairs that would have), try every untried pair of the window across that step.
@@ -148,8 +135,7 @@ MatchStageResult MatchSequence(const Capture& capture, const std::string& work_d
           }
     }
     std::vector<std::optional<FramePair>> extra_found(extra.size());
-    cv::setNumThreads(1);
-    try {
+    {
       ParallelFor(extra.size(), options.threads, [&](size_t e) {
         const FrameRecord& fi = capture.frames[extra[e].first];
         const FrameRecord& fj = capture.frames[extra[e].second];
@@ -158,11 +144,7 @@ MatchStageResult MatchSequence(const Capture& capture, const std::string& work_d
                                         LoadFrameFeatures(work_dir, fj), w, h, PairKind::kSequential,
                                         options.pair);
       });
-    } catch (...) {
-      cv::setNumThreads(cv_threads);
-      throw;
     }
-    cv::setNumThreads(cv_threads);
     for (size_t e = 0; e < extra.size(); ++e)
       if (extra_found[e]) found[extra[e].first].push_back(std::move(*extra_found[e]));
     for (auto& list : found)
@@ -190,8 +172,8 @@ MatchStageResult MatchSequence(const Capture& capture, const std::string& work_d
 MatchStageResult RunMatchStage(const Capture& capture, const std::string& work_dir,
                                const MatchStageOptions& options, const ProgressCallback& progress) {
   MatchStageResult r = MatchSequence(capture, work_dir, options, progress);
-  WritePairs(SequentialPairsPath(work_dir), r.pairs);
-  WritePoseTable(InitialPosesPath(work_dir), r.initial_poses,
+  WritePairs(WorkDir(work_dir).SequentialPairs(), r.pairs);
+  WritePoseTable(WorkDir(work_dir).InitialPoses(), r.initial_poses,
                  {"mgps match: poses chained through the sequential pairs (maximum spanning tree)",
                   "components: " + std::to_string(r.components)});
   return r;

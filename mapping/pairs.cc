@@ -137,14 +137,5 @@ PairsFile ReadPairs(const std::string& path) {
   return file;
 }
 
-std::string SequentialPairsPath(const std::string& work_dir) {
-  return (fs::path(work_dir) / "graph" / "sequential.pairs").string();
-}
-std::string LoopPairsPath(const std::string& work_dir) {
-  return (fs::path(work_dir) / "graph" / "loops.pairs").string();
-}
-std::string InitialPosesPath(const std::string& work_dir) {
-  return (fs::path(work_dir) / "graph" / "initial_poses.csv").string();
-}
 
 }  // namespace mgps

@@ -73,9 +73,5 @@ PairsFile ReadPairs(const std::string& path);
 // The text twin's content ("# i j kind inliers matches rms theta tx ty" lines).
 std::string PairsText(const PairsFile& file);
 
-// Standard paths in the work folder.
-std::string SequentialPairsPath(const std::string& work_dir);  // WORK/graph/sequential.pairs
-std::string LoopPairsPath(const std::string& work_dir);        // WORK/graph/loops.pairs
-std::string InitialPosesPath(const std::string& work_dir);     // WORK/graph/initial_poses.csv
 
 }  // namespace mgps

@@ -53,9 +53,10 @@ $(T2)/basis-%.pca: $(T1)/%/run-16/eval/eval.json
 $(T2)/basis-union.pca: $(foreach t,$(TEXTURES),$(T1)/$(t)/run-16/eval/eval.json)
 	$(MGPS) pca --captures $(call commas,$(foreach t,$(TEXTURES),$(T1)/$(t)/database)) --out $@ --threads $(THREADS)
 BASES := $(TEXTURES) union
+# The cells of one texture share its map and test session (made by Table 1): SHARED_MAP=1.
 define table2_cell
 $(T2)/cells/$(1)--$(2).stamp: $(T2)/basis-$(2).pca $(T1)/$(1)/run-16/eval/eval.json
-	$$(PIPE) TEXTURE=$(1) OUT=$(T1)/$(1) DIMS=16 BASIS=$(T2)/basis-$(2).pca VARIANT="basis $(2)" eval
+	$$(PIPE) TEXTURE=$(1) OUT=$(T1)/$(1) DIMS=16 BASIS=$(T2)/basis-$(2).pca VARIANT="basis $(2)" SHARED_MAP=1 eval
 	mkdir -p $(T2)/cells && touch $$@
 endef
 $(foreach t,$(TEXTURES),$(foreach b,$(BASES),$(eval $(call table2_cell,$(t),$(b)))))
@@ -64,11 +65,16 @@ $(T2)/summary.md: $(T2_CELLS)
 	$(MGPS) report --summary $(call commas,$(foreach t,$(TEXTURES),$(foreach b,$(BASES),$(T1)/$(t)/run-16-basis_$(b)/eval/eval.json))) \
 	  --matrix --out $(T2) --title "mgps: success (16 dims) per texture and PCA basis (layout of the paper's Table 2)"
 
-# Robustness: success against the occluded fraction and the motion blur length, on one map.
+# Robustness: success against the occluded fraction and the motion blur length, on one map. The
+# map (capture, features, mapping) is made once, first; the cells, each with its own test session
+# and database, then run on it in parallel under make -j (SHARED_MAP=1: none remakes the map).
+$(RB)/map/map.stamp:
+	$(PIPE) TEXTURE=$(ROBUST_TEXTURE) OUT=$(RB)/map DIMS=16 map-inputs
+	touch $@
 define robust_cell
-$(RB)/cells/$(1)-$(2).stamp:
+$(RB)/cells/$(1)-$(2).stamp: $(RB)/map/map.stamp
 	$$(PIPE) TEXTURE=$(ROBUST_TEXTURE) OUT=$(RB)/map DIMS=16 TEST_NAME=test-$(1)-$(2) \
-	  TEST_FRAMES=$(ROBUST_TEST_FRAMES) \
+	  TEST_FRAMES=$(ROBUST_TEST_FRAMES) SHARED_MAP=1 \
 	  TEST_FLAGS="$(3)" VARIANT="$(1) $(2)" eval
 	mkdir -p $(RB)/cells && touch $$@
 endef

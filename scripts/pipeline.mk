@@ -33,6 +33,11 @@ VARIANT ?=
 OUT ?= demo/$(TEXTURE)
 # Name of the test session folder (several sessions can share one map).
 TEST_NAME ?= test
+# SHARED_MAP=1: the captures' features and the map are made already and other jobs use them at
+# the same time (scripts/experiments.mk runs its cells in parallel on one map): the features
+# stages run only when their output is missing or older than the capture, never to check.
+SHARED_MAP ?=
+CHECK_FEATURES := $(if $(filter 1,$(SHARED_MAP)),,FORCE)
 
 DATABASE := $(OUT)/database
 TEST := $(OUT)/$(TEST_NAME)
@@ -49,7 +54,7 @@ POSES_FLAG := $(if $(filter truth,$(POSES)),--poses truth,)
 BASIS_FLAG := $(if $(BASIS),--basis $(BASIS),)
 MAP_DEPS := $(if $(filter truth,$(POSES)),$(WORK)/features/settings.txt,$(WORK)/poses.csv)
 
-.PHONY: all capture features database locate eval report
+.PHONY: all capture features map-inputs database locate eval report
 all: report
 	@echo
 	@echo "mgps pipeline outputs ($(TEXTURE), $(AREA) m, seed $(SEED), $(DIMS) dims, $(POSES) poses):"
@@ -64,6 +69,9 @@ all: report
 
 capture: $(DATABASE)/frames.csv $(TEST)/frames.csv
 features: $(WORK)/features/settings.txt $(TEST_WORK)/features/settings.txt
+# What every database of the map needs: the map capture's features and, unless POSES=truth, the
+# mapped poses.csv (experiments.mk makes it once before cells that share the map).
+map-inputs: $(MAP_DEPS)
 database: $(DB)
 locate: $(RUN)/results.csv
 eval: $(RUN)/eval/eval.json
@@ -75,13 +83,13 @@ $(DATABASE)/frames.csv:
 $(TEST)/frames.csv:
 	$(MGPS) synth $(SYNTH_FLAGS) --session test --test-frames $(TEST_FRAMES) $(TEST_FLAGS) --out $(TEST)
 
-# Always asked (FORCE): the stage itself skips up-to-date frames and rewrites settings.txt only
+# Always asked (FORCE, unless SHARED_MAP=1): the stage itself skips up-to-date frames and rewrites settings.txt only
 # when it extracted something or the SIFT settings changed, so a rerun after a settings change
 # (a new mgps with other defaults) redoes exactly what is stale.
-$(WORK)/features/settings.txt: $(DATABASE)/frames.csv FORCE
+$(WORK)/features/settings.txt: $(DATABASE)/frames.csv $(CHECK_FEATURES)
 	$(MGPS) features --capture $(DATABASE) --work $(WORK) --threads $(THREADS)
 
-$(TEST_WORK)/features/settings.txt: $(TEST)/frames.csv FORCE
+$(TEST_WORK)/features/settings.txt: $(TEST)/frames.csv $(CHECK_FEATURES)
 	$(MGPS) features --capture $(TEST) --work $(TEST_WORK) --threads $(THREADS)
 
 # Mapping and stitching (match, loops, optimize per region, link, mosaic): scripts/mapping.mk.
@@ -99,9 +107,9 @@ $(RUN)/results.csv: $(DB) $(TEST_WORK)/features/settings.txt
 	$(MGPS) locate --db $(DB) --capture $(TEST) --out $@ \
 	  --threads $(THREADS) --debug-dir $(RUN)/debug --debug-max 1 $(LOCATE_FLAGS) || test $$? -eq 3
 
-$(RUN)/eval/eval.json: $(RUN)/results.csv
+$(RUN)/eval/eval.json: $(RUN)/results.csv $(DB)
 	$(MGPS) eval --results $< --capture $(DATABASE) --work $(WORK) $(POSES_FLAG) \
-	  --test-capture $(TEST) --test-work $(TEST_WORK) --out $(RUN)/eval --dims $(DIMS) \
+	  --test-capture $(TEST) --test-work $(TEST_WORK) --out $(RUN)/eval --db $(DB) \
 	  --label $(TEXTURE) --variant "$(VARIANT)" --threads $(THREADS)
 
 $(RUN)/report/report.html: $(RUN)/eval/eval.json $(if $(filter mapped,$(POSES)),$(WORK)/mosaic/mosaic.tif)

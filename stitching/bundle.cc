@@ -10,6 +10,7 @@
 #include <ceres/ceres.h>
 
 #include "core/error.h"
+#include "core/options.h"
 #include "core/parallel.h"
 #include "mapping/match_graph.h"
 #include "stitching/pose_cost.h"
@@ -17,30 +18,14 @@
 namespace mgps {
 
 bool BundleOptions::Check() const {
-  if (loss != "cauchy" && loss != "huber" && loss != "none") {
-    std::cerr << "optimize: loss must be cauchy, huber or none\n";
-    return false;
-  }
-  if (!(loss_scale > 0)) {
-    std::cerr << "optimize: loss-scale must be positive\n";
-    return false;
-  }
-  if (!(scale_prior > 0)) {
-    std::cerr << "optimize: scale-prior must be positive\n";
-    return false;
-  }
-  if (!(max_pair_rms > 0)) {
-    std::cerr << "optimize: max-pair-rms must be positive\n";
-    return false;
-  }
-  if (rejection_rounds < 0 || max_iterations < 1 || threads < 0) {
-    std::cerr << "optimize: rejection-rounds and threads must be >= 0, max-iterations >= 1\n";
-    return false;
-  }
-  if (!(function_tolerance > 0)) {
-    std::cerr << "optimize: function-tolerance must be positive\n";
-    return false;
-  }
+  if (loss != "cauchy" && loss != "huber" && loss != "none")
+    return OptionError("optimize: loss must be cauchy, huber or none");
+  if (!(loss_scale > 0)) return OptionError("optimize: loss-scale must be positive");
+  if (!(scale_prior > 0)) return OptionError("optimize: scale-prior must be positive");
+  if (!(max_pair_rms > 0)) return OptionError("optimize: max-pair-rms must be positive");
+  if (rejection_rounds < 0 || max_iterations < 1 || threads < 0)
+    return OptionError("optimize: rejection-rounds and threads must be >= 0, max-iterations >= 1");
+  if (!(function_tolerance > 0)) return OptionError("optimize: function-tolerance must be positive");
   return true;
 }
 

@@ -13,6 +13,7 @@
 #include "core/binary_io.h"
 #include "core/csv.h"
 #include "core/error.h"
+#include "datasets/work_dir.h"
 #include "stitching/link.h"
 
 namespace mgps {
@@ -101,7 +102,7 @@ GeorefFit FitGeoAnchor(const std::vector<ControlPoint>& points, double mm_per_px
 }
 
 GeorefFit RunGeorefStage(const Capture& capture, const std::string& work_dir, const std::string& points_path) {
-  const std::string poses = PosesPath(work_dir);
+  const std::string poses = WorkDir(work_dir).Poses();
   if (!fs::exists(poses)) throw FileError(poses, "no such file (run mgps link first: the control points are map pixels)");
   const std::vector<ControlPoint> points = ReadControlPoints(points_path);
   const GeorefFit fit = FitGeoAnchor(points, capture.info.camera.mm_per_px);
@@ -114,7 +115,7 @@ GeorefFit RunGeorefStage(const Capture& capture, const std::string& work_dir, co
   c << std::setprecision(4) << "mgps georef: map 0 of " << poses << " from " << points.size() << " control points of "
     << points_path << "; residual RMS " << fit.rms_m << " m, max " << fit.max_m << " m; free-fit scale "
     << fit.free_scale_ratio << " of mm_per_px";
-  WriteGeoAnchor(GeoAnchorPath(work_dir), fit.anchor,
+  WriteGeoAnchor(WorkDir(work_dir).GeoAnchor(), fit.anchor,
                  {c.str(), "map x axis at azimuth_deg clockwise from north, map y 90 deg clockwise from it"});
   return fit;
 }

@@ -1,5 +1,6 @@
 #include "stitching/link.h"
 
+#include "datasets/work_dir.h"
 #include "mapping/frame_matcher.h"
 #include "mapping/match_stage.h"
 
@@ -32,12 +33,6 @@ namespace fs = std::filesystem;
 
 bool LinkOptions::Check() const { return bundle.Check(); }
 
-std::string PosesPath(const std::string& work_dir) {
-  return (fs::path(work_dir) / "poses.csv").string();
-}
-
-std::string PosesTumPath(const std::string& work_dir) { return (fs::path(work_dir) / "poses.tum").string(); }
-
 void WritePosesTum(const std::string& path, const Capture& capture, const std::vector<FramePose>& poses, int map) {
   std::unordered_map<FrameId, const FrameRecord*> record;
   for (const FrameRecord& f : capture.frames) record[f.index] = &f;
@@ -52,38 +47,49 @@ void WritePosesTum(const std::string& path, const Capture& capture, const std::v
   WriteFileAtomic(path, TumText(trajectory, capture.info.camera.mm_per_px, "mgps link: map " + std::to_string(map)));
 }
 
-LinkResult LinkRegions(const Capture& capture, const std::vector<RegionPoses>& regions,
-                       const std::vector<FramePair>& pairs, const LinkOptions& options) {
-  if (!options.Check()) throw UsageError("link: invalid options (see message above)");
-  const auto start = std::chrono::steady_clock::now();
-  LinkResult result;
-  // Pieces and, per frame, where it appears: (piece, region_from_frame, core).
-  struct Appearance {
-    int piece;
-    Sim2 region_from_frame;
-    bool core;
-  };
-  std::map<std::pair<int, int>, int> piece_of;
+namespace {
+
+// Where a frame appears: in which piece (a connected part of a region), with which pose in that
+// region, and whether the region owns it (its core).
+struct Appearance {
+  int piece;
+  Sim2 region_from_frame;
+  bool core;
+};
+
+// The pieces of all regions, each frame's appearances in them, and the pairs the regions'
+// solves rejected.
+struct PieceSet {
   std::unordered_map<FrameId, std::vector<Appearance>> seen;
   std::set<std::pair<FrameId, FrameId>> rejected;
+};
+
+PieceSet CollectPieces(const std::vector<RegionPoses>& regions, LinkResult* result) {
+  PieceSet set;
+  std::map<std::pair<int, int>, int> piece_of;
   for (const RegionPoses& r : regions) {
     for (size_t k = 0; k < r.poses.size(); ++k) {
       const FramePose& p = r.poses[k];
       auto key = std::make_pair(r.region, p.component);
       if (!piece_of.count(key)) {
-        piece_of[key] = static_cast<int>(result.pieces.size());
+        piece_of[key] = static_cast<int>(result->pieces.size());
         RegionPiece piece;
         piece.region = r.region;
         piece.part = p.component;
-        result.pieces.push_back(piece);
+        result->pieces.push_back(piece);
       }
       const int piece = piece_of[key];
-      ++result.pieces[piece].frames;
-      seen[p.index].push_back({piece, p.Similarity(), r.core[k]});
+      ++result->pieces[piece].frames;
+      set.seen[p.index].push_back({piece, p.Similarity(), r.core[k]});
     }
-    for (const auto& pr : r.rejected_pairs) rejected.insert({pr.first, pr.second});
+    for (const auto& pr : r.rejected_pairs) set.rejected.insert({pr.first, pr.second});
   }
-  // Link "pairs" between pieces: shared frame corners and centre, and matches across pieces.
+  return set;
+}
+
+// Link "pairs" between pieces, in piece coordinates: the corners and centre of every frame two
+// pieces share, and the matches of pairs whose frames lie in different pieces.
+std::vector<FramePair> LinkPieces(const Capture& capture, const PieceSet& set, const std::vector<FramePair>& pairs) {
   const double w = capture.info.camera.width, h = capture.info.camera.height;
   const std::vector<Eigen::Vector2d> probe = {{0, 0}, {w - 1, 0}, {w - 1, h - 1}, {0, h - 1},
                                               {(w - 1) / 2, (h - 1) / 2}};
@@ -95,8 +101,8 @@ LinkResult LinkRegions(const Capture& capture, const std::vector<RegionPoses>& r
     return l;
   };
   for (const FrameRecord& f : capture.frames) {
-    auto it = seen.find(f.index);
-    if (it == seen.end()) continue;
+    auto it = set.seen.find(f.index);
+    if (it == set.seen.end()) continue;
     const auto& app = it->second;
     for (size_t x = 0; x < app.size(); ++x)
       for (size_t y = x + 1; y < app.size(); ++y) {
@@ -111,9 +117,9 @@ LinkResult LinkRegions(const Capture& capture, const std::vector<RegionPoses>& r
       }
   }
   for (const FramePair& p : pairs) {
-    if (rejected.count({p.i, p.j})) continue;
-    auto si = seen.find(p.i), sj = seen.find(p.j);
-    if (si == seen.end() || sj == seen.end()) continue;
+    if (set.rejected.count({p.i, p.j})) continue;
+    auto si = set.seen.find(p.i), sj = set.seen.find(p.j);
+    if (si == set.seen.end() || sj == set.seen.end()) continue;
     bool together = false;
     for (const Appearance& a : si->second)
       for (const Appearance& b : sj->second) together |= a.piece == b.piece;
@@ -129,53 +135,64 @@ LinkResult LinkRegions(const Capture& capture, const std::vector<RegionPoses>& r
                                    (b.region_from_frame * in_b).cast<float>()});
     }
   }
-  // Solve over pieces; the largest piece of each linked group is the gauge.
-  BundleSetup setup;
-  for (size_t k = 0; k < result.pieces.size(); ++k) setup.initial[static_cast<int>(k)] = Rigid2::Identity();
   std::vector<FramePair> link_list;
   for (auto& kv : links) link_list.push_back(std::move(kv.second));
-  for (const FramePair& l : link_list) setup.pairs.push_back(&l);
-  result.links = static_cast<int>(link_list.size());
-  // Initial map_from_region by chaining over the links (region frames differ by whole sweeps).
-  {
-    std::vector<FrameId> nodes;
-    for (size_t k = 0; k < result.pieces.size(); ++k) nodes.push_back(static_cast<int>(k));
-    for (FramePair& l : link_list) {
-      std::vector<Eigen::Vector2d> src, dst;
-      for (const Correspondence& c : l.correspondences) {
-        src.push_back(c.in_i.cast<double>());
-        dst.push_back(c.in_j.cast<double>());
-      }
-      l.j_from_i = FitRigid2(src, dst);  // piece_j_from_piece_i
+  return link_list;
+}
+
+// map_from_region of every piece: chained over the links first (region frames differ by whole
+// sweeps), then one bundle over the pieces; the largest piece of each linked group is the gauge.
+// Each region normalized its own scale (mean over its frames), so pieces get a scale too.
+BundleResult SolvePieces(size_t num_pieces, std::vector<FramePair>* link_list, const LinkOptions& options) {
+  BundleSetup setup;
+  for (size_t k = 0; k < num_pieces; ++k) setup.initial[static_cast<int>(k)] = Rigid2::Identity();
+  for (const FramePair& l : *link_list) setup.pairs.push_back(&l);
+  std::vector<FrameId> nodes;
+  for (size_t k = 0; k < num_pieces; ++k) nodes.push_back(static_cast<int>(k));
+  for (FramePair& l : *link_list) {
+    std::vector<Eigen::Vector2d> src, dst;
+    for (const Correspondence& c : l.correspondences) {
+      src.push_back(c.in_i.cast<double>());
+      dst.push_back(c.in_j.cast<double>());
     }
-    const MatchGraph graph = MatchGraph::Build(nodes, setup.pairs);
-    for (const FramePose& p : ChainPoses(graph)) setup.initial[p.index] = p.map_from_frame;
+    l.j_from_i = FitRigid2(src, dst);  // piece_j_from_piece_i
   }
-  // Each region normalized its own scale (mean over its frames), so pieces get a scale too.
-  const BundleResult solved = SolveBundle(setup, options.bundle);
-  // Maps: linked parts of pieces, plus every unlinked piece on its own; numbered by frame count.
-  std::vector<int> group(result.pieces.size(), -1);
-  int groups = 0;
+  const MatchGraph graph = MatchGraph::Build(nodes, setup.pairs);
+  for (const FramePose& p : ChainPoses(graph)) setup.initial[p.index] = p.map_from_frame;
+  return SolveBundle(setup, options.bundle);
+}
+
+// The group (future map) of every piece: the linked parts of the solve, plus every unlinked
+// piece on its own; sets each piece's map_from_region.
+std::vector<int> GroupPieces(const BundleResult& solved, LinkResult* result, int* groups) {
+  std::vector<int> group(result->pieces.size(), -1);
+  *groups = 0;
   std::map<int, int> group_of_part;
-  for (size_t k = 0; k < result.pieces.size(); ++k) {
+  for (size_t k = 0; k < result->pieces.size(); ++k) {
     auto it = solved.part.find(static_cast<int>(k));
     if (it != solved.part.end()) {
-      if (!group_of_part.count(it->second)) group_of_part[it->second] = groups++;
+      if (!group_of_part.count(it->second)) group_of_part[it->second] = (*groups)++;
       group[k] = group_of_part[it->second];
       const Rigid2& r = solved.poses.at(static_cast<int>(k));
-      result.pieces[k].map_from_region = Sim2(solved.scales.at(static_cast<int>(k)), r.theta, r.t);
+      result->pieces[k].map_from_region = Sim2(solved.scales.at(static_cast<int>(k)), r.theta, r.t);
     } else {
-      group[k] = groups++;
-      result.pieces[k].map_from_region = Sim2();
+      group[k] = (*groups)++;
+      result->pieces[k].map_from_region = Sim2();
     }
   }
-  // Global poses from the owning region (core), else the first region that has the frame.
+  return group;
+}
+
+// Global poses from the owning region (core), else the first region that has the frame; maps
+// numbered by frame count (0 = largest). Frames in no region are unposed.
+std::vector<FramePose> GlobalPoses(const Capture& capture, const PieceSet& set, const std::vector<int>& group,
+                                   int groups, LinkResult* result) {
   std::vector<size_t> group_size(groups, 0);
   std::vector<FramePose> poses;
   for (const FrameRecord& f : capture.frames) {
-    auto it = seen.find(f.index);
-    if (it == seen.end()) {
-      result.unposed.push_back(f.index);
+    auto it = set.seen.find(f.index);
+    if (it == set.seen.end()) {
+      result->unposed.push_back(f.index);
       continue;
     }
     const Appearance* use = &it->second[0];
@@ -183,11 +200,11 @@ LinkResult LinkRegions(const Capture& capture, const std::vector<RegionPoses>& r
       if (a.core) use = &a;
     FramePose p;
     p.index = f.index;
-    const Sim2 s = result.pieces[use->piece].map_from_region * use->region_from_frame;
+    const Sim2 s = result->pieces[use->piece].map_from_region * use->region_from_frame;
     p.map_from_frame = s.ToRigid();
     p.scale = s.scale;
     p.component = group[use->piece];
-    p.region = result.pieces[use->piece].region;
+    p.region = result->pieces[use->piece].region;
     ++group_size[p.component];
     poses.push_back(p);
   }
@@ -196,24 +213,28 @@ LinkResult LinkRegions(const Capture& capture, const std::vector<RegionPoses>& r
   std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return group_size[a] > group_size[b]; });
   std::vector<int> map_of_group(groups);
   for (int m = 0; m < groups; ++m) map_of_group[order[m]] = m;
-  result.map_sizes.assign(groups, 0);
+  result->map_sizes.assign(groups, 0);
   for (FramePose& p : poses) {
     p.component = map_of_group[p.component];
-    ++result.map_sizes[p.component];
+    ++result->map_sizes[p.component];
   }
-  while (!result.map_sizes.empty() && result.map_sizes.back() == 0) result.map_sizes.pop_back();
-  for (size_t k = 0; k < result.pieces.size(); ++k) result.pieces[k].map = map_of_group[group[k]];
-  // Per-frame residuals in the global map.
+  while (!result->map_sizes.empty() && result->map_sizes.back() == 0) result->map_sizes.pop_back();
+  for (size_t k = 0; k < result->pieces.size(); ++k) result->pieces[k].map = map_of_group[group[k]];
+  return poses;
+}
+
+// Per-frame RMS residual of its kept correspondences in the global map (-1 when it has none).
+void FrameResiduals(const std::vector<FramePair>& pairs, const PieceSet& set, std::vector<FramePose>* poses) {
   std::unordered_map<FrameId, size_t> at;
-  for (size_t k = 0; k < poses.size(); ++k) at[poses[k].index] = k;
-  std::vector<double> sum2(poses.size(), 0.0);
-  std::vector<size_t> count(poses.size(), 0);
+  for (size_t k = 0; k < poses->size(); ++k) at[(*poses)[k].index] = k;
+  std::vector<double> sum2(poses->size(), 0.0);
+  std::vector<size_t> count(poses->size(), 0);
   for (const FramePair& p : pairs) {
-    if (rejected.count({p.i, p.j})) continue;
+    if (set.rejected.count({p.i, p.j})) continue;
     auto a = at.find(p.i), b = at.find(p.j);
     if (a == at.end() || b == at.end()) continue;
-    const FramePose& pa = poses[a->second];
-    const FramePose& pb = poses[b->second];
+    const FramePose& pa = (*poses)[a->second];
+    const FramePose& pb = (*poses)[b->second];
     if (pa.component != pb.component) continue;
     for (const Correspondence& c : p.correspondences) {
       const double e2 = (pa.Similarity() * c.in_i.cast<double>() - pb.Similarity() * c.in_j.cast<double>()).squaredNorm();
@@ -223,7 +244,24 @@ LinkResult LinkRegions(const Capture& capture, const std::vector<RegionPoses>& r
       ++count[b->second];
     }
   }
-  for (size_t k = 0; k < poses.size(); ++k) poses[k].residual = count[k] ? std::sqrt(sum2[k] / count[k]) : -1.0;
+  for (size_t k = 0; k < poses->size(); ++k) (*poses)[k].residual = count[k] ? std::sqrt(sum2[k] / count[k]) : -1.0;
+}
+
+}  // namespace
+
+LinkResult LinkRegions(const Capture& capture, const std::vector<RegionPoses>& regions,
+                       const std::vector<FramePair>& pairs, const LinkOptions& options) {
+  if (!options.Check()) throw UsageError("link: invalid options (see message above)");
+  const auto start = std::chrono::steady_clock::now();
+  LinkResult result;
+  const PieceSet set = CollectPieces(regions, &result);
+  std::vector<FramePair> link_list = LinkPieces(capture, set, pairs);
+  result.links = static_cast<int>(link_list.size());
+  const BundleResult solved = SolvePieces(result.pieces.size(), &link_list, options);
+  int groups = 0;
+  const std::vector<int> group = GroupPieces(solved, &result, &groups);
+  std::vector<FramePose> poses = GlobalPoses(capture, set, group, groups, &result);
+  FrameResiduals(pairs, set, &poses);
   result.poses = std::move(poses);
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;
@@ -282,7 +320,7 @@ LinkResult RunLinkStage(const Capture& capture, const std::string& work_dir, int
   if (num_regions < 1) throw UsageError("link: regions must be >= 1");
   std::vector<RegionPoses> regions;
   for (int r = 0; r < num_regions; ++r) {
-    const std::string path = RegionPosesPath(work_dir, r);
+    const std::string path = WorkDir(work_dir).RegionPoses(r);
     regions.push_back(ReadRegionPoses(path));
     if (regions.back().num_regions != num_regions || regions.back().region != r)
       throw FileError(path, "written for region " + std::to_string(regions.back().region) + " of " +
@@ -334,8 +372,9 @@ LinkResult RunLinkStage(const Capture& capture, const std::string& work_dir, int
     r.unposed_reason.push_back(reason);
     comment.push_back("unposed frame " + std::to_string(id) + ": " + reason);
   }
-  WritePoseTable(PosesPath(work_dir), r.poses, comment);
-  WriteMicroGpsDatabase((fs::path(work_dir) / "database.txt").string(), capture, r.poses, 0);
+  WritePoseTable(WorkDir(work_dir).Poses(), r.poses, comment);
+  WriteMicroGpsDatabase(WorkDir(work_dir).MicroGpsDatabase(), capture, r.poses, 0);
+  if (options.tum) WritePosesTum(WorkDir(work_dir).PosesTum(), capture, r.poses);
   return r;
 }
 

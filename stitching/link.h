@@ -24,6 +24,8 @@ namespace mgps {
 struct LinkOptions {
   // The small problem over pieces (robust loss, rejection of bad links).
   BundleOptions bundle;
+  // RunLinkStage also writes map 0 as a TUM trajectory, WORK/poses.tum (for evo).
+  bool tum = false;
 
   bool Check() const;
 };
@@ -79,12 +81,10 @@ void WriteMicroGpsDatabase(const std::string& path, const Capture& capture,
                            const std::vector<FramePose>& poses, int map);
 
 // Reads WORK/regions/0..num_regions-1.poses and the pairs, writes WORK/poses.csv and
-// WORK/database.txt (map 0).
+// WORK/database.txt (map 0), and WORK/poses.tum with options.tum.
 LinkResult RunLinkStage(const Capture& capture, const std::string& work_dir, int num_regions,
                         bool use_loops, const LinkOptions& options);
 
-std::string PosesPath(const std::string& work_dir);  // WORK/poses.csv
-std::string PosesTumPath(const std::string& work_dir);  // WORK/poses.tum
 // Map `map` of the poses as a TUM trajectory (datasets/trajectory.h), times from the capture.
 void WritePosesTum(const std::string& path, const Capture& capture, const std::vector<FramePose>& poses, int map = 0);
 

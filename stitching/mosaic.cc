@@ -24,7 +24,9 @@
 #include "core/error.h"
 #include "core/folder_lock.h"
 #include "core/image_io.h"
+#include "core/options.h"
 #include "core/parallel.h"
+#include "datasets/work_dir.h"
 #include "stitching/bundle.h"
 #include "stitching/link.h"
 
@@ -51,30 +53,13 @@ std::string NewGeneration() {
 }  // namespace
 
 bool MosaicOptions::Check() const {
-  if (map < 0) {
-    std::cerr << "mosaic: map must be >= 0\n";
-    return false;
-  }
-  if (tile < 16 || tile % 16 != 0) {
-    std::cerr << "mosaic: tile must be a multiple of 16 (TIFF), >= 16\n";
-    return false;
-  }
-  if (levels < 0 || levels > 20) {
-    std::cerr << "mosaic: levels must be in [0, 20]\n";
-    return false;
-  }
-  if (!(preview_scale >= 0 && preview_scale <= 1)) {
-    std::cerr << "mosaic: preview-scale must be in [0, 1]\n";
-    return false;
-  }
-  if (preview_max_side < 16) {
-    std::cerr << "mosaic: preview-max-side must be >= 16\n";
-    return false;
-  }
-  if (!(feather_px > 0) || margin_px < 0 || cache_frames < 1 || threads < 0) {
-    std::cerr << "mosaic: feather-px must be positive, margin-px >= 0, cache-frames >= 1, threads >= 0\n";
-    return false;
-  }
+  if (map < 0) return OptionError("mosaic: map must be >= 0");
+  if (tile < 16 || tile % 16 != 0) return OptionError("mosaic: tile must be a multiple of 16 (TIFF), >= 16");
+  if (levels < 0 || levels > 20) return OptionError("mosaic: levels must be in [0, 20]");
+  if (!(preview_scale >= 0 && preview_scale <= 1)) return OptionError("mosaic: preview-scale must be in [0, 1]");
+  if (preview_max_side < 16) return OptionError("mosaic: preview-max-side must be >= 16");
+  if (!(feather_px > 0) || margin_px < 0 || cache_frames < 1 || threads < 0)
+    return OptionError("mosaic: feather-px must be positive, margin-px >= 0, cache-frames >= 1, threads >= 0");
   return photometry.Check();
 }
 
@@ -442,14 +427,14 @@ MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir
                              const MosaicOptions& options, const ProgressCallback& progress) {
   if (!options.Check()) throw UsageError("mosaic: invalid options (see message above)");
   const auto start = std::chrono::steady_clock::now();
-  const std::string poses_path = PosesPath(work_dir);
+  const WorkDir work(work_dir);
+  const std::string poses_path = work.Poses();
   if (!fs::exists(poses_path)) throw FileError(poses_path, "no such file (run mgps link first)");
   const std::vector<MosaicFrame> frames = MosaicFramesOf(capture, ReadPoseTable(poses_path), options.map);
   if (frames.empty()) throw FileError(poses_path, "no frames in map " + std::to_string(options.map));
   MosaicRenderer renderer(capture.info.camera, frames, options);
-  const fs::path dir = fs::path(work_dir) / "mosaic";
   // One writer of the set at a time: a second mosaic run into this folder fails at once.
-  const FolderLock lock(dir.string(), FolderLock::Mode::kExclusive, "mosaic");
+  const FolderLock lock(work.MosaicDir(), FolderLock::Mode::kExclusive, "mosaic");
   MosaicSummary summary;
   PhotometryOptions photometry = options.photometry;
   photometry.threads = options.threads;
@@ -458,7 +443,7 @@ MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir
   summary.width = renderer.width();
   summary.height = renderer.height();
   summary.frames = frames.size();
-  const std::string tif = (dir / "mosaic.tif").string(), png = (dir / "preview.png").string();
+  const std::string tif = work.MosaicTiff(), png = work.MosaicPreview();
   const std::string generation = NewGeneration();
   // An output this run does not write goes, so that the folder holds one run only.
   std::error_code ec;
@@ -469,7 +454,7 @@ MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir
   std::string preview_bytes;
   if (options.preview_scale > 0) {
     std::vector<FramePair> loops;
-    if (options.loop_edges && fs::exists(LoopPairsPath(work_dir))) loops = ReadPairs(LoopPairsPath(work_dir)).pairs;
+    if (options.loop_edges && fs::exists(work.LoopPairs())) loops = ReadPairs(work.LoopPairs()).pairs;
     std::vector<FrameId> unposed;
     if (options.unposed)
       for (const UnposedFrame& u : ReadUnposedFrames(poses_path)) unposed.push_back(u.index);
@@ -498,15 +483,14 @@ MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir
   if (options.preview_scale > 0)
     t << "preview_bytes " << preview_bytes.size() << "\npreview_fnv1a64 " << Hex64(Fnv1a64(preview_bytes.data(), preview_bytes.size()))
       << "\n";
-  WriteFileAtomic((dir / "mosaic.txt").string(), t.str());
+  WriteFileAtomic(work.MosaicInfo(), t.str());
   summary.peak_cached_frames = renderer.peak_cached();
   summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;
 }
 
-MosaicInfo ReadMosaicInfo(const std::string& mosaic_dir) {
-  const fs::path dir(mosaic_dir);
-  const std::string txt = (dir / "mosaic.txt").string();
+MosaicInfo ReadMosaicInfo(const WorkDir& work) {
+  const std::string txt = work.MosaicInfo();
   std::istringstream in(ReadFileBytes(txt));
   std::map<std::string, std::string> value;
   std::string line;
@@ -545,7 +529,7 @@ MosaicInfo ReadMosaicInfo(const std::string& mosaic_dir) {
   const std::string again = "; the mosaic stage was interrupted or the files were mixed: run mgps mosaic again";
   info.has_tiff = value.count("tif_bytes") > 0;
   if (info.has_tiff) {
-    const std::string tif = (dir / "mosaic.tif").string();
+    const std::string tif = work.MosaicTiff();
     std::error_code ec;
     const uintmax_t bytes = fs::file_size(tif, ec);
     if (ec) throw FileError(tif, "listed by " + txt + " but cannot be read: " + ec.message());
@@ -558,7 +542,7 @@ MosaicInfo ReadMosaicInfo(const std::string& mosaic_dir) {
   }
   info.has_preview = value.count("preview_bytes") > 0;
   if (info.has_preview) {
-    const std::string png = (dir / "preview.png").string();
+    const std::string png = work.MosaicPreview();
     if (!fs::exists(png)) throw FileError(png, "listed by " + txt + " but missing" + again);
     const std::string bytes = ReadFileBytes(png);
     if (std::to_string(bytes.size()) != need("preview_bytes") ||

@@ -25,6 +25,7 @@
 #include "mapping/pairs.h"
 #include "datasets/pose_table.h"
 #include "stitching/photometry.h"
+#include "datasets/work_dir.h"
 
 namespace mgps {
 
@@ -207,10 +208,10 @@ struct MosaicInfo {
   bool has_preview = false;
 };
 
-// Reads MOSAIC_DIR/mosaic.txt and checks the files it lists against it: mosaic.tif must carry
+// Reads WORK/mosaic/mosaic.txt and checks the files it lists against it: mosaic.tif must carry
 // its generation and size, preview.png its size and checksum. Throws FileError naming the file
 // for a missing or malformed mosaic.txt (also one of an mgps before generations) and for a file
 // of another run ("run mgps mosaic again").
-MosaicInfo ReadMosaicInfo(const std::string& mosaic_dir);
+MosaicInfo ReadMosaicInfo(const WorkDir& work);
 
 }  // namespace mgps

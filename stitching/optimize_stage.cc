@@ -7,6 +7,8 @@
 #include <unordered_set>
 
 #include "core/error.h"
+#include "core/options.h"
+#include "datasets/work_dir.h"
 #include "mapping/match_graph.h"
 #include "mapping/match_stage.h"
 
@@ -14,10 +16,7 @@ namespace mgps {
 namespace fs = std::filesystem;
 
 bool OptimizeStageOptions::Check() const {
-  if (region < -1) {
-    std::cerr << "optimize: region must be -1 (all) or a region number\n";
-    return false;
-  }
+  if (region < -1) return OptionError("optimize: region must be -1 (all) or a region number");
   if (region >= regions.regions) {
     std::cerr << "optimize: region " << region << " does not exist with --regions " << regions.regions << "\n";
     return false;
@@ -26,9 +25,9 @@ bool OptimizeStageOptions::Check() const {
 }
 
 std::vector<FramePair> LoadAllPairs(const std::string& work_dir, bool use_loops) {
-  std::vector<FramePair> pairs = ReadPairs(SequentialPairsPath(work_dir)).pairs;
+  std::vector<FramePair> pairs = ReadPairs(WorkDir(work_dir).SequentialPairs()).pairs;
   if (use_loops) {
-    const std::string path = LoopPairsPath(work_dir);
+    const std::string path = WorkDir(work_dir).LoopPairs();
     if (!fs::exists(path)) throw FileError(path, "no such file (run mgps loops, or pass --no-use-loops)");
     PairsFile loops = ReadPairs(path);
     // Sequential pairs that loop closure overruled (a wrong pair across a bridge) go.
@@ -79,13 +78,13 @@ std::vector<RegionSolve> RunOptimizeStage(const Capture& capture, const std::str
                                           const OptimizeStageOptions& options) {
   if (!options.Check()) throw UsageError("optimize: invalid options (see message above)");
   const std::vector<FramePair> pairs = LoadAllPairs(work_dir, options.use_loops);
-  const std::vector<FramePose> initial = ReadPoseTable(InitialPosesPath(work_dir));
+  const std::vector<FramePose> initial = ReadPoseTable(WorkDir(work_dir).InitialPoses());
   const std::vector<Region> regions = PartitionRegions(capture, initial, options.regions);
   std::vector<RegionSolve> out;
   for (const Region& r : regions) {
     if (options.region >= 0 && r.id != options.region) continue;
     out.push_back(OptimizeRegion(r, options.regions.regions, pairs, options.bundle));
-    WriteRegionPoses(RegionPosesPath(work_dir, r.id), out.back().poses);
+    WriteRegionPoses(WorkDir(work_dir).RegionPoses(r.id), out.back().poses);
   }
   // Fewer regions than asked (a tiny capture): the missing ones are written empty so that the
   // Make targets and `mgps link --regions N` still find every file.
@@ -94,7 +93,7 @@ std::vector<RegionSolve> RunOptimizeStage(const Capture& capture, const std::str
     RegionPoses empty;
     empty.region = k;
     empty.num_regions = options.regions.regions;
-    WriteRegionPoses(RegionPosesPath(work_dir, k), empty);
+    WriteRegionPoses(WorkDir(work_dir).RegionPoses(k), empty);
     RegionSolve s;
     s.poses = empty;
     out.push_back(s);

@@ -11,6 +11,7 @@
 
 #include "core/error.h"
 #include "core/image_io.h"
+#include "core/options.h"
 #include "core/parallel.h"
 #include "mapping/loop_closure.h"
 #include "stitching/mosaic.h"
@@ -39,18 +40,10 @@ struct Shared {
 }  // namespace
 
 bool PhotometryOptions::Check() const {
-  if (flat_degree < 0 || flat_degree > 6) {
-    std::cerr << "mosaic: flat-degree must be in [0, 6]\n";
-    return false;
-  }
-  if (grid < 2 || grid > 256) {
-    std::cerr << "mosaic: gain grid must be in [2, 256]\n";
-    return false;
-  }
-  if (!(min_shared > 0 && min_shared <= 1) || !(prior > 0) || threads < 0) {
-    std::cerr << "mosaic: min-shared must be in (0, 1], prior positive, threads >= 0\n";
-    return false;
-  }
+  if (flat_degree < 0 || flat_degree > 6) return OptionError("mosaic: flat-degree must be in [0, 6]");
+  if (grid < 2 || grid > 256) return OptionError("mosaic: gain grid must be in [2, 256]");
+  if (!(min_shared > 0 && min_shared <= 1) || !(prior > 0) || threads < 0)
+    return OptionError("mosaic: min-shared must be in (0, 1], prior positive, threads >= 0");
   return true;
 }
 

@@ -9,20 +9,16 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "core/options.h"
 #include "mapping/match_graph.h"
 
 namespace mgps {
 namespace fs = std::filesystem;
 
 bool RegionOptions::Check() const {
-  if (regions < 1) {
-    std::cerr << "regions: regions must be >= 1\n";
-    return false;
-  }
-  if (overlap_sweeps < 1) {
-    std::cerr << "regions: overlap-sweeps must be >= 1 (regions must share frames to be linked)\n";
-    return false;
-  }
+  if (regions < 1) return OptionError("regions: regions must be >= 1");
+  if (overlap_sweeps < 1)
+    return OptionError("regions: overlap-sweeps must be >= 1 (regions must share frames to be linked)");
   return true;
 }
 
@@ -176,8 +172,5 @@ RegionPoses ReadRegionPoses(const std::string& path) {
   return region;
 }
 
-std::string RegionPosesPath(const std::string& work_dir, int region) {
-  return (fs::path(work_dir) / "regions" / (std::to_string(region) + ".poses")).string();
-}
 
 }  // namespace mgps

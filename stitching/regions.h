@@ -60,7 +60,5 @@ struct RegionPoses {
 // (pose_table.h columns plus core).
 void WriteRegionPoses(const std::string& path, const RegionPoses& region);
 RegionPoses ReadRegionPoses(const std::string& path);
-// WORK/regions/<region>.poses
-std::string RegionPosesPath(const std::string& work_dir, int region);
 
 }  // namespace mgps

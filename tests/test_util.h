@@ -8,7 +8,13 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <functional>
 #include <string>
+#include <utility>
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
 
 namespace mgps::testing {
 
@@ -42,5 +48,33 @@ inline std::filesystem::path FreshTempDir(const std::string& name) {
   std::filesystem::create_directories(dir);
   return dir;
 }
+
+// The message of the FileError f() throws ("" when it throws none).
+inline std::string ErrorOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const FileError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+// A test with an empty folder of its own: made before each test (mgps_PREFIX_TEST_PID in the
+// temporary folder) and removed after it.
+class TempDirTest : public ::testing::Test {
+ protected:
+  explicit TempDirTest(std::string prefix) : prefix_(std::move(prefix)) {}
+  void SetUp() override {
+    dir_ = FreshTempDir(prefix_ + "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
+  }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  // DIR/name.
+  std::string Path(const std::string& name) const { return (dir_ / name).string(); }
+
+  std::filesystem::path dir_;
+
+ private:
+  std::string prefix_;
+};
 
 }  // namespace mgps::testing

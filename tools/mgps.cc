@@ -6,11 +6,8 @@
 #include <string>
 
 #include "core/error.h"
-#include "database/database_commands.h"
 #include "datasets/datasets_commands.h"
-#include "eval/eval_commands.h"
-#include "mapping/mapping_commands.h"
-#include "stitching/stitching_commands.h"
+#include "tools/commands.h"
 
 namespace {
 

@@ -7,18 +7,12 @@
 
 #include "core/csv.h"
 #include "core/error.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
 
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const FileError& e) {
-    return e.what();
-  }
-  return "";
-}
+using ::mgps::testing::ErrorOf;
 
 TEST(CsvTable, BindsColumnsByNameInAnyOrder) {
   const CsvTable t = CsvTable::Parse("t.csv", "# note\nb,a,\"c\"\n\n2,1,\"x,y\"\n# mid\n4,3,z\n");

@@ -10,22 +10,15 @@
 #include "core/error.h"
 #include "core/features.h"
 #include "core/options.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
-class TempDir : public ::testing::Test {
+class TempDir : public ::mgps::testing::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("mgps_core_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string Path(const std::string& name) const { return (dir_ / name).string(); }
-  fs::path dir_;
+  TempDir() : TempDirTest("core") {}
 };
 
 FeatureSet RandomSift(int n, uint64_t seed) {

@@ -17,33 +17,18 @@
 #include "core/features.h"
 #include "core/folder_lock.h"
 #include "core/image_io.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
+
+using ::mgps::testing::ErrorOf;
 namespace fs = std::filesystem;
 
-class Hostile : public ::testing::Test {
+class Hostile : public ::mgps::testing::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("mgps_hostile_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" +
-            std::to_string(::getpid()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string Path(const std::string& name) const { return (dir_ / name).string(); }
-  fs::path dir_;
+  Hostile() : TempDirTest("hostile") {}
 };
-
-std::string ErrorOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const FileError& e) {
-    return e.what();
-  }
-  return "";
-}
 
 constexpr char kMagic[8] = {'M', 'G', 'P', 'S', 'T', 'E', 'S', 'T'};
 

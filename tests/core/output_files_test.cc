@@ -15,22 +15,15 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
-class Outputs : public ::testing::Test {
+class Outputs : public ::mgps::testing::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("mgps_outputs_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" +
-            std::to_string(::getpid()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string Path(const std::string& name) const { return (dir_ / name).string(); }
+  Outputs() : TempDirTest("outputs") {}
   // Names in the folder (no temporaries left behind).
   std::vector<std::string> Names() const {
     std::vector<std::string> names;
@@ -38,7 +31,6 @@ class Outputs : public ::testing::Test {
     std::sort(names.begin(), names.end());
     return names;
   }
-  fs::path dir_;
 };
 
 // A PID that is no longer alive: a child that has exited and been reaped.

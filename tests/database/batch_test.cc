@@ -17,7 +17,7 @@
 #include "core/error.h"
 #include "core/image_io.h"
 #include "database/stages.h"
-#include "datasets/feature_stage.h"
+#include "mapping/feature_stage.h"
 #include "datasets/pose_table.h"
 #include "datasets/synth.h"
 #include "tests/database/small_map.h"
@@ -30,36 +30,15 @@ namespace fs = std::filesystem;
 using ::mgps::testing::RunMgps;
 using ::mgps::testing::RunResult;
 
-SynthOptions SmallOptions(const std::string& session) {
-  SynthOptions o;
-  o.texture = "granite";
-  o.width = 320;
-  o.height = 256;
-  o.area_width_m = 0.12;
-  o.area_height_m = 0.12;
-  o.seed = 5;
-  o.threads = 2;
-  o.session = session;
-  o.test.frames = 6;
-  return o;
-}
+class Batch : public ::mgps::testing::SmallMapSuite<Batch> {
+ public:
+  static SynthOptions MapOptions() { return ::mgps::testing::SmallMapOptions("granite", 0.12, 5, 6); }
+  static constexpr bool kCheckRepeats = false;
+  static constexpr const char* kName = "mgps_database_batch";
 
-class Batch : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    dir_ = new fs::path(fs::temp_directory_path() / ("mgps_database_batch_" + std::to_string(::getpid())));
-    fs::remove_all(*dir_);
-    ::mgps::testing::MakeSmallMap(dir_->string(), SmallOptions("database"), /*check_repeats=*/false);
-  }
-  static void TearDownTestSuite() {
-    fs::remove_all(*dir_);
-    delete dir_;
-  }
-  static std::string D(const std::string& name) { return (*dir_ / name).string(); }
   static std::string Db() { return D("work/map.mgpsdb"); }
-  static fs::path* dir_;
 };
-fs::path* Batch::dir_ = nullptr;
 
 // Rows of a results CSV by image, each as column -> cell.
 std::map<std::string, std::map<std::string, std::string>> Rows(const std::string& path) {

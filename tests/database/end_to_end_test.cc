@@ -18,12 +18,13 @@
 #include "core/image_io.h"
 #include "database/pca.h"
 #include "database/stages.h"
-#include "datasets/feature_stage.h"
 #include "datasets/microgps.h"
 #include "datasets/pose_table.h"
 #include "datasets/synth.h"
+#include "datasets/work_dir.h"
 #include "tests/database/small_map.h"
 #include "tests/test_util.h"
+#include "core/pose_error.h"
 
 namespace mgps {
 namespace {
@@ -33,36 +34,15 @@ using ::mgps::testing::RunMgps;
 using ::mgps::testing::RunResult;
 
 // Small frames (320 x 256 at the paper's 0.16 mm/px) keep the whole suite well under a minute.
-SynthOptions SmallOptions(const std::string& session) {
-  SynthOptions o;
-  o.texture = "asphalt";
-  o.width = 320;
-  o.height = 256;
-  o.area_width_m = 0.16;
-  o.area_height_m = 0.16;
-  o.seed = 3;
-  o.threads = 2;
-  o.session = session;
-  o.test.frames = 16;
-  return o;
-}
+SynthOptions SmallOptions() { return ::mgps::testing::SmallMapOptions("asphalt", 0.16, 3, 16); }
 
 // One capture pair for the whole suite.
-class EndToEnd : public ::testing::Test {
- protected:
-  static void SetUpTestSuite() {
-    dir_ = new fs::path(fs::temp_directory_path() / ("mgps_database_e2e_" + std::to_string(::getpid())));
-    fs::remove_all(*dir_);
-    ::mgps::testing::MakeSmallMap(dir_->string(), SmallOptions("database"));
-  }
-  static void TearDownTestSuite() {
-    fs::remove_all(*dir_);
-    delete dir_;
-  }
-  static std::string D(const std::string& name) { return (*dir_ / name).string(); }
-  static fs::path* dir_;
+class EndToEnd : public ::mgps::testing::SmallMapSuite<EndToEnd> {
+ public:
+  static SynthOptions MapOptions() { return SmallOptions(); }
+  static constexpr bool kCheckRepeats = true;
+  static constexpr const char* kName = "mgps_database_e2e";
 };
-fs::path* EndToEnd::dir_ = nullptr;
 
 TEST_F(EndToEnd, SiftSettingsComeFromTheDatabase) {
   // locate refuses SIFT flags that differ from the map's, and takes the map's otherwise.
@@ -92,6 +72,51 @@ TEST_F(EndToEnd, SiftSettingsComeFromTheDatabase) {
   b.db.sift.contrast_threshold = 0.03;
   EXPECT_THROW(RunBuildDbStage(b), UsageError);
   EXPECT_FALSE(fs::exists(b.out));
+}
+
+TEST_F(EndToEnd, BuildDbRefusesAFeatFileOfOtherSiftSettings) {
+  // settings.txt matches build-db's settings, but one .feat was made with others (a mixed set,
+  // e.g. left by an interrupted features run): build-db names that file and writes nothing.
+  const fs::path work = *dir_ / "mixed-work";
+  fs::remove_all(work);
+  fs::create_directories(work);
+  fs::copy(D("work/features"), work / "features");
+  const Capture capture = ReadCapture(D("db"));
+  const std::string feat = WorkDir(work.string()).Features(capture.frames[3]);
+  SiftOptions other;
+  other.contrast_threshold = 0.03;
+  WriteFeatures(feat, ReadFeatures(feat), FeatureSettingsTag(FeatureSettingsText(other, capture.info.camera)));
+  BuildDbStageOptions b;
+  b.capture = D("db");
+  b.work = work.string();
+  b.poses = "truth";
+  b.out = (work / "map.mgpsdb").string();
+  b.check_repeats = false;
+  try {
+    RunBuildDbStage(b);
+    ADD_FAILURE() << "a .feat of other SIFT settings was accepted";
+  } catch (const FileError& e) {
+    EXPECT_NE(std::string(e.what()).find(feat), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("other SIFT settings"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(b.out));
+  fs::remove_all(work);
+}
+
+TEST_F(EndToEnd, LocateRefusesAContrastThresholdFlagOtherThanTheDatabases) {
+  // The map was built with the default contrast threshold (0.04): the flag is refused, exit 2,
+  // with both settings named and no results written.
+  const std::string out = D("refused.csv");
+  const RunResult r = RunMgps("locate --db " + D("work/map.mgpsdb") + " --capture " + D("test") + " --out " + out +
+                              " --contrast-threshold 0.02");
+  EXPECT_EQ(r.exit_code, 2) << r.output;
+  EXPECT_NE(r.output.find("contrast-threshold 0.02"), std::string::npos) << r.output;
+  EXPECT_NE(r.output.find("contrast-threshold 0.04"), std::string::npos) << r.output;
+  EXPECT_FALSE(fs::exists(out));
+  // The database's own value is no conflict.
+  const RunResult same = RunMgps("locate --db " + D("work/map.mgpsdb") + " --image " +
+                                 D("test/frames/frame000000.png") + " --out " + out + " --contrast-threshold 0.04");
+  EXPECT_EQ(same.exit_code, 0) << same.output;
 }
 
 TEST_F(EndToEnd, TheFastProfileLocatesFromTheSameWorkFolder) {
@@ -247,10 +272,9 @@ TEST_F(EndToEnd, MicroGpsLayoutThroughTheProgram) {
     const FrameRecord& f = test.frames[rows++];
     if (flag != "1") continue;
     ++localized;
-    double e_px, e_rad;
-    PoseError(Rigid2(std::stod(theta), std::stod(x), std::stod(y)),
-              Sim2(f.truth_scale, f.truth_map_from_frame.theta, f.truth_map_from_frame.t), 320, 256, &e_px, &e_rad);
-    EXPECT_LT(e_px, 30.0) << image;
+    const PoseError e = ComputePoseError(Rigid2(std::stod(theta), std::stod(x), std::stod(y)), f.TruthSimilarity(),
+                                         FrameCentre(320, 256));
+    EXPECT_LT(e.px, 30.0) << image;
   }
   EXPECT_EQ(rows, 16);
   EXPECT_GE(localized, 8) << l.output;
@@ -260,7 +284,7 @@ TEST_F(EndToEnd, BadInputIsNotLocalizedAndNamed) {
   // A blank (textureless) frame.
   WriteImage(D("blank.png"), cv::Mat(256, 320, CV_8U, cv::Scalar(128)));
   // A frame of other ground (another seed): off the map.
-  SynthOptions other = SmallOptions("database");
+  SynthOptions other = SmallOptions();
   other.seed = 99;
   const SynthGround ground(other, false);
   const std::vector<PlannedFrame> plan = PlanSession(other);

@@ -20,22 +20,16 @@
 #include "database/pca.h"
 #include "datasets/pose_table.h"
 #include "database/sampling.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
-class DatabaseFiles : public ::testing::Test {
+class DatabaseFiles : public ::mgps::testing::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("mgps_dbfiles_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string D(const std::string& name) const { return (dir_ / name).string(); }
-  fs::path dir_;
+  DatabaseFiles() : TempDirTest("dbfiles") {}
+  std::string D(const std::string& name) const { return Path(name); }
 };
 
 cv::Mat RandomDescriptors(int n, uint64_t seed) {

@@ -11,8 +11,9 @@
 
 #include "core/image_io.h"
 #include "database/stages.h"
-#include "datasets/feature_stage.h"
+#include "mapping/feature_stage.h"
 #include "datasets/synth.h"
+#include "core/pose_error.h"
 
 namespace mgps {
 namespace {
@@ -79,10 +80,10 @@ class HardQuery : public ::testing::Test {
     const LocateResult r = localizer.LocateImage(path, &camera);
     const std::string what = "scale " + std::to_string(scale) + ", tilt " + std::to_string(tilt_deg);
     ASSERT_TRUE(r.localized) << what << ": " << r.reason;
-    double error_px = 0, error_rad = 0;
-    PoseError(r.map_from_frame, f.map_from_frame, o.width, o.height, &error_px, &error_rad);
-    EXPECT_LT(error_px, 1.0) << what;
-    EXPECT_LT(error_rad, 0.2 * M_PI / 180.0) << what;
+    const PoseError e = ComputePoseError(r.map_from_frame, f.map_from_frame, FrameCentre(o.width, o.height));
+    const double error_px = e.px;
+    EXPECT_LT(e.px, 1.0) << what;
+    EXPECT_LT(e.deg, 0.2) << what;
     EXPECT_NEAR(r.scale, scale, 0.01) << what;
     if (tilt_deg > 0) {
       EXPECT_TRUE(r.perspective) << what;
@@ -120,8 +121,8 @@ TEST_F(HardQuery, RigidModelDoesNotCoverScale) {
   rigid.max_scale_change = 0;
   rigid.max_perspective = 0;
   const LocateResult r = Localizer(*db_, rigid).LocateImage(path, &camera);
-  double error_px = 0, error_rad = 0;
-  if (r.localized) PoseError(r.map_from_frame, f.map_from_frame, o.width, o.height, &error_px, &error_rad);
+  const double error_px =
+      r.localized ? ComputePoseError(r.map_from_frame, f.map_from_frame, FrameCentre(o.width, o.height)).px : 0.0;
   std::cout << "rigid model at scale 1.08: " << (r.localized ? "localized" : r.reason) << ", error " << error_px << " px\n";
   // Either not localized, or (if the centre features carry it) clearly less precise.
   EXPECT_TRUE(!r.localized || error_px > 0.3) << error_px;

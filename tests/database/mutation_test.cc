@@ -65,17 +65,10 @@ struct Outcome {
   size_t refused = 0;
 };
 
-class Mutations : public ::testing::Test {
+class Mutations : public ::mgps::testing::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("mgps_mutation_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" +
-            std::to_string(::getpid()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string D(const std::string& name) const { return (dir_ / name).string(); }
+  Mutations() : TempDirTest("mutation") {}
+  std::string D(const std::string& name) const { return Path(name); }
 
   static void Write(const std::string& path, const std::string& bytes) {
     std::ofstream out(path, std::ios::binary | std::ios::trunc);
@@ -109,7 +102,6 @@ class Mutations : public ::testing::Test {
     return o;
   }
 
-  fs::path dir_;
 };
 
 // Values that break naive readers, as 4 or 8 bytes.

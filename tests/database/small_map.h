@@ -2,10 +2,15 @@
 // one ground, the features stage, and a database built from the truth poses.
 #pragma once
 
+#include <filesystem>
 #include <string>
 
+#include <unistd.h>
+
+#include <gtest/gtest.h>
+
 #include "database/stages.h"
-#include "datasets/feature_stage.h"
+#include "mapping/feature_stage.h"
 #include "datasets/synth.h"
 
 namespace mgps {
@@ -31,6 +36,43 @@ inline void MakeSmallMap(const std::string& dir, SynthOptions o, bool check_repe
   b.check_repeats = check_repeats;
   RunBuildDbStage(b);
 }
+
+// A small square map of 320 x 256 frames at the paper's 0.16 mm/px: `texture`, area_m x area_m,
+// `seed`, and a test session of test_frames frames.
+inline SynthOptions SmallMapOptions(const std::string& texture, double area_m, uint64_t seed, int test_frames) {
+  SynthOptions o;
+  o.texture = texture;
+  o.width = 320;
+  o.height = 256;
+  o.area_width_m = area_m;
+  o.area_height_m = area_m;
+  o.seed = seed;
+  o.threads = 2;
+  o.test.frames = test_frames;
+  return o;
+}
+
+// A suite over one small map (MakeSmallMap) made once in a temporary folder and removed after
+// it. Suite says what map: static SynthOptions MapOptions(), static constexpr bool kCheckRepeats
+// and static constexpr const char* kName (the folder's prefix).
+template <typename Suite>
+class SmallMapSuite : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new std::filesystem::path(std::filesystem::temp_directory_path() /
+                                     (std::string(Suite::kName) + "_" + std::to_string(::getpid())));
+    std::filesystem::remove_all(*dir_);
+    MakeSmallMap(dir_->string(), Suite::MapOptions(), Suite::kCheckRepeats);
+  }
+  static void TearDownTestSuite() {
+    std::filesystem::remove_all(*dir_);
+    delete dir_;
+    dir_ = nullptr;
+  }
+  // DIR/name.
+  static std::string D(const std::string& name) { return (*dir_ / name).string(); }
+  static inline std::filesystem::path* dir_ = nullptr;
+};
 
 }  // namespace testing
 }  // namespace mgps

@@ -15,7 +15,6 @@
 #include "core/image_io.h"
 #include "database/stages.h"
 #include "database/tracker.h"
-#include "datasets/feature_stage.h"
 #include "datasets/synth.h"
 #include "tests/database/small_map.h"
 
@@ -28,14 +27,7 @@ class Tracking : public ::testing::Test {
   static void SetUpTestSuite() {
     dir_ = new fs::path(fs::temp_directory_path() / ("mgps_tracking_" + std::to_string(::getpid())));
     fs::remove_all(*dir_);
-    SynthOptions o;
-    o.texture = "asphalt";
-    o.width = 320;
-    o.height = 256;
-    o.area_width_m = 0.2;
-    o.area_height_m = 0.2;
-    o.seed = 9;
-    o.test.frames = 40;
+    SynthOptions o = ::mgps::testing::SmallMapOptions("asphalt", 0.2, 9, 40);
     o.test.step_mm = 12;  // a camera at rate: consecutive frames overlap by most of a frame
     ::mgps::testing::MakeSmallMap(dir_->string(), o);
     db_ = new MapDatabase(ReadMapDatabase(D("work/map.mgpsdb")));

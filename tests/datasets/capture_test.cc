@@ -12,20 +12,15 @@
 #include "core/features.h"
 #include "datasets/capture.h"
 #include "datasets/microgps.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
-class CaptureFiles : public ::testing::Test {
+class CaptureFiles : public ::mgps::testing::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("mgps_cap_" + std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()));
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
+  CaptureFiles() : TempDirTest("cap") {}
 
   // A small capture with `n` noise images and truth.
   Capture MakeCapture(const fs::path& dir, int n) {
@@ -63,8 +58,6 @@ class CaptureFiles : public ::testing::Test {
       EXPECT_NE(std::string(e.what()).find(needle), std::string::npos) << e.what();
     }
   }
-
-  fs::path dir_;
 };
 
 TEST_F(CaptureFiles, RoundTrip) {

@@ -12,7 +12,7 @@
 #include "core/binary_io.h"
 #include "core/matching.h"
 #include "datasets/capture.h"
-#include "datasets/feature_stage.h"
+#include "mapping/feature_stage.h"
 #include "datasets/synth.h"
 
 namespace mgps {

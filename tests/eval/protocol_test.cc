@@ -7,7 +7,7 @@
 
 #include <gtest/gtest.h>
 
-#include "datasets/feature_stage.h"
+#include "mapping/feature_stage.h"
 #include "datasets/microgps.h"
 #include "datasets/synth.h"
 #include "core/binary_io.h"
@@ -19,7 +19,8 @@
 #include "eval/eval_stage.h"
 #include "eval/report.h"
 #include "eval/protocol.h"
-#include "eval/results.h"
+#include "database/results_file.h"
+#include "database/stages.h"
 
 namespace mgps {
 namespace {
@@ -60,7 +61,8 @@ Capture* ProtocolTest::map_ = nullptr;
 Capture* ProtocolTest::test_ = nullptr;
 
 TEST_F(ProtocolTest, PassesTheTruePoseAndFlagsShiftedOnes) {
-  const std::unique_ptr<MapView> map = MapView::FromCapture(*map_, (root_ / "work").string(), "truth");
+  const std::unique_ptr<MapView> map =
+      MapView::FromCapture(*map_, (root_ / "work").string(), MapPosesSource::FromFlag("truth", ""));
   ASSERT_EQ(map->size(), map_->frames.size());
   const ProtocolOptions options;
   int checked = 0;
@@ -136,18 +138,19 @@ TEST_F(ProtocolTest, EvalStageAndReportOnHandWrittenResults) {
   o.poses = "truth";
   o.test_capture = test_->dir;
   o.out_dir = (root_ / "eval").string();
-  o.dims = 16;
   const EvalResult r = RunEvalStage(o);
   ASSERT_EQ(r.queries.size(), test_->frames.size());
   EXPECT_EQ(r.summary.localized, test_->frames.size() - 1);
   EXPECT_TRUE(r.summary.has_truth);
   EXPECT_EQ(r.summary.wrong_localized, 1u);  // the shifted one
   EXPECT_FALSE(r.queries[1].truly_correct);
-  EXPECT_NEAR(r.queries[1].error_px, 40.0, 1.0);
-  EXPECT_FALSE(r.queries[2].outcome.localized);
+  EXPECT_NEAR(r.queries[1].error.px, 40.0, 1.0);
+  EXPECT_FALSE(r.queries[2].outcome.locate.localized);
   EXPECT_EQ(r.summary.pass_wrong, 0u);  // the protocol caught the shifted pose
-  WriteEvalCsv((root_ / "eval" / "eval.csv").string(), r);
-  WriteEvalJson((root_ / "eval" / "eval.json").string(), r);
+  EXPECT_EQ(r.summary.dims, 0);          // no --db: unknown
+  // The stage wrote its outputs.
+  EXPECT_TRUE(fs::exists(root_ / "eval" / "eval.csv"));
+  EXPECT_TRUE(fs::exists(root_ / "eval" / "eval.json"));
 
   cv::Mat heat(60, 80, CV_8UC3, cv::Scalar(0, 0, 255));
   WriteImage((root_ / "heat.png").string(), heat);
@@ -226,9 +229,20 @@ TEST_F(ProtocolTest, EvalBreaksSuccessDownByCondition) {
   o.poses = "truth";
   o.test_capture = test.dir;
   o.out_dir = (root_ / "eval-conditions").string();
-  o.dims = 8;
   o.variant = "hard day";
+  // The dims come from the database the results were located in (eval has no --dims).
+  BuildDbStageOptions b;
+  b.capture = map_->dir;
+  b.work = (root_ / "work").string();
+  b.poses = "truth";
+  b.out = (root_ / "map8.mgpsdb").string();
+  b.db.dims = 8;
+  b.db.threads = 2;
+  b.check_repeats = false;
+  RunBuildDbStage(b);
+  o.db = b.out;
   const EvalResult r = RunEvalStage(o);
+  EXPECT_EQ(r.summary.dims, 8);
   ASSERT_TRUE(r.queries[0].truly_correct);
   ASSERT_FALSE(r.queries[1].truly_correct);
   ASSERT_TRUE(r.queries[3].truly_correct);
@@ -248,8 +262,6 @@ TEST_F(ProtocolTest, EvalBreaksSuccessDownByCondition) {
   expect("height", 1, 1);
   expect("clean", 0, 0);  // every frame had something
   EXPECT_EQ(by_name["jpeg"].protocol_pass, 1u);
-  WriteEvalJson((root_ / "eval-conditions" / "eval.json").string(), r);
-  WriteEvalCsv((root_ / "eval-conditions" / "eval.csv").string(), r);
   const std::string json = ReadFileBytes((root_ / "eval-conditions" / "eval.json").string());
   EXPECT_NE(json.find("\"conditions\""), std::string::npos);
   EXPECT_NE(json.find("\"motion_blur\""), std::string::npos);
@@ -339,14 +351,14 @@ TEST(Results, ReadsLocateCsvByColumnName) {
         << "\"a,b.png\",1,10.5,-3,0.25,x,,12.5\n"
         << "c.png,0,,,,y,too few inliers,9\n";
   }
-  const std::vector<QueryOutcome> r = ReadResultsCsv(path);
+  const std::vector<ResultRow> r = ReadResultsCsv(path);
   ASSERT_EQ(r.size(), 2u);
   EXPECT_EQ(r[0].image, "a,b.png");
-  EXPECT_TRUE(r[0].localized);
-  EXPECT_DOUBLE_EQ(r[0].map_from_frame.t.x(), 10.5);
-  EXPECT_DOUBLE_EQ(r[0].times_ms.total, 12.5);
-  EXPECT_FALSE(r[1].localized);
-  EXPECT_EQ(r[1].reason, "too few inliers");
+  EXPECT_TRUE(r[0].locate.localized);
+  EXPECT_DOUBLE_EQ(r[0].locate.map_from_frame.t.x(), 10.5);
+  EXPECT_DOUBLE_EQ(r[0].locate.timings.total, 12.5e-3);
+  EXPECT_FALSE(r[1].locate.localized);
+  EXPECT_EQ(r[1].locate.reason, "too few inliers");
   {
     std::ofstream out(path);
     out << "image,x_px\nq.png,1\n";
@@ -363,13 +375,13 @@ TEST(Results, RefusesMissingColumnsAndHostileValuesWithTheLine) {
     std::ofstream out(path);
     out << "y_px,theta,localized,image,x_px,inliers\n" << "-3,0.25,1,q.png,10.5,12\n";
   }
-  const std::vector<QueryOutcome> r = ReadResultsCsv(path);
+  const std::vector<ResultRow> r = ReadResultsCsv(path);
   ASSERT_EQ(r.size(), 1u);
   EXPECT_EQ(r[0].image, "q.png");
-  EXPECT_DOUBLE_EQ(r[0].map_from_frame.t.x(), 10.5);
-  EXPECT_DOUBLE_EQ(r[0].map_from_frame.t.y(), -3.0);
-  EXPECT_DOUBLE_EQ(r[0].map_from_frame.theta, 0.25);
-  EXPECT_EQ(r[0].inliers, 12);
+  EXPECT_DOUBLE_EQ(r[0].locate.map_from_frame.t.x(), 10.5);
+  EXPECT_DOUBLE_EQ(r[0].locate.map_from_frame.t.y(), -3.0);
+  EXPECT_DOUBLE_EQ(r[0].locate.map_from_frame.theta, 0.25);
+  EXPECT_EQ(r[0].locate.inliers, 12);
   const std::string header = "image,localized,x_px,y_px,theta,t_total_ms\n";
   const std::string good = "a.png,1,1,2,0.1,5\n";
   const std::vector<std::pair<std::string, std::string>> cases = {
@@ -394,7 +406,7 @@ TEST(Results, RefusesMissingColumnsAndHostileValuesWithTheLine) {
   }
   // A query that was not localized may leave its pose empty.
   { std::ofstream(path) << header << "b.png,0,,,,5\n"; }
-  EXPECT_FALSE(ReadResultsCsv(path)[0].localized);
+  EXPECT_FALSE(ReadResultsCsv(path)[0].locate.localized);
   fs::remove(path);
 }
 
@@ -435,8 +447,8 @@ TEST(Results, EvalCsvQuotesNamesAndReasons) {
   EvalResult result;
   QueryEvaluation q;
   q.outcome.image = "odd \"name\", 1.png";
-  q.outcome.localized = true;
-  q.outcome.map_from_frame = Rigid2(0.1, 5, 6);
+  q.outcome.locate.localized = true;
+  q.outcome.locate.map_from_frame = Rigid2(0.1, 5, 6);
   ProtocolVerdict v;
   v.reason = "translation, then rotation";
   v.map_image = 3;

@@ -11,6 +11,7 @@
 
 #include "core/error.h"
 #include "datasets/geo_anchor.h"
+#include "datasets/work_dir.h"
 #include "stitching/georef.h"
 
 namespace mgps {
@@ -89,16 +90,16 @@ TEST(GeorefFiles, BadControlPointsAndAnchorsAreRefusedNamingTheLine) {
   a.height_m = 12;
   a.azimuth_deg = 271.25;
   const std::string work = dir.string();
-  EXPECT_FALSE(ReadGeoAnchor(GeoAnchorPath(work)).has_value());
-  WriteGeoAnchor(GeoAnchorPath(work), a, {"test"});
-  const std::optional<GeoAnchor> b = ReadGeoAnchor(GeoAnchorPath(work));
+  EXPECT_FALSE(ReadGeoAnchor(WorkDir(work).GeoAnchor()).has_value());
+  WriteGeoAnchor(WorkDir(work).GeoAnchor(), a, {"test"});
+  const std::optional<GeoAnchor> b = ReadGeoAnchor(WorkDir(work).GeoAnchor());
   ASSERT_TRUE(b.has_value());
   EXPECT_EQ(b->latitude_deg, a.latitude_deg);
   EXPECT_EQ(b->azimuth_deg, a.azimuth_deg);
   for (const char* bad : {"latitude_deg 1\nlongitude_deg 2\nheight_m 0\n", "latitude_deg 1\nlongitude_deg 2\nheight_m 0\nazimuth_deg 400\n",
                           "latitude_deg nan\nlongitude_deg 2\nheight_m 0\nazimuth_deg 4\n", "latitude_deg 1 2\n"}) {
-    std::ofstream(GeoAnchorPath(work)) << bad;
-    EXPECT_THROW(ReadGeoAnchor(GeoAnchorPath(work)), FileError) << bad;
+    std::ofstream(WorkDir(work).GeoAnchor()) << bad;
+    EXPECT_THROW(ReadGeoAnchor(WorkDir(work).GeoAnchor()), FileError) << bad;
   }
   fs::remove_all(dir);
 }

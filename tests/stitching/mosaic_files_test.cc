@@ -11,6 +11,7 @@
 #include "core/error.h"
 #include "datasets/pose_table.h"
 #include "datasets/synth.h"
+#include "datasets/work_dir.h"
 #include "stitching/link.h"
 #include "stitching/mosaic.h"
 
@@ -40,7 +41,7 @@ class MosaicFiles : public ::testing::Test {
       poses.push_back(p);
     }
     work_ = (root_ / "work").string();
-    WritePoseTable(PosesPath(work_), poses);
+    WritePoseTable(WorkDir(work_).Poses(), poses);
     options_.threads = 2;
     options_.tile = 64;
     options_.preview_scale = 0.5;
@@ -51,7 +52,7 @@ class MosaicFiles : public ::testing::Test {
   void ExpectMismatch(const std::string& file) const {
     SCOPED_TRACE(file);
     try {
-      ReadMosaicInfo(M(""));
+      ReadMosaicInfo(WorkDir(work_));
       ADD_FAILURE() << "a mixed mosaic set was accepted";
     } catch (const FileError& e) {
       EXPECT_NE(std::string(e.what()).find(file), std::string::npos) << e.what();
@@ -65,7 +66,7 @@ class MosaicFiles : public ::testing::Test {
 
 TEST_F(MosaicFiles, AMixedSetIsDetected) {
   const MosaicSummary first = RunMosaicStage(capture_, work_, options_);
-  const MosaicInfo a = ReadMosaicInfo(M(""));
+  const MosaicInfo a = ReadMosaicInfo(WorkDir(work_));
   EXPECT_EQ(a.generation.size(), 16u);
   EXPECT_TRUE(a.has_tiff);
   EXPECT_TRUE(a.has_preview);
@@ -77,7 +78,7 @@ TEST_F(MosaicFiles, AMixedSetIsDetected) {
 
   // The same map again: another generation, even though the pictures are the same.
   RunMosaicStage(capture_, work_, options_);
-  const MosaicInfo b = ReadMosaicInfo(M(""));
+  const MosaicInfo b = ReadMosaicInfo(WorkDir(work_));
   EXPECT_NE(b.generation, a.generation);
   const std::string new_txt = ReadFileBytes(M("mosaic.txt"));
 
@@ -93,12 +94,12 @@ TEST_F(MosaicFiles, AMixedSetIsDetected) {
   MosaicOptions smaller = options_;
   smaller.preview_scale = 0.25;
   RunMosaicStage(capture_, work_, smaller);
-  EXPECT_NO_THROW(ReadMosaicInfo(M("")));
+  EXPECT_NO_THROW(ReadMosaicInfo(WorkDir(work_)));
   WriteFileAtomic(M("preview.png"), old_png);
   ExpectMismatch("preview.png");
   // A tif of this run with other bytes after it: its generation matches, its size does not.
   RunMosaicStage(capture_, work_, options_);
-  const std::string generation = ReadMosaicInfo(M("")).generation;
+  const std::string generation = ReadMosaicInfo(WorkDir(work_)).generation;
   WriteFileAtomic(M("mosaic.tif"), ReadFileBytes(M("mosaic.tif")) + std::string(8, '\0'));
   EXPECT_EQ(MosaicTiffGeneration(M("mosaic.tif")), generation);
   ExpectMismatch("mosaic.tif");
@@ -113,7 +114,7 @@ TEST_F(MosaicFiles, OutputsNotWrittenByARunAreRemoved) {
   RunMosaicStage(capture_, work_, no_tiff);
   EXPECT_FALSE(fs::exists(M("mosaic.tif")));
   EXPECT_FALSE(fs::exists(M("preview.png")));
-  const MosaicInfo info = ReadMosaicInfo(M(""));
+  const MosaicInfo info = ReadMosaicInfo(WorkDir(work_));
   EXPECT_FALSE(info.has_tiff);
   EXPECT_FALSE(info.has_preview);
   // A mosaic.txt of an mgps before generations is refused, not trusted.

@@ -20,8 +20,9 @@
 #include "core/binary_io.h"
 #include "core/error.h"
 #include "core/image_io.h"
-#include "datasets/feature_stage.h"
+#include "mapping/feature_stage.h"
 #include "datasets/synth.h"
+#include "datasets/work_dir.h"
 #include "mapping/loop_closure.h"
 #include "mapping/match_stage.h"
 #include "stitching/ate.h"
@@ -102,7 +103,7 @@ MapResult BuildMap(const Capture& capture, const std::string& work, int regions,
   if (corrupt > 0) {
     // Wrong transforms on purpose: correspondences consistent with a transform 25-60 px and a
     // few degrees off, as a repeated texture or a bad RANSAC would give.
-    PairsFile f = ReadPairs(LoopPairsPath(work));
+    PairsFile f = ReadPairs(WorkDir(work).LoopPairs());
     std::mt19937_64 rng(3);
     const int n = std::max(1, static_cast<int>(std::ceil(corrupt * f.pairs.size())));
     std::vector<size_t> order(f.pairs.size());
@@ -115,7 +116,7 @@ MapResult BuildMap(const Capture& capture, const std::string& work, int regions,
       p.j_from_i = wrong;
       for (Correspondence& c : p.correspondences) c.in_j = (wrong * c.in_i.cast<double>()).cast<float>();
     }
-    WritePairs(LoopPairsPath(work), f);
+    WritePairs(WorkDir(work).LoopPairs(), f);
     out.corrupted = n;
   }
   OptimizeStageOptions opt;
@@ -139,9 +140,9 @@ TEST(EndToEnd, SingleRegionMeetsTheAteBounds) {
   std::cout << "single region: " << capture.frames.size() << " frames, ATE rmse " << r.ate.rmse_px
             << " px, max " << r.ate.max_px << " px\n";
   // poses.csv starts index,x,y,theta; database.txt has two lines a frame.
-  const std::string poses = ReadFileBytes(PosesPath(work));
+  const std::string poses = ReadFileBytes(WorkDir(work).Poses());
   EXPECT_NE(poses.find("\nindex,x,y,theta,component,region,residual,scale\n"), std::string::npos);
-  EXPECT_EQ(ReadPoseTable(PosesPath(work)).size(), capture.frames.size());
+  EXPECT_EQ(ReadPoseTable(WorkDir(work).Poses()).size(), capture.frames.size());
   std::ifstream db(work + "/database.txt");
   size_t lines = 0;
   for (std::string line; std::getline(db, line);) ++lines;
@@ -246,7 +247,7 @@ TEST(BadInput, AGapSplitsTheMapIntoComponents) {
   const MapResult r = BuildMap(capture, work, 1);
   EXPECT_EQ(r.link.map_sizes.size(), 2u);
   std::set<int> components;
-  for (const FramePose& p : ReadPoseTable(PosesPath(work))) components.insert(p.component);
+  for (const FramePose& p : ReadPoseTable(WorkDir(work).Poses())) components.insert(p.component);
   EXPECT_EQ(components, (std::set<int>{0, 1}));
   EXPECT_EQ(r.link.map_sizes[1], static_cast<size_t>(first_sweep));
 }
@@ -296,7 +297,7 @@ TEST(BadInput, AWrongPairAcrossAGapIsOverruledByAppearance) {
   const FrameRecord& a = capture.frames[middle - 2];
   const FrameRecord& b = capture.frames[middle - 1];
   auto inject = [&](const std::string& work) {
-    PairsFile f = ReadPairs(SequentialPairsPath(work));
+    PairsFile f = ReadPairs(WorkDir(work).SequentialPairs());
     for (const FramePair& p : f.pairs) ASSERT_FALSE(p.i == a.index && p.j == b.index) << "the gap no longer breaks the sequence";
     FramePair wrong;
     wrong.i = a.index;
@@ -309,7 +310,7 @@ TEST(BadInput, AWrongPairAcrossAGapIsOverruledByAppearance) {
     wrong.matches = 45;
     wrong.rms = 0.6;
     f.pairs.push_back(wrong);
-    WritePairs(SequentialPairsPath(work), f);
+    WritePairs(WorkDir(work).SequentialPairs(), f);
   };
   LoopStageResult without_loops, with_loops;
   const MapResult without = BuildMap(capture, NewWork("wrongbridge-off"), 1, 0.0, false, &without_loops, inject);
@@ -399,7 +400,7 @@ TEST(BadInput, ASweepWithAGapABlankFrameAndASmoothPatchMapsAsOne) {
   EXPECT_EQ(r.link.unposed, std::vector<FrameId>{blank});
   ASSERT_EQ(r.link.unposed_reason.size(), 1u);
   EXPECT_NE(r.link.unposed_reason[0].find("too few keypoints"), std::string::npos) << r.link.unposed_reason[0];
-  EXPECT_NE(ReadFileBytes(PosesPath(work)).find("# unposed frame " + std::to_string(blank) + ": too few keypoints"),
+  EXPECT_NE(ReadFileBytes(WorkDir(work).Poses()).find("# unposed frame " + std::to_string(blank) + ": too few keypoints"),
             std::string::npos);
   EXPECT_LE(r.ate.rmse_px, 1.0);
   EXPECT_LE(r.ate.max_px, 3.0);
@@ -415,7 +416,7 @@ TEST(BadInput, ANoiseFrameIsReportedAndBridged) {
   cv::Mat noise(capture.info.camera.height, capture.info.camera.width, CV_8U);
   cv::RNG rng(5);
   rng.fill(noise, cv::RNG::UNIFORM, 0, 256);
-  const std::string feat = FeaturePath(work, capture.frames[bad]);
+  const std::string feat = WorkDir(work).Features(capture.frames[bad]);
   fs::remove(feat);
   WriteFeatures(feat, ExtractSift(noise, SiftOptions()));
   MatchStageOptions o;

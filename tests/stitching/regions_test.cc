@@ -9,6 +9,7 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "datasets/work_dir.h"
 #include "stitching/regions.h"
 
 namespace mgps {
@@ -89,7 +90,7 @@ TEST(RegionPoses, RoundTripAndBadFiles) {
     r.core.push_back(k != 1);
   }
   r.rejected_pairs = {{10, 12}};
-  const std::string path = RegionPosesPath(dir.string(), 2);
+  const std::string path = WorkDir(dir.string()).RegionPoses(2);
   WriteRegionPoses(path, r);
   EXPECT_TRUE(fs::exists(path + ".csv"));
   const RegionPoses b = ReadRegionPoses(path);
@@ -107,7 +108,7 @@ TEST(RegionPoses, RoundTripAndBadFiles) {
   WriteFileAtomic(path, bytes);
   EXPECT_THROW(ReadRegionPoses(path), FileError);
   try {
-    ReadRegionPoses(RegionPosesPath(dir.string(), 7));
+    ReadRegionPoses(WorkDir(dir.string()).RegionPoses(7));
     FAIL();
   } catch (const FileError& e) {
     EXPECT_NE(std::string(e.what()).find("run mgps optimize"), std::string::npos);

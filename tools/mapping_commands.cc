@@ -1,4 +1,4 @@
-#include "mapping/mapping_commands.h"
+#include "tools/commands.h"
 
 #include <cstdio>
 #include <string>
@@ -7,8 +7,11 @@
 #include "core/log.h"
 #include "core/options.h"
 #include "core/progress.h"
+#include "datasets/work_dir.h"
+#include "mapping/feature_stage.h"
 #include "mapping/loop_closure.h"
 #include "mapping/match_stage.h"
+#include "tools/command.h"
 
 namespace mgps {
 namespace {
@@ -37,27 +40,54 @@ std::string FrameList(const std::vector<FrameId>& frames, size_t max_shown = 20)
 
 }  // namespace
 
+int FeaturesCommand(int argc, const char* const* argv) {
+  FeatureStageOptions o;
+  CaptureWorkFlags io;
+  ArgParser p("mgps features --capture CAPTURE_DIR --work WORK_DIR [options]",
+              "Extracts SIFT features (paper settings: frame downscaled by --downscale, keypoints\n"
+              "at full resolution and undistorted, unit-norm descriptors) of every frame into\n"
+              "WORK_DIR/features/<frame>.feat. Frames whose .feat is up to date (newer than the\n"
+              "image, whole, made with these settings) are skipped; a truncated one or one of other\n"
+              "settings is made again. The run holds WORK_DIR/features locked: a second features\n"
+              "run into the same work folder fails at once.");
+  io.AddTo(&p);
+  AddSiftFlags(&p, &o.sift);
+  p.Add("threads", &o.threads, "threads over frames (0 = all)");
+  p.Add("force", &o.force, "recompute every frame");
+  if (!ParseStageFlags(&p, argc, argv, o, "features")) return 0;
+  const Capture capture = io.Read();
+  LogHeading("features of " + std::to_string(capture.frames.size()) + " frames of " + io.capture);
+  Progress progress("frames", capture.frames.size());
+  const FeatureStageSummary s = RunFeatureStage(capture, io.work, o, progress.Callback());
+  progress.Finish();
+  LogSummary("features: " + std::to_string(s.extracted) + " extracted, " +
+             std::to_string(s.skipped) + " up to date, " +
+             (s.repaired ? std::to_string(s.repaired) + " damaged or of other settings made again, " : std::string()) +
+             (s.extracted ? FormatFixed(double(s.keypoints) / s.extracted, 0) : std::string("0")) +
+             " keypoints per frame, " + FormatFixed(s.extracted / std::max(s.seconds, 1e-9), 2) +
+             " frames/s -> " + WorkDir(io.work).FeaturesDir());
+  return 0;
+}
+
 int MatchCommand(int argc, const char* const* argv) {
   MatchStageOptions o;
-  std::string capture_dir, work;
+  CaptureWorkFlags io;
   ArgParser p("mgps match --capture CAPTURE_DIR --work WORK_DIR [options]",
               "Matches every frame with its next --window frames (SIFT ratio test, 2-point rigid\n"
               "RANSAC, refit on inliers) and chains initial poses. Writes\n"
               "WORK_DIR/graph/sequential.pairs (+ .txt) and WORK_DIR/graph/initial_poses.csv.\n"
               "Frames that match nothing are reported and skipped.");
-  p.AddRequired("capture", &capture_dir, "capture folder");
-  p.AddRequired("work", &work, "work folder (with features/)");
+  io.AddTo(&p, "work folder (with features/)");
   p.Add("window", &o.window, "frames ahead each frame is matched with");
   p.Add("stop-after", &o.stop_after, "stop looking ahead after this many accepted pairs (0 = whole window)");
   p.Add("bridge-gaps", &o.bridge_gaps, "place components after a gap by extrapolating the motion");
   p.Add("threads", &o.threads, "threads (0 = all)");
   AddPairFlags(&p, &o.pair);
-  if (!p.Parse(argc, argv)) return 0;
-  if (!o.Check()) throw UsageError("match: invalid options (see message above)");
-  const Capture capture = ReadCapture(capture_dir);
-  LogHeading("match " + std::to_string(capture.frames.size()) + " frames of " + capture_dir);
+  if (!ParseStageFlags(&p, argc, argv, o, "match")) return 0;
+  const Capture capture = io.Read();
+  LogHeading("match " + std::to_string(capture.frames.size()) + " frames of " + io.capture);
   Progress progress("frames", capture.frames.size());
-  const MatchStageResult r = RunMatchStage(capture, work, o, progress.Callback());
+  const MatchStageResult r = RunMatchStage(capture, io.work, o, progress.Callback());
   progress.Finish();
   if (!r.pairs.unmatched.empty())
     LogWarning("match: " + std::to_string(r.pairs.unmatched.size()) +
@@ -69,13 +99,14 @@ int MatchCommand(int argc, const char* const* argv) {
              " pairs accepted, " + std::to_string(r.pairs.unmatched.size()) + " unmatched frames, " +
              std::to_string(r.components) + " components, " +
              FormatFixed(capture.frames.size() / std::max(r.seconds, 1e-9), 1) + " frames/s (" +
-             FormatFixed(r.tried / std::max(r.seconds, 1e-9), 1) + " pairs/s) -> " + SequentialPairsPath(work));
+             FormatFixed(r.tried / std::max(r.seconds, 1e-9), 1) + " pairs/s) -> " +
+             WorkDir(io.work).SequentialPairs());
   return 0;
 }
 
 int LoopsCommand(int argc, const char* const* argv) {
   LoopStageOptions o;
-  std::string capture_dir, work;
+  CaptureWorkFlags io;
   ArgParser p("mgps loops --capture CAPTURE_DIR --work WORK_DIR [options]",
               "Zig-zag loop closure: frames whose footprints overlap under the initial poses but\n"
               "are far apart in sequence are matched and checked against the prediction. Where the\n"
@@ -83,8 +114,7 @@ int LoopsCommand(int argc, const char* const* argv) {
               "localized against the other pieces (by appearance) and the proposed pairs verified alike.\n"
               "Reads WORK_DIR/graph/{sequential.pairs,initial_poses.csv}, writes\n"
               "WORK_DIR/graph/loops.pairs (+ .txt).");
-  p.AddRequired("capture", &capture_dir, "capture folder");
-  p.AddRequired("work", &work, "work folder");
+  io.AddTo(&p);
   p.Add("min-sequence-gap", &o.candidates.min_sequence_gap, "smallest sequence distance of a candidate");
   p.Add("min-overlap", &o.candidates.min_overlap, "predicted footprint overlap of a candidate");
   p.Add("max-per-frame", &o.candidates.max_per_frame, "candidates per frame at most (0 = all)");
@@ -99,17 +129,16 @@ int LoopsCommand(int argc, const char* const* argv) {
         "rounds at most; after the first, candidates come from the poses chained over what was verified");
   p.Add("threads", &o.threads, "threads (0 = all)");
   AddPairFlags(&p, &o.pair);
-  if (!p.Parse(argc, argv)) return 0;
-  if (!o.Check()) throw UsageError("loops: invalid options (see message above)");
-  const Capture capture = ReadCapture(capture_dir);
-  LogHeading("loops of " + std::to_string(capture.frames.size()) + " frames of " + capture_dir);
+  if (!ParseStageFlags(&p, argc, argv, o, "loops")) return 0;
+  const Capture capture = io.Read();
+  LogHeading("loops of " + std::to_string(capture.frames.size()) + " frames of " + io.capture);
   Progress progress("candidates", 0);
-  const LoopStageResult r = RunLoopStage(capture, work, o, progress.Callback());
+  const LoopStageResult r = RunLoopStage(capture, io.work, o, progress.Callback());
   progress.Finish();
   LogSummary("loops: " + std::to_string(r.loops.pairs.size()) + " of " + std::to_string(r.candidates) +
              " candidates verified in " + std::to_string(r.rounds) + " round(s), " +
              FormatFixed(r.candidates / std::max(r.seconds, 1e-9), 1) +
-             " candidates/s -> " + LoopPairsPath(work));
+             " candidates/s -> " + WorkDir(io.work).LoopPairs());
   if (r.pieces > 1 && o.appearance.enabled)
     LogSummary("loops: the graph is " + std::to_string(r.pieces) + " pieces that hold together; by appearance " +
                std::to_string(r.appearance_localized) + " of " + std::to_string(r.appearance_queries) +
@@ -119,7 +148,7 @@ int LoopsCommand(int argc, const char* const* argv) {
   if (r.bridges_checked > 0)
     LogSummary("loops: " + std::to_string(r.bridges_checked) + " bridge(s) of the graph checked by those pairs, " +
                std::to_string(r.overruled) + " overruled" +
-               (r.overruled ? " (listed in " + LoopPairsPath(work) + ".txt)" : std::string()));
+               (r.overruled ? " (listed in " + WorkDir(io.work).LoopPairs() + ".txt)" : std::string()));
   return 0;
 }
 

@@ -38,18 +38,6 @@ struct FeatureStageSummary {
   double seconds = 0.0;
 };
 
-// WORK/features/<image file stem>.feat
-std::string FeaturePath(const std::string& work_dir, const FrameRecord& frame);
-
-// WORK/features/settings.txt: the SIFT settings and camera its .feat files were made with, as
-// FeatureSettingsText writes them. A reader of .feat files compares it with its own settings.
-std::string FeatureSettingsPath(const std::string& work_dir);
-std::string FeatureSettingsText(const SiftOptions& sift, const CameraModel& camera);
-
-// Extracts features of one image as the stage does (read, SIFT, undistort).
-FeatureSet ExtractFrameFeatures(const std::string& image_path, const CameraModel& camera,
-                                const SiftOptions& sift);
-
 // Runs the stage. Throws FileError for unreadable images or a frame of the wrong size.
 FeatureStageSummary RunFeatureStage(const Capture& capture, const std::string& work_dir,
                                     const FeatureStageOptions& options,

@@ -11,8 +11,9 @@
 #include "core/binary_io.h"
 #include "core/error.h"
 #include "core/folder_lock.h"
-#include "datasets/feature_stage.h"
+#include "mapping/feature_stage.h"
 #include "datasets/synth.h"
+#include "datasets/work_dir.h"
 #include "tests/test_util.h"
 
 namespace mgps {
@@ -37,7 +38,7 @@ class FeatureCache : public ::testing::Test {
   }
   void TearDown() override { fs::remove_all(dir_); }
   std::string D(const std::string& name) const { return (dir_ / name).string(); }
-  std::string Feat(size_t i) const { return FeaturePath(D("work"), capture_.frames[i]); }
+  std::string Feat(size_t i) const { return WorkDir(D("work")).Features(capture_.frames[i]); }
   fs::path dir_;
   Capture capture_;
   FeatureStageOptions options_;
@@ -61,7 +62,7 @@ TEST_F(FeatureCache, ATruncatedCacheFileIsRepairedByARerun) {
 
 TEST_F(FeatureCache, AMixedSetIsMadeRight) {
   RunFeatureStage(capture_, D("work"), options_);
-  const std::string settings = ReadFileBytes(FeatureSettingsPath(D("work")));
+  const std::string settings = ReadFileBytes(WorkDir(D("work")).FeatureSettings());
   const std::string good = ReadFileBytes(Feat(2));
   // An interrupted run with other settings rewrote frame 2 (and not settings.txt): its file is
   // whole and newer than the image, but tagged with the other settings.
@@ -69,7 +70,7 @@ TEST_F(FeatureCache, AMixedSetIsMadeRight) {
   other.sift.contrast_threshold = 0.02;
   const FeatureSet f = ExtractFrameFeatures(capture_.ImagePath(capture_.frames[2]), capture_.info.camera, other.sift);
   WriteFeatures(Feat(2), f, FeatureSettingsTag(FeatureSettingsText(other.sift, capture_.info.camera)));
-  EXPECT_EQ(ReadFileBytes(FeatureSettingsPath(D("work"))), settings);
+  EXPECT_EQ(ReadFileBytes(WorkDir(D("work")).FeatureSettings()), settings);
   const FeatureStageSummary s = RunFeatureStage(capture_, D("work"), options_);
   EXPECT_EQ(s.repaired, 1u);
   EXPECT_EQ(ReadFileBytes(Feat(2)), good);

@@ -1,4 +1,4 @@
-#include "eval/eval_commands.h"
+#include "tools/commands.h"
 
 #include <cstdio>
 #include <filesystem>
@@ -10,6 +10,7 @@
 #include "core/progress.h"
 #include "eval/eval_stage.h"
 #include "eval/report.h"
+#include "tools/command.h"
 
 namespace mgps {
 namespace fs = std::filesystem;
@@ -24,7 +25,7 @@ std::string Percent(size_t a, size_t b) {
 
 int EvalCommand(int argc, const char* const* argv) {
   EvalStageOptions o;
-  ArgParser p("mgps eval --results RESULTS.csv (--capture DB --work WORK | --microgps DIR)\n"
+  ArgParser p("mgps eval --results RESULTS.csv [--db MAP.mgpsdb] (--capture DB --work WORK | --microgps DIR)\n"
               "                 (--test-capture TEST [--test-work TW] | --list SEQ.test) --out DIR",
               "Checks every localized query with the paper's protocol: the map image overlapping\n"
               "the predicted pose most is matched with ALL SIFT features of the query; the\n"
@@ -43,7 +44,7 @@ int EvalCommand(int argc, const char* const* argv) {
   p.Add("list", &o.list, "or a .test list of the queries");
   p.AddRequired("out", &o.out_dir, "output folder");
   p.Add("label", &o.label, "name of this run in reports");
-  p.Add("dims", &o.dims, "descriptor dims of the database (recorded for reports)");
+  p.Add("db", &o.db, "the .mgpsdb the results came from (its dims are recorded for reports)");
   p.Add("variant", &o.variant, "the experiment's variable, e.g. 'occluded 0.3' (for summaries)");
   p.Add("threads", &o.threads, "threads over queries (0 = all)");
   p.Add("max-translation-px", &o.protocol.max_translation_px, "protocol: translation threshold, px");
@@ -58,10 +59,7 @@ int EvalCommand(int argc, const char* const* argv) {
   Progress progress("queries", n);
   const EvalResult r = RunEvalStage(o, progress.Callback());
   progress.Finish();
-  const std::string csv = (fs::path(o.out_dir) / "eval.csv").string();
-  const std::string json = (fs::path(o.out_dir) / "eval.json").string();
-  WriteEvalCsv(csv, r);
-  WriteEvalJson(json, r);
+  const std::string json = EvalDir(o.out_dir).Json();
   const EvalSummary& s = r.summary;
   std::string line = "eval: " + s.label + ": " + std::to_string(s.protocol_pass) + "/" +
                      std::to_string(s.queries) + " pass the protocol (" + Percent(s.protocol_pass, s.queries) +
@@ -104,9 +102,7 @@ int ReportCommand(int argc, const char* const* argv) {
   if (!p.Parse(argc, argv)) return 0;
   if (!summary.empty()) {
     SummaryOptions s;
-    std::stringstream list(summary);
-    std::string item;
-    while (std::getline(list, item, ',')) if (!item.empty()) s.evals.push_back(item);
+    s.evals = SplitCommaList(summary);
     s.out_dir = o.out_dir;
     s.matrix = matrix;
     if (!o.title.empty()) s.title = o.title;

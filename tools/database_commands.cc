@@ -1,9 +1,6 @@
-#include "database/database_commands.h"
+#include "tools/commands.h"
 
 #include <cstdio>
-#include <memory>
-#include <mutex>
-#include <sstream>
 
 #include "core/binary_io.h"
 #include "core/error.h"
@@ -13,53 +10,20 @@
 #include "database/pca.h"
 #include "database/stages.h"
 #include "datasets/capture.h"
+#include "tools/command.h"
 
 namespace mgps {
-namespace {
-
-std::vector<std::string> SplitList(const std::string& text) {
-  std::vector<std::string> out;
-  std::stringstream ss(text);
-  std::string item;
-  while (std::getline(ss, item, ','))
-    if (!item.empty()) out.push_back(item);
-  return out;
-}
-
-// A progress line that appears with the first report, so that a stage failing on its inputs
-// prints only its error.
-class LazyProgress {
- public:
-  explicit LazyProgress(std::string label) : label_(std::move(label)) {}
-  ProgressCallback Callback() {
-    return [this](size_t done, size_t total) {
-      std::call_once(once_, [&] { progress_ = std::make_unique<Progress>(label_, total); });
-      progress_->Callback()(done, total);
-    };
-  }
-  void Finish() {
-    if (progress_) progress_->Finish();
-  }
-
- private:
-  std::string label_;
-  std::once_flag once_;
-  std::unique_ptr<Progress> progress_;
-};
-
-
-}  // namespace
 
 int PcaCommand(int argc, const char* const* argv) {
   PcaStageOptions o;
-  std::string captures, out;
+  std::string captures;
   ArgParser p("mgps pca --captures CAPTURE[,CAPTURE...] --out BASIS.pca [options]",
               "Trains a PCA basis on SIFT descriptors sampled from several captures (use the union\n"
               "of textures for a universal basis, paper Table 2). Stores the mean and the leading\n"
               "components; projections subtract the mean. `make -f scripts/basis.mk` regenerates\n"
               "the universal basis shipped in database/data/universal.pca.");
   p.AddRequired("captures", &captures, "comma-separated capture folders");
-  p.AddRequired("out", &out, "output .pca file");
+  p.AddRequired("out", &o.out, "output .pca file");
   p.Add("frames-per-capture", &o.frames_per_capture, "frames sampled per capture (0 = all)");
   p.Add("features-per-frame", &o.features_per_frame, "descriptors sampled per frame (0 = all)");
   p.Add("components", &o.components, "components stored (0 = all 128)");
@@ -67,21 +31,16 @@ int PcaCommand(int argc, const char* const* argv) {
   p.Add("threads", &o.threads, "threads over frames (0 = all)");
   AddSiftFlags(&p, &o.sift);
   if (!p.Parse(argc, argv)) return 0;
-  o.captures = SplitList(captures);
+  o.captures = SplitCommaList(captures);
   if (!o.Check()) throw UsageError("pca: invalid options (see message above)");
-  std::vector<std::string> inputs;
-  for (const std::string& c : o.captures)
-    for (const std::string& f : CaptureIndexFiles(c)) inputs.push_back(f);
-  RefuseOutputIsInput(out, inputs, "pca");
   LogHeading("pca over " + std::to_string(o.captures.size()) + " captures");
   PcaStageSummary s;
   LazyProgress progress("frames");
-  PcaBasis basis = RunPcaStage(o, &s, progress.Callback());
+  RunPcaStage(o, &s, progress.Callback());
   progress.Finish();
-  WritePcaBasis(out, basis);
   LogSummary("pca: " + std::to_string(s.samples) + " descriptors from " + std::to_string(s.frames) +
              " frames, variance kept by 8 / 16 dims " + FormatFixed(100 * s.variance_8, 1) + "% / " +
-             FormatFixed(100 * s.variance_16, 1) + "% -> " + out);
+             FormatFixed(100 * s.variance_16, 1) + "% -> " + o.out);
   return 0;
 }
 

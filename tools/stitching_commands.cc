@@ -1,4 +1,4 @@
-#include "stitching/stitching_commands.h"
+#include "tools/commands.h"
 
 #include <algorithm>
 #include <cstdio>
@@ -7,11 +7,13 @@
 #include "core/error.h"
 #include "core/log.h"
 #include "core/options.h"
+#include "datasets/work_dir.h"
 #include "stitching/ate.h"
 #include "stitching/link.h"
 #include "stitching/georef.h"
 #include "stitching/mosaic.h"
 #include "stitching/optimize_stage.h"
+#include "tools/command.h"
 
 namespace mgps {
 namespace {
@@ -32,25 +34,23 @@ void AddBundleFlags(ArgParser* p, BundleOptions* o) {
 
 int OptimizeCommand(int argc, const char* const* argv) {
   OptimizeStageOptions o;
-  std::string capture_dir, work;
+  CaptureWorkFlags io;
   ArgParser p("mgps optimize --capture CAPTURE_DIR --work WORK_DIR [--regions N --region R] [options]",
               "Region-wise bundle optimization (Ceres, one residual per inlier correspondence,\n"
               "robust loss, SPARSE_NORMAL_CHOLESKY). The capture is cut into --regions regions by\n"
               "sweeps; --region R optimizes one of them (one job each, make -j), -1 all in turn.\n"
               "Writes WORK_DIR/regions/R.poses (+ .csv).");
-  p.AddRequired("capture", &capture_dir, "capture folder");
-  p.AddRequired("work", &work, "work folder");
+  io.AddTo(&p);
   p.Add("regions", &o.regions.regions, "number of regions");
   p.Add("overlap-sweeps", &o.regions.overlap_sweeps, "sweeps shared with each neighbouring region");
   p.Add("region", &o.region, "region to optimize (-1 = all)");
   p.Add("use-loops", &o.use_loops, "use the loop-closure pairs");
   AddBundleFlags(&p, &o.bundle);
-  if (!p.Parse(argc, argv)) return 0;
-  if (!o.Check()) throw UsageError("optimize: invalid options (see message above)");
-  const Capture capture = ReadCapture(capture_dir);
+  if (!ParseStageFlags(&p, argc, argv, o, "optimize")) return 0;
+  const Capture capture = io.Read();
   LogHeading("optimize " + (o.region < 0 ? std::string("all regions") : "region " + std::to_string(o.region)) +
-             " of " + std::to_string(o.regions.regions) + ", " + capture_dir);
-  const std::vector<RegionSolve> solves = RunOptimizeStage(capture, work, o);
+             " of " + std::to_string(o.regions.regions) + ", " + io.capture);
+  const std::vector<RegionSolve> solves = RunOptimizeStage(capture, io.work, o);
   for (const RegionSolve& s : solves) {
     if (s.poses.poses.empty()) {
       LogWarning("optimize: region " + std::to_string(s.poses.region) + " is empty");
@@ -66,7 +66,7 @@ int OptimizeCommand(int argc, const char* const* argv) {
                FormatFixed(s.bundle.initial_cost, 1) + " -> " + FormatFixed(s.bundle.final_cost, 1) + ", " +
                FormatDuration(s.bundle.solve_seconds) + " (" +
                FormatFixed(s.poses.poses.size() / std::max(s.bundle.solve_seconds, 1e-9), 1) + " frames/s) -> " +
-               RegionPosesPath(work, s.poses.region));
+               WorkDir(io.work).RegionPoses(s.poses.region));
   }
   return 0;
 }
@@ -75,25 +75,21 @@ int LinkCommand(int argc, const char* const* argv) {
   LinkOptions o;
   int regions = 1;
   bool use_loops = true;
-  std::string capture_dir, work;
+  CaptureWorkFlags io;
   ArgParser p("mgps link --capture CAPTURE_DIR --work WORK_DIR --regions N [options]",
               "Links the optimized regions into global maps (map_from_region per region from\n"
               "shared frames and crossing matches) and writes WORK_DIR/poses.csv\n"
               "(index,x,y,theta,component,region,residual) and a Micro-GPS WORK_DIR/database.txt\n"
               "of the largest map. With ground truth in the capture, prints the ATE.");
-  p.AddRequired("capture", &capture_dir, "capture folder");
-  p.AddRequired("work", &work, "work folder");
+  io.AddTo(&p);
   p.Add("regions", &regions, "number of regions given to mgps optimize");
   p.Add("use-loops", &use_loops, "use the loop-closure pairs for crossing links and residuals");
-  bool tum = false;
-  p.Add("tum", &tum, "also write map 0 as a TUM trajectory (WORK_DIR/poses.tum, for evo)");
+  p.Add("tum", &o.tum, "also write map 0 as a TUM trajectory (WORK_DIR/poses.tum, for evo)");
   AddBundleFlags(&p, &o.bundle);
-  if (!p.Parse(argc, argv)) return 0;
-  if (!o.Check()) throw UsageError("link: invalid options (see message above)");
-  const Capture capture = ReadCapture(capture_dir);
-  LogHeading("link " + std::to_string(regions) + " regions of " + capture_dir);
-  const LinkResult r = RunLinkStage(capture, work, regions, use_loops, o);
-  if (tum) WritePosesTum(PosesTumPath(work), capture, r.poses);
+  if (!ParseStageFlags(&p, argc, argv, o, "link")) return 0;
+  const Capture capture = io.Read();
+  LogHeading("link " + std::to_string(regions) + " regions of " + io.capture);
+  const LinkResult r = RunLinkStage(capture, io.work, regions, use_loops, o);
   if (r.map_sizes.size() > 1) {
     std::string sizes;
     for (size_t m = 0; m < r.map_sizes.size(); ++m) sizes += (m ? ", " : "") + std::to_string(r.map_sizes[m]);
@@ -114,13 +110,13 @@ int LinkCommand(int argc, const char* const* argv) {
   }
   LogSummary("link: " + std::to_string(r.poses.size()) + " frames in " + std::to_string(r.map_sizes.size()) +
              " maps from " + std::to_string(r.pieces.size()) + " region pieces, " + std::to_string(r.links) +
-             " links, " + FormatDuration(r.seconds) + ate + " -> " + PosesPath(work));
+             " links, " + FormatDuration(r.seconds) + ate + " -> " + WorkDir(io.work).Poses());
   return 0;
 }
 
 int MosaicCommand(int argc, const char* const* argv) {
   MosaicOptions o;
-  std::string capture_dir, work;
+  CaptureWorkFlags io;
   ArgParser p("mgps mosaic --capture CAPTURE_DIR --work WORK_DIR [options]",
               "Renders map --map of WORK_DIR/poses.csv as a tiled, multi-resolution BigTIFF\n"
               "(WORK_DIR/mosaic/mosaic.tif, reduced levels as TIFF reduced-image directories) and a\n"
@@ -128,8 +124,7 @@ int MosaicCommand(int argc, const char* const* argv) {
               "feather blending; memory stays bounded by --cache-frames whatever the area. Each\n"
               "frame's values are corrected by a flat field (vignetting, estimated from the frames)\n"
               "and a gain per frame (from the overlaps), so the mosaic shows no frame grid.");
-  p.AddRequired("capture", &capture_dir, "capture folder");
-  p.AddRequired("work", &work, "work folder");
+  io.AddTo(&p);
   p.Add("map", &o.map, "map (component) to render");
   p.Add("tile", &o.tile, "TIFF tile size, px");
   p.Add("levels", &o.levels, "pyramid levels (0 = until one tile)");
@@ -147,19 +142,18 @@ int MosaicCommand(int argc, const char* const* argv) {
   p.Add("flat-degree", &o.photometry.flat_degree, "degree of the flat field's 2-D polynomial (0-6)");
   p.Add("gains", &o.photometry.gains, "estimate a gain per frame from the overlaps");
   p.Add("threads", &o.threads, "threads (0 = all)");
-  if (!p.Parse(argc, argv)) return 0;
-  if (!o.Check()) throw UsageError("mosaic: invalid options (see message above)");
-  const Capture capture = ReadCapture(capture_dir);
-  LogHeading("mosaic of map " + std::to_string(o.map) + " of " + capture_dir);
+  if (!ParseStageFlags(&p, argc, argv, o, "mosaic")) return 0;
+  const Capture capture = io.Read();
+  LogHeading("mosaic of map " + std::to_string(o.map) + " of " + io.capture);
   Progress progress("tiles", 0);
-  const MosaicSummary s = RunMosaicStage(capture, work, o, progress.Callback());
+  const MosaicSummary s = RunMosaicStage(capture, io.work, o, progress.Callback());
   progress.Finish();
   LogSummary("mosaic: " + std::to_string(s.frames) + " frames -> " + std::to_string(s.width) + "x" +
              std::to_string(s.height) + " px, " + std::to_string(s.levels) + " levels, " +
              std::to_string(s.tiles) + " tiles, preview " + std::to_string(s.preview_width) + "x" +
              std::to_string(s.preview_height) + ", " + FormatDuration(s.seconds) + " (" +
              FormatFixed(double(s.width) * s.height / 1e6 / std::max(s.seconds, 1e-9), 2) +
-             " Mpx/s), at most " + std::to_string(s.peak_cached_frames) + " frames in memory -> " + work +
+             " Mpx/s), at most " + std::to_string(s.peak_cached_frames) + " frames in memory -> " + io.work +
              "/mosaic/");
   const Photometry& ph = s.photometry;
   if (!ph.flat.empty() || !ph.gain.empty()) {
@@ -193,7 +187,7 @@ int GeorefCommand(int argc, const char* const* argv) {
              FormatFixed(fit.anchor.latitude_deg, 8) + ", " + FormatFixed(fit.anchor.longitude_deg, 8) + ", azimuth " +
              FormatFixed(fit.anchor.azimuth_deg, 3) + " deg; residual RMS " + FormatFixed(fit.rms_m * 1000, 1) +
              " mm, max " + FormatFixed(fit.max_m * 1000, 1) + " mm; a free fit's scale is " +
-             FormatFixed(fit.free_scale_ratio, 4) + " of mm_per_px -> " + GeoAnchorPath(work));
+             FormatFixed(fit.free_scale_ratio, 4) + " of mm_per_px -> " + WorkDir(work).GeoAnchor());
   if (std::abs(fit.free_scale_ratio - 1) > 0.01)
     LogWarning("georef: the control points disagree with the camera's mm_per_px by " +
                FormatFixed(100 * (fit.free_scale_ratio - 1), 2) + " % (a wrong mark, or the wrong mm_per_px)");
