@@ -25,6 +25,7 @@
 #include "tests/database/small_map.h"
 #include "tests/test_util.h"
 #include "core/pose_error.h"
+#include "tests/synth_scene.h"
 
 namespace mgps {
 namespace {
@@ -349,17 +350,8 @@ TEST_F(EndToEnd, AnOutputThatIsAnInputIsRefused) {
   EXPECT_EQ(ReadFileBytes(D("test/frames.csv")), frames_bytes);
 
   // build-db --poses P --out P: a real poses table, refused before any work.
-  const Capture capture = ReadCapture(D("db"));
-  std::vector<FramePose> poses;
-  for (const FrameRecord& f : capture.frames) {
-    FramePose p;
-    p.index = f.index;
-    p.map_from_frame = f.truth_map_from_frame;
-    p.scale = f.truth_scale;
-    poses.push_back(p);
-  }
   const std::string table = D("poses.csv");
-  WritePoseTable(table, poses);
+  WritePoseTable(table, ::mgps::testing::TruthPoseTable(ReadCapture(D("db"))));
   const std::string table_bytes = ReadFileBytes(table);
   const std::string io = "build-db --quiet --capture " + D("db") + " --work " + D("work") + " --poses " + table;
   for (const std::string& out : {table, D("./poses.csv"), D("work/../poses.csv")}) {

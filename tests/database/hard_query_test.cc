@@ -14,22 +14,13 @@
 #include "mapping/feature_stage.h"
 #include "datasets/synth.h"
 #include "core/pose_error.h"
+#include "tests/synth_scene.h"
 
 namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
-SynthOptions MapOptions() {
-  SynthOptions o;
-  o.texture = "asphalt";
-  o.width = 480;
-  o.height = 384;
-  o.area_width_m = 0.24;
-  o.area_height_m = 0.2;
-  o.seed = 5;
-  o.threads = 2;
-  return o;
-}
+SynthOptions MapOptions() { return ::mgps::testing::SceneOptions("asphalt", 480, 384, 0.24, 0.2, 5); }
 
 class HardQuery : public ::testing::Test {
  protected:

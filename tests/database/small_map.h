@@ -12,6 +12,7 @@
 #include "database/stages.h"
 #include "mapping/feature_stage.h"
 #include "datasets/synth.h"
+#include "tests/synth_scene.h"
 
 namespace mgps {
 namespace testing {
@@ -40,14 +41,7 @@ inline void MakeSmallMap(const std::string& dir, SynthOptions o, bool check_repe
 // A small square map of 320 x 256 frames at the paper's 0.16 mm/px: `texture`, area_m x area_m,
 // `seed`, and a test session of test_frames frames.
 inline SynthOptions SmallMapOptions(const std::string& texture, double area_m, uint64_t seed, int test_frames) {
-  SynthOptions o;
-  o.texture = texture;
-  o.width = 320;
-  o.height = 256;
-  o.area_width_m = area_m;
-  o.area_height_m = area_m;
-  o.seed = seed;
-  o.threads = 2;
+  SynthOptions o = SceneOptions(texture, 320, 256, area_m, area_m, seed);
   o.test.frames = test_frames;
   return o;
 }

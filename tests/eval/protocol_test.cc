@@ -21,6 +21,7 @@
 #include "eval/protocol.h"
 #include "database/results_file.h"
 #include "database/stages.h"
+#include "tests/synth_scene.h"
 
 namespace mgps {
 namespace {
@@ -32,12 +33,7 @@ class ProtocolTest : public ::testing::Test {
   static void SetUpTestSuite() {
     root_ = fs::temp_directory_path() / ("mgps_eval_protocol_" + std::to_string(::getpid()));
     fs::remove_all(root_);
-    SynthOptions o;
-    o.width = 480;
-    o.height = 384;
-    o.area_width_m = 0.2;
-    o.area_height_m = 0.16;
-    o.threads = 2;
+    SynthOptions o = ::mgps::testing::SceneOptions("asphalt", 480, 384, 0.2, 0.16, 7);
     map_ = new Capture(GenerateCapture(o, (root_ / "db").string()));
     o.session = "test";
     o.test.frames = 4;

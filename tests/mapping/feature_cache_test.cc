@@ -15,6 +15,7 @@
 #include "datasets/synth.h"
 #include "datasets/work_dir.h"
 #include "tests/test_util.h"
+#include "tests/synth_scene.h"
 
 namespace mgps {
 namespace {
@@ -25,13 +26,7 @@ class FeatureCache : public ::testing::Test {
   void SetUp() override {
     dir_ = ::mgps::testing::FreshTempDir(std::string("featcache_") +
                                          ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    SynthOptions o;
-    o.width = 160;
-    o.height = 128;
-    o.area_width_m = 0.05;
-    o.area_height_m = 0.04;
-    o.threads = 2;
-    GenerateCapture(o, D("cap"));
+    GenerateCapture(::mgps::testing::SceneOptions("asphalt", 160, 128, 0.05, 0.04, 7), D("cap"));
     capture_ = ReadCapture(D("cap"));
     ASSERT_GE(capture_.frames.size(), 3u);
     options_.threads = 2;

@@ -14,6 +14,7 @@
 #include "datasets/work_dir.h"
 #include "stitching/link.h"
 #include "stitching/mosaic.h"
+#include "tests/synth_scene.h"
 
 namespace mgps {
 namespace {
@@ -24,24 +25,11 @@ class MosaicFiles : public ::testing::Test {
   void SetUp() override {
     root_ = fs::temp_directory_path() / ("mgps_mosaic_files_" + std::to_string(::getpid()));
     fs::remove_all(root_);
-    SynthOptions s;
-    s.width = 160;
-    s.height = 128;
-    s.area_width_m = 0.06;
-    s.area_height_m = 0.05;
-    s.threads = 2;
-    capture_ = GenerateCapture(s, (root_ / "capture").string());
+    capture_ = GenerateCapture(::mgps::testing::SceneOptions("asphalt", 160, 128, 0.06, 0.05, 7),
+                               (root_ / "capture").string());
     // The truth as the map's poses.
-    std::vector<FramePose> poses;
-    for (const FrameRecord& f : capture_.frames) {
-      FramePose p;
-      p.index = f.index;
-      p.map_from_frame = f.truth_map_from_frame;
-      p.scale = f.truth_scale;
-      poses.push_back(p);
-    }
     work_ = (root_ / "work").string();
-    WritePoseTable(WorkDir(work_).Poses(), poses);
+    WritePoseTable(WorkDir(work_).Poses(), ::mgps::testing::TruthPoseTable(capture_));
     options_.threads = 2;
     options_.tile = 64;
     options_.preview_scale = 0.5;

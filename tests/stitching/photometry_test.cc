@@ -10,6 +10,7 @@
 #include "datasets/synth.h"
 #include "stitching/mosaic.h"
 #include "stitching/photometry.h"
+#include "tests/synth_scene.h"
 
 namespace mgps {
 namespace {
@@ -21,14 +22,7 @@ struct Scene {
 };
 
 Scene MakeScene(const std::string& name, bool effects) {
-  SynthOptions o;
-  o.texture = "concrete";
-  o.area_width_m = 0.2;
-  o.area_height_m = 0.2;
-  o.seed = 5;
-  o.width = 320;
-  o.height = 256;
-  o.threads = 2;
+  SynthOptions o = ::mgps::testing::SceneOptions("concrete", 320, 256, 0.2, 0.2, 5);
   o.effects.vignetting = effects;
   o.effects.exposure = effects;
   if (effects) o.effects.exposure_jitter = 0.08;

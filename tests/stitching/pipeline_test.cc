@@ -30,22 +30,14 @@
 #include "stitching/mosaic.h"
 #include "stitching/optimize_stage.h"
 #include "stitching/regions.h"
+#include "tests/synth_scene.h"
 
 namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
-SynthOptions SceneOptions() {
-  SynthOptions o;
-  o.texture = "asphalt";
-  o.area_width_m = 0.25;
-  o.area_height_m = 0.25;
-  o.seed = 11;
-  o.width = 400;
-  o.height = 320;
-  o.threads = 2;
-  return o;  // default camera effects and path jitter
-}
+// Default camera effects and path jitter.
+SynthOptions SceneOptions() { return ::mgps::testing::SceneOptions("asphalt", 400, 320, 0.25, 0.25, 11); }
 
 // The shared capture with its features (WORK/features), made once.
 const std::string& SceneDir() {
