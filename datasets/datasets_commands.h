@@ -5,7 +5,6 @@
 
 namespace mgps {
 
-int FeaturesCommand(int argc, const char* const* argv);
 int ImportMicroGpsCommand(int argc, const char* const* argv);
 int ExportMicroGpsCommand(int argc, const char* const* argv);
 

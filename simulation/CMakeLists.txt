@@ -5,5 +5,5 @@
 # (docs/design.md section 2).
 file(GLOB mgps_simulation_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
 add_library(mgps_simulation ${mgps_simulation_sources})
-target_link_libraries(mgps_simulation PUBLIC mgps_datasets mgps_database PRIVATE nlohmann_json::nlohmann_json)
+target_link_libraries(mgps_simulation PUBLIC mgps_datasets mgps_mapping mgps_database PRIVATE nlohmann_json::nlohmann_json)
 target_link_libraries(mgps PRIVATE mgps_simulation)

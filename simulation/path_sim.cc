@@ -16,7 +16,7 @@
 #include "core/log.h"
 #include "database/map_database.h"
 #include "database/stages.h"
-#include "datasets/feature_stage.h"
+#include "mapping/feature_stage.h"
 #include "simulation/noise.h"
 
 namespace mgps {

@@ -11,24 +11,16 @@
 
 #include "core/image_io.h"
 #include "database/stages.h"
-#include "datasets/feature_stage.h"
+#include "mapping/feature_stage.h"
 #include "simulation/synth.h"
+#include "core/pose_error.h"
+#include "tests/synth_scene.h"
 
 namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
-SynthOptions MapOptions() {
-  SynthOptions o;
-  o.texture = "asphalt";
-  o.width = 480;
-  o.height = 384;
-  o.area_width_m = 0.24;
-  o.area_height_m = 0.2;
-  o.seed = 5;
-  o.threads = 2;
-  return o;
-}
+SynthOptions MapOptions() { return ::mgps::testing::SceneOptions("asphalt", 480, 384, 0.24, 0.2, 5); }
 
 class HardQuery : public ::testing::Test {
  protected:
@@ -79,10 +71,10 @@ class HardQuery : public ::testing::Test {
     const LocateResult r = localizer.LocateImage(path, &camera);
     const std::string what = "scale " + std::to_string(scale) + ", tilt " + std::to_string(tilt_deg);
     ASSERT_TRUE(r.localized) << what << ": " << r.reason;
-    double error_px = 0, error_rad = 0;
-    PoseError(r.map_from_frame, f.map_from_frame, o.width, o.height, &error_px, &error_rad);
-    EXPECT_LT(error_px, 1.0) << what;
-    EXPECT_LT(error_rad, 0.2 * M_PI / 180.0) << what;
+    const PoseError e = ComputePoseError(r.map_from_frame, f.map_from_frame, FrameCentre(o.width, o.height));
+    const double error_px = e.px;
+    EXPECT_LT(e.px, 1.0) << what;
+    EXPECT_LT(e.deg, 0.2) << what;
     EXPECT_NEAR(r.scale, scale, 0.01) << what;
     if (tilt_deg > 0) {
       EXPECT_TRUE(r.perspective) << what;
@@ -120,8 +112,8 @@ TEST_F(HardQuery, RigidModelDoesNotCoverScale) {
   rigid.max_scale_change = 0;
   rigid.max_perspective = 0;
   const LocateResult r = Localizer(*db_, rigid).LocateImage(path, &camera);
-  double error_px = 0, error_rad = 0;
-  if (r.localized) PoseError(r.map_from_frame, f.map_from_frame, o.width, o.height, &error_px, &error_rad);
+  const double error_px =
+      r.localized ? ComputePoseError(r.map_from_frame, f.map_from_frame, FrameCentre(o.width, o.height)).px : 0.0;
   std::cout << "rigid model at scale 1.08: " << (r.localized ? "localized" : r.reason) << ", error " << error_px << " px\n";
   // Either not localized, or (if the centre features carry it) clearly less precise.
   EXPECT_TRUE(!r.localized || error_px > 0.3) << error_px;
@@ -155,9 +147,7 @@ TEST_F(HardQuery, MotionBlurredFrameLocalizes) {
             << without.inliers << " inliers); with retries " << (with.localized ? "localized" : with.reason) << " ("
             << with.inliers << " inliers, deblurred along " << with.deblur_deg << " deg)\n";
   ASSERT_TRUE(with.localized) << with.reason;
-  double error_px = 0, error_rad = 0;
-  PoseError(with.map_from_frame, f.map_from_frame, o.width, o.height, &error_px, &error_rad);
-  EXPECT_LT(error_px, 1.0);
+  EXPECT_LT(ComputePoseError(with.map_from_frame, f.map_from_frame, FrameCentre(o.width, o.height)).px, 1.0);
   EXPECT_FALSE(without.localized);
   EXPECT_GE(with.deblur_deg, 0);
   EXPECT_LT(with.deblur_deg, 180);
