@@ -47,13 +47,15 @@ std::vector<FeatureMatch> MatchFeatureSets(const cv::Mat& a, const cv::Mat& b,
   std::vector<FeatureMatch> out;
   cv::Mat indices, dists;
   {
-    // FLANN draws its random split dimensions from std::rand: seed it and build under a lock so
-    // that the tree, and with it the matches, do not depend on thread timing.
+    // FLANN draws its random split dimensions from std::rand and shuffles the points with
+    // OpenCV's per-thread cv::theRNG(): seed both and build under a lock so that the tree, and
+    // with it the matches, depend on neither thread timing nor what the thread drew before.
     static std::mutex rand_mutex;
     std::unique_ptr<cv::flann::Index> index;
     {
       std::lock_guard<std::mutex> lock(rand_mutex);
       std::srand(static_cast<unsigned>(seed ^ (seed >> 32)));
+      cv::theRNG() = cv::RNG(seed);
       index.reset(new cv::flann::Index(b, cv::flann::KDTreeIndexParams(options.kdtree_trees)));
     }
     index->knnSearch(a, indices, dists, 2, cv::flann::SearchParams(options.kdtree_checks));

@@ -12,6 +12,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "core/deblur.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/log.h"
@@ -654,23 +655,6 @@ std::shared_ptr<const cv::Mat> UndistortionMap(const CameraModel& camera) {
   return map;
 }
 
-cv::Mat MotionBlurKernel(const Eigen::Vector2d& direction_in_frame, double length_px) {
-  const int half = static_cast<int>(std::ceil(0.5 * length_px)) + 1;
-  cv::Mat k = cv::Mat::zeros(2 * half + 1, 2 * half + 1, CV_32F);
-  const int samples = std::max(2, static_cast<int>(std::ceil(length_px * 4)));
-  for (int i = 0; i < samples; ++i) {
-    const double s = (static_cast<double>(i) / (samples - 1) - 0.5) * length_px;
-    const double x = half + s * direction_in_frame.x(), y = half + s * direction_in_frame.y();
-    const int x0 = static_cast<int>(std::floor(x)), y0 = static_cast<int>(std::floor(y));
-    const double fx = x - x0, fy = y - y0;
-    k.at<float>(y0, x0) += static_cast<float>((1 - fx) * (1 - fy));
-    k.at<float>(y0, x0 + 1) += static_cast<float>(fx * (1 - fy));
-    k.at<float>(y0 + 1, x0) += static_cast<float>((1 - fx) * fy);
-    k.at<float>(y0 + 1, x0 + 1) += static_cast<float>(fx * fy);
-  }
-  return k / cv::sum(k)[0];
-}
-
 // The camera's view of the ground: ground mm of an ideal frame pixel. A level camera is the
 // similarity map_from_frame (times mm_per_px); a tilted one is ray cast: the ray of ideal pixel
 // p in the camera, ((p - c) / f, 1), turned by the tilt about the optical centre, meets the
@@ -992,7 +976,7 @@ cv::Mat RenderFrame(const SynthGround& ground, const CameraModel& camera,
   if (hd.motion_blur_px > 0.05 || (hd.motion_blur_px <= 0 && fx.motion_blur && fx.motion_blur_px > 0.05)) {
     const double length = hd.motion_blur_px > 0 ? hd.motion_blur_px : fx.motion_blur_px;
     const Eigen::Vector2d dir = rotation.transpose() * frame.motion_in_map;
-    cv::filter2D(image, image, -1, MotionBlurKernel(dir, length), cv::Point(-1, -1), 0,
+    cv::filter2D(image, image, -1, LineBlurKernel(dir, length), cv::Point(-1, -1), 0,
                  cv::BORDER_REFLECT);
   }
   if (hd.defocus_px > 0) {
