@@ -187,16 +187,20 @@ LocateResult Localizer::LocateImage(const std::string& path, const CameraModel* 
 }
 
 LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* camera, VoteMap* votes) const {
-  auto once = [&](const cv::Mat& gray) {
+  // The votes of the attempt whose result is reported (the first, unless a retry localizes).
+  VoteMap first_votes, retry_votes;
+  auto once = [&](const cv::Mat& gray, VoteMap* attempt_votes) {
     const auto t0 = Clock::now();
     const FeatureSet f = QueryFeatures(gray, options_.sift, camera);
     const double t_features = Since(t0);
-    LocateResult r = Locate(f, votes, image.size());
+    if (attempt_votes) *attempt_votes = VoteMap();
+    LocateResult r = Locate(f, attempt_votes, image.size());
     r.timings.features = t_features;
     r.timings.total += t_features;
     return r;
   };
-  LocateResult r = once(image);
+  LocateResult r = once(image, votes ? &first_votes : nullptr);
+  if (votes) *votes = first_votes;
   const int retries = options_.deblur_px > 0 ? options_.deblur_directions : 0;
   if (r.localized || retries == 0) return r;
   // A frame that fails may be motion-blurred: deconvolve it along each direction in turn,
@@ -217,13 +221,14 @@ LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* cam
     const cv::Mat sharp = RemoveLineBlur(image, Eigen::Vector2d(std::cos(angle), std::sin(angle)), options_.deblur_px,
                                          options_.deblur_nsr);
     const double t_deblur = Since(t1);
-    LocateResult retry = once(sharp);
+    LocateResult retry = once(sharp, votes ? &retry_votes : nullptr);
     retry.timings.features += t_deblur;
     retry.timings.total += t_deblur;
     add(&spent, retry.timings);
     if (retry.localized && retry.log10_nfa + log10_attempts <= options_.max_log10_nfa) {
       retry.deblur_deg = angle * 180.0 / M_PI;
       retry.timings = spent;
+      if (votes) *votes = retry_votes;
       return retry;
     }
   }

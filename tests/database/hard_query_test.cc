@@ -151,6 +151,12 @@ TEST_F(HardQuery, MotionBlurredFrameLocalizes) {
   EXPECT_FALSE(without.localized);
   EXPECT_GE(with.deblur_deg, 0);
   EXPECT_LT(with.deblur_deg, 180);
+  // The heat map shows the votes of the attempt that found the pose: its peak at the truth.
+  VoteMap votes;
+  const LocateResult again = Localizer(*db_, retry).LocateImage(path, &camera, &votes);
+  ASSERT_TRUE(again.localized);
+  const Eigen::Vector2d truth_centre = f.map_from_frame * Eigen::Vector2d(camera.cx, camera.cy);
+  EXPECT_LT((votes.peak - truth_centre).norm(), 2 * LocateOptions().cell_px);
   // The same frame, sharp: localized as it is, no retry.
   f.hard.motion_blur_px = 0;
   WriteImage(path, RenderFrame(ground, camera, o, true, f, 23));
