@@ -210,10 +210,6 @@ LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* cam
   LocateTimings spent = r.timings;
   spent.features += Since(t0);
   spent.total += Since(t0);
-  auto add = [](LocateTimings* a, const LocateTimings& b) {
-    a->features += b.features, a->projection += b.projection, a->search += b.search;
-    a->voting += b.voting, a->ransac += b.ransac, a->total += b.total;
-  };
   const double log10_attempts = std::log10(1.0 + retries);
   for (int k = 0; k < retries; ++k) {
     const double angle = std::fmod(first + k * M_PI / retries, M_PI);
@@ -224,7 +220,7 @@ LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* cam
     LocateResult retry = once(sharp, votes ? &retry_votes : nullptr);
     retry.timings.features += t_deblur;
     retry.timings.total += t_deblur;
-    add(&spent, retry.timings);
+    spent += retry.timings;
     if (retry.localized && retry.log10_nfa + log10_attempts <= options_.max_log10_nfa) {
       retry.deblur_deg = angle * 180.0 / M_PI;
       retry.timings = spent;

@@ -127,6 +127,13 @@ struct LocateTimings {
   double voting = 0;      // votes and peaks
   double ransac = 0;      // RANSAC, refit and verdict
   double total = 0;
+
+  // Adds every step of another attempt at the same frame.
+  LocateTimings& operator+=(const LocateTimings& o) {
+    features += o.features, projection += o.projection, search += o.search;
+    voting += o.voting, ransac += o.ransac, total += o.total;
+    return *this;
+  }
 };
 
 // The steps of LocateTimings in order (total last), for sums and means over queries.

@@ -172,11 +172,8 @@ TrackResult Tracker::Track(const FeatureSet& query, cv::Size frame_size, const R
     const LocateTimings tracked = out.locate.timings;
     if (options_.global_fallback) {
       out.locate = localizer_.Locate(query, nullptr, frame_size);
-      // The failed tracked search counts too.
-      out.locate.timings.projection += tracked.projection;
-      out.locate.timings.search += tracked.search;
-      out.locate.timings.voting += tracked.voting;
-      out.locate.timings.ransac += tracked.ransac;
+      // The failed tracked search counts too (its total is taken below, over both).
+      out.locate.timings += tracked;
     } else {
       out.locate = LocateResult();
       out.locate.reason = out.fallback_reason;
