@@ -186,20 +186,21 @@ LocateResult Localizer::LocateImage(const std::string& path, const CameraModel* 
   return r;
 }
 
-LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* camera, VoteMap* votes) const {
+LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* camera, VoteMap* votes,
+                                    const FeatureSet* features) const {
   // The votes of the attempt whose result is reported (the first, unless a retry localizes).
   VoteMap first_votes, retry_votes;
-  auto once = [&](const cv::Mat& gray, VoteMap* attempt_votes) {
+  auto once = [&](const cv::Mat& gray, VoteMap* attempt_votes, const FeatureSet* known) {
     const auto t0 = Clock::now();
-    const FeatureSet f = QueryFeatures(gray, options_.sift, camera);
+    const FeatureSet f = known ? FeatureSet() : QueryFeatures(gray, options_.sift, camera);
     const double t_features = Since(t0);
     if (attempt_votes) *attempt_votes = VoteMap();
-    LocateResult r = Locate(f, attempt_votes, image.size());
+    LocateResult r = Locate(known ? *known : f, attempt_votes, image.size());
     r.timings.features = t_features;
     r.timings.total += t_features;
     return r;
   };
-  LocateResult r = once(image, votes ? &first_votes : nullptr);
+  LocateResult r = once(image, votes ? &first_votes : nullptr, features);
   if (votes) *votes = first_votes;
   const int retries = options_.deblur_px > 0 ? options_.deblur_directions : 0;
   if (r.localized || retries == 0) return r;
@@ -217,7 +218,7 @@ LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* cam
     const cv::Mat sharp = RemoveLineBlur(image, Eigen::Vector2d(std::cos(angle), std::sin(angle)), options_.deblur_px,
                                          options_.deblur_nsr);
     const double t_deblur = Since(t1);
-    LocateResult retry = once(sharp, votes ? &retry_votes : nullptr);
+    LocateResult retry = once(sharp, votes ? &retry_votes : nullptr, nullptr);
     retry.timings.features += t_deblur;
     retry.timings.total += t_deblur;
     spent += retry.timings;

@@ -253,8 +253,10 @@ class Localizer {
   // The query image as LocateImage reads it, with the same checks and errors.
   cv::Mat ReadQueryImage(const std::string& path, const CameraModel* camera) const;
   // The same for an image in memory (8- or 16-bit gray), with the blurred-frame retries of
-  // deblur_px; timings.features is SIFT, undistortion and deconvolution only.
-  LocateResult LocateFrame(const cv::Mat& gray, const CameraModel* camera, VoteMap* votes = nullptr) const;
+  // deblur_px; timings.features is SIFT, undistortion and deconvolution only. `features`: the
+  // image's features when the caller has them (QueryFeatures of gray; not extracted again).
+  LocateResult LocateFrame(const cv::Mat& gray, const CameraModel* camera, VoteMap* votes = nullptr,
+                           const FeatureSet* features = nullptr) const;
 
   // The steps of Locate, each usable alone (see the file comment).
   cv::Mat Project(const FeatureSet& query) const;

@@ -346,7 +346,7 @@ void LocateEach(const LocateStageOptions& o, const Localizer& localizer, const Q
 }
 
 // One sequence, in order: each frame predicted from the ones before (and the odometry).
-void TrackSequence(const LocateStageOptions& o, const Localizer& localizer, const LocateOptions& locate,
+void TrackSequence(const LocateStageOptions& o, const Localizer& localizer,
                    const MapDatabase& db, const QuerySet& set, std::vector<ResultRow>* rows,
                    std::vector<std::string>* failure, LocateStageSummary* summary, const ProgressCallback& progress) {
   Tracker tracker(localizer, o.tracking);
@@ -357,16 +357,15 @@ void TrackSequence(const LocateStageOptions& o, const Localizer& localizer, cons
     Attempt(i, set, rows, failure, [&]() {
       const auto t_read = Clock::now();
       const cv::Mat image = localizer.ReadQueryImage(set.queries[i].path, set.camera);
-      const FeatureSet features = QueryFeatures(image, locate.sift, set.camera);
-      const double t_features = Since(t_read);
+      const double t_image = Since(t_read);
       const Rigid2* motion = nullptr;
       if (set.queries[i].frame) {
         auto it = odometry.find(set.queries[i].frame->timestamp_us);
         if (it != odometry.end()) motion = &it->second;
       }
-      TrackResult r = tracker.Track(features, image.size(), motion);
-      r.locate.timings.features = t_features;
-      r.locate.timings.total += t_features;
+      TrackResult r = tracker.TrackFrame(image, set.camera, motion);
+      r.locate.timings.features += t_image;
+      r.locate.timings.total += t_image;
       summary->tracked += r.mode == TrackMode::kTracked;
       (*rows)[i].mode = TrackModeName(r.mode);
       (*rows)[i].locate = std::move(r.locate);
@@ -462,7 +461,7 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
   std::vector<VoteMap> votes(std::min<size_t>(rows.size(), o.debug_dir.empty() ? 0 : o.debug_max));
   t0 = Clock::now();
   if (o.track)
-    TrackSequence(o, localizer, locate, db, set, &rows, &failure, &summary, progress);
+    TrackSequence(o, localizer, db, set, &rows, &failure, &summary, progress);
   else
     LocateEach(o, localizer, set, &rows, &failure, &votes, progress);
   summary.wall_seconds = Since(t0);

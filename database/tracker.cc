@@ -1,4 +1,5 @@
 #include "database/tracker.h"
+#include "core/deblur.h"
 #include "core/options.h"
 
 #include <algorithm>
@@ -124,49 +125,79 @@ std::vector<MapMatch> Tracker::SearchNear(const cv::Mat& projected, const Eigen:
   return matches;
 }
 
+LocateResult Tracker::TrackNear(const FeatureSet& query, cv::Size frame_size, const Rigid2& predicted) const {
+  LocateResult r;
+  const Eigen::Vector2d centre = localizer_.FrameCentre(query, frame_size);
+  r.features = static_cast<int>(query.size());
+  if (query.size() < 2) {
+    r.reason = "too few features in the query";
+    return r;
+  }
+  auto t0 = Clock::now();
+  const FeatureSet strongest = Strongest(query, options_.max_query_features);
+  const cv::Mat projected = localizer_.Project(strongest);
+  r.timings.projection = Since(t0);
+  t0 = Clock::now();
+  const std::vector<MapMatch> matches = SearchNear(projected, predicted * centre);
+  r.timings.search = Since(t0);
+  r.matches = static_cast<int>(matches.size());
+  t0 = Clock::now();
+  const VoteResult vote = localizer_.Vote(strongest, matches, centre);
+  r.peak_votes = vote.peaks.empty() ? 0 : vote.peaks[0].votes;
+  r.second_peak_votes = vote.second_peak_votes;
+  r.timings.voting = Since(t0);
+  t0 = Clock::now();
+  if (matches.empty()) {
+    r.reason = "no map features near the prediction";
+  } else {
+    localizer_.Decide(matches, localizer_.VerifyPeaks(strongest, matches, vote, centre), centre, &r);
+  }
+  r.timings.ransac = Since(t0);
+  r.timings.total = r.timings.projection + r.timings.search + r.timings.voting + r.timings.ransac;
+  if (r.localized) {
+    const double moved = (r.map_from_frame * centre - predicted * centre).norm();
+    const double turned = AngleDistance(r.map_from_frame.theta, predicted.theta);
+    if (moved > gate_px_ || turned > options_.gate_deg * M_PI / 180.0) {
+      r.localized = false;
+      r.reason = "outside the gate of the prediction";
+    }
+  }
+  return r;
+}
+
+std::optional<Eigen::Vector2d> Tracker::PredictedMotion(const Rigid2* last_from_this,
+                                                        const Eigen::Vector2d& centre) const {
+  if (!last_) return std::nullopt;
+  if (last_from_this) return Eigen::Vector2d(*last_from_this * centre - centre);
+  if (!previous_) return std::nullopt;
+  const Rigid2 step = previous_->Inverse() * *last_;
+  return Eigen::Vector2d(step * centre - centre);
+}
+
+void Tracker::Advance(const TrackResult& out) {
+  if (out.locate.localized) {
+    // The velocity over the frames since the last pose, per frame (none after a global fix, or
+    // when frames were lost in between: predict from this pose alone).
+    previous_ = out.mode == TrackMode::kTracked && coasted_ == 0 ? last_ : std::nullopt;
+    last_ = out.locate.map_from_frame;
+    coasted_ = 0;
+  } else if (last_ && coasted_ < options_.max_coast_frames) {
+    ++coasted_;
+  } else {
+    Reset();
+  }
+}
+
 TrackResult Tracker::Track(const FeatureSet& query, cv::Size frame_size, const Rigid2* last_from_this) {
   TrackResult out;
   const auto t_start = Clock::now();
   const std::optional<Rigid2> predicted = Prediction(last_from_this);
-  const Eigen::Vector2d centre = localizer_.FrameCentre(query, frame_size);
   if (!predicted) {
     out.fallback_reason = "no prediction";
-  } else if (query.size() < 2) {
-    out.fallback_reason = "too few features in the query";
   } else {
-    LocateResult& r = out.locate;
-    r.features = static_cast<int>(query.size());
-    auto t0 = Clock::now();
-    const FeatureSet strongest = Strongest(query, options_.max_query_features);
-    const cv::Mat projected = localizer_.Project(strongest);
-    r.timings.projection = Since(t0);
-    t0 = Clock::now();
-    const std::vector<MapMatch> matches = SearchNear(projected, *predicted * centre);
-    r.timings.search = Since(t0);
-    r.matches = static_cast<int>(matches.size());
-    t0 = Clock::now();
-    const VoteResult vote = localizer_.Vote(strongest, matches, centre);
-    r.peak_votes = vote.peaks.empty() ? 0 : vote.peaks[0].votes;
-    r.second_peak_votes = vote.second_peak_votes;
-    r.timings.voting = Since(t0);
-    t0 = Clock::now();
-    if (matches.empty()) {
-      r.reason = "no map features near the prediction";
-    } else {
-      localizer_.Decide(matches, localizer_.VerifyPeaks(strongest, matches, vote, centre), centre, &r);
-    }
-    r.timings.ransac = Since(t0);
-    if (r.localized) {
-      const double moved = (r.map_from_frame * centre - *predicted * centre).norm();
-      const double turned = AngleDistance(r.map_from_frame.theta, predicted->theta);
-      if (moved <= gate_px_ && turned <= options_.gate_deg * M_PI / 180.0) {
-        out.mode = TrackMode::kTracked;
-      } else {
-        out.fallback_reason = "outside the gate of the prediction";
-      }
-    } else {
-      out.fallback_reason = r.reason;
-    }
+    out.locate = TrackNear(query, frame_size, *predicted);
+    if (out.locate.localized) out.mode = TrackMode::kTracked;
+    else out.fallback_reason = out.locate.reason;
   }
   if (out.mode != TrackMode::kTracked) {
     const LocateTimings tracked = out.locate.timings;
@@ -180,17 +211,60 @@ TrackResult Tracker::Track(const FeatureSet& query, cv::Size frame_size, const R
     }
     out.mode = out.locate.localized ? TrackMode::kGlobal : TrackMode::kLost;
   }
-  if (out.locate.localized) {
-    // The velocity over the frames since the last pose, per frame (none after a global fix, or
-    // when frames were lost in between: predict from this pose alone).
-    previous_ = out.mode == TrackMode::kTracked && coasted_ == 0 ? last_ : std::nullopt;
-    last_ = out.locate.map_from_frame;
-    coasted_ = 0;
-  } else if (last_ && coasted_ < options_.max_coast_frames) {
-    ++coasted_;
+  Advance(out);
+  out.locate.timings.total = Since(t_start);
+  return out;
+}
+
+TrackResult Tracker::TrackFrame(const cv::Mat& gray, const CameraModel* camera, const Rigid2* last_from_this) {
+  TrackResult out;
+  const auto t_start = Clock::now();
+  const LocateOptions& lo = localizer_.options();
+  auto t0 = Clock::now();
+  const FeatureSet query = QueryFeatures(gray, lo.sift, camera);
+  double t_features = Since(t0);
+  const std::optional<Rigid2> predicted = Prediction(last_from_this);
+  LocateTimings spent;
+  if (!predicted) {
+    out.fallback_reason = "no prediction";
   } else {
-    Reset();
+    out.locate = TrackNear(query, gray.size(), *predicted);
+    spent += out.locate.timings;
+    if (out.locate.localized) out.mode = TrackMode::kTracked;
+    else out.fallback_reason = out.locate.reason;
+    const std::optional<Eigen::Vector2d> motion =
+        PredictedMotion(last_from_this, localizer_.FrameCentre(query, gray.size()));
+    if (out.mode != TrackMode::kTracked && options_.deblur_along_motion && lo.deblur_px > 0 && motion &&
+        motion->norm() >= 1.0) {
+      // One more attempt, so its chance count doubles (as the localizer's retries count theirs).
+      t0 = Clock::now();
+      const cv::Mat sharp = RemoveLineBlur(gray, motion->normalized(), lo.deblur_px, lo.deblur_nsr);
+      const FeatureSet sharp_query = QueryFeatures(sharp, lo.sift, camera);
+      t_features += Since(t0);
+      LocateResult retry = TrackNear(sharp_query, gray.size(), *predicted);
+      spent += retry.timings;
+      if (retry.localized && retry.log10_nfa + std::log10(2.0) <= lo.max_log10_nfa) {
+        const double deg = std::atan2(motion->y(), motion->x()) * 180.0 / M_PI;
+        retry.deblur_deg = deg < 0 ? deg + 180.0 : (deg >= 180.0 ? deg - 180.0 : deg);
+        out.locate = retry;
+        out.mode = TrackMode::kTracked;
+      }
+    }
   }
+  if (out.mode != TrackMode::kTracked) {
+    if (options_.global_fallback) {
+      out.locate = localizer_.LocateFrame(gray, camera, nullptr, &query);
+      out.locate.timings += spent;
+    } else {
+      out.locate = LocateResult();
+      out.locate.reason = out.fallback_reason;
+    }
+    out.mode = out.locate.localized ? TrackMode::kGlobal : TrackMode::kLost;
+  } else {
+    out.locate.timings = spent;
+  }
+  Advance(out);
+  out.locate.timings.features += t_features;
   out.locate.timings.total = Since(t_start);
   return out;
 }

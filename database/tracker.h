@@ -46,6 +46,12 @@ struct TrackOptions {
   // velocity, once per frame), so one blurred frame does not end the track; 0 = the next frame
   // after a lost one starts from global localization.
   int max_coast_frames = 3;
+  // A frame whose tracked search fails is deconvolved for a motion blur along the predicted
+  // motion in the image (the localizer's deblur_px and deblur_nsr; a camera that moves during
+  // the exposure blurs the ground along its motion) and tracked again, before the global
+  // fallback (which has the localizer's own retries). Only TrackFrame, which has the image;
+  // off when the localizer's deblur_px is 0 or the prediction moves less than a pixel.
+  bool deblur_along_motion = true;
 
   bool Check() const;
 };
@@ -69,6 +75,11 @@ class Tracker {
   // The next frame of the sequence. last_from_this: the odometry's motion since the previous
   // frame (frame px of the previous frame from frame px of this one), when known.
   TrackResult Track(const FeatureSet& query, cv::Size frame_size, const Rigid2* last_from_this = nullptr);
+  // The same for the frame's image (8- or 16-bit gray, as Localizer::ReadQueryImage gives it):
+  // its features, the tracked search, the search again on the image deblurred along the
+  // predicted motion, then Localizer::LocateFrame with its blurred-frame retries.
+  // timings.features includes SIFT and the deconvolutions.
+  TrackResult TrackFrame(const cv::Mat& gray, const CameraModel* camera, const Rigid2* last_from_this = nullptr);
   // Forget the past (the next frame localizes globally).
   void Reset();
   // The pose the next frame is predicted at, if any.
@@ -76,6 +87,14 @@ class Tracker {
 
  private:
   std::vector<MapMatch> SearchNear(const cv::Mat& projected, const Eigen::Vector2d& centre_map) const;
+  // The tracked search near `predicted`: localized only when the verdict passes and the pose
+  // lies within the gate (else the reason says why).
+  LocateResult TrackNear(const FeatureSet& query, cv::Size frame_size, const Rigid2& predicted) const;
+  // The image motion of the frame centre since the last frame, frame px (sign irrelevant), if
+  // the prediction has one.
+  std::optional<Eigen::Vector2d> PredictedMotion(const Rigid2* last_from_this, const Eigen::Vector2d& centre) const;
+  // The track's state after a frame: the last poses, the frames coasted.
+  void Advance(const TrackResult& result);
 
   const Localizer& localizer_;
   TrackOptions options_;

@@ -175,11 +175,10 @@ std::vector<PathSample> DrivePath(const PathSimOptions& options, const RobotPath
       frame.exposure = 1.0 + exposure_state;
       if (day.test.hard.Any()) DrawHardDay(day, f, f / options.hard_day_run_frames, &frame);
       const cv::Mat image = RenderFrame(*ground_day, camera, day, true, frame, HashCell(f, noise_seed));
-      const FeatureSet features = QueryFeatures(image, localizer->options().sift, &camera);
       // The odometry's motion since the last frame, in frame px (frame_from_robot_px conjugates).
       const Rigid2 moved = odometry_at_last_frame.Inverse() * odometry.ground_from_robot();
       const Rigid2 last_from_this = frame_from_robot_px * RobotToPx(moved, mm_per_px) * robot_px_from_frame;
-      const TrackResult r = tracker->Track(features, cv::Size(day.width, day.height), f > 0 ? &last_from_this : nullptr);
+      const TrackResult r = tracker->TrackFrame(image, &camera, f > 0 ? &last_from_this : nullptr);
       odometry_at_last_frame = odometry.ground_from_robot();
       sample.frame = f;
       sample.mode = r.mode;

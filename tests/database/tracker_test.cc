@@ -9,8 +9,10 @@
 #include <map>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgproc.hpp>
 
 #include "core/csv.h"
+#include "core/deblur.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "database/stages.h"
@@ -175,6 +177,62 @@ TEST_F(Tracking, WheelOdometryFromTheTruthTracksThroughTheTurns) {
   // A repeated timestamp is refused with its line.
   std::ofstream(path, std::ios::app) << test_->frames[1].timestamp_us << ",0,0,0\n";
   EXPECT_THROW(ReadOdometry(path, cam.mm_per_px, cam.width, cam.height), FileError);
+}
+
+TEST_F(Tracking, AFrameBlurredAlongTheMotionIsTrackedAfterDeblurringAlongThePrediction) {
+  // Each frame blurred by a long streak along its true image motion since the previous frame
+  // (what a camera moving during its exposure sees): the tracked search loses most of them to
+  // the global fallback or to "lost"; deconvolved along the predicted motion, they are tracked,
+  // and no pose is wrong.
+  const double kBlurPx = 24.0;
+  const CameraModel& cam = test_->info.camera;
+  const Eigen::Vector2d c(0.5 * (cam.width - 1), 0.5 * (cam.height - 1));
+  cv::theRNG().state = 5;
+  LocateOptions lo = localizer_->options();
+  lo.deblur_px = kBlurPx;
+  const Localizer localizer(*db_, lo);
+  std::vector<cv::Mat> blurred;
+  for (size_t k = 0; k < test_->frames.size(); ++k) {
+    const cv::Mat image = ReadGrayImage(test_->ImagePath(test_->frames[k]));
+    if (k == 0) {
+      blurred.push_back(image);
+      continue;
+    }
+    const Rigid2& a = test_->frames[k - 1].truth_map_from_frame;
+    const Rigid2& b = test_->frames[k].truth_map_from_frame;
+    const Eigen::Vector2d motion = a.Inverse() * (b * c) - c;
+    cv::Mat out, noise(image.size(), CV_32F);
+    cv::filter2D(image, out, CV_32F, LineBlurKernel(motion.normalized(), kBlurPx), cv::Point(-1, -1), 0,
+                 cv::BORDER_REFLECT);
+    cv::randn(noise, 0.0, 6.0);
+    cv::Mat(out + noise).convertTo(out, CV_8U);
+    blurred.push_back(out);
+  }
+  auto run = [&](bool deblur, int* tracked, int* deblurred) {
+    TrackOptions o;
+    o.max_coast_frames = 40;  // keep predicting through lost frames
+    o.deblur_along_motion = deblur;
+    Tracker tracker(localizer, o);
+    *tracked = *deblurred = 0;
+    for (size_t k = 0; k < blurred.size(); ++k) {
+      // The first two frames sharp, so the track has a velocity.
+      const TrackResult r = tracker.TrackFrame(k < 2 ? ReadGrayImage(test_->ImagePath(test_->frames[k])) : blurred[k],
+                                               &cam);
+      if (r.mode == TrackMode::kLost) continue;
+      EXPECT_LE(Error(r.locate.map_from_frame, k), 30.0) << "frame " << k;
+      if (r.mode != TrackMode::kTracked || k < 2) continue;
+      ++*tracked;
+      *deblurred += r.locate.deblur_deg >= 0;
+    }
+  };
+  int plain = 0, plain_deblurred = 0, with = 0, with_deblurred = 0;
+  run(false, &plain, &plain_deblurred);
+  run(true, &with, &with_deblurred);
+  std::cout << "blurred along the motion: " << plain << " tracked without deblurring, " << with << " with ("
+            << with_deblurred << " deblurred) of " << blurred.size() - 2 << "\n";
+  EXPECT_EQ(plain_deblurred, 0);
+  EXPECT_GT(with_deblurred, 0);
+  EXPECT_GE(with, plain + 5);
 }
 
 TEST_F(Tracking, TheTrackStageWritesLocatesColumnsAndTheMode) {
