@@ -25,7 +25,7 @@ endif()
 set(MGPS_SLOW_TESTS_core "Sift.*")
 set(MGPS_SLOW_TESTS_datasets "Synth.*:SynthHardDay.*:WornTexture.*:GroundTexture.*:RenderTexturePatch.*")
 set(MGPS_SLOW_TESTS_database
-    "Tracking.*:EndToEnd.*:HardQuery.*:Batch.*:Mutations.*:CommandLine.*")
+    "Tracking.*:EndToEnd.*:HardQuery.*:Batch.*:Mutations.*:CommandLine.*:ShardedLocate.*")
 set(MGPS_SLOW_TESTS_stitching "BadInput.*:Photometry.*:CommandLine.*:EndToEnd.*")
 set(MGPS_SLOW_TESTS_eval "ProtocolTest.*")
 set(MGPS_SLOW_TESTS_tools "*")

@@ -103,7 +103,8 @@ struct Localizer::Index {
   std::unique_ptr<DescriptorIndex> index;
 };
 
-Localizer::Localizer(const MapDatabase& db, const LocateOptions& options) : db_(db), options_(options) {
+Localizer::Localizer(const MapDatabase& db, const LocateOptions& options, double searched_area_m2)
+    : db_(db), options_(options) {
   if (!options_.Check()) throw UsageError("locate: invalid options (see message above)");
   const auto t0 = Clock::now();
   CV_Assert(db.descriptors.isContinuous() && db.descriptors.type() == CV_32F);
@@ -116,7 +117,7 @@ Localizer::Localizer(const MapDatabase& db, const LocateOptions& options) : db_(
                                                      options_.kdtree_leaf_size);
     groups_.push_back(std::move(idx));
   }
-  const double area_m2 = db.CoveredAreaM2();
+  const double area_m2 = searched_area_m2 > 0 ? searched_area_m2 : db.CoveredAreaM2();
   double x0, y0, x1, y1;
   db.Bounds(&x0, &y0, &x1, &y1);
   map_area_px2_ = area_m2 > 0 ? area_m2 * 1e6 / (db.mm_per_px * db.mm_per_px)

@@ -224,8 +224,10 @@ class QueryImageError : public FileError {
 class Localizer {
  public:
   // Builds one kd-tree per scale group (deterministic: it depends only on the data). Keeps a
-  // reference to db, which must outlive the localizer.
-  Localizer(const MapDatabase& db, const LocateOptions& options);
+  // reference to db, which must outlive the localizer. The chance model of the verdict uses
+  // searched_area_m2 as the ground a chance match may land on (a part of a larger map: the
+  // tiles searched, shards.h); 0 = db's covered area (CoveredAreaM2).
+  Localizer(const MapDatabase& db, const LocateOptions& options, double searched_area_m2 = 0);
   ~Localizer();
   Localizer(const Localizer&) = delete;
   Localizer& operator=(const Localizer&) = delete;
@@ -282,6 +284,8 @@ class Localizer {
   const LocateOptions& options() const { return options_; }
   // Seconds spent building the indices.
   double index_seconds() const { return index_seconds_; }
+  // The ground area the chance model assumes, map px^2.
+  double searched_area_px2() const { return map_area_px2_; }
 
  private:
   struct Index;

@@ -128,7 +128,9 @@ void MapDatabase::Bounds(double* x0, double* y0, double* x1, double* y1) const {
   }
 }
 
-double MapDatabase::CoveredAreaM2() const {
+double MapDatabase::CoveredAreaM2() const { return CoveredAreaM2(nullptr); }
+
+double MapDatabase::CoveredAreaM2(const std::function<bool(double x, double y)>& keep) const {
   // Union of the image footprints rasterised on 10 mm cells (cell centres inside a footprint).
   if (frame_width <= 0 || frame_height <= 0 || images.empty()) return 0.0;
   const double cell = 10.0 / mm_per_px;
@@ -147,7 +149,9 @@ double MapDatabase::CoveredAreaM2() const {
     const Sim2 frame_from_map = im.map_from_frame.Inverse();
     for (int64_t j = static_cast<int64_t>(std::floor(y0 / cell)); j <= static_cast<int64_t>(std::floor(y1 / cell)); ++j) {
       for (int64_t i = static_cast<int64_t>(std::floor(x0 / cell)); i <= static_cast<int64_t>(std::floor(x1 / cell)); ++i) {
-        const Eigen::Vector2d q = frame_from_map * Eigen::Vector2d((i + 0.5) * cell, (j + 0.5) * cell);
+        const Eigen::Vector2d c((i + 0.5) * cell, (j + 0.5) * cell);
+        if (keep && !keep(c.x(), c.y())) continue;
+        const Eigen::Vector2d q = frame_from_map * c;
         if (q.x() >= -0.5 && q.y() >= -0.5 && q.x() <= frame_width - 0.5 && q.y() <= frame_height - 0.5)
           cells.insert(static_cast<int64_t>((static_cast<uint64_t>(j) << 32) | (static_cast<uint64_t>(i) & 0xffffffffull)));
       }

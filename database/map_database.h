@@ -125,6 +125,8 @@ struct MapDatabase {
   void Bounds(double* x0, double* y0, double* x1, double* y1) const;
   // Frames' area union estimate in square metres: the number of 50 mm cells holding features.
   double CoveredAreaM2() const;
+  // The same over the cells whose centre (map px) `keep` accepts (e.g. a shard's region).
+  double CoveredAreaM2(const std::function<bool(double x, double y)>& keep) const;
 };
 
 struct BuildDbOptions {

@@ -50,6 +50,7 @@ bool BuildDbStageOptions::Check() const {
   if (!microgps.empty() && out.empty()) return fail("--microgps needs --out");
   if (!(mm_per_px > 0)) return fail("mm_per_px must be positive");
   if (check_repeats && !repeats.Check()) return false;
+  if (!shards.Check()) return false;
   return db.Check();
 }
 
@@ -58,7 +59,8 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
   if (!o.Check()) throw UsageError("build-db: invalid options (see message above)");
   const auto t0 = Clock::now();
   const std::string basis_path = o.basis.empty() ? UniversalBasisPath() : o.basis;
-  const std::string out = !o.out.empty() ? o.out : WorkDir(o.work).Database();
+  const bool sharded = o.shards.shard_m > 0;
+  const std::string out = !o.out.empty() ? o.out : sharded ? WorkDir(o.work).ShardManifest() : WorkDir(o.work).Database();
   const MapPosesSource poses_source = MapPosesSource::FromFlag(o.poses, o.work);
   {
     // Refused before any work: the output must not be one of the files this stage reads.
@@ -202,10 +204,21 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const Progress
     summary.repeats = MarkRepeats(&db, loader, ro, repeat_progress);
   }
   summary.out = out;
-  WriteMapDatabase(summary.out, db);
+  if (sharded) {
+    const ShardSplit split = SplitMapDatabase(db, o.shards);
+    WriteShardedMap(out, split);
+    summary.file_bytes = static_cast<size_t>(fs::file_size(out));
+    for (const ShardTile& t : ReadShardManifest(out).tiles) {
+      summary.file_bytes += static_cast<size_t>(fs::file_size(fs::path(out).parent_path() / t.file));
+      summary.tile_features += t.features;
+    }
+    summary.tiles = split.tiles.size();
+  } else {
+    WriteMapDatabase(summary.out, db);
+    summary.file_bytes = static_cast<size_t>(fs::file_size(summary.out));
+  }
   summary.images = db.images.size();
   summary.features = db.features.size();
-  summary.file_bytes = static_cast<size_t>(fs::file_size(summary.out));
   summary.area_m2 = db.CoveredAreaM2();
   summary.seconds = Since(t0);
   return summary;
@@ -224,7 +237,10 @@ bool LocateStageOptions::Check() const {
   if (track && !image.empty()) return fail("track needs a sequence: --list or --capture");
   if (format != "csv" && format != "tum") return fail("format must be csv or tum");
   if (!odometry.empty() && (!track || capture.empty())) return fail("--odometry needs track mode and a --capture (its timestamps)");
-  return locate.Check() && tracking.Check();
+  if (!prior.empty() + !prior_map.empty() + !priors.empty() > 1) return fail("give at most one of --prior, --prior-map or --priors");
+  if (!(prior_radius_m > 0 && prior_radius_m <= 1e5)) return fail("prior radius must be in (0, 1e5] m");
+  if (track && (!prior.empty() || !prior_map.empty() || !priors.empty())) return fail("track mode takes no prior (it predicts each frame)");
+  return locate.Check() && tracking.Check() && shard_cache.Check();
 }
 
 std::map<int64_t, Rigid2> ReadOdometry(const std::string& path, double mm_per_px, int width, int height) {
@@ -429,13 +445,123 @@ std::string TumResults(const LocateStageOptions& o, const MapDatabase& db, const
   return TumText(trajectory, db.mm_per_px, (o.track ? "mgps track in " : "mgps locate in ") + o.db);
 }
 
+// A "A,B" pair of finite numbers (a --prior or --prior-map value); UsageError naming the flag.
+Eigen::Vector2d ParsePair(const std::string& text, const std::string& flag) {
+  const size_t comma = text.find(',');
+  try {
+    if (comma == std::string::npos) throw std::invalid_argument("no comma");
+    size_t used_a = 0, used_b = 0;
+    const std::string a = text.substr(0, comma), b = text.substr(comma + 1);
+    const double x = std::stod(a, &used_a), y = std::stod(b, &used_b);
+    if (used_a != a.size() || used_b != b.size() || !std::isfinite(x) || !std::isfinite(y))
+      throw std::invalid_argument("not numbers");
+    return Eigen::Vector2d(x, y);
+  } catch (const std::exception&) {
+    throw UsageError("locate: " + flag + " expects two numbers A,B, got '" + text + "'");
+  }
+}
+
+// Map px of a latitude / longitude prior; UsageError when the map has no anchor.
+Eigen::Vector2d PriorInMap(const ShardManifest& m, double lat, double lon, const std::string& where) {
+  if (!m.geo_anchor)
+    throw UsageError("locate: " + where + " gives latitude / longitude but the map has no geo anchor (run mgps georef, "
+                     "or give the prior in map px)");
+  if (!(std::abs(lat) <= 90 && std::abs(lon) <= 360)) throw UsageError("locate: " + where + ": latitude / longitude out of range");
+  return MapGeoFrame(*m.geo_anchor, m.mm_per_px).MapPointOf(lat, lon);
+}
+
+// The prior of each query (map px), nullopt where it has none.
+std::vector<std::optional<Eigen::Vector2d>> QueryPriors(const LocateStageOptions& o, const ShardManifest& m,
+                                                        const QuerySet& set) {
+  std::vector<std::optional<Eigen::Vector2d>> out(set.queries.size());
+  std::optional<Eigen::Vector2d> common;
+  if (!o.prior_map.empty()) {
+    common = ParsePair(o.prior_map, "--prior-map");
+    if (common->cwiseAbs().maxCoeff() > kMaxCoordinatePx) throw UsageError("locate: --prior-map beyond the map's range");
+  }
+  if (!o.prior.empty()) {
+    const Eigen::Vector2d ll = ParsePair(o.prior, "--prior");
+    common = PriorInMap(m, ll.x(), ll.y(), "--prior");
+  }
+  if (common) std::fill(out.begin(), out.end(), common);
+  if (o.priors.empty()) return out;
+  const CsvTable table = CsvTable::Read(o.priors);
+  table.Require({"image"}, "priors");
+  const bool map_px = table.Has("x_px") && table.Has("y_px");
+  if (!map_px && !(table.Has("lat") && table.Has("lon")))
+    throw FileError(o.priors, "priors need columns x_px, y_px (map px) or lat, lon");
+  std::map<std::string, Eigen::Vector2d> by_image;
+  for (const CsvRow& row : table.rows()) {
+    const Eigen::Vector2d p = map_px ? Eigen::Vector2d(row.Coordinate("x_px"), row.Coordinate("y_px"))
+                                     : PriorInMap(m, row.Number("lat"), row.Number("lon"), row.where());
+    if (!by_image.emplace(row.Text("image"), p).second) row.Fail("image " + row.Text("image") + " given twice");
+  }
+  for (size_t i = 0; i < set.queries.size(); ++i) {
+    auto it = by_image.find(set.queries[i].shown);
+    if (it != by_image.end()) out[i] = it->second;
+  }
+  return out;
+}
+
+// Every query in the tiles near its prior (or in all tiles), in parallel.
+void LocateInShards(const LocateStageOptions& o, ShardedMap* map, const QuerySet& set,
+                    const std::vector<std::optional<Eigen::Vector2d>>& priors, std::vector<ResultRow>* rows,
+                    std::vector<std::string>* failure, LocateStageSummary* summary, const ProgressCallback& progress) {
+  const double radius_px = o.prior_radius_m * 1000.0 / map->manifest().mm_per_px;
+  std::vector<double> tiles_searched(set.queries.size(), 0), area(set.queries.size(), 0);
+  const std::vector<int> all = map->AllTiles();
+  const SingleThreadedOpenCv cv_threads;
+  ParallelForWithProgress(set.queries.size(), o.threads, progress, [&](size_t i) {
+    std::vector<int> tiles = priors[i] ? map->manifest().TilesNear(*priors[i], radius_px) : all;
+    if (tiles.empty()) {
+      (*rows)[i].locate.reason = "no map tile within " + FormatFixed(o.prior_radius_m, 1) + " m of the prior";
+      return;
+    }
+    // Loading a tile can fail (a missing or corrupt file): that stops the stage, not a frame.
+    const std::shared_ptr<const ShardSearch> search = map->Search(tiles);
+    tiles_searched[i] = static_cast<double>(tiles.size());
+    area[i] = search->area_m2;
+    Attempt(i, set, rows, failure, [&]() {
+      (*rows)[i].locate = search->localizer->LocateImage(set.queries[i].path, set.camera, nullptr);
+    });
+  });
+  for (size_t i = 0; i < set.queries.size(); ++i) {
+    summary->queries_with_prior += priors[i].has_value();
+    summary->mean_tiles_searched += tiles_searched[i];
+    summary->mean_area_searched_m2 += area[i];
+  }
+  summary->queries_all_tiles = set.queries.size() - summary->queries_with_prior;
+  if (!set.queries.empty()) {
+    summary->mean_tiles_searched /= static_cast<double>(set.queries.size());
+    summary->mean_area_searched_m2 /= static_cast<double>(set.queries.size());
+  }
+}
+
 double PeakRssBytes() {
   struct rusage ru;
   getrusage(RUSAGE_SELF, &ru);
   return ru.ru_maxrss * 1024.0;  // kilobytes on Linux
 }
 
+// results.csv (or the TUM trajectory) to --out or stdout.
+void WriteLocateResults(const LocateStageOptions& o, const MapDatabase& db, const QuerySet& set,
+                        const std::vector<ResultRow>& rows, const LocateStageSummary& summary) {
+  ResultsLayout layout;
+  layout.mm_per_px = db.mm_per_px;
+  layout.geo_anchor = db.geo_anchor;
+  layout.truth = summary.has_truth;
+  layout.mode = o.track;
+  const std::string text = o.format == "tum" ? TumResults(o, db, set, rows) : ResultsCsvText(rows, layout);
+  if (o.out.empty()) {
+    std::fputs(text.c_str(), stdout);
+  } else {
+    WriteFileAtomic(o.out, text);
+  }
+}
+
 }  // namespace
+
+LocateStageSummary RunShardedLocateStage(const LocateStageOptions& o, const ProgressCallback& progress);
 
 LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCallback& progress) {
   if (!o.Check()) throw UsageError("locate: invalid options (see message above)");
@@ -446,6 +572,10 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
     RefuseOutputIsInput(o.out, inputs, "locate");
   }
   LocateStageSummary summary;
+  if (IsShardManifest(o.db)) return RunShardedLocateStage(o, progress);
+  if (!o.prior.empty() || !o.prior_map.empty() || !o.priors.empty())
+    throw UsageError("locate: a prior (--prior, --prior-map, --priors) needs a sharded map: --db MANIFEST of build-db --shard-m; " +
+                     o.db + " is one database");
   auto t0 = Clock::now();
   const MapDatabase db = ReadMapDatabase(o.db);
   summary.load_seconds = Since(t0);
@@ -474,17 +604,45 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
                RenderVoteHeatMap(db, votes[i], o.locate.cell_px));
   }
   Tally(set, &rows, &summary);
-  ResultsLayout layout;
-  layout.mm_per_px = db.mm_per_px;
-  layout.geo_anchor = db.geo_anchor;
-  layout.truth = summary.has_truth;
-  layout.mode = o.track;
-  const std::string text = o.format == "tum" ? TumResults(o, db, set, rows) : ResultsCsvText(rows, layout);
-  if (o.out.empty()) {
-    std::fputs(text.c_str(), stdout);
-  } else {
-    WriteFileAtomic(o.out, text);
+  WriteLocateResults(o, db, set, rows, summary);
+  return summary;
+}
+
+LocateStageSummary RunShardedLocateStage(const LocateStageOptions& o, const ProgressCallback& progress) {
+  if (o.track) throw UsageError("locate: track mode needs one database (.mgpsdb), not the manifest " + o.db);
+  if (!o.debug_dir.empty()) throw UsageError("locate: --debug-dir heat maps need one database (.mgpsdb), not the manifest " + o.db);
+  LocateStageSummary summary;
+  summary.sharded = true;
+  auto t0 = Clock::now();
+  // The first tile's header stands for the map (frame size, SIFT settings, source).
+  ShardedMap map(o.db, o.locate, o.shard_cache);
+  map.SetLocateOptions(SettingsFromDatabase(o, map.header()));
+  summary.tiles = map.manifest().tiles.size();
+  const QuerySet set = ReadQueries(o, map.header(), &summary);
+  summary.queries = set.queries.size();
+  const std::vector<std::optional<Eigen::Vector2d>> priors = QueryPriors(o, map.manifest(), set);
+  const double header_seconds = Since(t0);
+  std::vector<ResultRow> rows(set.queries.size());
+  for (size_t i = 0; i < rows.size(); ++i) rows[i].image = set.queries[i].shown;
+  std::vector<std::string> failure(rows.size());
+  t0 = Clock::now();
+  LocateInShards(o, &map, set, priors, &rows, &failure, &summary, progress);
+  summary.wall_seconds = Since(t0);
+  summary.load_seconds = header_seconds + map.load_seconds();
+  summary.index_seconds = map.index_seconds();
+  summary.tile_loads = map.tile_loads();
+  summary.searches_built = map.searches_built();
+  uint64_t bytes = 0, images = 0;
+  for (const ShardTile& t : map.manifest().tiles) {
+    std::error_code ec;
+    bytes += fs::file_size(fs::path(o.db).parent_path() / t.file, ec);
+    images += t.images;
   }
+  summary.db_bytes_per_image = static_cast<double>(bytes) / std::max<uint64_t>(images, 1);
+  ReportFailures(failure, &summary);
+  summary.peak_rss_bytes = PeakRssBytes();
+  Tally(set, &rows, &summary);
+  WriteLocateResults(o, map.header(), set, rows, summary);
   return summary;
 }
 

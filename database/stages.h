@@ -11,6 +11,7 @@
 #include "database/tracker.h"
 #include "database/map_database.h"
 #include "database/repeats.h"
+#include "database/shards.h"
 
 namespace mgps {
 
@@ -21,7 +22,9 @@ struct BuildDbStageOptions {
   std::string work;
   // Or a Micro-GPS dataset root (poses from its database.txt).
   std::string microgps;
-  // Output file (default WORK/map.mgpsdb with --capture; required with --microgps).
+  // Output file (default WORK/map.mgpsdb with --capture, WORK/map.mgpsshards with shards;
+  // required with --microgps). With shards it is the manifest (shards.h), and the tiles'
+  // databases go into OUT_STEM.tiles/ beside it.
   std::string out;
   // Capture poses: "truth" (capture ground truth) or a poses.csv path; empty = WORK/poses.csv.
   std::string poses;
@@ -38,6 +41,9 @@ struct BuildDbStageOptions {
   // count them as evidence. Costs about one localization per map image.
   bool check_repeats = true;
   RepeatCheckOptions repeats;
+  // Split the map into square ground tiles (shards.shard_m > 0): a manifest and one database
+  // per tile. The repeat check runs on the whole map first.
+  ShardOptions shards;
 
   bool Check() const;
 };
@@ -52,6 +58,9 @@ struct BuildDbStageSummary {
   double seconds = 0;
   // The repeat check (when run).
   RepeatCheckSummary repeats;
+  // With shards: the tiles written and the features they hold (the overlap counted in each).
+  size_t tiles = 0;
+  size_t tile_features = 0;
 };
 
 // Builds and writes the database. Throws FileError / UsageError with a clear message (e.g. no
@@ -62,8 +71,19 @@ BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& options, const Pr
                                     const ProgressCallback& repeat_progress = nullptr);
 
 struct LocateStageOptions {
-  // The .mgpsdb file.
+  // The .mgpsdb file, or the manifest of a sharded map (shards.h; told apart by its magic).
   std::string db;
+  // A sharded map: search only the tiles within prior_radius_m of a prior, given as
+  // "LAT,LON" (degrees; the map needs a geo anchor) or "X,Y" (map px), the same for every query,
+  // or per query in a CSV with columns image (as the list or capture names it) and either
+  // x_px, y_px or lat, lon (a query without a row searches every tile). No prior: every tile.
+  std::string prior;
+  std::string prior_map;
+  std::string priors;
+  // Radius around the prior, metres.
+  double prior_radius_m = 5.0;
+  // Searches (tile sets with their kd-trees) kept between queries.
+  ShardCacheOptions shard_cache;
   // Queries: one image, a .test list (paths relative to the list's folder), or a capture.
   std::string image;
   std::string list;
@@ -120,6 +140,17 @@ struct LocateStageSummary {
   // queries (getrusage), bytes.
   double db_bytes_per_image = 0;
   double peak_rss_bytes = 0;
+  // A sharded map: its tiles; queries searched near a prior and over every tile; the tiles and
+  // ground area (m^2) searched per query (means over the queries tried); tile loads and searches
+  // (tile sets) built, with the cache.
+  bool sharded = false;
+  size_t tiles = 0;
+  size_t queries_with_prior = 0;
+  size_t queries_all_tiles = 0;
+  double mean_tiles_searched = 0;
+  double mean_area_searched_m2 = 0;
+  size_t tile_loads = 0;
+  size_t searches_built = 0;
 };
 
 // The exit code of `mgps locate` when the results were written but some frames failed (1 is

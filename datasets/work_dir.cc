@@ -33,6 +33,7 @@ std::string WorkDir::MosaicPreview() const { return Join("mosaic", "preview.png"
 std::string WorkDir::MosaicInfo() const { return Join("mosaic", "mosaic.txt"); }
 std::string WorkDir::GeoAnchor() const { return Join("geo_anchor.txt"); }
 std::string WorkDir::Database() const { return Join("map.mgpsdb"); }
+std::string WorkDir::ShardManifest() const { return Join("map.mgpsshards"); }
 
 std::string EvalDir::Csv() const { return (fs::path(root) / "eval.csv").string(); }
 std::string EvalDir::Json() const { return (fs::path(root) / "eval.json").string(); }

@@ -54,6 +54,8 @@ class WorkDir {
   std::string GeoAnchor() const;
 
   std::string Database() const;
+  // The manifest of a sharded map (build-db --shard-m; database/shards.h).
+  std::string ShardManifest() const;
 
  private:
   std::string Join(const std::string& a, const std::string& b = "") const;

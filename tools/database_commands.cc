@@ -53,11 +53,15 @@ int BuildDbCommand(int argc, const char* const* argv) {
               "groups at scale quantiles; then flags the features of patterns the map holds twice\n"
               "(--check-repeats). Capture poses come from WORK_DIR/poses.csv (mapping) or, with\n"
               "--poses truth, the capture's ground truth; Micro-GPS poses from its database.txt.\n"
-              "Features in WORK_DIR/features are reused.");
+              "Features in WORK_DIR/features are reused. With --shard-m S the map is cut into square\n"
+              "ground tiles of S metres that overlap by one frame's footprint (--shard-overlap-frames),\n"
+              "one .mgpsdb each in OUT_STEM.tiles/, listed by a manifest (--out, default\n"
+              "WORK_DIR/map.mgpsshards, with a readable copy OUT_STEM.txt); `mgps locate --db MANIFEST\n"
+              "--prior ...` then searches only the tiles near a prior.");
   p.Add("capture", &o.capture, "map capture folder");
   p.Add("work", &o.work, "work folder (features/, poses.csv; writes map.mgpsdb)");
   p.Add("microgps", &o.microgps, "Micro-GPS dataset root (database.txt)");
-  p.Add("out", &o.out, "output .mgpsdb (default WORK_DIR/map.mgpsdb)");
+  p.Add("out", &o.out, "output .mgpsdb (default WORK_DIR/map.mgpsdb), or with --shard-m the manifest (default WORK_DIR/map.mgpsshards)");
   p.Add("poses", &o.poses, "'truth' or a poses.csv (default WORK_DIR/poses.csv)");
   p.Add("basis", &o.basis, "PCA basis .pca (default: the universal basis)");
   p.Add("mm-per-px", &o.mm_per_px, "Micro-GPS ground mm per pixel");
@@ -73,6 +77,8 @@ int BuildDbCommand(int argc, const char* const* argv) {
         "reuse WORK_DIR/features (--no-reuse-features: extract them here, with this build-db's SIFT flags)");
   p.Add("check-repeats", &o.check_repeats,
         "flag features of patterns the map holds twice (each map image localized without its own footprint)");
+  p.Add("shard-m", &o.shards.shard_m, "split the map into square ground tiles of this many metres (0 = one database)");
+  p.Add("shard-overlap-frames", &o.shards.overlap_frames, "tiles overlap by this many frame diagonals (half on each side of a border)");
   AddSiftFlags(&p, &o.db.sift);
   if (!p.Parse(argc, argv)) return 0;
   if (!o.Check()) throw UsageError("build-db: invalid options (see message above)");
@@ -94,6 +100,9 @@ int BuildDbCommand(int argc, const char* const* argv) {
              (o.check_repeats ? ", " + std::to_string(s.repeats.images_repeated) + " images show a pattern the map holds twice (" +
                                     std::to_string(s.repeats.features_repeated) + " features flagged)"
                               : std::string()) +
+             (s.tiles ? ", split into " + std::to_string(s.tiles) + " tiles of " + FormatFixed(o.shards.shard_m, 2) + " m (" +
+                            std::to_string(s.tile_features) + " features stored with the overlap)"
+                      : std::string()) +
              " -> " + s.out);
   return 0;
 }
@@ -107,7 +116,7 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
   LocateOptions& l = o.locate;
   const std::string usage = track
       ? "mgps track --db MAP.mgpsdb (--list SEQ.test | --capture DIR) --out RESULTS.csv [options]"
-      : "mgps locate --db MAP.mgpsdb (--image FILE | --list SEQ.test | --capture DIR) --out RESULTS.csv [options]";
+      : "mgps locate --db (MAP.mgpsdb | MANIFEST [--prior LAT,LON | --prior-map X,Y | --priors CSV]) (--image FILE | --list SEQ.test | --capture DIR) --out RESULTS.csv [options]";
   const std::string about = track
       ? "Tracks a sequence of frames through the map, in order: each frame is localized near\n"
         "where the last two poses predict it (the map features within --search-radius-px of\n"
@@ -123,7 +132,12 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
         "localized is reported as such (empty pose). Paths in a .test list are relative to\n"
         "the list's folder. With a capture that has ground truth, errors are added and the\n"
         "summary counts correct / wrong verdicts. Queries are extracted with the SIFT\n"
-        "settings the database records; a SIFT flag that differs from them is refused.";
+        "settings the database records; a SIFT flag that differs from them is refused.\n"
+        "A sharded map (--db the manifest of build-db --shard-m) is searched in the tiles within\n"
+        "--prior-radius-m of the prior (--prior LAT,LON needs a georeferenced map; --prior-map\n"
+        "X,Y in map px; --priors a CSV per query), each tile set loaded once and cached\n"
+        "(--shard-cache); without a prior every tile is searched, and the summary says so. The\n"
+        "verdict's chance model uses the ground area actually searched.";
   const std::string failures =
       "\nA frame that cannot be read, or whose size is not the camera's (or the map's frames')\n"
       "or is too small for SIFT, is written as not localized with the reason (\"unreadable\n"
@@ -141,6 +155,13 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
   p.Add("debug-dir", &o.debug_dir, "write voting heat maps here");
   p.Add("debug-max", &o.debug_max, "heat maps for at most this many queries");
   p.Add("threads", &o.threads, "threads over queries (0 = all)");
+  if (!track) {
+    p.Add("prior", &o.prior, "sharded map: LAT,LON (degrees) near which every query lies");
+    p.Add("prior-map", &o.prior_map, "sharded map: X,Y (map px) near which every query lies");
+    p.Add("priors", &o.priors, "sharded map: CSV of image and x_px,y_px or lat,lon per query (others: every tile)");
+    p.Add("prior-radius-m", &o.prior_radius_m, "sharded map: search the tiles within this many metres of the prior");
+    p.Add("shard-cache", &o.shard_cache.max_searches, "sharded map: tile sets (with their kd-trees) kept between queries");
+  }
   p.Add("kdtree-leaf-size", &l.kdtree_leaf_size, "points per leaf (bucket) of the kd-tree of each scale group");
   p.Add("search-leaves", &l.search_leaves,
         "leaves the search scans per query feature and scale group (0 = exact; a bound makes the cost independent of the map size)");
@@ -204,6 +225,17 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
           "; wall " + FormatFixed(s.wall_seconds * 1e3 / std::max<size_t>(s.queries, 1), 1) + " ms/query; db " +
           FormatFixed(s.db_bytes_per_image / 1024.0, 2) + " KiB per map image; peak RSS " +
           FormatFixed(s.peak_rss_bytes / 1048576.0, 1) + " MiB";
+  if (s.sharded) {
+    line += "; " + std::to_string(s.tiles) + " tiles: ";
+    if (s.queries_with_prior)
+      line += std::to_string(s.queries_with_prior) + " queries searched within " + FormatFixed(o.prior_radius_m, 1) +
+              " m of their prior" + (s.queries_all_tiles ? ", " : "");
+    if (s.queries_all_tiles)
+      line += std::to_string(s.queries_all_tiles) + " queries searched all tiles (no prior)";
+    line += ", " + FormatFixed(s.mean_tiles_searched, 2) + " tiles and " + FormatFixed(s.mean_area_searched_m2, 2) +
+            " m^2 searched per query, " + std::to_string(s.searches_built) + " tile sets built (" +
+            std::to_string(s.tile_loads) + " tile loads)";
+  }
   if (s.failed)
     line += "; " + std::to_string(s.failed) + " frames failed (unreadable or refused images: see the reason column)";
   LogSummary(line + (o.out.empty() ? "" : " -> " + o.out));
