@@ -152,3 +152,31 @@ $(EXP)/simulate-path/summary.json:
 $(EXP)/simulate-path-hard/summary.json: $(EXP)/simulate-path/summary.json
 	$(MGPS) simulate-path --out $(EXP)/simulate-path-hard --map $(EXP)/simulate-path/map --hard-day \
 	  --threads $(THREADS) $(SIM_FLAGS)
+
+# Maps in shards, searched near a prior (docs/shards.md): sparse synthetic sites of 1, 4, 16 and
+# 64 square tiles of SCALE_SHARD_M metres, one mapped patch each (scripts/scale_shards.sh), each
+# built in tiles from the truth poses and located with a coarse prior (a fix PRIOR_ERROR_M off,
+# radius 5 m) and without one; scale.md is the table. About 4 minutes on 2 cores.
+#   make -f scripts/experiments.mk MGPS=build/mgps scale
+SCALE_TILES ?= 1 4 16 64
+SCALE_SHARD_M ?= 10
+SCALE_QUERIES ?= 128
+PRIOR_ERROR_M ?= 2
+SC := $(EXP)/scale
+.PHONY: scale
+scale: $(SC)/scale.md
+$(SC)/scale.md:
+	rm -f $(SC)/scale.csv
+	for n in $(SCALE_TILES); do \
+	  MGPS=$(MGPS) OUT=$(SC) THREADS=$(THREADS) SHARD_M=$(SCALE_SHARD_M) QUERIES=$(SCALE_QUERIES) \
+	    PRIOR_ERROR_M=$(PRIOR_ERROR_M) PRIOR_RADIUS_M=5 scripts/scale_shards.sh $$n > /dev/null || exit 1; \
+	done
+	awk -F, 'NR == 1 { next } { \
+	    if (NR == 2) { base_p = $$24; base_a = $$25; \
+	      print "| tiles | map frames | map features | tiles KiB | prior: tiles / query | m^2 searched | CPU ms / query | wall ms / query | peak RSS MiB | correct | wrong | no prior: tiles | m^2 searched | CPU ms / query | wall ms / query | peak RSS MiB | correct | wrong |"; \
+	      print "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|" } \
+	    printf "| %s | %s | %s | %s | %s | %s | %s (%.2fx) | %s | %s | %d / %d | %d | %s | %s | %s (%.2fx) | %s | %s | %d / %d | %d |\n", \
+	      $$2, $$3, $$4, $$5, $$13, $$14, $$24, $$24 / base_p, $$10, $$12, $$8, $$6, $$9, \
+	      $$22, $$23, $$25, $$25 / base_a, $$19, $$21, $$17, $$15, $$18 }' \
+	  $(SC)/scale.csv > $@
+	cat $@
