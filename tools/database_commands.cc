@@ -145,7 +145,7 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
       "tried, 3 results written but some frames failed, 1 bad input that stopped the stage,\n"
       "2 bad options.";
   ArgParser p(usage, about + failures);
-  p.AddRequired("db", &o.db, "the .mgpsdb database");
+  p.AddRequired("db", &o.db, "the .mgpsdb database, or the manifest of a sharded map (build-db --shard-m)");
   p.Add("image", &o.image, "one query image");
   p.Add("list", &o.list, "a .test list of query images");
   p.Add("capture", &o.capture, "a test capture (its camera undistorts the queries)");
