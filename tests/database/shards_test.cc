@@ -16,6 +16,7 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "core/log.h"
 #include "database/map_database.h"
 #include "database/pca.h"
 #include "database/results_file.h"
@@ -419,6 +420,58 @@ TEST_F(ShardedLocate, WithoutAPriorEveryTileIsSearched) {
     return s;
   };
   EXPECT_EQ(strip_times(D("all.csv")), strip_times(D("all1.csv")));
+}
+
+TEST_F(ShardedLocate, TheTilesAreTheSameBytesWhateverTheThreadCount) {
+  BuildDbStageOptions b;
+  b.capture = D("db");
+  b.work = D("work");
+  b.poses = "truth";
+  b.db.threads = 1;
+  b.check_repeats = false;
+  b.shards.shard_m = 0.06;
+  b.out = D("shards1/map.mgpsshards");
+  RunBuildDbStage(b);
+  EXPECT_EQ(ReadFileBytes(D("shards1/map.mgpsshards")), ReadFileBytes(D("shards/map.mgpsshards")));
+  for (const ShardTile& t : ReadShardManifest(D("shards/map.mgpsshards")).tiles)
+    EXPECT_EQ(ReadFileBytes(D("shards1/" + t.file)), ReadFileBytes(D("shards/" + t.file))) << t.file;
+}
+
+TEST_F(ShardedLocate, ALatitudeLongitudePriorOnAGeoreferencedMap) {
+  // The whole map placed on the globe, cut into the same tiles.
+  MapDatabase db = ReadMapDatabase(D("work/map.mgpsdb"));
+  db.geo_anchor = GeoAnchor{47.3769, 8.5417, 408.0, 30.0};
+  ShardOptions so;
+  so.shard_m = 0.06;
+  WriteShardedMap(D("geo/map.mgpsshards"), SplitMapDatabase(db, so));
+  const ShardManifest m = ReadShardManifest(D("geo/map.mgpsshards"));
+  ASSERT_TRUE(m.geo_anchor.has_value());
+  // One prior for every query: the centre of the first test frame, 1 mm around it.
+  const Eigen::Vector2d centre = TruthCentres()[0];
+  double lat = 0, lon = 0;
+  MapGeoFrame(*m.geo_anchor, m.mm_per_px).LatLonOf(centre, &lat, &lon);
+  LocateStageOptions o;
+  o.db = D("geo/map.mgpsshards");
+  o.capture = D("test");
+  o.out = D("geo.csv");
+  o.threads = 2;
+  o.prior = FormatFixed(lat, 10) + "," + FormatFixed(lon, 10);
+  o.prior_radius_m = 0.001;
+  const LocateStageSummary s = RunLocateStage(o);
+  const std::vector<int> expected = m.TilesNear(centre, 0.001 * 1000 / m.mm_per_px);
+  ASSERT_FALSE(expected.empty());
+  EXPECT_EQ(s.queries_with_prior, s.queries);
+  EXPECT_DOUBLE_EQ(s.mean_tiles_searched, static_cast<double>(expected.size()));
+  EXPECT_EQ(s.searches_built, 1u);
+  // The first frame is found there, on the globe; frames elsewhere are not found in its tiles
+  // (and never with a wrong pose).
+  const std::vector<ResultRow> rows = ReadResultsCsv(D("geo.csv"));
+  ASSERT_FALSE(rows.empty());
+  EXPECT_TRUE(rows[0].correct) << rows[0].locate.reason;
+  EXPECT_EQ(s.wrong_localized, 0u);
+  EXPECT_LT(s.localized, s.queries);
+  const std::string text = ReadFileBytes(D("geo.csv"));
+  EXPECT_NE(text.find(",47.37"), std::string::npos);
 }
 
 TEST_F(ShardedLocate, APriorOnAOneDatabaseMapOrFarFromEveryTileIsExplained) {
