@@ -354,6 +354,14 @@ void WriteShardedMap(const std::string& manifest_path, const ShardSplit& split) 
   }
   WriteFileAtomic((dir / (fs::path(manifest_path).stem().string() + ".txt")).string(), text.str());
   WriteShardManifest(manifest_path, m);
+  // Tiles of an earlier split (another tile size) that the manifest no longer names.
+  std::set<std::string> named;
+  for (const ShardTile& t : m.tiles) named.insert(fs::path(t.file).filename().string());
+  std::error_code ec;
+  for (const fs::directory_entry& e : fs::directory_iterator(dir / folder, ec)) {
+    const std::string name = e.path().filename().string();
+    if (name.rfind("tile_", 0) == 0 && e.path().extension() == ".mgpsdb" && !named.count(name)) fs::remove(e.path(), ec);
+  }
 }
 
 MapDatabase MergeShards(const std::vector<const MapDatabase*>& tiles) {
@@ -417,20 +425,26 @@ MapDatabase MergeShards(const std::vector<const MapDatabase*>& tiles) {
 ShardedMap::ShardedMap(const std::string& manifest_path, const LocateOptions& locate, const ShardCacheOptions& cache)
     : dir_(fs::path(manifest_path).parent_path().string()),
       manifest_(ReadShardManifest(manifest_path)),
+      header_(ReadShardedMapHeader(manifest_path)),
       locate_(locate),
       cache_(cache) {
   if (!cache_.Check()) throw UsageError("locate: invalid shard cache options (see message above)");
-  if (manifest_.tiles.empty()) throw FileError(manifest_path, "lists no tiles");
-  const std::string first = (fs::path(dir_) / manifest_.tiles[0].file).string();
-  header_ = ReadMapDatabase(first);
-  header_.features.clear();
-  header_.descriptors = cv::Mat();
-  header_.images.clear();
-  header_.repeated.clear();
-  header_.pose_codes = MapDatabase::PoseCodes();
-  header_.group_begin.assign(header_.num_groups() + 1, 0);
-  if (std::abs(header_.mm_per_px - manifest_.mm_per_px) > 1e-9 * manifest_.mm_per_px)
+}
+
+MapDatabase ReadShardedMapHeader(const std::string& manifest_path) {
+  const ShardManifest m = ReadShardManifest(manifest_path);
+  if (m.tiles.empty()) throw FileError(manifest_path, "lists no tiles");
+  const std::string first = (fs::path(manifest_path).parent_path() / m.tiles[0].file).string();
+  MapDatabase header = ReadMapDatabase(first);
+  header.features.clear();
+  header.descriptors = cv::Mat();
+  header.images.clear();
+  header.repeated.clear();
+  header.pose_codes = MapDatabase::PoseCodes();
+  header.group_begin.assign(header.num_groups() + 1, 0);
+  if (std::abs(header.mm_per_px - m.mm_per_px) > 1e-9 * m.mm_per_px)
     throw FileError(first, "has another mm_per_px than its manifest " + manifest_path);
+  return header;
 }
 
 void ShardedMap::SetLocateOptions(const LocateOptions& locate) {

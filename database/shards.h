@@ -111,7 +111,8 @@ struct ShardSplit {
 ShardSplit SplitMapDatabase(const MapDatabase& db, const ShardOptions& options);
 
 // Writes the tiles' databases into MANIFEST_STEM.tiles/ beside the manifest, then the manifest
-// and its MANIFEST.txt (each atomically; the manifest last, so it never names a missing tile).
+// and its MANIFEST.txt (each atomically; the manifest last, so it never names a missing tile),
+// then removes the tile files of an earlier split that the new manifest does not name.
 // Throws FileError naming the file.
 void WriteShardedMap(const std::string& manifest_path, const ShardSplit& split);
 void WriteShardManifest(const std::string& path, const ShardManifest& manifest);
@@ -122,6 +123,9 @@ void WriteShardManifest(const std::string& path, const ShardManifest& manifest);
 ShardManifest ReadShardManifest(const std::string& path);
 // Whether the file starts with the manifest's magic (false for a .mgpsdb, a missing file).
 bool IsShardManifest(const std::string& path);
+// The header of a sharded map (its first tile's database without images and features: dims,
+// SIFT settings, frame size, source); throws FileError naming the manifest or the tile.
+MapDatabase ReadShardedMapHeader(const std::string& manifest_path);
 
 // The tiles' databases as one (images by path and features by image and pose counted once), in
 // the order of `tiles` (sort them for a result that depends only on the set). The pose codes

@@ -568,7 +568,7 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
   {
     std::vector<std::string> inputs = CaptureIndexFiles(o.capture);
     for (const std::string& f : CaptureIndexFiles(o.camera_from)) inputs.push_back(f);
-    for (const std::string& f : {o.db, o.image, o.list}) inputs.push_back(f);
+    for (const std::string& f : {o.db, o.image, o.list, o.priors}) inputs.push_back(f);
     RefuseOutputIsInput(o.out, inputs, "locate");
   }
   LocateStageSummary summary;

@@ -163,7 +163,9 @@ constexpr int kLocateSomeFramesFailed = 3;
 std::map<int64_t, Rigid2> ReadOdometry(const std::string& path, double mm_per_px, int width, int height);
 
 // Localizes the queries and writes the results CSV. Throws UsageError, before any work, when
-// --out is one of the inputs (the database, the query image or list, a capture's index files).
+// --out is one of the inputs (the database, the query image or list, the priors, a capture's
+// index files), or for a prior with a single .mgpsdb. With a manifest (shards.h) each query
+// searches the tiles near its prior, or all tiles; the summary says which (sharded fields).
 // A frame that cannot be read or is refused as a query does not stop the others: its row is
 // written as not localized with the reason, and summary.failed counts it (a warning names it).
 LocateStageSummary RunLocateStage(const LocateStageOptions& options,

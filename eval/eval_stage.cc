@@ -17,6 +17,7 @@
 #include "core/image_io.h"
 #include "core/parallel.h"
 #include "database/map_database.h"
+#include "database/shards.h"
 #include "datasets/capture.h"
 #include "datasets/work_dir.h"
 #include "stitching/ate.h"
@@ -121,7 +122,7 @@ std::vector<QuerySource> FindQueries(const EvalStageOptions& o, const std::vecto
 
 // The run's metadata for the reports: where the map came from and the database's dims.
 void Describe(const EvalStageOptions& o, EvalSummary* s) {
-  s->dims = o.db.empty() ? 0 : ReadMapDatabase(o.db).dims;
+  s->dims = o.db.empty() ? 0 : IsShardManifest(o.db) ? ReadShardedMapHeader(o.db).dims : ReadMapDatabase(o.db).dims;
   s->variant = o.variant;
   s->map_capture = o.capture.empty() ? "" : fs::absolute(o.capture).string();
   s->map_work = o.work.empty() ? "" : fs::absolute(o.work).string();

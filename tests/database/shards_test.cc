@@ -208,6 +208,19 @@ TEST_F(ShardFiles, ManifestRoundTripAndTilesReadBack) {
   const std::string first = ReadFileBytes(manifest);
   WriteShardedMap(manifest, split);
   EXPECT_EQ(ReadFileBytes(manifest), first);
+  // The header stands for the map (eval --db MANIFEST takes its dims).
+  const MapDatabase header = ReadShardedMapHeader(manifest);
+  EXPECT_EQ(header.dims, db.dims);
+  EXPECT_TRUE(header.features.empty());
+  // Split again with larger tiles: the old tiles the new manifest does not name are removed.
+  so.shard_m = 0.2;
+  const ShardSplit coarse = SplitMapDatabase(db, so);
+  ASSERT_LT(coarse.tiles.size(), split.tiles.size());
+  WriteShardedMap(manifest, coarse);
+  size_t files = 0;
+  for (const fs::directory_entry& e : fs::directory_iterator(Path("map.tiles"))) files += e.path().extension() == ".mgpsdb";
+  EXPECT_EQ(files, coarse.tiles.size());
+  for (const ShardTile& t : ReadShardManifest(manifest).tiles) EXPECT_TRUE(fs::exists(Path(t.file))) << t.file;
 }
 
 TEST_F(ShardFiles, TruncatedForeignCorruptAndInconsistentManifestsAreRefused) {
