@@ -44,7 +44,7 @@ int EvalCommand(int argc, const char* const* argv) {
   p.Add("list", &o.list, "or a .test list of the queries");
   p.AddRequired("out", &o.out_dir, "output folder");
   p.Add("label", &o.label, "name of this run in reports");
-  p.Add("db", &o.db, "the .mgpsdb the results came from (its dims are recorded for reports)");
+  p.Add("db", &o.db, "the .mgpsdb or sharded map manifest the results came from (its dims are recorded for reports)");
   p.Add("variant", &o.variant, "the experiment's variable, e.g. 'occluded 0.3' (for summaries)");
   p.Add("threads", &o.threads, "threads over queries (0 = all)");
   p.Add("max-translation-px", &o.protocol.max_translation_px, "protocol: translation threshold, px");

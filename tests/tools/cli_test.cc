@@ -142,3 +142,46 @@ TEST_F(Cli, IntegersThatWouldWrapAreRefused) {
 }
 
 }  // namespace
+
+// build-db --shard-m, then locate in the tiles with and without a prior: the summary says which,
+// results.csv is the one mgps eval reads (with --db the manifest), a bad prior is refused.
+TEST_F(Cli, ShardedMapIsLocatedNearAPriorOrInAllTilesAndEvaluated) {
+  const std::string size = " --quiet --width 160 --height 128 --mm-per-px 0.5 --area 0.4x0.2 --seed 9";
+  ASSERT_EQ(RunMgps("synth" + size + " --session database --out " + D("db")).exit_code, 0);
+  ASSERT_EQ(RunMgps("synth" + size + " --session test --test-frames 12 --out " + D("test")).exit_code, 0);
+  ASSERT_EQ(RunMgps("features --quiet --capture " + D("db") + " --work " + D("work")).exit_code, 0);  // for eval
+  const RunResult b = RunMgps("build-db --capture " + D("db") + " --work " + D("work") +
+                              " --poses truth --no-check-repeats --shard-m 0.15");
+  ASSERT_EQ(b.exit_code, 0) << b.output;
+  EXPECT_NE(b.output.find("split into"), std::string::npos) << b.output;
+  EXPECT_TRUE(fs::exists(dir_ / "work" / "map.mgpsshards"));
+  EXPECT_TRUE(fs::exists(dir_ / "work" / "map.txt"));
+  const RunResult all = RunMgps("locate --db " + D("work/map.mgpsshards") + " --capture " + D("test") + " --out " + D("all.csv"));
+  ASSERT_EQ(all.exit_code, 0) << all.output;
+  EXPECT_NE(all.output.find("12 queries searched all tiles (no prior)"), std::string::npos) << all.output;
+  // The centre of the map, 1 m around it: every tile again, but near a prior.
+  const RunResult near = RunMgps("locate --db " + D("work/map.mgpsshards") + " --capture " + D("test") +
+                                 " --prior-map 400,200 --prior-radius-m 1 --out " + D("near.csv"));
+  ASSERT_EQ(near.exit_code, 0) << near.output;
+  EXPECT_NE(near.output.find("12 queries searched within 1.0 m of their prior"), std::string::npos) << near.output;
+  // Both searched every tile (1 m covers the map), so they give the same verdicts.
+  auto localized = [](const std::string& output) {
+    const size_t at = output.find("locate: ");
+    return at == std::string::npos ? std::string() : output.substr(at, output.find(" localized", at) - at);
+  };
+  EXPECT_FALSE(localized(all.output).empty());
+  EXPECT_EQ(localized(near.output), localized(all.output));
+  EXPECT_NE(near.output.find("tiles and"), std::string::npos);
+  const RunResult e = RunMgps("eval --results " + D("near.csv") + " --capture " + D("db") + " --work " + D("work") +
+                              " --poses truth --db " + D("work/map.mgpsshards") + " --test-capture " + D("test") +
+                              " --out " + D("eval"));
+  EXPECT_EQ(e.exit_code, 0) << e.output;
+  const RunResult bad = RunMgps("locate --db " + D("work/map.mgpsshards") + " --capture " + D("test") +
+                                " --prior-map 400 --out " + D("bad.csv"));
+  EXPECT_EQ(bad.exit_code, 2) << bad.output;
+  EXPECT_NE(bad.output.find("--prior-map expects two numbers"), std::string::npos) << bad.output;
+  const RunResult geo = RunMgps("locate --db " + D("work/map.mgpsshards") + " --capture " + D("test") +
+                                " --prior 40.1,-74.2 --out " + D("geo.csv"));
+  EXPECT_EQ(geo.exit_code, 2) << geo.output;
+  EXPECT_NE(geo.output.find("no geo anchor"), std::string::npos) << geo.output;
+}
