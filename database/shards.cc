@@ -489,10 +489,22 @@ std::shared_ptr<const ShardSearch> ShardedMap::Search(const std::vector<int>& ti
   search->db = MergeShards(parts);
   loaded.clear();
   // The ground searched: the merged images' footprints within the tiles' stored regions.
+  // A cell centre (x, y) lies only in the stored regions of the tiles (i, j) with
+  // floor((x - margin) / T) <= i <= floor((x + margin) / T), j alike: look those up rather than
+  // test every tile searched.
   const ShardManifest& m = manifest_;
+  std::map<std::pair<int32_t, int32_t>, int> searched;
+  for (int k : tiles) searched[{m.tiles[k].i, m.tiles[k].j}] = k;
   search->area_m2 = search->db.CoveredAreaM2([&](double x, double y) {
-    for (int k : tiles)
-      if (m.InStoredRegion(m.tiles[k], x, y)) return true;
+    const int64_t i0 = static_cast<int64_t>(std::floor((x - m.margin_px) / m.tile_px));
+    const int64_t i1 = static_cast<int64_t>(std::floor((x + m.margin_px) / m.tile_px));
+    const int64_t j0 = static_cast<int64_t>(std::floor((y - m.margin_px) / m.tile_px));
+    const int64_t j1 = static_cast<int64_t>(std::floor((y + m.margin_px) / m.tile_px));
+    for (int64_t j = j0 - 1; j <= j1 + 1; ++j)  // one more each side: rounding at a border
+      for (int64_t i = i0 - 1; i <= i1 + 1; ++i) {
+        const auto it = searched.find({static_cast<int32_t>(i), static_cast<int32_t>(j)});
+        if (it != searched.end() && m.InStoredRegion(m.tiles[it->second], x, y)) return true;
+      }
     return false;
   });
   search->localizer = std::make_unique<Localizer>(search->db, locate_, search->area_m2);
