@@ -99,15 +99,16 @@ struct ShardManifest {
   std::vector<int> TilesNear(const Eigen::Vector2d& point_in_map, double radius_px) const;
 };
 
+// A map cut into tiles: the manifest and each tile's database, in manifest order.
+struct ShardSplit {
+  ShardManifest manifest;
+  std::vector<MapDatabase> tiles;
+};
 // Cuts db into tiles (ShardOptions); tiles whose core holds no feature are left out (their
 // margins' features are in the neighbours that own them). Each tile's database
 // has db's header, basis, scale group cuts, quantization and repeat flags (checked on the whole
 // map), with only the images that have a stored feature there; its features decode to the same
 // values as db's. Deterministic. Needs db's frame size and mm_per_px; throws UsageError else.
-struct ShardSplit {
-  ShardManifest manifest;
-  std::vector<MapDatabase> tiles;
-};
 ShardSplit SplitMapDatabase(const MapDatabase& db, const ShardOptions& options);
 
 // Writes the tiles' databases into MANIFEST_STEM.tiles/ beside the manifest, then the manifest
