@@ -121,8 +121,9 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
       ? "Tracks a sequence of frames through the map, in order: each frame is localized near\n"
         "where the last two poses predict it (the map features within --search-radius-px of\n"
         "the predicted centre, the verdict of mgps locate, within --gate-px / --gate-deg of\n"
-        "the prediction); when that fails, globally as mgps locate; when that fails too the\n"
-        "frame is lost and the next one starts global. results.csv has locate's columns and\n"
+        "the prediction), again on the frame deblurred along the predicted motion; when that\n"
+        "fails, globally as mgps locate; when that fails too the frame is lost and the next\n"
+        "one starts global. results.csv has locate's columns and\n"
         "a last column mode: tracked, global or lost, so mgps eval and report read it."
       : "Localizes each query frame in the map with no initial guess: SIFT, PCA projection,\n"
         "nearest neighbours in the feature's scale groups, votes for the frame centre on a\n"
@@ -197,6 +198,8 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
     p.Add("gate-deg", &o.tracking.gate_deg, "... and within this many degrees");
     p.Add("global-fallback", &o.tracking.global_fallback, "localize globally when tracking fails");
     p.Add("max-coast-frames", &o.tracking.max_coast_frames, "lost frames in a row still predicted from the last pose");
+    p.Add("deblur-along-motion", &o.tracking.deblur_along_motion,
+          "a frame the tracked search fails is deconvolved along the predicted motion (--deblur-px) and tracked again");
     p.Add("odometry", &o.odometry,
           "wheel odometry CSV: timestamp_us,dx_mm,dy_mm,dtheta_rad per frame (motion since the previous frame)");
   }
