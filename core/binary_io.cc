@@ -274,6 +274,14 @@ void ByteReader::GetBytes(void* out, size_t size) {
   pos_ += size;
 }
 
+std::string ByteReader::GetString() {
+  const uint32_t n = Get<uint32_t>();
+  if (n > remaining()) throw FileError(path_, "truncated string field");
+  std::string s(n, '\0');
+  if (n) GetBytes(&s[0], n);
+  return s;
+}
+
 void WriteBinaryFile(const std::string& path, const char magic[8], uint32_t version,
                      const std::string& payload) {
   ByteWriter w;

@@ -104,6 +104,11 @@ class ByteWriter {
     bytes_.resize(at + size);
     if (size) std::memcpy(&bytes_[at], data, size);
   }
+  // A uint32 length, then the bytes (ByteReader::GetString reads it).
+  void PutString(const std::string& s) {
+    Put<uint32_t>(static_cast<uint32_t>(s.size()));
+    PutBytes(s.data(), s.size());
+  }
   const std::string& bytes() const { return bytes_; }
 
  private:
@@ -122,6 +127,8 @@ class ByteReader {
     return value;
   }
   void GetBytes(void* out, size_t size);
+  // A string written by ByteWriter::PutString; a length past the end throws FileError.
+  std::string GetString();
   size_t remaining() const { return size_ - pos_; }
   const std::string& path() const { return path_; }
 

@@ -22,11 +22,6 @@ constexpr char kDbMagic[8] = {'M', 'G', 'P', 'S', 'M', 'P', 'D', 'B'};
 constexpr uint32_t kDbVersion = 5;
 constexpr uint32_t kDbOldestVersion = 1;
 
-void PutString(ByteWriter* w, const std::string& s) {
-  w->Put<uint32_t>(static_cast<uint32_t>(s.size()));
-  w->PutBytes(s.data(), s.size());
-}
-
 // Largest magnitude of a basis, quantization or descriptor value: projected SIFT descriptors
 // (unit vectors) are below 2; anything near this is a hostile or corrupt file.
 constexpr double kMaxDescriptorValue = 1e6;
@@ -41,14 +36,6 @@ void CheckValues(const std::string& path, const float* v, size_t n, double bound
     if (!FiniteWithin(v[i], bound))
       throw FileError(path, what + " value " + std::to_string(i) + " is " + std::to_string(v[i]) +
                                 " (must be finite, |v| <= " + std::to_string(static_cast<long long>(bound)) + ")");
-}
-
-std::string GetString(ByteReader* r) {
-  const uint32_t n = r->Get<uint32_t>();
-  if (n > r->remaining()) throw FileError(r->path(), "truncated string field");
-  std::string s(n, '\0');
-  if (n) r->GetBytes(&s[0], n);
-  return s;
 }
 
 // A feature's pose in its own frame: ideal px, radians, diameter px.
@@ -329,9 +316,9 @@ void WriteMapDatabase(const std::string& path, const MapDatabase& db) {
   w.Put<double>(geo.longitude_deg);
   w.Put<double>(geo.height_m);
   w.Put<double>(geo.azimuth_deg);
-  PutString(&w, db.name);
-  PutString(&w, db.texture);
-  PutString(&w, db.source);
+  w.PutString(db.name);
+  w.PutString(db.texture);
+  w.PutString(db.source);
   w.Put<uint8_t>(db.sift ? 1 : 0);
   const SiftOptions sift = db.sift.value_or(SiftOptions());
   w.Put<double>(sift.downscale);
@@ -349,7 +336,7 @@ void WriteMapDatabase(const std::string& path, const MapDatabase& db) {
   w.PutBytes(db.group_cuts.data(), db.group_cuts.size() * sizeof(float));
   w.PutBytes(db.group_begin.data(), db.group_begin.size() * sizeof(uint32_t));
   for (const DatabaseImage& im : db.images) {
-    PutString(&w, im.path);
+    w.PutString(im.path);
     w.Put<double>(im.map_from_frame.t.x());
     w.Put<double>(im.map_from_frame.t.y());
     w.Put<double>(im.map_from_frame.theta);
@@ -461,9 +448,9 @@ MapDatabase ReadMapDatabase(const std::string& path) {
     if (!problem.empty()) throw FileError(path, "geo anchor " + problem);
     db.geo_anchor = geo;
   }
-  db.name = GetString(&r);
-  db.texture = GetString(&r);
-  db.source = GetString(&r);
+  db.name = r.GetString();
+  db.texture = r.GetString();
+  db.source = r.GetString();
   if (version >= 2) {
     const uint8_t has_sift = r.Get<uint8_t>();
     SiftOptions s;
@@ -502,7 +489,7 @@ MapDatabase ReadMapDatabase(const std::string& path) {
     throw FileError(path, "inconsistent scale groups");
   db.images.resize(num_images);
   for (DatabaseImage& im : db.images) {
-    im.path = GetString(&r);
+    im.path = r.GetString();
     const double x = r.Get<double>(), y = r.Get<double>(), theta = r.Get<double>(), s = r.Get<double>();
     const size_t at = &im - db.images.data();
     if (!FiniteWithin(x, kMaxCoordinatePx) || !FiniteWithin(y, kMaxCoordinatePx) || !std::isfinite(theta))

@@ -31,19 +31,6 @@ constexpr uint32_t kMaxTiles = 1u << 20;
 using Clock = std::chrono::steady_clock;
 double Since(Clock::time_point t0) { return std::chrono::duration<double>(Clock::now() - t0).count(); }
 
-void PutString(ByteWriter* w, const std::string& s) {
-  w->Put<uint32_t>(static_cast<uint32_t>(s.size()));
-  w->PutBytes(s.data(), s.size());
-}
-
-std::string GetString(ByteReader* r) {
-  const uint32_t n = r->Get<uint32_t>();
-  if (n > r->remaining()) throw FileError(r->path(), "truncated string field");
-  std::string s(n, '\0');
-  if (n) r->GetBytes(&s[0], n);
-  return s;
-}
-
 std::string TileFileName(int32_t i, int32_t j) { return "tile_" + std::to_string(i) + "_" + std::to_string(j) + ".mgpsdb"; }
 
 // The tiles' folder beside a manifest: MANIFEST_STEM.tiles.
@@ -248,7 +235,7 @@ void WriteShardManifest(const std::string& path, const ShardManifest& m) {
     w.Put<uint32_t>(t.features);
     for (double v : t.latitude_deg) w.Put<double>(v);
     for (double v : t.longitude_deg) w.Put<double>(v);
-    PutString(&w, t.file);
+    w.PutString(t.file);
   }
   WriteBinaryFile(path, kManifestMagic, kManifestVersion, w.bytes());
 }
@@ -293,7 +280,7 @@ ShardManifest ReadShardManifest(const std::string& path) {
     t.features = r.Get<uint32_t>();
     for (double& v : t.latitude_deg) v = r.Get<double>();
     for (double& v : t.longitude_deg) v = r.Get<double>();
-    t.file = GetString(&r);
+    t.file = r.GetString();
     const std::string which = "tile " + std::to_string(k) + " (" + std::to_string(t.i) + "," + std::to_string(t.j) + ")";
     const double eps = 1e-6 * m.tile_px;
     if (!(std::abs(t.x0 - t.i * m.tile_px) <= eps && std::abs(t.x1 - (t.i + 1.0) * m.tile_px) <= eps &&
