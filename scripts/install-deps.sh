@@ -16,6 +16,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev  # tests
   libbenchmark-dev         # benchmarks
   gnuplot-nox              # report plots
+  slurm-wlm munge          # scripts/slurm/ (mapping as Slurm job arrays) and its one-node cluster test
 )
 
 missing=()
