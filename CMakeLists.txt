@@ -105,4 +105,9 @@ if(MGPS_BUILD_TESTS)
   mgps_add_module_tests(eval mgps_eval mgps_simulation)
   # The command-line tests of the mgps program, every stage.
   mgps_add_module_tests(tools mgps_eval mgps_simulation)
+  # The scripts: mapping through Slurm on a one-node cluster equals the local run (scripts/slurm/).
+  add_test(NAME scripts/slurm_map
+           COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/tests/scripts/slurm_map_test.sh $<TARGET_FILE:mgps>
+                   ${CMAKE_CURRENT_SOURCE_DIR})
+  set_tests_properties(scripts/slurm_map PROPERTIES LABELS slow TIMEOUT 900)
 endif()

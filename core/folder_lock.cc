@@ -13,13 +13,15 @@
 namespace mgps {
 namespace fs = std::filesystem;
 
-std::string FolderLock::LockPath(const std::string& folder) { return (fs::path(folder) / ".mgps.lock").string(); }
+std::string FolderLock::LockPath(const std::string& folder, const std::string& name) {
+  return (fs::path(folder) / name).string();
+}
 
-FolderLock::FolderLock(const std::string& folder, Mode mode, const std::string& stage) {
+FolderLock::FolderLock(const std::string& folder, Mode mode, const std::string& stage, const std::string& name) {
   std::error_code ec;
   fs::create_directories(folder, ec);
   if (ec) throw FileError(folder, "cannot create folder: " + ec.message());
-  const std::string path = LockPath(folder);
+  const std::string path = LockPath(folder, name);
   fd_ = ::open(path.c_str(), O_RDWR | O_CREAT | O_CLOEXEC, 0644);
   if (fd_ < 0) throw FileError(path, std::string("cannot open the folder's lock file: ") + std::strerror(errno));
   const int op = (mode == Mode::kExclusive ? LOCK_EX : LOCK_SH) | LOCK_NB;
@@ -39,7 +41,7 @@ FolderLock::FolderLock(const std::string& folder, Mode mode, const std::string& 
     ::close(fd_);
     fd_ = -1;
     if (err != EWOULDBLOCK) throw FileError(path, std::string("cannot lock: ") + std::strerror(err));
-    throw FileError(folder, "in use by another mgps process" +
+    throw FileError(name == kDefaultName ? folder : path, "in use by another mgps process" +
                                 (holder.empty() ? std::string() : " (the last to write it: " + holder + ")") +
                                 ": " + stage + " does not " + (mode == Mode::kExclusive ? "write" : "read") +
                                 " a folder another stage is writing or reading; wait for it to finish, or stop it");

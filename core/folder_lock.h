@@ -8,6 +8,10 @@
 // the process (a killed stage leaves no stale lock; the .mgps.lock file itself stays). flock
 // locks are per open file description: two FolderLocks in one process conflict like two
 // processes. On a network file system flock may be local to each machine.
+//
+// A folder can carry more locks than its own, under other names (`name`): the chunk tasks of a
+// stage hold the folder shared, so that they run side by side but never beside a whole-folder
+// writer, and their own chunk's lock exclusive (FOLDER/.mgps.lock.<chunk>).
 #pragma once
 
 #include <string>
@@ -17,14 +21,17 @@ namespace mgps {
 class FolderLock {
  public:
   enum class Mode { kShared, kExclusive };
-  // Creates the folder if needed. `stage` names the holder in the messages ("features").
-  FolderLock(const std::string& folder, Mode mode, const std::string& stage);
+  // Creates the folder if needed. `stage` names the holder in the messages ("features"); `name`
+  // is the lock file's name in the folder.
+  FolderLock(const std::string& folder, Mode mode, const std::string& stage,
+             const std::string& name = kDefaultName);
   ~FolderLock();
   FolderLock(const FolderLock&) = delete;
   FolderLock& operator=(const FolderLock&) = delete;
 
-  // FOLDER/.mgps.lock
-  static std::string LockPath(const std::string& folder);
+  static constexpr const char* kDefaultName = ".mgps.lock";
+  // FOLDER/NAME
+  static std::string LockPath(const std::string& folder, const std::string& name = kDefaultName);
 
  private:
   int fd_ = -1;

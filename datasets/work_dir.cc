@@ -22,6 +22,9 @@ std::string WorkDir::Features(const FrameRecord& frame) const {
 std::string WorkDir::FeatureSettings() const { return Join("features", "settings.txt"); }
 std::string WorkDir::SequentialPairs() const { return Join("graph", "sequential.pairs"); }
 std::string WorkDir::InitialPoses() const { return Join("graph", "initial_poses.csv"); }
+std::string WorkDir::SequentialChunkPairs(int chunks, int chunk) const {
+  return Join("graph", "chunks/sequential-" + std::to_string(chunk) + "-of-" + std::to_string(chunks) + ".pairs");
+}
 std::string WorkDir::LoopPairs() const { return Join("graph", "loops.pairs"); }
 std::string WorkDir::RegionPoses(int region) const { return Join("regions", std::to_string(region) + ".poses"); }
 std::string WorkDir::Poses() const { return Join("poses.csv"); }

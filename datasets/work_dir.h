@@ -5,6 +5,7 @@
 //   WORK/features/settings.txt         mgps features (the SIFT settings and camera of the .feat)
 //   WORK/graph/sequential.pairs (.txt) mgps match (verified pairs of consecutive frames)
 //   WORK/graph/initial_poses.csv       mgps match (poses chained over those pairs)
+//   WORK/graph/chunks/                 mgps match --chunks K --chunk k (one chunk's pairs)
 //   WORK/graph/loops.pairs (.txt)      mgps loops (verified loop-closure pairs)
 //   WORK/regions/<R>.poses (.csv)      mgps optimize (one region's bundle)
 //   WORK/poses.csv, WORK/database.txt  mgps link (the map: pose table, Micro-GPS list of map 0)
@@ -37,6 +38,8 @@ class WorkDir {
 
   std::string SequentialPairs() const;
   std::string InitialPoses() const;
+  // graph/chunks/sequential-<chunk>-of-<chunks>.pairs (and .settings beside it)
+  std::string SequentialChunkPairs(int chunks, int chunk) const;
   std::string LoopPairs() const;
 
   // regions/<region>.poses

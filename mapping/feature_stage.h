@@ -8,6 +8,16 @@
 // a truncated file, or one left by an interrupted run with other settings, is made again.
 // The stage holds WORK/features locked (FolderLock, exclusive) while it runs: a second
 // `mgps features` into the same work folder fails at once with a FileError naming it.
+//
+// Chunks (options.frames, frame_chunks.h): a run over chunk k of K does only that chunk's frames
+// and holds WORK/features shared and WORK/features/.mgps.lock.<k>-of-<K> exclusive, so the
+// chunks of a job array run side by side while a whole-capture run is kept out. Each .feat is
+// written atomically and a frame's features do not depend on the chunking, so the files are
+// those of the whole run. A chunk run leaves settings.txt alone: the whole-capture run after the
+// chunks (it finds every frame up to date by its tag and inspects only the headers) writes it,
+// so settings.txt still means "every frame done". Without settings.txt a frame counts as up to
+// date by its file's settings tag; with a settings.txt of other settings a whole run makes every
+// frame again.
 #pragma once
 
 #include <string>
@@ -15,6 +25,7 @@
 #include "core/features.h"
 #include "core/progress.h"
 #include "datasets/capture.h"
+#include "mapping/frame_chunks.h"
 
 namespace mgps {
 
@@ -24,6 +35,8 @@ struct FeatureStageOptions {
   int threads = 0;
   // Recompute every frame even if its .feat is up to date.
   bool force = false;
+  // The frames to do: the whole capture, or one chunk of it (a task of a job array).
+  ChunkSelection frames;
 
   bool Check() const;
 };
@@ -38,7 +51,8 @@ struct FeatureStageSummary {
   double seconds = 0.0;
 };
 
-// Runs the stage. Throws FileError for unreadable images or a frame of the wrong size.
+// Runs the stage. Throws FileError for unreadable images or a frame of the wrong size, and for
+// a work folder that another features run holds.
 FeatureStageSummary RunFeatureStage(const Capture& capture, const std::string& work_dir,
                                     const FeatureStageOptions& options,
                                     const ProgressCallback& progress = nullptr);

@@ -4,6 +4,15 @@
 // WORK/graph/initial_poses.csv (maximum-spanning-tree chain, one component per connected part).
 // A frame that matches none of its neighbours is reported and left out; the chain continues from
 // the next frame that matches (a window > 1 bridges single bad frames).
+//
+// Chunks (options.frames, frame_chunks.h), for a job array: a chunk run matches the frames of
+// chunk k of K with their windows (the first pass) and writes only
+// WORK/graph/chunks/sequential-<k>-of-<K>.pairs (+ .txt) with the settings it was made with
+// (.settings beside it); the merge run (options.merge) reads the K chunk files, checks they were
+// made with its settings, and does the rest as the whole run does: the second pass across steps
+// no accepted pair spans, the unmatched frames, the chain. A pair's match depends only on its
+// two frames (seeded RANSAC and kd-trees), so the merged outputs are byte-identical to the whole
+// run's whatever K and the thread count.
 #pragma once
 
 #include <string>
@@ -11,6 +20,7 @@
 
 #include "core/progress.h"
 #include "datasets/capture.h"
+#include "mapping/frame_chunks.h"
 #include "mapping/frame_matcher.h"
 #include "mapping/pairs.h"
 #include "datasets/pose_table.h"
@@ -32,9 +42,17 @@ struct MatchStageOptions {
   bool bridge_gaps = true;
   // Threads over pairs (0 = all).
   int threads = 0;
+  // The frames to match: the whole capture, or one chunk (first pass only, to a chunk file).
+  ChunkSelection frames;
+  // With frames.chunks = K and no chunk: combine the K chunk files into the stage's outputs.
+  bool merge = false;
 
   bool Check() const;
 };
+
+// The options that decide which pairs are found, one `name value` line each: a chunk file is
+// merged only with the same text.
+std::string MatchSettingsText(const MatchStageOptions& options);
 
 struct MatchStageResult {
   PairsFile pairs;
@@ -47,12 +65,20 @@ struct MatchStageResult {
 // Reads a frame's features; throws FileError naming the .feat file (missing: "run mgps features").
 FeatureSet LoadFrameFeatures(const std::string& work_dir, const FrameRecord& frame);
 
-// Matches and chains without writing anything.
+// Matches and chains without writing anything (whole capture; options.frames is ignored).
 MatchStageResult MatchSequence(const Capture& capture, const std::string& work_dir,
                                const MatchStageOptions& options,
                                const ProgressCallback& progress = nullptr);
 
-// MatchSequence, then writes the pairs file and initial poses.
+// The first pass over one chunk: its frames' accepted pairs (pairs.pairs; nothing unmatched,
+// no poses) and the pairs tried.
+MatchStageResult MatchChunk(const Capture& capture, const std::string& work_dir, const MatchStageOptions& options,
+                            const ProgressCallback& progress = nullptr);
+
+// The whole run (MatchSequence, then writes the pairs file and initial poses), a chunk run
+// (MatchChunk, then writes the chunk file) or the merge, as the options say. The merge throws
+// FileError naming a chunk file that is missing ("run mgps match --chunks K --chunk k"), damaged,
+// of other settings or of frames outside its chunk.
 MatchStageResult RunMatchStage(const Capture& capture, const std::string& work_dir,
                                const MatchStageOptions& options,
                                const ProgressCallback& progress = nullptr);

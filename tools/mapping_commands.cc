@@ -9,6 +9,7 @@
 #include "core/progress.h"
 #include "datasets/work_dir.h"
 #include "mapping/feature_stage.h"
+#include "mapping/frame_chunks.h"
 #include "mapping/loop_closure.h"
 #include "mapping/match_stage.h"
 #include "tools/command.h"
@@ -49,15 +50,23 @@ int FeaturesCommand(int argc, const char* const* argv) {
               "WORK_DIR/features/<frame>.feat. Frames whose .feat is up to date (newer than the\n"
               "image, whole, made with these settings) are skipped; a truncated one or one of other\n"
               "settings is made again. The run holds WORK_DIR/features locked: a second features\n"
-              "run into the same work folder fails at once.");
+              "run into the same work folder fails at once.\n"
+              "With --chunks K --chunk k it does only chunk k of K (frames k*n/K .. (k+1)*n/K - 1, a\n"
+              "task of a job array: docs/scale.md); chunks run side by side, and settings.txt is\n"
+              "written by the whole-capture run after them (which finds every frame up to date).");
   io.AddTo(&p);
   AddSiftFlags(&p, &o.sift);
   p.Add("threads", &o.threads, "threads over frames (0 = all)");
   p.Add("force", &o.force, "recompute every frame");
+  p.Add("chunks", &o.frames.chunks, "cut the capture into this many chunks of frames (0 = no chunks)");
+  p.Add("chunk", &o.frames.chunk, "with --chunks: the chunk to do, 0 .. chunks - 1");
   if (!ParseStageFlags(&p, argc, argv, o, "features")) return 0;
   const Capture capture = io.Read();
-  LogHeading("features of " + std::to_string(capture.frames.size()) + " frames of " + io.capture);
-  Progress progress("frames", capture.frames.size());
+  const size_t frames = o.frames.whole() ? capture.frames.size()
+                                         : ChunkOfFrames(capture.frames.size(), o.frames.chunks, o.frames.chunk).size();
+  LogHeading("features of " + std::to_string(frames) + " frames of " + io.capture +
+             (o.frames.whole() ? std::string() : " (chunk " + ChunkName(o.frames.chunks, o.frames.chunk) + ")"));
+  Progress progress("frames", frames);
   const FeatureStageSummary s = RunFeatureStage(capture, io.work, o, progress.Callback());
   progress.Finish();
   LogSummary("features: " + std::to_string(s.extracted) + " extracted, " +
@@ -76,19 +85,38 @@ int MatchCommand(int argc, const char* const* argv) {
               "Matches every frame with its next --window frames (SIFT ratio test, 2-point rigid\n"
               "RANSAC, refit on inliers) and chains initial poses. Writes\n"
               "WORK_DIR/graph/sequential.pairs (+ .txt) and WORK_DIR/graph/initial_poses.csv.\n"
-              "Frames that match nothing are reported and skipped.");
+              "Frames that match nothing are reported and skipped.\n"
+              "As a job array (docs/scale.md): --chunks K --chunk k matches only the frames of chunk\n"
+              "k of K with their windows into WORK_DIR/graph/chunks/sequential-k-of-K.pairs; then\n"
+              "--chunks K --merge combines the K chunk files (same settings) into the outputs above,\n"
+              "byte for byte those of the whole run.");
   io.AddTo(&p, "work folder (with features/)");
   p.Add("window", &o.window, "frames ahead each frame is matched with");
   p.Add("stop-after", &o.stop_after, "stop looking ahead after this many accepted pairs (0 = whole window)");
   p.Add("bridge-gaps", &o.bridge_gaps, "place components after a gap by extrapolating the motion");
   p.Add("threads", &o.threads, "threads (0 = all)");
+  p.Add("chunks", &o.frames.chunks, "cut the capture into this many chunks of frames (0 = no chunks)");
+  p.Add("chunk", &o.frames.chunk, "with --chunks: match the frames of this chunk, 0 .. chunks - 1");
+  p.Add("merge", &o.merge, "with --chunks: merge the chunk files into the stage's outputs");
   AddPairFlags(&p, &o.pair);
   if (!ParseStageFlags(&p, argc, argv, o, "match")) return 0;
   const Capture capture = io.Read();
-  LogHeading("match " + std::to_string(capture.frames.size()) + " frames of " + io.capture);
-  Progress progress("frames", capture.frames.size());
+  const bool one_chunk = !o.frames.whole() && !o.merge;
+  const size_t frames = one_chunk ? ChunkOfFrames(capture.frames.size(), o.frames.chunks, o.frames.chunk).size()
+                                  : capture.frames.size();
+  LogHeading("match " + std::to_string(frames) + " frames of " + io.capture +
+             (one_chunk ? " (chunk " + ChunkName(o.frames.chunks, o.frames.chunk) + ")"
+                        : o.merge ? " (merging " + std::to_string(o.frames.chunks) + " chunks)" : std::string()));
+  Progress progress("frames", o.merge ? 0 : frames);
   const MatchStageResult r = RunMatchStage(capture, io.work, o, progress.Callback());
   progress.Finish();
+  if (one_chunk) {
+    LogSummary("match: chunk " + ChunkName(o.frames.chunks, o.frames.chunk) + ": " +
+               std::to_string(r.pairs.pairs.size()) + " of " + std::to_string(r.tried) + " pairs accepted, " +
+               FormatFixed(frames / std::max(r.seconds, 1e-9), 1) + " frames/s -> " +
+               WorkDir(io.work).SequentialChunkPairs(o.frames.chunks, o.frames.chunk));
+    return 0;
+  }
   if (!r.pairs.unmatched.empty())
     LogWarning("match: " + std::to_string(r.pairs.unmatched.size()) +
                " frames matched none of their neighbours and are left out: " + FrameList(r.pairs.unmatched));

@@ -1,0 +1,210 @@
+#!/usr/bin/env bash
+# Maps one capture on a Slurm cluster: each stage of docs/mapping.md is a job (an array where the
+# stage splits), each task one mgps command with its own log, and each job starts after the one
+# before it succeeded (--dependency=afterok). docs/scale.md#mapping-on-a-slurm-cluster.
+#
+#   features      array of CHUNKS  mgps features --chunks CHUNKS --chunk k   (frames of chunk k)
+#   features-all  1 task           mgps features                             (checks all, settings.txt)
+#   match         array of CHUNKS  mgps match --chunks CHUNKS --chunk k      (first pass of chunk k)
+#   match-merge   1 task           mgps match --chunks CHUNKS --merge        (sequential.pairs)
+#   loops         1 task           mgps loops
+#   optimize      array of REGIONS mgps optimize --regions REGIONS --region r
+#   link          1 task           mgps link --regions REGIONS               (poses.csv)
+#   mosaic        1 task           mgps mosaic
+#
+# usage: scripts/slurm/map.sh --capture DIR --work DIR [options]
+#   --mgps PATH          the mgps program (default build/mgps), reachable from every node
+#   --chunks K           chunks of frames of features and match (default 1)
+#   --regions R          regions of optimize and link (default 1; as mgps optimize --regions)
+#   --cpus C             CPUs per task, passed to each stage as --threads (default 1)
+#   --from STAGE         first stage to submit (default features)
+#   --until STAGE        last stage to submit (default mosaic)
+#   --after JOBID        the first submitted job waits for this job too (afterok)
+#   --logs DIR           job scripts, per-task logs and jobs.txt (default WORK/slurm)
+#   --sbatch "FLAGS"     more sbatch flags for every job (partition, account, time limit)
+#   --wait               block until the last job ends; then list the tasks that failed,
+#                        with the commands that resubmit them, and exit non-zero if any did
+#   --STAGE-flags "F"    extra flags of one stage: features, match, loops, optimize, link, mosaic
+#
+# A failed task is resubmitted alone: `sbatch --array=k LOGS/jobs/STAGE.sbatch` (the job
+# scripts are kept), then the stages after it with `--from NEXT --after THAT_JOB`. Every stage
+# is safe to rerun (outputs written to a temporary file and renamed into place). Jobs after a
+# failed one are cancelled (--kill-on-invalid-dep=yes), so nothing waits forever.
+set -euo pipefail
+
+STAGES=(features features-all match match-merge loops optimize link mosaic)
+MGPS=build/mgps
+CAPTURE=""
+WORK=""
+CHUNKS=1
+REGIONS=1
+CPUS=1
+FROM=features
+UNTIL=mosaic
+AFTER=""
+LOGS=""
+SBATCH_FLAGS=""
+WAIT=0
+declare -A FLAGS=([features]="" [match]="" [loops]="" [optimize]="" [link]="" [mosaic]="")
+
+die() {
+  echo "slurm/map.sh: $*" >&2
+  exit 2
+}
+
+while [ $# -gt 0 ]; do
+  case "$1" in
+    --mgps) MGPS=$2; shift 2 ;;
+    --capture) CAPTURE=$2; shift 2 ;;
+    --work) WORK=$2; shift 2 ;;
+    --chunks) CHUNKS=$2; shift 2 ;;
+    --regions) REGIONS=$2; shift 2 ;;
+    --cpus) CPUS=$2; shift 2 ;;
+    --from) FROM=$2; shift 2 ;;
+    --until) UNTIL=$2; shift 2 ;;
+    --after) AFTER=$2; shift 2 ;;
+    --logs) LOGS=$2; shift 2 ;;
+    --sbatch) SBATCH_FLAGS=$2; shift 2 ;;
+    --wait) WAIT=1; shift ;;
+    --*-flags)
+      stage=${1#--}; stage=${stage%-flags}
+      [ -n "${FLAGS[$stage]+set}" ] || die "unknown option $1"
+      FLAGS[$stage]=$2; shift 2 ;;
+    -h|--help) sed -n '2,/^set -euo/p' "$0" | sed -e '/^set -euo/d' -e 's/^# \{0,1\}//'; exit 0 ;;
+    *) die "unknown option $1 (see --help)" ;;
+  esac
+done
+
+[ -n "$CAPTURE" ] || die "--capture is required"
+[ -n "$WORK" ] || die "--work is required"
+for n in CHUNKS REGIONS CPUS; do
+  [[ ${!n} =~ ^[1-9][0-9]*$ ]] || die "--${n,,} must be a positive integer, got '${!n}'"
+done
+stage_index() {
+  local k
+  for k in "${!STAGES[@]}"; do [ "${STAGES[$k]}" = "$1" ] && { echo "$k"; return; }; done
+  die "unknown stage '$1' (one of: ${STAGES[*]})"
+}
+FIRST=$(stage_index "$FROM")
+LAST=$(stage_index "$UNTIL")
+[ "$FIRST" -le "$LAST" ] || die "--from $FROM comes after --until $UNTIL"
+command -v sbatch >/dev/null || die "sbatch not found (is this a Slurm login node? scripts/install-deps.sh installs slurm-wlm)"
+[ -f "$CAPTURE/frames.csv" ] || die "$CAPTURE/frames.csv: no such file (not a capture folder)"
+[ -x "$MGPS" ] || die "$MGPS: not an executable (give --mgps)"
+
+# Absolute paths: the tasks run in the submitting folder, maybe on another node.
+abs() { (mkdir -p "$1" && cd "$1" && pwd); }
+CAPTURE=$(cd "$CAPTURE" && pwd)
+WORK=$(abs "$WORK")
+MGPS=$(cd "$(dirname "$MGPS")" && pwd)/$(basename "$MGPS")
+LOGS=$(abs "${LOGS:-$WORK/slurm}")
+mkdir -p "$LOGS/jobs"
+IO="--capture '$CAPTURE' --work '$WORK' --threads $CPUS"
+
+# The command of a stage (k: the array index, given as \$SLURM_ARRAY_TASK_ID).
+command_of() {
+  local k='"$SLURM_ARRAY_TASK_ID"'
+  case "$1" in
+    features) echo "'$MGPS' features $IO --chunks $CHUNKS --chunk $k ${FLAGS[features]}" ;;
+    features-all) echo "'$MGPS' features $IO ${FLAGS[features]}" ;;
+    match) echo "'$MGPS' match $IO --chunks $CHUNKS --chunk $k ${FLAGS[match]}" ;;
+    match-merge) echo "'$MGPS' match $IO --chunks $CHUNKS --merge ${FLAGS[match]}" ;;
+    loops) echo "'$MGPS' loops $IO ${FLAGS[loops]}" ;;
+    optimize) echo "'$MGPS' optimize $IO --regions $REGIONS --region $k ${FLAGS[optimize]}" ;;
+    link) echo "'$MGPS' link $IO --regions $REGIONS ${FLAGS[link]}" ;;
+    mosaic) echo "'$MGPS' mosaic $IO ${FLAGS[mosaic]}" ;;
+  esac
+}
+tasks_of() {
+  case "$1" in
+    features|match) echo "$CHUNKS" ;;
+    optimize) echo "$REGIONS" ;;
+    *) echo 1 ;;
+  esac
+}
+
+# The log of a task: STAGE-K.log for the stages that split, STAGE.log for the others.
+log_of() {
+  case "$1" in
+    features|match|optimize) echo "$LOGS/$1-$2.log" ;;
+    *) echo "$LOGS/$1.log" ;;
+  esac
+}
+
+# One job script per stage, kept in LOGS/jobs so that a task can be resubmitted alone.
+write_job() {
+  local stage=$1 tasks output
+  tasks=$(tasks_of "$stage")
+  output=$(log_of "$stage" %a)
+  cat >"$LOGS/jobs/$stage.sbatch" <<EOF
+#!/bin/bash
+#SBATCH --job-name=mgps-$stage
+#SBATCH --output=$output
+#SBATCH --cpus-per-task=$CPUS
+#SBATCH --array=0-$((tasks - 1))
+#SBATCH --kill-on-invalid-dep=yes
+# mgps mapping stage '$stage' ($tasks task(s)), written by scripts/slurm/map.sh.
+# Resubmit one task: sbatch --array=K $LOGS/jobs/$stage.sbatch
+set -euo pipefail
+echo "mgps-slurm: $stage task \${SLURM_ARRAY_TASK_ID} of $tasks, job \${SLURM_JOB_ID} on \$(hostname), start \$(date +%s.%N)"
+$(command_of "$stage")
+echo "mgps-slurm: $stage task \${SLURM_ARRAY_TASK_ID} end \$(date +%s.%N)"
+EOF
+}
+
+start_s=$(date +%s.%N)
+: >"$LOGS/jobs.txt"
+dep=$AFTER
+last=""
+for k in $(seq "$FIRST" "$LAST"); do
+  stage=${STAGES[$k]}
+  write_job "$stage"
+  args=(--parsable)
+  [ -n "$dep" ] && args+=("--dependency=afterok:$dep")
+  # shellcheck disable=SC2206
+  [ -n "$SBATCH_FLAGS" ] && args+=($SBATCH_FLAGS)
+  id=$(sbatch "${args[@]}" "$LOGS/jobs/$stage.sbatch")
+  id=${id%%;*}
+  echo "$stage $id $(tasks_of "$stage")" >>"$LOGS/jobs.txt"
+  echo "slurm/map.sh: $stage: job $id, $(tasks_of "$stage") task(s)${dep:+, after $dep}"
+  dep=$id
+  last=$id
+done
+echo "slurm/map.sh: logs and job scripts in $LOGS (jobs.txt: stage, job, tasks)"
+[ "$WAIT" -eq 1 ] || exit 0
+
+# Block until the last job has ended (srun-free: a one-task job that depends on it).
+rc=0
+sbatch --wait --quiet --dependency=afterany:"$last" --job-name=mgps-wait --output=/dev/null \
+  ${SBATCH_FLAGS:+$SBATCH_FLAGS} --wrap true || true
+failed=0
+cancelled=0
+while read -r stage id tasks; do
+  # scontrol knows a finished job for MinJobAge (300 s by default) after its end.
+  while read -r line; do
+    state=$(sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p' <<<"$line")
+    task=$(sed -n 's/.*ArrayTaskId=\([0-9]*\).*/\1/p' <<<"$line")
+    [ -n "$state" ] || continue
+    if [ "$state" = CANCELLED ]; then
+      cancelled=$((cancelled + 1))
+    elif [ "$state" != COMPLETED ]; then
+      failed=$((failed + 1))
+    fi
+    if [ "$state" != COMPLETED ]; then
+      echo "slurm/map.sh: $stage task ${task:-0} (job $id): $state" >&2
+      if [ "$state" != CANCELLED ]; then
+        echo "  log: $(log_of "$stage" "${task:-0}")" >&2
+        echo "  resubmit it: sbatch --array=${task:-0} $LOGS/jobs/$stage.sbatch" >&2
+      fi
+    fi
+  done < <(scontrol -o show job "$id" 2>/dev/null || true)
+done <"$LOGS/jobs.txt"
+end_s=$(date +%s.%N)
+if [ "$failed" -gt 0 ] || [ "$cancelled" -gt 0 ]; then
+  echo "slurm/map.sh: $failed task(s) failed, $cancelled cancelled; resubmit the failed ones, then the stages after them with --from STAGE --after JOB" >&2
+  rc=1
+fi
+jobs=$(wc -l <"$LOGS/jobs.txt")
+tasks=$(awk '{s += $3} END {print s}' "$LOGS/jobs.txt")
+echo "slurm/map.sh: $jobs jobs, $tasks tasks, $(awk -v a="$start_s" -v b="$end_s" 'BEGIN {printf "%.1f", b - a}') s wall from the first submission"
+exit "$rc"

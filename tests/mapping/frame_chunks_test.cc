@@ -1,0 +1,207 @@
+// Chunks of frames (the tasks of a job array, scripts/slurm/): every frame in exactly one chunk;
+// features and match run chunk by chunk, in any order and side by side, give byte for byte the
+// files of the whole-capture run; the merge refuses a missing chunk or one of other settings.
+#include <filesystem>
+#include <set>
+
+#include <gtest/gtest.h>
+
+#include "core/binary_io.h"
+#include "core/error.h"
+#include "core/folder_lock.h"
+#include "datasets/work_dir.h"
+#include "mapping/feature_stage.h"
+#include "mapping/frame_chunks.h"
+#include "mapping/match_stage.h"
+#include "simulation/synth.h"
+#include "tests/synth_scene.h"
+#include "tests/test_util.h"
+
+namespace mgps {
+namespace {
+namespace fs = std::filesystem;
+using ::mgps::testing::ErrorOf;
+
+TEST(FrameChunks, EveryFrameLiesInExactlyOneChunk) {
+  for (size_t n : {0u, 1u, 5u, 17u, 100u, 400000u}) {
+    for (int k : {1, 2, 3, 7, 64, 200}) {
+      size_t next = 0, smallest = n + 1, largest = 0;
+      for (int c = 0; c < k; ++c) {
+        const FrameChunk chunk = ChunkOfFrames(n, k, c);
+        EXPECT_EQ(chunk.begin, next) << n << " frames, chunk " << c << " of " << k;
+        EXPECT_LE(chunk.begin, chunk.end);
+        next = chunk.end;
+        smallest = std::min(smallest, chunk.size());
+        largest = std::max(largest, chunk.size());
+      }
+      EXPECT_EQ(next, n) << n << " frames in " << k << " chunks";
+      EXPECT_LE(largest - smallest, 1u) << n << " frames in " << k << " chunks";
+    }
+  }
+  EXPECT_EQ(ChunkName(8, 3), "3-of-8");
+}
+
+TEST(FrameChunks, ASelectionOutOfRangeIsRefused) {
+  EXPECT_TRUE((ChunkSelection{0, -1}).Check("features"));
+  EXPECT_TRUE((ChunkSelection{4, 3}).Check("features"));
+  EXPECT_TRUE((ChunkSelection{4, -1}).Check("match"));  // the merge
+  EXPECT_FALSE((ChunkSelection{4, 4}).Check("features"));
+  EXPECT_FALSE((ChunkSelection{0, 0}).Check("features"));
+  EXPECT_FALSE((ChunkSelection{-1, -1}).Check("features"));
+  FeatureStageOptions f;
+  f.frames = {4, -1};
+  EXPECT_FALSE(f.Check());  // features has no merge
+  MatchStageOptions m;
+  m.frames = {4, -1};
+  EXPECT_FALSE(m.Check());  // neither a chunk nor the merge
+  m.merge = true;
+  EXPECT_TRUE(m.Check());
+  m.frames = {4, 1};
+  EXPECT_FALSE(m.Check());  // a chunk and the merge
+}
+
+class ChunkedStages : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = ::mgps::testing::FreshTempDir(std::string("chunks_") +
+                                         ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    GenerateCapture(::mgps::testing::SceneOptions("asphalt", 160, 128, 0.07, 0.05, 5), D("cap"));
+    capture_ = ReadCapture(D("cap"));
+    ASSERT_GE(capture_.frames.size(), 8u);
+  }
+  void TearDown() override { fs::remove_all(dir_); }
+  std::string D(const std::string& name) const { return (dir_ / name).string(); }
+  std::string Feat(const std::string& work, size_t i) const { return WorkDir(D(work)).Features(capture_.frames[i]); }
+  // Features of the whole capture into `work`, on `threads` threads.
+  void WholeFeatures(const std::string& work, int threads = 2) {
+    FeatureStageOptions o;
+    o.threads = threads;
+    RunFeatureStage(capture_, D(work), o);
+  }
+  fs::path dir_;
+  Capture capture_;
+};
+
+TEST_F(ChunkedStages, FeaturesByChunkAreTheFilesOfTheWholeRun) {
+  WholeFeatures("whole");
+  // Chunks in reverse order, one thread each.
+  const int k = 3;
+  for (int c = k - 1; c >= 0; --c) {
+    FeatureStageOptions o;
+    o.threads = 1;
+    o.frames = {k, c};
+    const FeatureStageSummary s = RunFeatureStage(capture_, D("chunks"), o);
+    EXPECT_EQ(s.extracted, ChunkOfFrames(capture_.frames.size(), k, c).size());
+  }
+  for (size_t i = 0; i < capture_.frames.size(); ++i)
+    EXPECT_EQ(ReadFileBytes(Feat("chunks", i)), ReadFileBytes(Feat("whole", i))) << "frame " << i;
+  // Chunks leave settings.txt to the whole run after them, which finds every frame done.
+  const std::string settings = WorkDir(D("chunks")).FeatureSettings();
+  EXPECT_FALSE(fs::exists(settings));
+  FeatureStageOptions o;
+  const FeatureStageSummary all = RunFeatureStage(capture_, D("chunks"), o);
+  EXPECT_EQ(all.extracted, 0u);
+  EXPECT_EQ(all.skipped, capture_.frames.size());
+  EXPECT_EQ(ReadFileBytes(settings), ReadFileBytes(WorkDir(D("whole")).FeatureSettings()));
+  // A chunk rerun finds its frames up to date.
+  o.frames = {k, 1};
+  EXPECT_EQ(RunFeatureStage(capture_, D("chunks"), o).extracted, 0u);
+}
+
+TEST_F(ChunkedStages, ChunksRunSideBySideButNotBesideAWholeRunOrTheSameChunk) {
+  const std::string folder = WorkDir(D("work")).FeaturesDir();
+  FeatureStageOptions chunk1;
+  chunk1.frames = {2, 1};
+  {
+    // Chunk 0 running: chunk 1 runs beside it, chunk 0 again and a whole run are refused.
+    const FolderLock folder_lock(folder, FolderLock::Mode::kShared, "features");
+    const FolderLock chunk_lock(folder, FolderLock::Mode::kExclusive, "features", ".mgps.lock.0-of-2");
+    EXPECT_NO_THROW(RunFeatureStage(capture_, D("work"), chunk1));
+    FeatureStageOptions chunk0;
+    chunk0.frames = {2, 0};
+    EXPECT_NE(ErrorOf([&] { RunFeatureStage(capture_, D("work"), chunk0); }).find(".mgps.lock.0-of-2"),
+              std::string::npos);
+    EXPECT_NE(ErrorOf([&] { RunFeatureStage(capture_, D("work"), FeatureStageOptions()); })
+                  .find("in use by another mgps process"),
+              std::string::npos);
+  }
+  {
+    // A whole run going on: no chunk starts.
+    const FolderLock whole(folder, FolderLock::Mode::kExclusive, "features");
+    EXPECT_NE(ErrorOf([&] { RunFeatureStage(capture_, D("work"), chunk1); }).find("in use by another mgps process"),
+              std::string::npos);
+  }
+}
+
+TEST_F(ChunkedStages, MatchByChunksMergesToTheWholeRunsFiles) {
+  WholeFeatures("work");
+  MatchStageOptions o;
+  o.threads = 2;
+  const MatchStageResult whole = RunMatchStage(capture_, D("work"), o);
+  ASSERT_GT(whole.pairs.pairs.size(), 0u);
+  const WorkDir work(D("work"));
+  const std::string pairs = ReadFileBytes(work.SequentialPairs());
+  const std::string pairs_text = ReadFileBytes(work.SequentialPairs() + ".txt");
+  const std::string poses = ReadFileBytes(work.InitialPoses());
+  for (int k : {1, 2, 3, 5}) {
+    fs::remove(work.SequentialPairs());
+    fs::remove(work.InitialPoses());
+    size_t tried = 0;
+    for (int c = 0; c < k; ++c) {
+      MatchStageOptions chunk = o;
+      chunk.threads = 1 + c % 2;
+      chunk.frames = {k, c};
+      tried += RunMatchStage(capture_, D("work"), chunk).tried;
+      EXPECT_TRUE(fs::exists(work.SequentialChunkPairs(k, c)));
+    }
+    EXPECT_FALSE(fs::exists(work.SequentialPairs())) << "a chunk writes only its chunk file";
+    MatchStageOptions merge = o;
+    merge.frames = {k, -1};
+    merge.merge = true;
+    const MatchStageResult merged = RunMatchStage(capture_, D("work"), merge);
+    EXPECT_EQ(ReadFileBytes(work.SequentialPairs()), pairs) << k << " chunks";
+    EXPECT_EQ(ReadFileBytes(work.SequentialPairs() + ".txt"), pairs_text) << k << " chunks";
+    EXPECT_EQ(ReadFileBytes(work.InitialPoses()), poses) << k << " chunks";
+    EXPECT_EQ(merged.tried, whole.tried);
+    EXPECT_LE(tried, whole.tried);  // the merge's second pass tries the rest
+  }
+}
+
+TEST_F(ChunkedStages, TheMergeRefusesAMissingChunkOrOneOfOtherSettings) {
+  WholeFeatures("work");
+  const WorkDir work(D("work"));
+  MatchStageOptions o;
+  for (int c = 0; c < 2; ++c) {
+    MatchStageOptions chunk = o;
+    chunk.frames = {2, c};
+    RunMatchStage(capture_, D("work"), chunk);
+  }
+  MatchStageOptions merge = o;
+  merge.frames = {3, -1};
+  merge.merge = true;
+  // Three chunks asked, two made.
+  const std::string missing = ErrorOf([&] { RunMatchStage(capture_, D("work"), merge); });
+  EXPECT_NE(missing.find(work.SequentialChunkPairs(3, 0)), std::string::npos) << missing;
+  EXPECT_NE(missing.find("--chunks 3 --chunk 0"), std::string::npos) << missing;
+  // Other settings than the chunks'.
+  merge.frames = {2, -1};
+  merge.window = 2;
+  const std::string other = ErrorOf([&] { RunMatchStage(capture_, D("work"), merge); });
+  EXPECT_NE(other.find(work.SequentialChunkPairs(2, 0) + ".settings"), std::string::npos) << other;
+  EXPECT_NE(other.find("other match settings"), std::string::npos) << other;
+  // A damaged chunk file is named.
+  merge.window = o.window;
+  fs::resize_file(work.SequentialChunkPairs(2, 1), 20);
+  EXPECT_NE(ErrorOf([&] { RunMatchStage(capture_, D("work"), merge); }).find(work.SequentialChunkPairs(2, 1)),
+            std::string::npos);
+  EXPECT_FALSE(fs::exists(work.SequentialPairs()));
+  // Made again, the merge goes through.
+  MatchStageOptions chunk = o;
+  chunk.frames = {2, 1};
+  RunMatchStage(capture_, D("work"), chunk);
+  EXPECT_NO_THROW(RunMatchStage(capture_, D("work"), merge));
+  EXPECT_TRUE(fs::exists(work.SequentialPairs()));
+}
+
+}  // namespace
+}  // namespace mgps
