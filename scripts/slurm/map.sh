@@ -136,6 +136,8 @@ write_job() {
   local stage=$1 tasks output
   tasks=$(tasks_of "$stage")
   output=$(log_of "$stage" %a)
+  # The logs of an earlier submission of this stage go: a log here is this submission's.
+  rm -f "$LOGS/$stage.log" "$LOGS/$stage"-[0-9]*.log
   cat >"$LOGS/jobs/$stage.sbatch" <<EOF
 #!/bin/bash
 #SBATCH --job-name=mgps-$stage
@@ -153,7 +155,8 @@ EOF
 }
 
 start_s=$(date +%s.%N)
-: >"$LOGS/jobs.txt"
+# This submission's jobs (LOGS/jobs.txt collects every submission's: stage, job, tasks).
+SUBMITTED=()
 dep=$AFTER
 last=""
 for k in $(seq "$FIRST" "$LAST"); do
@@ -166,6 +169,7 @@ for k in $(seq "$FIRST" "$LAST"); do
   id=$(sbatch "${args[@]}" "$LOGS/jobs/$stage.sbatch")
   id=${id%%;*}
   echo "$stage $id $(tasks_of "$stage")" >>"$LOGS/jobs.txt"
+  SUBMITTED+=("$stage $id $(tasks_of "$stage")")
   echo "slurm/map.sh: $stage: job $id, $(tasks_of "$stage") task(s)${dep:+, after $dep}"
   dep=$id
   last=$id
@@ -177,34 +181,62 @@ echo "slurm/map.sh: logs and job scripts in $LOGS (jobs.txt: stage, job, tasks)"
 rc=0
 sbatch --wait --quiet --dependency=afterany:"$last" --job-name=mgps-wait --output=/dev/null \
   ${SBATCH_FLAGS:+$SBATCH_FLAGS} --wrap true || true
+# A task's log ends with its "end" line only if its mgps command succeeded (set -e); a task
+# with no log never ran (cancelled after a failed dependency). Slurm's word for it where it still
+# knows the job (MinJobAge after its end).
 failed=0
 cancelled=0
 while read -r stage id tasks; do
-  # scontrol knows a finished job for MinJobAge (300 s by default) after its end.
+  declare -A state=()
   while read -r line; do
-    state=$(sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p' <<<"$line")
     task=$(sed -n 's/.*ArrayTaskId=\([0-9]*\).*/\1/p' <<<"$line")
-    [ -n "$state" ] || continue
-    if [ "$state" = CANCELLED ]; then
-      cancelled=$((cancelled + 1))
-    elif [ "$state" != COMPLETED ]; then
-      failed=$((failed + 1))
-    fi
-    if [ "$state" != COMPLETED ]; then
-      echo "slurm/map.sh: $stage task ${task:-0} (job $id): $state" >&2
-      if [ "$state" != CANCELLED ]; then
-        echo "  log: $(log_of "$stage" "${task:-0}")" >&2
-        echo "  resubmit it: sbatch --array=${task:-0} $LOGS/jobs/$stage.sbatch" >&2
-      fi
-    fi
+    st=$(sed -n 's/.*JobState=\([A-Z_]*\).*/\1/p' <<<"$line")
+    [ -n "$task" ] && [ -n "$st" ] && state[$task]=$st
   done < <(scontrol -o show job "$id" 2>/dev/null || true)
-done <"$LOGS/jobs.txt"
+  for k in $(seq 0 $((tasks - 1))); do
+    log=$(log_of "$stage" "$k")
+    if grep -q "^mgps-slurm: .* end [0-9.]*$" "$log" 2>/dev/null; then continue; fi
+    if [ -f "$log" ]; then
+      failed=$((failed + 1))
+      echo "slurm/map.sh: $stage task $k (job $id): ${state[$k]:-FAILED}" >&2
+      echo "  log: $log" >&2
+      tail -n 3 "$log" | sed 's/^/    /' >&2
+      echo "  resubmit it: sbatch --array=$k $LOGS/jobs/$stage.sbatch" >&2
+    else
+      cancelled=$((cancelled + 1))
+      echo "slurm/map.sh: $stage task $k (job $id): ${state[$k]:-CANCELLED} (did not run)" >&2
+    fi
+  done
+  unset state
+done < <(printf '%s\n' "${SUBMITTED[@]}")
 end_s=$(date +%s.%N)
 if [ "$failed" -gt 0 ] || [ "$cancelled" -gt 0 ]; then
   echo "slurm/map.sh: $failed task(s) failed, $cancelled cancelled; resubmit the failed ones, then the stages after them with --from STAGE --after JOB" >&2
   rc=1
 fi
-jobs=$(wc -l <"$LOGS/jobs.txt")
-tasks=$(awk '{s += $3} END {print s}' "$LOGS/jobs.txt")
-echo "slurm/map.sh: $jobs jobs, $tasks tasks, $(awk -v a="$start_s" -v b="$end_s" 'BEGIN {printf "%.1f", b - a}') s wall from the first submission"
+# Per stage, from the tasks' logs: tasks done, span (first start to last end) and the sum of
+# the tasks' times.
+printf 'slurm/map.sh: %-12s %5s %9s %9s\n' stage tasks "span s" "task s"
+while read -r stage id tasks; do
+  logs=()
+  for k in $(seq 0 $((tasks - 1))); do
+    log=$(log_of "$stage" "$k")
+    [ -f "$log" ] && logs+=("$log")
+  done
+  if [ ${#logs[@]} -eq 0 ]; then
+    printf 'slurm/map.sh: %-12s %2d/%-2d %9s %9s\n' "$stage" 0 "$tasks" - -
+    continue
+  fi
+  awk -v stage="$stage" -v tasks="$tasks" '
+    /^mgps-slurm: .* start [0-9.]+$/ { s[FILENAME] = $NF; if (first == "" || $NF < first) first = $NF }
+    /^mgps-slurm: .* end [0-9.]+$/ { if (FILENAME in s) { done++; sum += $NF - s[FILENAME] }; if ($NF > last) last = $NF }
+    END { if (done == 0) printf "slurm/map.sh: %-12s %2d/%-2d %9s %9s\n", stage, 0, tasks, "-", "-";
+          else printf "slurm/map.sh: %-12s %2d/%-2d %9.1f %9.1f\n", stage, done, tasks, last - first, sum }' \
+    "${logs[@]}"
+done < <(printf '%s\n' "${SUBMITTED[@]}")
+jobs=${#SUBMITTED[@]}
+tasks=$(printf '%s\n' "${SUBMITTED[@]}" | awk '{s += $3} END {print s}')
+first_last=$(cat "$LOGS"/*.log 2>/dev/null | awk '/^mgps-slurm: .* start [0-9.]+$/ && $NF >= t0 { if (f == "" || $NF < f) f = $NF }
+  /^mgps-slurm: .* end [0-9.]+$/ && $NF >= t0 { if ($NF > l) l = $NF } END { if (f != "" && l != "") printf "%.1f", l - f }' t0="$start_s")
+echo "slurm/map.sh: $jobs jobs, $tasks tasks, $(awk -v a="$start_s" -v b="$end_s" 'BEGIN {printf "%.1f", b - a}') s wall from the first submission${first_last:+ ($first_last s from the first task's start to the last one's end)}"
 exit "$rc"

@@ -115,6 +115,9 @@ ReturnToService=2
 SlurmdTimeout=60
 InactiveLimit=0
 KillWait=5
+# Finished jobs are forgotten 10 s after their end (default 300): sbatch --wait polls at most
+# every MinJobAge / 2 seconds (else every 32 s), so a short test does not wait half a minute.
+MinJobAge=10
 MaxArraySize=100001
 MaxJobCount=200000
 NodeName=$node NodeAddr=127.0.0.1 $cpus_line State=UNKNOWN

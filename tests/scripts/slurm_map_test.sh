@@ -2,9 +2,9 @@
 # Maps a small synthetic capture twice, here with scripts/mapping.mk and through Slurm (a
 # one-node cluster, scripts/slurm/one-node-cluster.sh; scripts/mapping.mk SCHEDULER=slurm, whose
 # scripts/slurm/map.sh waits with sbatch --wait), and checks that both give the same files byte
-# for byte: poses.csv, the pairs, every frame's features. Then a failed task: the merge of chunks
-# that were never made fails, the jobs after it are cancelled, and map.sh names the task and
-# the command that resubmits it.
+# for byte: poses.csv, the pairs, every frame's features. Then a failed task: map.sh names it and
+# the command that resubmits it, the jobs after it are cancelled, and the task resubmitted alone
+# (then the stages after it) gives the same poses.csv.
 # If the daemons cannot start, the test says why and fails.
 #   usage: slurm_map_test.sh MGPS SOURCE_DIR
 set -euo pipefail
@@ -66,19 +66,38 @@ for feat in "$T"/local/features/*.feat; do
 done
 echo "poses.csv, pairs, regions and $(ls "$T"/local/features/*.feat | wc -l) feature files identical"
 
-# A failed task: merging 4 chunks that were never made.
+# A failed task, resubmitted alone: the last frame of match chunk 2 of 4 is damaged, so that task
+# fails and the jobs after it are cancelled; repaired, the task is resubmitted with sbatch
+# --array=2 and the stages after it with --from match-merge --after, and the map is the same.
+n=$frames
+victim=$(awk -F, -v row=$((3 * n / 4)) 'NR == row + 1 {print $2}' "$T/capture/frames.csv")
+feat=$T/slurm/features/$(basename "${victim%.*}").feat
+[ -f "$feat" ] || fail "no features file $feat"
+head -c 40 "$T/local/features/$(basename "$feat")" >"$feat"
+rm "$T/slurm/poses.csv" "$T/slurm/graph/sequential.pairs"
 set +e
 out=$(bash "$SRC/scripts/slurm/map.sh" --mgps "$MGPS" --capture "$T/capture" --work "$T/slurm" --chunks 4 \
-  --from match-merge --until link --logs "$T/failed" --wait 2>&1)
+  --regions 2 --from match --until link --logs "$T/failed" --wait 2>&1)
 rc=$?
 set -e
 echo "$out"
-[ "$rc" -ne 0 ] || fail "map.sh exited 0 though the merge failed"
-grep -q "match-merge task 0 (job [0-9]*): FAILED" <<<"$out" || fail "map.sh did not name the failed task"
-grep -q "resubmit it: sbatch --array=0 $T/failed/jobs/match-merge.sbatch" <<<"$out" ||
+[ "$rc" -ne 0 ] || fail "map.sh exited 0 though a match task failed"
+grep -q "match task 2 (job [0-9]*): FAILED" <<<"$out" || fail "map.sh did not name the failed task"
+grep -q "resubmit it: sbatch --array=2 $T/failed/jobs/match.sbatch" <<<"$out" ||
   fail "map.sh did not say how to resubmit the failed task"
-grep -q "loops task 0 (job [0-9]*): CANCELLED" <<<"$out" || fail "the job after the failed one was not cancelled"
-grep -q "sequential-0-of-4.pairs: no such file" "$T/failed/match-merge.log" ||
-  fail "the merge's log does not name the missing chunk: $(cat "$T/failed/match-merge.log")"
-cmp "$T/local/poses.csv" "$T/slurm/poses.csv" || fail "the failed run changed poses.csv"
+for k in 0 1 3; do
+  grep -q "mgps-slurm: match task $k end" "$T/failed/match-$k.log" || fail "match task $k did not complete"
+done
+grep -q "match-merge task 0 (job [0-9]*): CANCELLED" <<<"$out" || fail "the job after the failed one was not cancelled"
+grep -q "$(basename "$feat")" "$T/failed/match-2.log" || fail "the failed task's log does not name the damaged file"
+[ ! -e "$T/slurm/poses.csv" ] || fail "a failed run wrote poses.csv"
+
+cp "$T/local/features/$(basename "$feat")" "$feat"
+job=$(sbatch --parsable --array=2 "$T/failed/jobs/match.sbatch")
+bash "$SRC/scripts/slurm/map.sh" --mgps "$MGPS" --capture "$T/capture" --work "$T/slurm" --chunks 4 --regions 2 \
+  --from match-merge --until link --after "${job%%;*}" --logs "$T/failed" --wait ||
+  fail "the stages after the resubmitted task failed"
+grep -q "mgps-slurm: match task 2 end" "$T/failed/match-2.log" || fail "the resubmitted task did not complete"
+cmp "$T/local/poses.csv" "$T/slurm/poses.csv" || fail "poses.csv after the resubmission differs from the local run's"
+cmp "$T/local/graph/sequential.pairs" "$T/slurm/graph/sequential.pairs" || fail "sequential.pairs differs"
 echo "PASS"
