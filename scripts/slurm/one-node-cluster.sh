@@ -135,7 +135,7 @@ start() {
     exit 1
   fi
   mkdir -p "$DIR/run" "$DIR/state" "$DIR/spool" "$DIR/log"
-  chmod 700 "$DIR/run"
+  chmod 755 "$DIR/run"
   rm -f "$DIR"/log/*.log
   write_conf
 
