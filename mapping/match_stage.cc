@@ -13,6 +13,7 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "core/features.h"
 #include "core/options.h"
 #include "core/parallel.h"
 #include "datasets/work_dir.h"
@@ -187,12 +188,21 @@ double SecondsSince(std::chrono::steady_clock::time_point start) {
 
 std::string SettingsPath(const std::string& chunk_pairs) { return chunk_pairs + ".settings"; }
 
+// What a chunk file was made from: the match settings and the features' (the tag of
+// WORK/features/settings.txt, "none" before the whole features run has written it).
+std::string ChunkSettingsText(const MatchStageOptions& options, const std::string& work_dir) {
+  const std::string features = WorkDir(work_dir).FeatureSettings();
+  return MatchSettingsText(options) + "features_settings_tag " +
+         (fs::exists(features) ? std::to_string(FeatureSettingsTag(ReadFileBytes(features))) : std::string("none")) +
+         "\n";
+}
+
 // The K chunk files, checked, as the first pass's pairs of every frame (capture order).
 std::vector<std::vector<FramePair>> ReadChunks(const Capture& capture, const std::string& work_dir,
                                                const MatchStageOptions& options) {
   const size_t n = capture.frames.size();
   const int chunks = options.frames.chunks;
-  const std::string settings = MatchSettingsText(options);
+  const std::string settings = ChunkSettingsText(options, work_dir);
   std::unordered_map<FrameId, size_t> pos;
   for (size_t k = 0; k < n; ++k) pos[capture.frames[k].index] = k;
   std::vector<std::vector<FramePair>> found(n);
@@ -203,7 +213,7 @@ std::vector<std::vector<FramePair>> ReadChunks(const Capture& capture, const std
     const std::string settings_path = SettingsPath(path);
     if (!fs::exists(settings_path)) throw FileError(settings_path, "no such file" + again);
     if (ReadFileBytes(settings_path) != settings)
-      throw FileError(settings_path, "made with other match settings than this merge's" + again);
+      throw FileError(settings_path, "made with other match settings, or from other features, than this merge's" + again);
     const FrameChunk chunk = ChunkOfFrames(n, chunks, c);
     PairsFile file = ReadPairs(path);
     if (file.kind != PairKind::kSequential) throw FileError(path, "not a sequential pairs file");
@@ -293,7 +303,7 @@ MatchStageResult RunMatchStage(const Capture& capture, const std::string& work_d
     // chunk without them: an interrupted rerun with other settings).
     fs::remove(SettingsPath(path), ec);
     WritePairs(path, r.pairs);
-    WriteFileAtomic(SettingsPath(path), MatchSettingsText(options));
+    WriteFileAtomic(SettingsPath(path), ChunkSettingsText(options, work_dir));
     return r;
   }
   MatchStageResult r;

@@ -8,8 +8,9 @@
 // Chunks (options.frames, frame_chunks.h), for a job array: a chunk run matches the frames of
 // chunk k of K with their windows (the first pass) and writes only
 // WORK/graph/chunks/sequential-<k>-of-<K>.pairs (+ .txt) with the settings it was made with
-// (.settings beside it); the merge run (options.merge) reads the K chunk files, checks they were
-// made with its settings, and does the rest as the whole run does: the second pass across steps
+// and features (.settings beside it: MatchSettingsText and the tag of features/settings.txt); the
+// merge run (options.merge) reads the K chunk files, checks they were made with its settings
+// from the same features, and does the rest as the whole run does: the second pass across steps
 // no accepted pair spans, the unmatched frames, the chain. A pair's match depends only on its
 // two frames (seeded RANSAC and kd-trees), so the merged outputs are byte-identical to the whole
 // run's whatever K and the thread count.

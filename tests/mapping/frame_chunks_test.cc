@@ -189,6 +189,13 @@ TEST_F(ChunkedStages, TheMergeRefusesAMissingChunkOrOneOfOtherSettings) {
   const std::string other = ErrorOf([&] { RunMatchStage(capture_, D("work"), merge); });
   EXPECT_NE(other.find(work.SequentialChunkPairs(2, 0) + ".settings"), std::string::npos) << other;
   EXPECT_NE(other.find("other match settings"), std::string::npos) << other;
+  // Features made again with other settings after the chunks.
+  merge.window = o.window;
+  const std::string features_settings = ReadFileBytes(work.FeatureSettings());
+  WriteFileAtomic(work.FeatureSettings(), features_settings + "# other\n");
+  EXPECT_NE(ErrorOf([&] { RunMatchStage(capture_, D("work"), merge); }).find("from other features"),
+            std::string::npos);
+  WriteFileAtomic(work.FeatureSettings(), features_settings);
   // A damaged chunk file is named.
   merge.window = o.window;
   fs::resize_file(work.SequentialChunkPairs(2, 1), 20);
