@@ -65,6 +65,12 @@ for feat in "$T"/local/features/*.feat; do
   cmp "$feat" "$T/slurm/features/$(basename "$feat")" || fail "features $(basename "$feat") differ"
 done
 echo "poses.csv, pairs, regions and $(ls "$T"/local/features/*.feat | wc -l) feature files identical"
+# The capture's sequence breaks, so the merge's second pass (pairs across steps no chunk's
+# accepted pair spans) adds pairs to those of the chunks: that part of the merge is exercised.
+chunk_pairs=$(cat "$T"/slurm/graph/chunks/sequential-*-of-3.pairs.txt | grep -vc '^#')
+all_pairs=$(grep -vc '^#' "$T/slurm/graph/sequential.pairs.txt")
+echo "pairs: $chunk_pairs from the chunks, $all_pairs after the merge"
+[ "$all_pairs" -gt "$chunk_pairs" ] || fail "the merge's second pass found nothing: the capture no longer tests it"
 
 # A failed task, resubmitted alone: the last frame of match chunk 2 of 4 is damaged, so that task
 # fails and the jobs after it are cancelled; repaired, the task is resubmitted with sbatch
