@@ -44,7 +44,8 @@ FeatureStageSummary RunFeatureStage(const Capture& capture, const std::string& w
   FrameChunk chunk{0, capture.frames.size()};
   if (!whole) {
     const std::string name = ChunkName(options.frames.chunks, options.frames.chunk);
-    chunk_lock = std::make_unique<FolderLock>(features_dir, FolderLock::Mode::kExclusive, "features (chunk " + name + ")",
+    chunk_lock = std::make_unique<FolderLock>(features_dir, FolderLock::Mode::kExclusive,
+                                              "features (chunk " + name + ")",
                                               std::string(FolderLock::kDefaultName) + "." + name);
     chunk = ChunkOfFrames(capture.frames.size(), options.frames.chunks, options.frames.chunk);
   }

@@ -208,12 +208,14 @@ std::vector<std::vector<FramePair>> ReadChunks(const Capture& capture, const std
   std::vector<std::vector<FramePair>> found(n);
   for (int c = 0; c < chunks; ++c) {
     const std::string path = WorkDir(work_dir).SequentialChunkPairs(chunks, c);
-    const std::string again = " (run mgps match --chunks " + std::to_string(chunks) + " --chunk " + std::to_string(c) + ")";
+    const std::string again =
+        " (run mgps match --chunks " + std::to_string(chunks) + " --chunk " + std::to_string(c) + ")";
     if (!fs::exists(path)) throw FileError(path, "no such file" + again);
     const std::string settings_path = SettingsPath(path);
     if (!fs::exists(settings_path)) throw FileError(settings_path, "no such file" + again);
     if (ReadFileBytes(settings_path) != settings)
-      throw FileError(settings_path, "made with other match settings, or from other features, than this merge's" + again);
+      throw FileError(settings_path,
+                      "made with other match settings, or from other features, than this merge's" + again);
     const FrameChunk chunk = ChunkOfFrames(n, chunks, c);
     PairsFile file = ReadPairs(path);
     if (file.kind != PairKind::kSequential) throw FileError(path, "not a sequential pairs file");
