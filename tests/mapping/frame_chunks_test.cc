@@ -60,6 +60,18 @@ TEST(FrameChunks, ASelectionOutOfRangeIsRefused) {
   EXPECT_FALSE(m.Check());  // a chunk and the merge
 }
 
+TEST(FrameChunks, TheProgramRefusesAChunkOutOfRangeOrNoChunkAtAll) {
+  using ::mgps::testing::RunMgps;
+  const auto f = RunMgps("features --capture no-capture --work no-work --chunks 2 --chunk 2");
+  EXPECT_EQ(f.exit_code, 2) << f.output;
+  EXPECT_NE(f.output.find("features: chunk must be in 0..1"), std::string::npos) << f.output;
+  const auto m = RunMgps("match --capture no-capture --work no-work --chunks 2");
+  EXPECT_EQ(m.exit_code, 2) << m.output;
+  EXPECT_NE(m.output.find("--chunks needs --chunk k (match one chunk) or --merge"), std::string::npos) << m.output;
+  const auto help = RunMgps("match --help");
+  EXPECT_NE(help.output.find("--merge"), std::string::npos);
+}
+
 class ChunkedStages : public ::testing::Test {
  protected:
   void SetUp() override {
