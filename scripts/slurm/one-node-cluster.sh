@@ -15,6 +15,7 @@
 # are free ones picked at start; the node offers the CPUs that `slurmd -C` sees.
 # Exit status: 0 on success; 1 with the reason and the daemons' log tails when a daemon does not
 # come up (nothing is left running then).
+# ONE_NODE_WAIT_S (default 60): how long start waits for the node to be idle.
 set -euo pipefail
 
 usage() {
