@@ -158,8 +158,8 @@ start() {
       || fail "munge cannot encode and decode a credential through $DIR/run/munge.socket"
   fi
 
-  # -i: ignore saved state (a fresh cluster every start).
-  slurmctld -f "$CONF" -i || fail "slurmctld did not start"
+  # -c: clear the state of an earlier start in DIR (a fresh cluster every start).
+  slurmctld -f "$CONF" -c || fail "slurmctld did not start"
   slurmd -f "$CONF" || fail "slurmd did not start"
 
   local state=""
