@@ -158,7 +158,6 @@ start_s=$(date +%s.%N)
 # This submission's jobs (LOGS/jobs.txt collects every submission's: stage, job, tasks).
 SUBMITTED=()
 dep=$AFTER
-last=""
 for k in $(seq "$FIRST" "$LAST"); do
   stage=${STAGES[$k]}
   write_job "$stage"
@@ -166,21 +165,36 @@ for k in $(seq "$FIRST" "$LAST"); do
   [ -n "$dep" ] && args+=("--dependency=afterok:$dep")
   # shellcheck disable=SC2206
   [ -n "$SBATCH_FLAGS" ] && args+=($SBATCH_FLAGS)
-  id=$(sbatch "${args[@]}" "$LOGS/jobs/$stage.sbatch")
+  if [ "$WAIT" -eq 1 ] && [ "$k" -eq "$LAST" ]; then
+    # The last job with --wait, in the background: sbatch prints its id at once, then returns
+    # when the job has ended (after the jobs before it, or cancelled with them).
+    submitted=$LOGS/.submitted.$$
+    : >"$submitted"
+    sbatch --wait "${args[@]}" "$LOGS/jobs/$stage.sbatch" >"$submitted" &
+    waiter=$!
+    until [ -s "$submitted" ]; do
+      kill -0 "$waiter" 2>/dev/null || break
+      sleep 0.2
+    done
+    id=$(head -n 1 "$submitted")
+    [ -n "$id" ] || { wait "$waiter" || true; die "sbatch refused the $stage job"; }
+  else
+    id=$(sbatch "${args[@]}" "$LOGS/jobs/$stage.sbatch")
+  fi
   id=${id%%;*}
   echo "$stage $id $(tasks_of "$stage")" >>"$LOGS/jobs.txt"
   SUBMITTED+=("$stage $id $(tasks_of "$stage")")
   echo "slurm/map.sh: $stage: job $id, $(tasks_of "$stage") task(s)${dep:+, after $dep}"
   dep=$id
-  last=$id
 done
 echo "slurm/map.sh: logs and job scripts in $LOGS (jobs.txt: stage, job, tasks)"
 [ "$WAIT" -eq 1 ] || exit 0
 
-# Block until the last job has ended (srun-free: a one-task job that depends on it).
+# Block until the last job has ended (sbatch --wait, above); its exit status is the last job's,
+# so every task is checked below.
 rc=0
-sbatch --wait --quiet --dependency=afterany:"$last" --job-name=mgps-wait --output=/dev/null \
-  ${SBATCH_FLAGS:+$SBATCH_FLAGS} --wrap true || true
+wait "$waiter" || true
+rm -f "$submitted"
 # A task's log ends with its "end" line only if its mgps command succeeded (set -e); a task
 # with no log never ran (cancelled after a failed dependency). Slurm's word for it where it still
 # knows the job (MinJobAge after its end).
