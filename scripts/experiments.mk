@@ -153,7 +153,7 @@ $(EXP)/simulate-path-hard/summary.json: $(EXP)/simulate-path/summary.json
 	$(MGPS) simulate-path --out $(EXP)/simulate-path-hard --map $(EXP)/simulate-path/map --hard-day \
 	  --threads $(THREADS) $(SIM_FLAGS)
 
-# Maps in shards, searched near a prior (docs/shards.md): sparse synthetic sites of 1, 4, 16 and
+# Maps in shards, searched near a prior (docs/scale.md): sparse synthetic sites of 1, 4, 16 and
 # 64 square tiles of SCALE_SHARD_M metres, one mapped patch each (scripts/scale_shards.sh), each
 # built in tiles from the truth poses and located with a coarse prior (a fix PRIOR_ERROR_M off,
 # radius 5 m) and without one; scale.md is the table. About 4 minutes on 2 cores.

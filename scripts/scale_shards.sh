@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One row of the shard scaling experiment (`make -f scripts/experiments.mk scale`,
-# docs/shards.md): a sparse synthetic site of N = n x n square tiles of SHARD_M metres, each with
+# docs/scale.md): a sparse synthetic site of N = n x n square tiles of SHARD_M metres, each with
 # one mapped patch of PATCH metres (its own ground seed) at the tile's centre; a test session of
 # QUERIES frames spread over the patches; the map built from the truth poses in tiles
 # (build-db --shard-m); the queries located with a prior (the truth centre moved PRIOR_ERROR_M in

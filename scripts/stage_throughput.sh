@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Per-frame throughput of each mapping stage on this machine (docs/shards.md, the cost of a
+# Per-frame throughput of each mapping stage on this machine (docs/scale.md, the cost of a
 # 10,000 m^2 site): a synthetic capture at the paper's scale (WIDTH x HEIGHT at 0.16 mm/px over
 # AREA), then features, match, loops, optimize, link and build-db, each under /usr/bin/time -v.
 # Writes OUT/throughput.csv: stage, frames, wall s, user + system CPU s, CPU s per frame, peak RSS MiB.
