@@ -25,8 +25,22 @@ cv::Mat LineBlurKernel(const Eigen::Vector2d& direction, double length_px) {
 }
 
 cv::Mat RemoveLineBlur(const cv::Mat& gray, const Eigen::Vector2d& direction, double length_px, double wiener_nsr) {
-  CV_Assert(gray.channels() == 1 && !gray.empty() && length_px > 0 && wiener_nsr > 0);
-  const cv::Mat kernel = LineBlurKernel(direction, length_px);
+  CV_Assert(length_px > 0);
+  return RemoveBlur(gray, LineBlurKernel(direction, length_px), wiener_nsr);
+}
+
+cv::Mat DefocusKernel(const cv::Mat& kernel, double sigma_px) {
+  CV_Assert(kernel.type() == CV_32F && kernel.rows == kernel.cols && kernel.cols % 2 == 1 && sigma_px > 0);
+  const int r = static_cast<int>(std::ceil(3 * sigma_px));
+  cv::Mat padded, out;
+  cv::copyMakeBorder(kernel, padded, r, r, r, r, cv::BORDER_CONSTANT, 0);
+  cv::GaussianBlur(padded, out, cv::Size(2 * r + 1, 2 * r + 1), sigma_px, sigma_px, cv::BORDER_CONSTANT);
+  return out / cv::sum(out)[0];
+}
+
+cv::Mat RemoveBlur(const cv::Mat& gray, const cv::Mat& kernel, double wiener_nsr) {
+  CV_Assert(gray.channels() == 1 && !gray.empty() && wiener_nsr > 0 && kernel.type() == CV_32F &&
+            kernel.rows == kernel.cols && kernel.cols % 2 == 1);
   const int pad = kernel.cols + 8;
   cv::Mat image;
   gray.convertTo(image, CV_32F);

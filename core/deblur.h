@@ -20,6 +20,12 @@ cv::Mat LineBlurKernel(const Eigen::Vector2d& direction, double length_px);
 // ringing), with reflective padding against border ringing; of the input's type and size.
 cv::Mat RemoveLineBlur(const cv::Mat& gray, const Eigen::Vector2d& direction, double length_px, double wiener_nsr);
 
+// `kernel` further blurred by a defocus (Gaussian of sigma_px), sum 1, grown to hold it.
+cv::Mat DefocusKernel(const cv::Mat& kernel, double sigma_px);
+
+// The same for any blur kernel (CV_32F, odd square, centre at the middle pixel, sum 1).
+cv::Mat RemoveBlur(const cv::Mat& gray, const cv::Mat& kernel, double wiener_nsr);
+
 // The direction (radians in [0, pi), image x right, y down) along which the image's gradients
 // are weakest: the least-eigenvalue direction of its structure tensor, where a motion blur
 // points on an isotropic ground.

@@ -41,6 +41,8 @@ bool TrackOptions::Check() const {
   if (max_coast_frames < 0) return OptionError("track: max-coast-frames must be >= 0");
   if (max_query_features < 0) return OptionError("track: max-query-features must be >= 0");
   if (!(gate_deg > 0 && gate_deg <= 180)) return OptionError("track: gate-deg must be in (0, 180]");
+  if (!(deblur_defocus_sigma_px >= 0 && deblur_defocus_sigma_px <= 20))
+    return OptionError("track: deblur-defocus-sigma-px must be in [0, 20] (0 = off)");
   return true;
 }
 
@@ -236,18 +238,24 @@ TrackResult Tracker::TrackFrame(const cv::Mat& gray, const CameraModel* camera, 
         PredictedMotion(last_from_this, localizer_.FrameCentre(query, gray.size()));
     if (out.mode != TrackMode::kTracked && options_.deblur_along_motion && lo.deblur_px > 0 && motion &&
         motion->norm() >= 1.0) {
-      // One more attempt, so its chance count doubles (as the localizer's retries count theirs).
-      t0 = Clock::now();
-      const cv::Mat sharp = RemoveLineBlur(gray, motion->normalized(), lo.deblur_px, lo.deblur_nsr);
-      const FeatureSet sharp_query = QueryFeatures(sharp, lo.sift, camera);
-      t_features += Since(t0);
-      LocateResult retry = TrackNear(sharp_query, gray.size(), *predicted);
-      spent += retry.timings;
-      if (retry.localized && retry.log10_nfa + std::log10(2.0) <= lo.max_log10_nfa) {
-        const double deg = std::atan2(motion->y(), motion->x()) * 180.0 / M_PI;
-        retry.deblur_deg = deg < 0 ? deg + 180.0 : (deg >= 180.0 ? deg - 180.0 : deg);
-        out.locate = retry;
-        out.mode = TrackMode::kTracked;
+      // The motion blur alone, then with a defocus; each attempt adds to the chance count (as
+      // the localizer's retries count theirs).
+      const cv::Mat line = LineBlurKernel(motion->normalized(), lo.deblur_px);
+      std::vector<cv::Mat> kernels = {line};
+      if (options_.deblur_defocus_sigma_px > 0) kernels.push_back(DefocusKernel(line, options_.deblur_defocus_sigma_px));
+      for (size_t k = 0; k < kernels.size() && out.mode != TrackMode::kTracked; ++k) {
+        t0 = Clock::now();
+        const cv::Mat sharp = RemoveBlur(gray, kernels[k], lo.deblur_nsr);
+        const FeatureSet sharp_query = QueryFeatures(sharp, lo.sift, camera);
+        t_features += Since(t0);
+        LocateResult retry = TrackNear(sharp_query, gray.size(), *predicted);
+        spent += retry.timings;
+        if (retry.localized && retry.log10_nfa + std::log10(2.0 + k) <= lo.max_log10_nfa) {
+          const double deg = std::atan2(motion->y(), motion->x()) * 180.0 / M_PI;
+          retry.deblur_deg = deg < 0 ? deg + 180.0 : (deg >= 180.0 ? deg - 180.0 : deg);
+          out.locate = retry;
+          out.mode = TrackMode::kTracked;
+        }
       }
     }
   }

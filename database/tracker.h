@@ -52,6 +52,10 @@ struct TrackOptions {
   // fallback (which has the localizer's own retries). Only TrackFrame, which has the image;
   // off when the localizer's deblur_px is 0 or the prediction moves less than a pixel.
   bool deblur_along_motion = true;
+  // ... and when that fails too, deconvolved for the same motion blur together with a defocus
+  // of this Gaussian sigma, px (0 = not). Hard-day frames often have both (tiles: 97.0 -> 99.0 %
+  // tracked with 2 px, the same with 3; 1 px gave 97.5 %; docs/tracking.md).
+  double deblur_defocus_sigma_px = 2.0;
 
   bool Check() const;
 };

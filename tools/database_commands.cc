@@ -200,6 +200,8 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
     p.Add("max-coast-frames", &o.tracking.max_coast_frames, "lost frames in a row still predicted from the last pose");
     p.Add("deblur-along-motion", &o.tracking.deblur_along_motion,
           "a frame the tracked search fails is deconvolved along the predicted motion (--deblur-px) and tracked again");
+    p.Add("deblur-defocus-sigma-px", &o.tracking.deblur_defocus_sigma_px,
+          "... then for that motion blur with a defocus of this Gaussian sigma, px (0 = not)");
     p.Add("odometry", &o.odometry,
           "wheel odometry CSV: timestamp_us,dx_mm,dy_mm,dtheta_rad per frame (motion since the previous frame)");
   }

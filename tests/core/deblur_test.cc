@@ -61,6 +61,25 @@ TEST(Deblur, DeconvolutionUndoesALineBlur) {
   }
 }
 
+TEST(Deblur, AMotionBlurWithADefocusIsUndoneByTheirJointKernel) {
+  const cv::Mat sharp = Speckle(256, 192, 5);
+  const Eigen::Vector2d d(std::cos(0.4), std::sin(0.4));
+  const cv::Mat line = LineBlurKernel(d, 8);
+  const cv::Mat both = DefocusKernel(line, 1.5);
+  EXPECT_NEAR(cv::sum(both)[0], 1.0, 1e-5);
+  EXPECT_EQ(both.cols % 2, 1);
+  EXPECT_GT(both.cols, line.cols);
+  cv::Mat blurred;
+  cv::filter2D(sharp, blurred, -1, both, cv::Point(-1, -1), 0, cv::BORDER_REFLECT);
+  const double before = RmsDifference(blurred, sharp);
+  const double joint = RmsDifference(RemoveBlur(blurred, both, 0.01), sharp);
+  const double motion_only = RmsDifference(RemoveLineBlur(blurred, d, 8, 0.01), sharp);
+  EXPECT_LT(joint, 0.8 * before) << before << " -> " << joint;
+  EXPECT_LT(joint, motion_only) << "the defocus left in";
+  // RemoveLineBlur is RemoveBlur of the line kernel.
+  EXPECT_EQ(cv::norm(RemoveLineBlur(blurred, d, 8, 0.05), RemoveBlur(blurred, line, 0.05), cv::NORM_INF), 0.0);
+}
+
 TEST(Deblur, WeakestGradientsPointAlongTheBlur) {
   const cv::Mat sharp = Speckle(320, 240, 5);
   for (const double angle_deg : {10.0, 60.0, 100.0, 170.0}) {
