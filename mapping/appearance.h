@@ -10,6 +10,8 @@
 // piece: nothing when the graph held together, near-linear in the frames otherwise.
 #pragma once
 
+#include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -45,6 +47,32 @@ struct AppearanceCandidates {
   // Frames localized against the other pieces, and those localized.
   size_t queries = 0;
   size_t localized = 0;
+};
+
+// The localization database of a capture's frames, each at a place of its own (a grid three
+// frame diagonals apart), so that a pose found in it names one frame and the offset within it.
+class AppearanceIndex {
+ public:
+  // Builds the database from every frame of the capture (load(k) gives capture.frames[k]'s
+  // features). Deterministic whatever the thread count.
+  AppearanceIndex(const Capture& capture, const FeatureLoader& load, const AppearanceOptions& options,
+                  int threads);
+  AppearanceIndex(const AppearanceIndex&) = delete;
+  AppearanceIndex& operator=(const AppearanceIndex&) = delete;
+
+  // Localizes capture.frames[k] (features `query`) against the frames m with use(m) (positions
+  // in capture.frames); each verified vote peak proposes a pair with the frame holding most of
+  // its inliers (at least options.min_frame_inliers), with the localizer's pose as the
+  // prediction, strongest peak first, at most max_pairs and one per frame. Thread-safe.
+  std::vector<LoopCandidate> Propose(size_t k, const FeatureSet& query, const std::function<bool(size_t)>& use,
+                                     int max_pairs) const;
+
+ private:
+  const Capture& capture_;
+  AppearanceOptions options_;
+  std::vector<Rigid2> placement_;
+  MapDatabase db_;
+  std::unique_ptr<Localizer> localizer_;
 };
 
 // Connected pieces of the frames under the pairs: piece id per frame of the capture (same

@@ -15,6 +15,7 @@
 #include "core/parallel.h"
 #include "core/pose_error.h"
 #include "datasets/work_dir.h"
+#include "mapping/appearance.h"
 #include "mapping/match_graph.h"
 #include "mapping/match_stage.h"
 
@@ -32,7 +33,14 @@ bool LoopStageOptions::Check() const {
     return OptionError("loops: max-deviation-px and max-deviation-deg must be positive");
   if (threads < 0) return OptionError("loops: threads must be >= 0");
   if (max_rounds < 1) return OptionError("loops: max-rounds must be >= 1");
-  return candidates.Check() && appearance.Check() && pair.Check();
+  return candidates.Check() && appearance.Check() && places.Check() && pair.Check();
+}
+
+bool PlaceTestOptions::Check() const {
+  if (!(weak_density > 0 && weak_density < 1)) return OptionError("loops: place-weak-density must be in (0, 1)");
+  if (max_per_frame < 1) return OptionError("loops: place-max-per-frame must be >= 1");
+  if (!(min_lead >= 1)) return OptionError("loops: place-min-lead must be >= 1");
+  return true;
 }
 
 FootprintIndex::FootprintIndex(double cell) : cell_(cell) {}
@@ -242,6 +250,96 @@ BridgeCheck CheckBridges(const Capture& capture, const std::vector<const FramePa
   return out;
 }
 
+PlaceVerdict JudgePlaces(const Capture& capture, const std::vector<const FramePair*>& pairs,
+                         const std::vector<FrameId>& frames, int width, int height, double max_deviation_px,
+                         double max_deviation_rad, double min_lead) {
+  PlaceVerdict out;
+  std::vector<FrameId> ids;
+  for (const FrameRecord& f : capture.frames) ids.push_back(f.index);
+  const Eigen::Vector2d c((width - 1) * 0.5, (height - 1) * 0.5);
+  const double diag = std::hypot(width, height);
+  std::set<size_t> rejected;
+  for (const FrameId f : frames) {
+    std::vector<const FramePair*> rest;
+    std::vector<size_t> mine;
+    for (size_t k = 0; k < pairs.size(); ++k) {
+      if (rejected.count(k)) continue;
+      if (pairs[k]->i == f || pairs[k]->j == f) mine.push_back(k);
+      else rest.push_back(pairs[k]);
+    }
+    if (mine.size() < 2) continue;
+    // Where each pair puts f, under the poses chained over the other pairs.
+    const MatchGraph graph = MatchGraph::Build(ids, rest);
+    const std::vector<FramePose> chained = ChainPoses(graph);
+    const std::unordered_map<FrameId, FramePose> pose = PoseMap(chained);
+    struct Place {
+      Rigid2 map_from_f;
+      int component;
+      std::vector<size_t> pairs;
+      long inliers = 0;
+      double score = 0;
+    };
+    std::vector<Place> places;
+    // The place f had before: that of its strongest pair (sequential first, as ChainPoses).
+    int before = -1;
+    const FramePair* strongest = nullptr;
+    for (size_t k : mine) {
+      const FramePair& p = *pairs[k];
+      const FrameId g = p.i == f ? p.j : p.i;
+      auto it = pose.find(g);
+      if (it == pose.end()) continue;
+      const Rigid2 g_from_f = p.i == f ? p.j_from_i : p.j_from_i.Inverse();
+      const Rigid2 map_from_f = it->second.map_from_frame * g_from_f;
+      int at = -1;
+      for (size_t q = 0; q < places.size() && at < 0; ++q)
+        if (places[q].component == it->second.component &&
+            (places[q].map_from_f * c - map_from_f * c).norm() <= max_deviation_px &&
+            AngleDistance(places[q].map_from_f.theta, map_from_f.theta) <= max_deviation_rad)
+          at = static_cast<int>(q);
+      if (at < 0) {
+        places.push_back({map_from_f, it->second.component, {}, 0, 0.0});
+        at = static_cast<int>(places.size()) - 1;
+      }
+      places[at].pairs.push_back(k);
+      places[at].inliers += p.inliers();
+      const bool stronger = !strongest || (p.kind == PairKind::kSequential && strongest->kind != PairKind::kSequential) ||
+                            (p.kind == strongest->kind && p.inliers() > strongest->inliers());
+      if (stronger) strongest = &p, before = at;
+    }
+    if (places.size() < 2) continue;
+    // Score: inliers over the overlap, at the place, with every frame posed in its part.
+    for (Place& place : places) {
+      double overlap = 0;
+      const Eigen::Vector2d at = place.map_from_f * c;
+      for (const FramePose& g : chained) {
+        if (g.component != place.component || g.index == f) continue;
+        if ((g.map_from_frame * c - at).norm() > diag) continue;
+        overlap += FootprintOverlap(g.map_from_frame.Inverse() * place.map_from_f, width, height);
+      }
+      place.score = place.inliers / std::max(overlap, 1e-3);
+    }
+    bool contested = false, moved = false;
+    std::set<int> components;
+    for (const Place& place : places) components.insert(place.component);
+    for (int comp : components) {
+      int best = -1;
+      for (size_t q = 0; q < places.size(); ++q)
+        if (places[q].component == comp && (best < 0 || places[q].score > places[best].score)) best = static_cast<int>(q);
+      for (size_t q = 0; q < places.size(); ++q) {
+        if (places[q].component != comp || static_cast<int>(q) == best) continue;
+        contested = true;
+        if (places[best].score < min_lead * places[q].score) continue;
+        for (size_t k : places[q].pairs) rejected.insert(k);
+        if (static_cast<int>(q) == before) moved = true;
+      }
+    }
+    if (contested) out.contested.push_back(f);
+    if (moved) out.moved.push_back(f);
+  }
+  out.rejected.assign(rejected.begin(), rejected.end());
+  return out;
+}
+
 LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
                            const std::vector<FramePose>& poses, const PairsFile& sequential,
                            const LoopStageOptions& options, const ProgressCallback& progress) {
@@ -352,13 +450,90 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
   result.rounds = 1;
   // Further rounds: candidates from the poses chained over everything verified so far (pieces
   // joined by appearance now lie where they belong), until a round verifies nothing new.
-  while (added > 0 && result.rounds < options.max_rounds) {
-    const std::vector<FramePose> chained = ChainCapture(capture, standing(), nullptr, /*bridge_gaps=*/true);
-    candidates = FindLoopCandidates(chained, w, h, position, existing, options.candidates);
-    if (candidates.empty()) break;
-    for (const LoopCandidate& cand : candidates) existing.emplace_back(cand.i, cand.j);
-    added = verify(candidates);
-    ++result.rounds;
+  auto more_rounds = [&](int limit) {
+    while (added > 0 && result.rounds < limit) {
+      const std::vector<FramePose> chained = ChainCapture(capture, standing(), nullptr, /*bridge_gaps=*/true);
+      candidates = FindLoopCandidates(chained, w, h, position, existing, options.candidates);
+      if (candidates.empty()) break;
+      for (const LoopCandidate& cand : candidates) existing.emplace_back(cand.i, cand.j);
+      added = verify(candidates);
+      ++result.rounds;
+    }
+  };
+  more_rounds(options.max_rounds);
+
+  // Each frame of a weak pair against all places: localized by appearance among the frames it
+  // has no pair with; the places its pairs support are judged, the losers' pairs rejected.
+  if (options.places.enabled && options.appearance.enabled) {
+    const std::vector<const FramePair*> all = standing();
+    std::vector<double> density(all.size());
+    for (size_t k = 0; k < all.size(); ++k)
+      density[k] = all[k]->inliers() / std::max(FootprintOverlap(all[k]->j_from_i, w, h), 1e-3);
+    std::vector<double> sorted = density;
+    std::sort(sorted.begin(), sorted.end());
+    std::set<FrameId> weak;
+    if (!sorted.empty()) {
+      const double median = sorted[sorted.size() / 2];
+      for (size_t k = 0; k < all.size(); ++k)
+        if (density[k] < options.places.weak_density * median) weak.insert({all[k]->i, all[k]->j});
+    }
+    std::vector<size_t> tested;  // positions in capture.frames
+    for (size_t k = 0; k < capture.frames.size(); ++k)
+      if (weak.count(capture.frames[k].index)) tested.push_back(k);
+    result.place_tested = tested.size();
+    if (!tested.empty()) {
+      std::set<std::pair<FrameId, FrameId>> known;
+      for (const auto& e : existing) known.insert({std::min(e.first, e.second), std::max(e.first, e.second)});
+      for (const FramePair* p : all) known.insert({std::min(p->i, p->j), std::max(p->i, p->j)});
+      auto load = [&](size_t k) { return LoadFrameFeatures(work_dir, capture.frames[k]); };
+      const AppearanceIndex index(capture, load, options.appearance, options.threads);
+      std::vector<std::vector<LoopCandidate>> found(tested.size());
+      ParallelFor(tested.size(), options.threads, [&](size_t q) {
+        const size_t k = tested[q];
+        const FrameId f = capture.frames[k].index;
+        found[q] = index.Propose(k, load(k), [&](size_t m) {
+          const FrameId g = capture.frames[m].index;
+          return m != k && !known.count({std::min(f, g), std::max(f, g)});
+        }, options.places.max_per_frame);
+      });
+      std::vector<LoopCandidate> cands;
+      for (const auto& list : found)
+        for (const LoopCandidate& cand : list)
+          if (known.insert({cand.i, cand.j}).second) cands.push_back(cand);
+      for (const LoopCandidate& cand : cands) existing.emplace_back(cand.i, cand.j);
+      result.place_candidates = cands.size();
+      const size_t new_pairs = verify(cands);
+      result.place_verified = new_pairs;
+      std::vector<FrameId> judged;
+      for (size_t k : tested) judged.push_back(capture.frames[k].index);
+      const std::vector<const FramePair*> now = standing();
+      const PlaceVerdict verdict = JudgePlaces(capture, now, judged, w, h, options.max_deviation_px,
+                                               options.max_deviation_deg * M_PI / 180.0, options.places.min_lead);
+      result.place_contested = verdict.contested.size();
+      result.place_moved = verdict.moved.size();
+      result.place_rejected = verdict.rejected.size();
+      std::set<std::pair<FrameId, FrameId>> drop;
+      for (size_t q : verdict.rejected) {
+        const FramePair& p = *now[q];
+        if (p.kind == PairKind::kSequential) {
+          overruled.insert({p.i, p.j});
+          result.loops.overruled.emplace_back(p.i, p.j);
+        } else {
+          drop.insert({p.i, p.j});
+        }
+      }
+      if (!drop.empty()) {
+        std::vector<FramePair> kept;
+        for (FramePair& p : result.loops.pairs) {
+          if (!drop.count({p.i, p.j})) kept.push_back(std::move(p));
+          else result.loops.failed_candidates.emplace_back(p.i, p.j);
+        }
+        result.loops.pairs = std::move(kept);
+      }
+      // A frame moved to its place overlaps other frames there: look for them.
+      added = new_pairs + verdict.rejected.size();
+      more_rounds(result.rounds + options.max_rounds);
+    }
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;

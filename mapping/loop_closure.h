@@ -54,10 +54,56 @@ std::vector<LoopCandidate> FindLoopCandidates(const std::vector<FramePose>& pose
                                               const std::vector<std::pair<FrameId, FrameId>>& existing,
                                               const LoopCandidateOptions& options);
 
+// The test of frames against all places (CloseLoops): a ground that holds a copy of a frame's
+// content elsewhere (a photo made tileable by cloning, a repeated layout) can give a frame
+// several pairs that agree with each other on the wrong place, and none that contradicts them.
+// Such pairs see only the copied part of the overlap they claim, so their inliers per unit of
+// footprint overlap are low: the frames of weak pairs are localized by appearance against every
+// frame they have no pair with, the new pairs verified, and JudgePlaces keeps the place that
+// explains the frame's overlap with the map best.
+struct PlaceTestOptions {
+  // Run the test at all.
+  bool enabled = true;
+  // A pair is weak when its inliers per frame of footprint overlap (FootprintOverlap under its
+  // own transform) are below this fraction of the median over all pairs.
+  double weak_density = 0.5;
+  // Pairs proposed by appearance per tested frame, with frames it has no pair with yet.
+  int max_per_frame = 4;
+  // A place loses when the best place's score is at least this many times its own
+  // (JudgePlaces); closer calls keep every pair (the bundle's rejection judges them).
+  double min_lead = 1.5;
+
+  bool Check() const;
+};
+
+// Where the pairs of one frame put it: pairs that agree (within max_deviation_px at the frame
+// centre and max_deviation_rad) under the poses chained over the other pairs form a place;
+// places are compared within one connected part of the graph without the frame.
+struct PlaceVerdict {
+  // Frames judged whose pairs supported more than one place, and of those the frames whose
+  // place before the test (that of its strongest pair, sequential first) lost.
+  std::vector<FrameId> contested;
+  std::vector<FrameId> moved;
+  // Positions in `pairs` of the pairs rejected: they put their frame at a losing place.
+  std::vector<size_t> rejected;
+};
+
+// For each frame of `frames` (in that order, each seeing the rejections before it): its places
+// from `pairs`, each scored by its pairs' inliers over the footprint overlap, at that place, of
+// the frame with every frame posed in that part (sum of FootprintOverlap). A place on a copy of
+// the frame's content overlaps frames it does not match (or matches only on the copied part),
+// the true place is explained by the pairs there. The best place wins when its score is at
+// least min_lead times another's; the pairs of the places it beats are rejected.
+PlaceVerdict JudgePlaces(const Capture& capture, const std::vector<const FramePair*>& pairs,
+                         const std::vector<FrameId>& frames, int width, int height, double max_deviation_px,
+                         double max_deviation_rad, double min_lead);
+
 struct LoopStageOptions {
   LoopCandidateOptions candidates;
   // Candidates by appearance where the sequence fell apart (appearance.h).
   AppearanceOptions appearance;
+  // The frames of weak pairs against all places.
+  PlaceTestOptions places;
   // Matching and verification of a candidate (same checks as sequential pairs).
   FrameMatchOptions pair;
   // A verified transform must move the frame centre within this many px of the prediction.
@@ -114,6 +160,15 @@ struct LoopStageResult {
   // pairs overruled (also in loops.overruled).
   size_t bridges_checked = 0;
   size_t overruled = 0;
+  // The place test: frames tested, pairs it proposed and verified, frames whose pairs supported
+  // more than one place, frames moved off their place and the pairs rejected (sequential
+  // ones also in loops.overruled).
+  size_t place_tested = 0;
+  size_t place_candidates = 0;
+  size_t place_verified = 0;
+  size_t place_contested = 0;
+  size_t place_moved = 0;
+  size_t place_rejected = 0;
   // Rounds run.
   int rounds = 0;
   double seconds = 0.0;

@@ -125,6 +125,12 @@ int LoopsCommand(int argc, const char* const* argv) {
   p.Add("appearance-max-per-frame", &o.appearance.max_per_frame, "appearance: pairs proposed per localized frame");
   p.Add("appearance-min-inliers", &o.appearance.min_frame_inliers,
         "appearance: inliers in the proposed frame at least");
+  p.Add("places", &o.places.enabled,
+        "localize the frames of weak pairs (few inliers for their overlap) against all places and keep the place that explains them best");
+  p.Add("place-weak-density", &o.places.weak_density,
+        "places: a pair is weak below this fraction of the median inliers per frame of overlap");
+  p.Add("place-max-per-frame", &o.places.max_per_frame, "places: pairs proposed per tested frame");
+  p.Add("place-min-lead", &o.places.min_lead, "places: the best place's score over a losing one's at least");
   p.Add("max-rounds", &o.max_rounds,
         "rounds at most; after the first, candidates come from the poses chained over what was verified");
   p.Add("threads", &o.threads, "threads (0 = all)");
@@ -149,6 +155,12 @@ int LoopsCommand(int argc, const char* const* argv) {
     LogSummary("loops: " + std::to_string(r.bridges_checked) + " bridge(s) of the graph checked by those pairs, " +
                std::to_string(r.overruled) + " overruled" +
                (r.overruled ? " (listed in " + WorkDir(io.work).LoopPairs() + ".txt)" : std::string()));
+  if (r.place_tested > 0)
+    LogSummary("loops: " + std::to_string(r.place_tested) + " frame(s) of weak pairs tested against all places, " +
+               std::to_string(r.place_verified) + " of " + std::to_string(r.place_candidates) +
+               " pairs by appearance verified; " + std::to_string(r.place_contested) +
+               " frame(s) on more than one place, " + std::to_string(r.place_moved) + " moved, " +
+               std::to_string(r.place_rejected) + " pair(s) rejected");
   return 0;
 }
 

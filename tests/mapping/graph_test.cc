@@ -1,5 +1,5 @@
-// Pairs and pose-table files (round trip, corrupt input), the match graph, footprint overlap and
-// the spatial index of loop candidates (against all pairs).
+// Pairs and pose-table files (round trip, corrupt input), the match graph, footprint overlap,
+// the spatial index of loop candidates (against all pairs), the bridge check and the place test.
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
@@ -347,6 +347,63 @@ TEST(CheckBridges, OnePairAgainstTheBridgeIsATieTheBridgeKeeps) {
   // Inside a piece that holds together nothing is judged, even a wrong pair.
   const std::vector<FramePair> inside = {rows.Truth(0, 3, Eigen::Vector2d(200, 0))};
   EXPECT_TRUE(CheckBridges(rows.capture, Pointers(rows.base), Pointers(inside), 640, 480, 60.0, 0.09).rejected.empty());
+}
+
+// A frame 10 between the rows, truly at (-300, 200) where it overlaps frames 0 and 9 (0.31 of a
+// frame each); a copy of its content at (750, 200), where it overlaps frames 2, 3, 6 and 7 (0.45
+// each) and 1 and 8 (0.17 each).
+struct RowsWithACopy : TwoRows {
+  Rigid2 truth = Rigid2(0.0, -300.0, 200.0);
+  Rigid2 copy = Rigid2(0.0, 750.0, 200.0);
+  RowsWithACopy() {
+    FrameRecord f;
+    f.index = 10;
+    capture.frames.push_back(f);
+    // The rows hold together: the sequential pair 4-5 is right.
+    base.push_back(Truth(4, 5));
+  }
+  FramePair At(const Rigid2& map_from_10, FrameId g, int inliers) const {
+    return Edge(std::min<FrameId>(10, g), std::max<FrameId>(10, g),
+                g < 10 ? map_from_10.Inverse() * map_from[g] : map_from[g].Inverse() * map_from_10, inliers);
+  }
+};
+
+TEST(JudgePlaces, ThePlaceThatExplainsItsOverlapWinsOverMoreInliersOnACopy) {
+  RowsWithACopy rows;
+  // On the copy: 130 inliers from three frames, frame 6 there does not match.
+  std::vector<FramePair> pairs = rows.base;
+  const size_t first = pairs.size();
+  pairs.push_back(rows.At(rows.copy, 2, 50));
+  pairs.push_back(rows.At(rows.copy, 3, 40));
+  pairs.push_back(rows.At(rows.copy, 7, 40));
+  // At the truth: 90 inliers from the two frames that overlap it.
+  pairs.push_back(rows.At(rows.truth, 0, 45));
+  pairs.push_back(rows.At(rows.truth, 9, 45));
+  const PlaceVerdict v = JudgePlaces(rows.capture, Pointers(pairs), {10}, 640, 480, 60.0, 0.09, 1.5);
+  EXPECT_EQ(v.contested, std::vector<FrameId>{10});
+  EXPECT_EQ(v.moved, std::vector<FrameId>{10}) << "its strongest pair (50 inliers) was on the copy";
+  EXPECT_EQ(v.rejected, (std::vector<size_t>{first, first + 1, first + 2}));
+  // The same pairs with the copy's inliers doubled: a closer call than min_lead keeps them all.
+  for (size_t k = first; k < first + 3; ++k) pairs[k] = rows.At(rows.copy, pairs[k].i == 10 ? pairs[k].j : pairs[k].i, 100);
+  const PlaceVerdict close = JudgePlaces(rows.capture, Pointers(pairs), {10}, 640, 480, 60.0, 0.09, 1.5);
+  EXPECT_EQ(close.contested, std::vector<FrameId>{10});
+  EXPECT_TRUE(close.rejected.empty());
+}
+
+TEST(JudgePlaces, AFrameWhosePairsAgreeIsNotContested) {
+  RowsWithACopy rows;
+  std::vector<FramePair> pairs = rows.base;
+  pairs.push_back(rows.At(rows.truth, 0, 45));
+  FramePair near = rows.At(rows.truth, 9, 45);
+  near.j_from_i.t += Eigen::Vector2d(20, -10);  // within 60 px: the same place
+  pairs.push_back(near);
+  const PlaceVerdict v = JudgePlaces(rows.capture, Pointers(pairs), {10, 3}, 640, 480, 60.0, 0.09, 1.5);
+  EXPECT_TRUE(v.contested.empty());
+  EXPECT_TRUE(v.rejected.empty());
+  // The pairs of the rows themselves agree too: judging every frame rejects nothing.
+  std::vector<FrameId> all;
+  for (int k = 0; k <= 10; ++k) all.push_back(k);
+  EXPECT_TRUE(JudgePlaces(rows.capture, Pointers(pairs), all, 640, 480, 60.0, 0.09, 1.5).rejected.empty());
 }
 
 }  // namespace

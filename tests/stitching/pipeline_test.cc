@@ -6,6 +6,7 @@
 // processes (ctest runs each test on its own); every test writes to its own work folder.
 #include <unistd.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
@@ -81,7 +82,7 @@ struct MapResult {
 // match -> loops -> [corrupt] -> optimize (all regions) -> link, through the library.
 MapResult BuildMap(const Capture& capture, const std::string& work, int regions, double corrupt = 0.0,
                    bool appearance = true, LoopStageResult* loop_result = nullptr,
-                   const std::function<void(const std::string&)>& after_match = nullptr) {
+                   const std::function<void(const std::string&)>& after_match = nullptr, bool places = true) {
   MatchStageOptions match;
   match.threads = 2;
   RunMatchStage(capture, work, match);
@@ -89,6 +90,7 @@ MapResult BuildMap(const Capture& capture, const std::string& work, int regions,
   LoopStageOptions loops;
   loops.threads = 2;
   loops.appearance.enabled = appearance;
+  loops.places.enabled = places;
   const LoopStageResult lr = RunLoopStage(capture, work, loops);
   if (loop_result) *loop_result = lr;
   MapResult out;
@@ -318,6 +320,72 @@ TEST(BadInput, AWrongPairAcrossAGapIsOverruledByAppearance) {
   std::cout << "wrong pair across a gap: ATE max " << without.ate.max_px << " px without appearance, "
             << with.ate.max_px << " px with (" << with_loops.overruled << " of " << with_loops.bridges_checked
             << " bridges overruled, " << with_loops.appearance_verified << " pairs by appearance)\n";
+}
+
+// A frame whose content the ground holds a second time (a photo made tileable by cloning): the
+// frames that see the copy agree with each other on the wrong place, and no pair contradicts
+// them. Here the pairs of a frame in the middle of sweep two are replaced by pairs with every
+// frame that overlaps the place 600 px along the sweep, 12 inliers each as a copied patch gives.
+// The place test localizes the frame among the frames it has no pair with and keeps the place
+// that explains its overlap; without it the frame stays off.
+TEST(BadInput, AFrameOnACopyOfItsContentIsMovedToItsPlace) {
+  const Capture capture = ReadCapture(CaptureDir());
+  std::vector<size_t> sweep_start = {0};
+  for (size_t k = 1; k < capture.frames.size(); ++k)
+    if (AngleDistance(capture.frames[k].truth_map_from_frame.theta, capture.frames[k - 1].truth_map_from_frame.theta) > M_PI / 2)
+      sweep_start.push_back(k);
+  ASSERT_GE(sweep_start.size(), 3u);
+  const FrameRecord& f = capture.frames[(sweep_start[1] + sweep_start[2]) / 2];
+  const Rigid2 copy = Rigid2(0.0, 600.0, 0.0) * f.truth_map_from_frame;
+  const int w = capture.info.camera.width, h = capture.info.camera.height;
+  size_t injected = 0;
+  auto inject = [&](const std::string& work) {
+    PairsFile s = ReadPairs(WorkDir(work).SequentialPairs());
+    s.pairs.erase(std::remove_if(s.pairs.begin(), s.pairs.end(), [&](const FramePair& p) { return p.i == f.index || p.j == f.index; }),
+                  s.pairs.end());
+    injected = 0;
+    for (const FrameRecord& g : capture.frames) {
+      if (g.index == f.index) continue;
+      FramePair p;
+      p.i = std::min(f.index, g.index);
+      p.j = std::max(f.index, g.index);
+      const Rigid2& map_from_i = p.i == f.index ? copy : g.truth_map_from_frame;
+      const Rigid2& map_from_j = p.j == f.index ? copy : g.truth_map_from_frame;
+      p.j_from_i = map_from_j.Inverse() * map_from_i;
+      if (FootprintOverlap(p.j_from_i, w, h) < 0.2) continue;
+      for (int y = 8; y < h && p.correspondences.size() < 12; y += 37)
+        for (int x = 8; x < w && p.correspondences.size() < 12; x += 53) {
+          const Eigen::Vector2d a(x, y), b = p.j_from_i * a;
+          if (b.x() >= 0 && b.x() < w && b.y() >= 0 && b.y() < h) p.correspondences.push_back({a.cast<float>(), b.cast<float>()});
+        }
+      if (p.correspondences.size() < 12) continue;
+      p.matches = 30;
+      p.rms = 0.3;
+      s.pairs.push_back(p);
+      ++injected;
+    }
+    WritePairs(WorkDir(work).SequentialPairs(), s);
+    std::vector<const FramePair*> all;
+    for (const FramePair& p : s.pairs) all.push_back(&p);
+    WritePoseTable(WorkDir(work).InitialPoses(), ChainCapture(capture, all, nullptr, /*bridge_gaps=*/true));
+  };
+  LoopStageResult without_loops, with_loops;
+  const MapResult without = BuildMap(capture, NewWork("copy-off"), 1, 0.0, true, &without_loops, inject, false);
+  const MapResult with = BuildMap(capture, NewWork("copy-on"), 1, 0.0, true, &with_loops, inject, true);
+  EXPECT_GE(injected, 3u);
+  ASSERT_EQ(without.link.map_sizes.size(), 1u);
+  EXPECT_GE(without.ate.max_px, 50.0) << "the pairs on the copy no longer hold the frame off: the test tests nothing";
+  EXPECT_GE(with_loops.place_tested, 1u);
+  EXPECT_GE(with_loops.place_verified, 1u);
+  EXPECT_EQ(with_loops.place_moved, 1u);
+  EXPECT_GE(with_loops.place_rejected, injected);
+  ASSERT_EQ(with.link.map_sizes.size(), 1u);
+  EXPECT_EQ(with.link.poses.size(), capture.frames.size());
+  EXPECT_LE(with.ate.rmse_px, 1.0);
+  EXPECT_LE(with.ate.max_px, 3.0);
+  std::cout << "a frame on a copy of its content: ATE max " << without.ate.max_px << " px without the place test, "
+            << with.ate.max_px << " px with (" << with_loops.place_tested << " frames tested, "
+            << with_loops.place_verified << " pairs by appearance, " << with_loops.place_rejected << " rejected)\n";
 }
 
 // A return sweep driven backwards (the robot reverses instead of turning round) is a sweep of
