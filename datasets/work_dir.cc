@@ -31,6 +31,8 @@ std::string WorkDir::MosaicDir() const { return Join("mosaic"); }
 std::string WorkDir::MosaicTiff() const { return Join("mosaic", "mosaic.tif"); }
 std::string WorkDir::MosaicPreview() const { return Join("mosaic", "preview.png"); }
 std::string WorkDir::MosaicInfo() const { return Join("mosaic", "mosaic.txt"); }
+std::string WorkDir::MosaicWorldFile() const { return Join("mosaic", "mosaic.tfw"); }
+std::string WorkDir::MosaicProjection() const { return Join("mosaic", "mosaic.prj"); }
 std::string WorkDir::GeoAnchor() const { return Join("geo_anchor.txt"); }
 std::string WorkDir::Database() const { return Join("map.mgpsdb"); }
 

@@ -50,6 +50,9 @@ class WorkDir {
   std::string MosaicTiff() const;
   std::string MosaicPreview() const;
   std::string MosaicInfo() const;
+  // The georeference of mosaic.tif when WORK/geo_anchor.txt exists: world file and .prj.
+  std::string MosaicWorldFile() const;
+  std::string MosaicProjection() const;
 
   std::string GeoAnchor() const;
 

@@ -9,6 +9,7 @@
 #include <sstream>
 
 #include <GeographicLib/LocalCartesian.hpp>
+#include <GeographicLib/UTMUPS.hpp>
 
 #include "core/binary_io.h"
 #include "core/csv.h"
@@ -118,6 +119,83 @@ GeorefFit RunGeorefStage(const Capture& capture, const std::string& work_dir, co
   WriteGeoAnchor(WorkDir(work_dir).GeoAnchor(), fit.anchor,
                  {c.str(), "map x axis at azimuth_deg clockwise from north, map y 90 deg clockwise from it"});
   return fit;
+}
+
+void MapPixelToLatLon(const GeoAnchor& anchor, double mm_per_px, double x, double y, double* latitude_deg,
+                      double* longitude_deg) {
+  const GeographicLib::LocalCartesian local(anchor.latitude_deg, anchor.longitude_deg, anchor.height_m);
+  // Map x axis at azimuth az (clockwise from north), map y 90 degrees clockwise from it.
+  const double az = anchor.azimuth_deg * M_PI / 180.0;
+  const double xm = x * mm_per_px * 1e-3, ym = y * mm_per_px * 1e-3;
+  double h = 0;
+  local.Reverse(xm * std::sin(az) + ym * std::cos(az), xm * std::cos(az) - ym * std::sin(az), 0.0, *latitude_deg,
+                *longitude_deg, h);
+}
+
+WorldFile MapWorldFile(const GeoAnchor& anchor, double mm_per_px, double origin_x, double origin_y, int width,
+                       int height) {
+  if (width < 1 || height < 1) throw UsageError("world file: the raster must have at least one pixel");
+  WorldFile w;
+  double lat = 0, lon = 0, gamma = 0, k = 0;
+  MapPixelToLatLon(anchor, mm_per_px, origin_x, origin_y, &lat, &lon);
+  GeographicLib::UTMUPS::Forward(lat, lon, w.zone, w.north, w.c, w.f, gamma, k);
+  // The other two corners in the same zone (a map of metres may straddle a zone border).
+  auto utm = [&](double col, double row, double* east, double* north) {
+    MapPixelToLatLon(anchor, mm_per_px, origin_x + col, origin_y + row, &lat, &lon);
+    int zone = 0;
+    bool northp = true;
+    GeographicLib::UTMUPS::Forward(lat, lon, zone, northp, *east, *north, gamma, k, w.zone);
+  };
+  double ex = 0, nx = 0, ey = 0, ny = 0;
+  utm(width, 0, &ex, &nx);
+  utm(0, height, &ey, &ny);
+  w.a = (ex - w.c) / width;
+  w.d = (nx - w.f) / width;
+  w.b = (ey - w.c) / height;
+  w.e = (ny - w.f) / height;
+  return w;
+}
+
+std::string WorldFileText(const WorldFile& w) {
+  std::ostringstream t;
+  t << std::setprecision(15);
+  for (double v : {w.a, w.d, w.b, w.e, w.c, w.f}) t << v << "\n";
+  return t.str();
+}
+
+std::string UtmPrjText(int zone, bool north) {
+  if (zone < 1 || zone > 60) throw UsageError("world file: UTM zone " + std::to_string(zone) + " (polar UPS has no .prj here)");
+  std::ostringstream t;
+  t << std::setprecision(12) << "PROJCS[\"WGS_1984_UTM_Zone_" << zone << (north ? "N" : "S")
+    << "\",GEOGCS[\"GCS_WGS_1984\",DATUM[\"D_WGS_1984\",SPHEROID[\"WGS_1984\",6378137.0,298.257223563]],"
+       "PRIMEM[\"Greenwich\",0.0],UNIT[\"Degree\",0.0174532925199433]],PROJECTION[\"Transverse_Mercator\"],"
+       "PARAMETER[\"False_Easting\",500000.0],PARAMETER[\"False_Northing\","
+    << (north ? "0.0" : "10000000.0") << "],PARAMETER[\"Central_Meridian\"," << (6 * zone - 183)
+    << ".0],PARAMETER[\"Scale_Factor\",0.9996],PARAMETER[\"Latitude_Of_Origin\",0.0],UNIT[\"Meter\",1.0]]\n";
+  return t.str();
+}
+
+WorldFile ReadWorldFile(const std::string& path) {
+  if (!fs::exists(path)) throw FileError(path, "no such file");
+  std::istringstream in(ReadFileBytes(path));
+  double v[6];
+  for (int k = 0; k < 6; ++k) {
+    std::string token;
+    if (!(in >> token)) throw FileError(path, "holds " + std::to_string(k) + " numbers, a world file has six");
+    char* end = nullptr;
+    v[k] = std::strtod(token.c_str(), &end);
+    if (token.empty() || *end || !std::isfinite(v[k])) throw FileError(path, "not a finite number: '" + token + "'");
+  }
+  std::string extra;
+  if (in >> extra) throw FileError(path, "more than six numbers, a world file has six");
+  WorldFile w;
+  w.a = v[0];
+  w.d = v[1];
+  w.b = v[2];
+  w.e = v[3];
+  w.c = v[4];
+  w.f = v[5];
+  return w;
 }
 
 }  // namespace mgps

@@ -46,4 +46,33 @@ GeorefFit FitGeoAnchor(const std::vector<ControlPoint>& points, double mm_per_px
 // than 5 % off the camera's mm_per_px (a typo in a coordinate).
 GeorefFit RunGeorefStage(const Capture& capture, const std::string& work_dir, const std::string& points_path);
 
+// Latitude / longitude (degrees) of map pixel (x, y) under an anchor, as `mgps locate` gives them.
+void MapPixelToLatLon(const GeoAnchor& anchor, double mm_per_px, double x, double y, double* latitude_deg,
+                      double* longitude_deg);
+
+// An Esri world file: easting = a * col + b * row + c, northing = d * col + e * row + f (metres of
+// UTM zone `zone`, `north` hemisphere) for the centre of raster pixel (col, row), 0-based. The
+// file holds a, d, b, e, c, f, one a line. OpenImageIO's TIFF writer keeps no GeoTIFF tags
+// (ModelPixelScale, ModelTiepoint, GeoKeyDirectory: it writes a fixed list of TIFF tags), so the
+// mosaic's georeference goes into mosaic.tfw and its coordinate system into mosaic.prj.
+struct WorldFile {
+  double a = 1, d = 0, b = 0, e = -1, c = 0, f = 0;
+  int zone = 0;
+  bool north = true;
+};
+
+// The world file of a raster whose pixel (col, row) shows map pixel (origin_x + col, origin_y +
+// row): the UTM zone of the anchor, the affine through the UTM positions of raster pixels (0, 0),
+// (width, 0) and (0, height) (UTM is conformal: over a map of metres the affine is exact to well
+// under a millimetre).
+WorldFile MapWorldFile(const GeoAnchor& anchor, double mm_per_px, double origin_x, double origin_y, int width,
+                       int height);
+// The six lines of the file (15 significant digits).
+std::string WorldFileText(const WorldFile& w);
+// The coordinate system as an Esri .prj (WKT 1 of "WGS 84 / UTM zone Z N|S").
+std::string UtmPrjText(int zone, bool north);
+// Reads the six numbers of a world file (zone and hemisphere are not in it: left 0 / true).
+// Throws FileError naming the file for a missing file or anything but six finite numbers.
+WorldFile ReadWorldFile(const std::string& path);
+
 }  // namespace mgps

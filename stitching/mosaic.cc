@@ -28,6 +28,7 @@
 #include "core/parallel.h"
 #include "datasets/work_dir.h"
 #include "stitching/bundle.h"
+#include "stitching/georef.h"
 #include "stitching/link.h"
 
 namespace mgps {
@@ -450,6 +451,21 @@ MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir
   if (!options.tiff) fs::remove(tif, ec);
   if (!(options.preview_scale > 0)) fs::remove(png, ec);
   if (options.tiff) WriteMosaicTiff(renderer, tif, options, &summary, progress, generation);
+  // The georeference of map 0 (geo_anchor.txt is of map 0 of poses.csv) beside the TIFF: a
+  // world file and its coordinate system (OpenImageIO's TIFF writer keeps no GeoTIFF tags).
+  const std::optional<GeoAnchor> anchor = options.map == 0 ? ReadGeoAnchor(work.GeoAnchor()) : std::nullopt;
+  std::string world_text;
+  if (options.tiff && anchor) {
+    const WorldFile world = MapWorldFile(*anchor, capture.info.camera.mm_per_px, renderer.x0(), renderer.y0(),
+                                         renderer.width(), renderer.height());
+    world_text = WorldFileText(world);
+    WriteFileAtomic(work.MosaicWorldFile(), world_text);
+    WriteFileAtomic(work.MosaicProjection(), UtmPrjText(world.zone, world.north));
+    summary.utm_zone = std::to_string(world.zone) + (world.north ? "N" : "S");
+  } else {
+    fs::remove(work.MosaicWorldFile(), ec);
+    fs::remove(work.MosaicProjection(), ec);
+  }
   double scale = 0;
   std::string preview_bytes;
   if (options.preview_scale > 0) {
@@ -480,6 +496,8 @@ MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir
     << (ph.gain.empty() ? 0 : 1) << "\noverlap_pairs " << ph.pairs << "\noverlap_rms_before " << ph.overlap_rms_before
     << "\noverlap_rms_after " << ph.overlap_rms_after << "\n";
   if (options.tiff) t << "tif_bytes " << fs::file_size(tif) << "\n";
+  if (!world_text.empty())
+    t << "utm_zone " << summary.utm_zone << "\ntfw_fnv1a64 " << Hex64(Fnv1a64(world_text.data(), world_text.size())) << "\n";
   if (options.preview_scale > 0)
     t << "preview_bytes " << preview_bytes.size() << "\npreview_fnv1a64 " << Hex64(Fnv1a64(preview_bytes.data(), preview_bytes.size()))
       << "\n";
@@ -539,6 +557,15 @@ MosaicInfo ReadMosaicInfo(const WorkDir& work) {
                                ") than " + txt + " (" + info.generation + ")" + again);
     if (std::to_string(bytes) != need("tif_bytes"))
       throw FileError(tif, std::to_string(bytes) + " bytes, " + txt + " says " + need("tif_bytes") + again);
+  }
+  info.has_world_file = value.count("tfw_fnv1a64") > 0;
+  if (info.has_world_file) {
+    const std::string tfw = work.MosaicWorldFile();
+    if (!fs::exists(tfw)) throw FileError(tfw, "listed by " + txt + " but missing" + again);
+    const std::string bytes = ReadFileBytes(tfw);
+    if (Hex64(Fnv1a64(bytes.data(), bytes.size())) != need("tfw_fnv1a64"))
+      throw FileError(tfw, "does not match the checksum " + txt + " records" + again);
+    info.utm_zone = need("utm_zone");
   }
   info.has_preview = value.count("preview_bytes") > 0;
   if (info.has_preview) {

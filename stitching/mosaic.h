@@ -145,6 +145,8 @@ struct MosaicSummary {
   size_t unposed_drawn = 0;
   // The compensation used (empty flat / gains when off).
   Photometry photometry;
+  // UTM zone of the world file written beside the TIFF ("32N"; empty: none, no geo anchor).
+  std::string utm_zone;
 };
 
 // Writes the tiled pyramidal BigTIFF at `path` through OpenImageIO (atomically). Its
@@ -177,7 +179,9 @@ std::vector<MosaicFrame> MosaicFramesOf(const Capture& capture, const std::vecto
 
 // The stage: reads WORK/poses.csv (and WORK/graph/loops.pairs for edge overlays), estimates the
 // photometric compensation from the frames (unless both parts are off), writes
-// WORK/mosaic/mosaic.tif, WORK/mosaic/preview.png and WORK/mosaic/mosaic.txt (origin, sizes).
+// WORK/mosaic/mosaic.tif, WORK/mosaic/preview.png and WORK/mosaic/mosaic.txt (origin, sizes);
+// for map 0 with a WORK/geo_anchor.txt (mgps georef) also WORK/mosaic/mosaic.tfw and mosaic.prj,
+// the TIFF's level 0 in UTM metres (georef.h: MapWorldFile), the .tfw's checksum in the txt.
 // Each file is replaced atomically, but not the three together: a run killed between them
 // leaves files of two runs. So the txt, written last, ties the set together: a generation id
 // new to each run, also stored in the TIFF (ImageDescription), the TIFF's size, and the
@@ -206,6 +210,9 @@ struct MosaicInfo {
   // Which files the run wrote.
   bool has_tiff = false;
   bool has_preview = false;
+  // mosaic.tfw / mosaic.prj were written (a geo anchor), in UTM zone utm_zone ("32N").
+  bool has_world_file = false;
+  std::string utm_zone;
 };
 
 // Reads WORK/mosaic/mosaic.txt and checks the files it lists against it: mosaic.tif must carry

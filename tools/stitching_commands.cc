@@ -165,6 +165,9 @@ int MosaicCommand(int argc, const char* const* argv) {
                "; overlap RMS " + FormatFixed(ph.overlap_rms_before, 2) + " -> " + FormatFixed(ph.overlap_rms_after, 2) +
                " levels over " + std::to_string(ph.pairs) + " overlapping pairs");
   }
+  if (!s.utm_zone.empty())
+    LogSummary("mosaic: georeferenced by " + io.work + "/geo_anchor.txt: mosaic.tfw and mosaic.prj (UTM zone " +
+               s.utm_zone + ", WGS 84) beside mosaic.tif");
   return 0;
 }
 

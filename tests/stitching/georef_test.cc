@@ -7,6 +7,7 @@
 #include <fstream>
 
 #include <GeographicLib/LocalCartesian.hpp>
+#include <GeographicLib/UTMUPS.hpp>
 #include <gtest/gtest.h>
 
 #include "core/error.h"
@@ -101,6 +102,68 @@ TEST(GeorefFiles, BadControlPointsAndAnchorsAreRefusedNamingTheLine) {
     std::ofstream(WorkDir(work).GeoAnchor()) << bad;
     EXPECT_THROW(ReadGeoAnchor(WorkDir(work).GeoAnchor()), FileError) << bad;
   }
+  fs::remove_all(dir);
+}
+
+// Where the world file puts a raster pixel: latitude / longitude through its UTM zone.
+void WorldToLatLon(const WorldFile& w, double col, double row, double* lat, double* lon) {
+  GeographicLib::UTMUPS::Reverse(w.zone, w.north, w.a * col + w.b * row + w.c, w.d * col + w.e * row + w.f, *lat, *lon);
+}
+
+TEST(WorldFile, PutsEveryRasterPixelWhereTheAnchorDoes) {
+  for (const double az : {0.0, 37.5, 271.96}) {
+    SCOPED_TRACE(az);
+    GeoAnchor anchor;
+    anchor.latitude_deg = -33.8688;  // a southern zone, to check the hemisphere too
+    anchor.longitude_deg = 151.2093;
+    anchor.height_m = 40;
+    anchor.azimuth_deg = az;
+    const double mm = 0.16, x0 = -350, y0 = 1200;
+    const int width = 9000, height = 6000;  // 1.4 x 1.0 m
+    const WorldFile w = MapWorldFile(anchor, mm, x0, y0, width, height);
+    EXPECT_EQ(w.zone, 56);
+    EXPECT_FALSE(w.north);
+    // A raster pixel is mm_per_px on the ground, turned by the azimuth (and UTM's meridian
+    // convergence, about a degree here), scaled by UTM's k (0.9996-1.0004).
+    EXPECT_NEAR(std::hypot(w.a, w.d), mm * 1e-3, mm * 1e-3 * 1e-3);
+    EXPECT_NEAR(w.a * w.e - w.b * w.d, -std::pow(mm * 1e-3, 2), std::pow(mm * 1e-3, 2) * 2e-3) << "raster y runs to the map's y";
+    for (const auto& [col, row] : {std::pair(0.0, 0.0), std::pair(9000.0, 6000.0), std::pair(4500.0, 10.0), std::pair(123.0, 5000.0)}) {
+      double lat = 0, lon = 0, want_lat = 0, want_lon = 0;
+      WorldToLatLon(w, col, row, &lat, &lon);
+      MapPixelToLatLon(anchor, mm, x0 + col, y0 + row, &want_lat, &want_lon);
+      // 1e-9 degrees is 0.1 mm.
+      EXPECT_NEAR(lat, want_lat, 1e-9) << col << " " << row;
+      EXPECT_NEAR(lon, want_lon, 1e-9) << col << " " << row;
+    }
+  }
+}
+
+TEST(WorldFile, ReadsBackAndRefusesAFileThatIsNotOne) {
+  const fs::path dir = fs::temp_directory_path() / ("mgps_worldfile_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  GeoAnchor anchor;
+  anchor.latitude_deg = 48.137;
+  anchor.longitude_deg = 11.575;
+  const WorldFile w = MapWorldFile(anchor, 0.16, 10, 20, 640, 480);
+  EXPECT_EQ(w.zone, 32);
+  EXPECT_TRUE(w.north);
+  const std::string path = (dir / "m.tfw").string();
+  std::ofstream(path) << WorldFileText(w);
+  const WorldFile r = ReadWorldFile(path);
+  for (const auto& [got, want] : {std::pair(r.a, w.a), std::pair(r.d, w.d), std::pair(r.b, w.b), std::pair(r.e, w.e)})
+    EXPECT_NEAR(got, want, 1e-15);
+  EXPECT_NEAR(r.c, w.c, 1e-7);
+  EXPECT_NEAR(r.f, w.f, 1e-7);
+  const std::string prj = UtmPrjText(w.zone, w.north);
+  EXPECT_NE(prj.find("UTM_Zone_32N"), std::string::npos);
+  EXPECT_NE(prj.find("\"Central_Meridian\",9.0"), std::string::npos);
+  EXPECT_NE(UtmPrjText(56, false).find("\"False_Northing\",10000000.0"), std::string::npos);
+  for (const std::string bad : {"1\n2\n3\n", "1\n0\n0\n-1\nx\n5\n", "1 0 0 -1 4 5 6", "1 0 0 -1 nan 5"}) {
+    std::ofstream(path) << bad;
+    EXPECT_THROW(ReadWorldFile(path), FileError) << bad;
+  }
+  EXPECT_THROW(ReadWorldFile((dir / "missing.tfw").string()), FileError);
   fs::remove_all(dir);
 }
 

@@ -2,16 +2,20 @@
 // killed between them leaves a mixed set, which ReadMosaicInfo must detect.
 #include <unistd.h>
 
+#include <cmath>
 #include <filesystem>
 #include <string>
 
+#include <GeographicLib/UTMUPS.hpp>
 #include <gtest/gtest.h>
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "datasets/geo_anchor.h"
 #include "datasets/pose_table.h"
 #include "simulation/synth.h"
 #include "datasets/work_dir.h"
+#include "stitching/georef.h"
 #include "stitching/link.h"
 #include "stitching/mosaic.h"
 #include "tests/synth_scene.h"
@@ -109,6 +113,50 @@ TEST_F(MosaicFiles, OutputsNotWrittenByARunAreRemoved) {
   WriteFileAtomic(M("mosaic.txt"), "origin_x 0\norigin_y 0\nwidth 10\nheight 10\nlevels 1\ntile 64\nframes 1\n"
                                    "preview_scale 0\nmm_per_px 0.16\n");
   ExpectMismatch("generation");
+}
+
+// With a geo anchor the TIFF gets a world file and a .prj beside it, tied to the run like the
+// other files; without one neither stays.
+TEST_F(MosaicFiles, AGeoAnchorGivesAWorldFileThatReadsBack) {
+  GeoAnchor anchor;
+  anchor.latitude_deg = 48.137;
+  anchor.longitude_deg = 11.575;
+  anchor.azimuth_deg = 90;  // map x east, map y south
+  WriteGeoAnchor(WorkDir(work_).GeoAnchor(), anchor, {"test"});
+  const MosaicSummary s = RunMosaicStage(capture_, work_, options_);
+  EXPECT_EQ(s.utm_zone, "32N");
+  const MosaicInfo info = ReadMosaicInfo(WorkDir(work_));
+  ASSERT_TRUE(info.has_world_file);
+  EXPECT_EQ(info.utm_zone, "32N");
+  const WorldFile w = ReadWorldFile(M("mosaic.tfw"));
+  // Azimuth 90: raster x runs east, raster y south, each pixel mm_per_px; UTM's grid north is
+  // turned from true north by the meridian convergence (1.9 degrees at 11.575 E in zone 32).
+  const double m = capture_.info.camera.mm_per_px * 1e-3;
+  int zone = 0;
+  bool north = true;
+  double e = 0, n = 0, gamma = 0, k = 0;
+  GeographicLib::UTMUPS::Forward(anchor.latitude_deg, anchor.longitude_deg, zone, north, e, n, gamma, k);
+  EXPECT_NEAR(std::hypot(w.a, w.d), m * k, m * 1e-4);
+  EXPECT_NEAR(std::hypot(w.b, w.e), m * k, m * 1e-4);
+  EXPECT_NEAR(std::abs(std::atan2(w.d, w.a)) * 180 / M_PI, std::abs(gamma), 0.01);
+  EXPECT_GT(w.a, 0.99 * m);
+  EXPECT_LT(w.e, -0.99 * m);
+  // Pixel (0, 0) is map pixel (origin_x, origin_y).
+  double lat = 0, lon = 0, want_lat = 0, want_lon = 0;
+  GeographicLib::UTMUPS::Reverse(32, true, w.c, w.f, lat, lon);
+  MapPixelToLatLon(anchor, capture_.info.camera.mm_per_px, info.origin_x, info.origin_y, &want_lat, &want_lon);
+  EXPECT_NEAR(lat, want_lat, 1e-9);
+  EXPECT_NEAR(lon, want_lon, 1e-9);
+  EXPECT_NE(ReadFileBytes(M("mosaic.prj")).find("UTM_Zone_32N"), std::string::npos);
+  // A world file of another run is detected.
+  WriteFileAtomic(M("mosaic.tfw"), WorldFileText(MapWorldFile(anchor, 0.16, 0, 0, 10, 10)));
+  ExpectMismatch("mosaic.tfw");
+  // Without the anchor, neither file stays.
+  fs::remove(WorkDir(work_).GeoAnchor());
+  EXPECT_TRUE(RunMosaicStage(capture_, work_, options_).utm_zone.empty());
+  EXPECT_FALSE(fs::exists(M("mosaic.tfw")));
+  EXPECT_FALSE(fs::exists(M("mosaic.prj")));
+  EXPECT_FALSE(ReadMosaicInfo(WorkDir(work_)).has_world_file);
 }
 
 }  // namespace
