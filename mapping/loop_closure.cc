@@ -259,6 +259,7 @@ PlaceVerdict JudgePlaces(const Capture& capture, const std::vector<const FramePa
   const Eigen::Vector2d c((width - 1) * 0.5, (height - 1) * 0.5);
   const double diag = std::hypot(width, height);
   std::set<size_t> rejected;
+  const std::set<FrameId> judged(frames.begin(), frames.end());
   for (const FrameId f : frames) {
     std::vector<const FramePair*> rest;
     std::vector<size_t> mine;
@@ -268,9 +269,15 @@ PlaceVerdict JudgePlaces(const Capture& capture, const std::vector<const FramePa
       else rest.push_back(pairs[k]);
     }
     if (mine.size() < 2) continue;
-    // Where each pair puts f, under the poses chained over the other pairs.
+    // Where each pair puts f, under the poses chained over the other pairs and relaxed over those
+    // that touch no judged frame (chained poses drift along long sweeps and would split one
+    // place in two; the judged frames' pairs may contradict each other, and least squares would
+    // spread that over their neighbours).
     const MatchGraph graph = MatchGraph::Build(ids, rest);
-    const std::vector<FramePose> chained = ChainPoses(graph);
+    std::vector<const FramePair*> firm;
+    for (const FramePair* p : rest)
+      if (!judged.count(p->i) && !judged.count(p->j)) firm.push_back(p);
+    const std::vector<FramePose> chained = RelaxPoses(ChainPoses(graph), firm);
     const std::unordered_map<FrameId, FramePose> pose = PoseMap(chained);
     struct Place {
       Rigid2 map_from_f;
@@ -360,8 +367,11 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
   result.loops.kind = PairKind::kLoop;
   const Eigen::Vector2d c = FrameCentre(w, h);
   // Matches each candidate and checks it against its prediction; adds the verified ones.
-  auto verify = [&](const std::vector<LoopCandidate>& cands) {
-    std::vector<std::optional<FramePair>> verified(cands.size());
+  // Candidates from footprint overlap whose match verified but missed the prediction: chained
+  // poses drift, so they are checked again against the relaxed poses of later rounds.
+  std::vector<FramePair> deviated;
+  auto verify = [&](const std::vector<LoopCandidate>& cands, bool keep_deviated) {
+    std::vector<std::optional<FramePair>> verified(cands.size()), missed(cands.size());
     {
       const SingleThreadedOpenCv cv_threads;
       ParallelForWithProgress(cands.size(), options.threads, progress, [&](size_t k) {
@@ -374,6 +384,8 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
           const double turn = AngleDistance(pair->j_from_i.theta, cand.predicted_j_from_i.theta);
           if (dev <= options.max_deviation_px && turn <= options.max_deviation_deg * M_PI / 180.0)
             verified[k] = std::move(pair);
+          else if (keep_deviated)
+            missed[k] = std::move(pair);
         }
       });
     }
@@ -384,10 +396,40 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
         ++added;
       } else {
         result.loops.failed_candidates.emplace_back(cands[k].i, cands[k].j);
+        if (missed[k]) deviated.push_back(std::move(*missed[k]));
       }
     }
     result.candidates += cands.size();
     return added;
+  };
+  // The deviated pairs that agree with `poses` now join the loop pairs.
+  auto recheck = [&](const std::vector<FramePose>& poses) {
+    const std::unordered_map<FrameId, FramePose> at = PoseMap(poses);
+    std::vector<FramePair> still;
+    std::set<std::pair<FrameId, FrameId>> joined;
+    for (FramePair& p : deviated) {
+      auto a = at.find(p.i), b = at.find(p.j);
+      bool ok = a != at.end() && b != at.end() && a->second.component == b->second.component;
+      if (ok) {
+        const Rigid2 predicted = b->second.map_from_frame.Inverse() * a->second.map_from_frame;
+        ok = (p.j_from_i * c - predicted * c).norm() <= options.max_deviation_px &&
+             AngleDistance(p.j_from_i.theta, predicted.theta) <= options.max_deviation_deg * M_PI / 180.0;
+      }
+      if (ok) {
+        joined.insert({p.i, p.j});
+        result.loops.pairs.push_back(std::move(p));
+      } else {
+        still.push_back(std::move(p));
+      }
+    }
+    deviated = std::move(still);
+    if (!joined.empty()) {
+      auto& failed = result.loops.failed_candidates;
+      failed.erase(std::remove_if(failed.begin(), failed.end(), [&](const std::pair<FrameId, FrameId>& e) { return joined.count(e) > 0; }),
+                   failed.end());
+    }
+    result.rechecked += joined.size();
+    return joined.size();
   };
   // The sequential pairs that still stand (a bridge check may overrule some).
   std::set<std::pair<FrameId, FrameId>> overruled;
@@ -398,7 +440,7 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
     for (const FramePair& p : result.loops.pairs) all.push_back(&p);
     return all;
   };
-  size_t added = verify(candidates);
+  size_t added = verify(candidates, true);
 
   // Where the graph falls apart or hangs by a bridge (a gap, a smooth patch, a dropped frame, a
   // pair on a repeated pattern), candidates by appearance join the pieces that hold together.
@@ -417,7 +459,7 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
   result.appearance_queries = by_appearance.queries;
   result.appearance_localized = by_appearance.localized;
   const size_t before = result.loops.pairs.size();
-  const size_t by_appearance_added = verify(by_appearance.candidates);
+  const size_t by_appearance_added = verify(by_appearance.candidates, false);
   added += by_appearance_added;
   result.appearance_verified = by_appearance_added;
   if (by_appearance_added > 0) {
@@ -450,13 +492,20 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
   result.rounds = 1;
   // Further rounds: candidates from the poses chained over everything verified so far (pieces
   // joined by appearance now lie where they belong), until a round verifies nothing new.
+  // With options.relax, the chained poses are relaxed over the pairs (RelaxPoses) first, and the
+  // pairs that matched but missed their prediction are checked against them again.
   auto more_rounds = [&](int limit) {
     while (added > 0 && result.rounds < limit) {
-      const std::vector<FramePose> chained = ChainCapture(capture, standing(), nullptr, /*bridge_gaps=*/true);
-      candidates = FindLoopCandidates(chained, w, h, position, existing, options.candidates);
-      if (candidates.empty()) break;
+      std::vector<FramePose> poses = ChainCapture(capture, standing(), nullptr, /*bridge_gaps=*/true);
+      added = 0;
+      if (options.relax) {
+        poses = RelaxPoses(poses, standing());
+        added += recheck(poses);
+      }
+      candidates = FindLoopCandidates(poses, w, h, position, existing, options.candidates);
+      if (candidates.empty() && added == 0) break;
       for (const LoopCandidate& cand : candidates) existing.emplace_back(cand.i, cand.j);
-      added = verify(candidates);
+      added += verify(candidates, true);
       ++result.rounds;
     }
   };
@@ -502,7 +551,7 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
           if (known.insert({cand.i, cand.j}).second) cands.push_back(cand);
       for (const LoopCandidate& cand : cands) existing.emplace_back(cand.i, cand.j);
       result.place_candidates = cands.size();
-      const size_t new_pairs = verify(cands);
+      const size_t new_pairs = verify(cands, false);
       result.place_verified = new_pairs;
       std::vector<FrameId> judged;
       for (size_t k : tested) judged.push_back(capture.frames[k].index);

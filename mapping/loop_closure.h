@@ -77,7 +77,8 @@ struct PlaceTestOptions {
 };
 
 // Where the pairs of one frame put it: pairs that agree (within max_deviation_px at the frame
-// centre and max_deviation_rad) under the poses chained over the other pairs form a place;
+// centre and max_deviation_rad) under the poses chained over the other pairs, relaxed over those
+// that touch none of the judged frames (RelaxPoses), form a place;
 // places are compared within one connected part of the graph without the frame.
 struct PlaceVerdict {
   // Frames judged whose pairs supported more than one place, and of those the frames whose
@@ -113,6 +114,10 @@ struct LoopStageOptions {
   // Rounds at most: after the first, candidates come from the poses chained over the pairs
   // verified so far, until a round verifies nothing new.
   int max_rounds = 4;
+  // Between rounds, relax the chained poses by least squares over the verified pairs
+  // (RelaxPoses in match_graph.h) and check the candidates that matched but missed their
+  // prediction again against them (chained poses drift along long sweeps).
+  bool relax = true;
   // Threads over candidates (0 = all).
   int threads = 0;
 
@@ -169,6 +174,9 @@ struct LoopStageResult {
   size_t place_contested = 0;
   size_t place_moved = 0;
   size_t place_rejected = 0;
+  // Candidates that matched but missed the chained prediction and agreed with the relaxed
+  // poses of a later round.
+  size_t rechecked = 0;
   // Rounds run.
   int rounds = 0;
   double seconds = 0.0;

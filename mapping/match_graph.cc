@@ -5,6 +5,9 @@
 #include <numeric>
 #include <queue>
 
+#include <Eigen/Sparse>
+#include <Eigen/SparseCholesky>
+
 namespace mgps {
 
 DisjointSets::DisjointSets(int n) : parent_(n), rank_(n, 0) {
@@ -200,6 +203,80 @@ std::unordered_map<FrameId, FramePose> PoseMap(const std::vector<FramePose>& pos
   std::unordered_map<FrameId, FramePose> m;
   for (const FramePose& p : poses) m[p.index] = p;
   return m;
+}
+
+std::vector<FramePose> RelaxPoses(const std::vector<FramePose>& poses, const std::vector<const FramePair*>& pairs,
+                                  int points_per_pair, int iterations) {
+  std::vector<FramePose> out = poses;
+  std::unordered_map<FrameId, int> at;
+  for (size_t k = 0; k < out.size(); ++k) at[out[k].index] = static_cast<int>(k);
+  struct Edge {
+    int a, b;
+    const FramePair* pair;
+  };
+  std::vector<Edge> edges;
+  const int n = static_cast<int>(out.size());
+  DisjointSets parts(n);
+  std::vector<bool> touched(n, false);
+  for (const FramePair* p : pairs) {
+    auto a = at.find(p->i), b = at.find(p->j);
+    if (a == at.end() || b == at.end() || a->second == b->second || p->correspondences.empty()) continue;
+    edges.push_back({a->second, b->second, p});
+    parts.Union(a->second, b->second);
+    touched[a->second] = touched[b->second] = true;
+  }
+  if (edges.empty() || points_per_pair < 1) return out;
+  std::vector<bool> gauge(n, false);
+  {
+    std::unordered_map<int, bool> seen;
+    for (int k = 0; k < n; ++k)
+      if (touched[k] && !seen[parts.Find(k)]) seen[parts.Find(k)] = gauge[k] = true;
+  }
+  auto perp = [](const Eigen::Vector2d& v) { return Eigen::Vector2d(-v.y(), v.x()); };
+  for (int it = 0; it < iterations; ++it) {
+    std::vector<Eigen::Triplet<double>> triplets;
+    Eigen::VectorXd g = Eigen::VectorXd::Zero(3 * n);
+    for (const Edge& e : edges) {
+      const Rigid2& ta = out[e.a].map_from_frame;
+      const Rigid2& tb = out[e.b].map_from_frame;
+      Eigen::Matrix<double, 6, 6> h = Eigen::Matrix<double, 6, 6>::Zero();
+      Eigen::Matrix<double, 6, 1> r6 = Eigen::Matrix<double, 6, 1>::Zero();
+      const std::vector<Correspondence>& c = e.pair->correspondences;
+      const int m = std::min<int>(points_per_pair, static_cast<int>(c.size()));
+      for (int q = 0; q < m; ++q) {
+        const Correspondence& x = c[static_cast<size_t>(q) * c.size() / m];
+        const Eigen::Vector2d pa = ta * x.in_i.cast<double>(), pb = tb * x.in_j.cast<double>();
+        const Eigen::Vector2d r = pa - pb;
+        Eigen::Matrix<double, 2, 6> j;
+        j << 1, 0, perp(pa - ta.t).x(), -1, 0, -perp(pb - tb.t).x(),  //
+            0, 1, perp(pa - ta.t).y(), 0, -1, -perp(pb - tb.t).y();
+        h += j.transpose() * j;
+        r6 += j.transpose() * r;
+      }
+      const int idx[2] = {e.a, e.b};
+      for (int u = 0; u < 2; ++u) {
+        for (int d = 0; d < 3; ++d) g[3 * idx[u] + d] += r6[3 * u + d];
+        for (int v = 0; v < 2; ++v)
+          for (int d = 0; d < 3; ++d)
+            for (int f = 0; f < 3; ++f) triplets.emplace_back(3 * idx[u] + d, 3 * idx[v] + f, h(3 * u + d, 3 * v + f));
+      }
+    }
+    // The gauge and the untouched frames stay; a small damping keeps the system definite.
+    for (int k = 0; k < n; ++k)
+      for (int d = 0; d < 3; ++d) triplets.emplace_back(3 * k + d, 3 * k + d, gauge[k] || !touched[k] ? 1e12 : 1e-9);
+    Eigen::SparseMatrix<double> hm(3 * n, 3 * n);
+    hm.setFromTriplets(triplets.begin(), triplets.end());
+    Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> solver(hm);
+    if (solver.info() != Eigen::Success) return out;
+    const Eigen::VectorXd dx = solver.solve(-g);
+    if (solver.info() != Eigen::Success || !dx.allFinite()) return out;
+    for (int k = 0; k < n; ++k) {
+      if (gauge[k] || !touched[k]) continue;
+      Rigid2& t = out[k].map_from_frame;
+      t = Rigid2(t.theta + dx[3 * k + 2], t.t.x() + dx[3 * k], t.t.y() + dx[3 * k + 1]);
+    }
+  }
+  return out;
 }
 
 }  // namespace mgps

@@ -55,6 +55,16 @@ std::vector<int> TwoEdgeConnectedPieces(const MatchGraph& graph, const std::vect
 // Frames without any edge get no pose. Returned in capture order with component set.
 std::vector<FramePose> ChainPoses(const MatchGraph& graph);
 
+// Least-squares relaxation of poses over pairs: a rigid pose graph on point correspondences (up
+// to `points_per_pair` of each pair's, evenly spread over its list), no robust loss (the pairs
+// are verified), `iterations` Gauss-Newton steps, each one sparse solve (Eigen SimplicialLDLT).
+// The first frame (in `poses` order) of each part connected by the pairs keeps its pose (the
+// gauge); frames no pair touches keep theirs, and every field but map_from_frame is kept.
+// Chained poses drift along the spanning tree; relaxed ones spread the loops' evidence over the
+// graph, so predictions across long chains (far ends of long sweeps) come out right.
+std::vector<FramePose> RelaxPoses(const std::vector<FramePose>& poses, const std::vector<const FramePair*>& pairs,
+                                  int points_per_pair = 8, int iterations = 3);
+
 // Lookup of poses by frame id.
 std::unordered_map<FrameId, FramePose> PoseMap(const std::vector<FramePose>& poses);
 

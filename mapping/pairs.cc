@@ -38,7 +38,7 @@ std::string PairsText(const PairsFile& file) {
     t << "# failed candidates: " << file.failed_candidates.size() << "\n";
   }
   if (!file.overruled.empty()) {
-    t << "# overruled pairs (a bridge check found them wrong):";
+    t << "# overruled pairs (the bridge check or the place test found them wrong):";
     for (const auto& e : file.overruled) t << " " << e.first << "-" << e.second;
     t << "\n";
   }

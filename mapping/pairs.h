@@ -55,8 +55,8 @@ struct PairsFile {
   // candidates that failed verification (loop file, as i j in failed_candidates).
   std::vector<FrameId> unmatched;
   std::vector<std::pair<FrameId, FrameId>> failed_candidates;
-  // Loop file: pairs of the sequential file that loop closure overruled (CheckBridges in
-  // loop_closure.h); the stages after it leave them out.
+  // Loop file: pairs of the sequential file that loop closure overruled (CheckBridges or
+  // JudgePlaces in loop_closure.h); the stages after it leave them out.
   std::vector<std::pair<FrameId, FrameId>> overruled;
 };
 

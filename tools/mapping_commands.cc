@@ -131,6 +131,8 @@ int LoopsCommand(int argc, const char* const* argv) {
         "places: a pair is weak below this fraction of the median inliers per frame of overlap");
   p.Add("place-max-per-frame", &o.places.max_per_frame, "places: pairs proposed per tested frame");
   p.Add("place-min-lead", &o.places.min_lead, "places: the best place's score over a losing one's at least");
+  p.Add("relax", &o.relax,
+        "between rounds, relax the chained poses over the verified pairs and check the candidates that missed their prediction again");
   p.Add("max-rounds", &o.max_rounds,
         "rounds at most; after the first, candidates come from the poses chained over what was verified");
   p.Add("threads", &o.threads, "threads (0 = all)");
@@ -145,6 +147,9 @@ int LoopsCommand(int argc, const char* const* argv) {
              " candidates verified in " + std::to_string(r.rounds) + " round(s), " +
              FormatFixed(r.candidates / std::max(r.seconds, 1e-9), 1) +
              " candidates/s -> " + WorkDir(io.work).LoopPairs());
+  if (r.rechecked > 0)
+    LogSummary("loops: " + std::to_string(r.rechecked) +
+               " candidate(s) that missed the chained prediction agree with the relaxed poses of a later round");
   if (r.pieces > 1 && o.appearance.enabled)
     LogSummary("loops: the graph is " + std::to_string(r.pieces) + " pieces that hold together; by appearance " +
                std::to_string(r.appearance_localized) + " of " + std::to_string(r.appearance_queries) +

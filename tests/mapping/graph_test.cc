@@ -406,5 +406,36 @@ TEST(JudgePlaces, AFrameWhosePairsAgreeIsNotContested) {
   EXPECT_TRUE(JudgePlaces(rows.capture, Pointers(pairs), all, 640, 480, 60.0, 0.09, 1.5).rejected.empty());
 }
 
+TEST(RelaxPoses, SpreadsTheLoopsOverADriftingChain) {
+  TwoRows rows;
+  rows.base.push_back(rows.Truth(4, 5));
+  // Chained poses that drift along the sequence: 4 px and 0.002 rad more per frame.
+  std::vector<FramePose> chained;
+  for (int k = 0; k < 10; ++k) {
+    FramePose p;
+    p.index = k;
+    p.component = 0;
+    p.map_from_frame = Rigid2(0.002 * k, 4.0 * k, -3.0 * k) * rows.map_from[k];
+    chained.push_back(p);
+  }
+  FramePose lone;  // a frame no pair touches keeps its pose
+  lone.index = 10;
+  lone.map_from_frame = Rigid2(0.3, 5000, 5000);
+  chained.push_back(lone);
+  const std::vector<FramePose> relaxed = RelaxPoses(chained, Pointers(rows.base));
+  ASSERT_EQ(relaxed.size(), chained.size());
+  double chained_worst = 0;
+  for (int k = 0; k < 10; ++k) {
+    const Eigen::Vector2d c(319.5, 239.5);
+    chained_worst = std::max(chained_worst, (chained[k].map_from_frame * c - rows.map_from[k] * c).norm());
+    EXPECT_LT((relaxed[k].map_from_frame * c - rows.map_from[k] * c).norm(), 1e-6) << k;
+    EXPECT_NEAR(relaxed[k].map_from_frame.theta, rows.map_from[k].theta, 1e-9) << k;
+  }
+  EXPECT_GT(chained_worst, 25.0);
+  EXPECT_EQ(relaxed[0].map_from_frame.t, chained[0].map_from_frame.t) << "the gauge frame stays";
+  EXPECT_EQ(relaxed[10].map_from_frame.t, lone.map_from_frame.t);
+  EXPECT_EQ(relaxed[10].map_from_frame.theta, lone.map_from_frame.theta);
+}
+
 }  // namespace
 }  // namespace mgps

@@ -13,6 +13,7 @@
 #include <functional>
 #include <fstream>
 #include <random>
+#include <unordered_map>
 
 #include <OpenImageIO/imageio.h>
 #include <gtest/gtest.h>
@@ -21,6 +22,7 @@
 #include "core/binary_io.h"
 #include "core/error.h"
 #include "core/image_io.h"
+#include "core/pose_error.h"
 #include "mapping/feature_stage.h"
 #include "simulation/synth.h"
 #include "datasets/work_dir.h"
@@ -162,6 +164,42 @@ TEST(EndToEnd, CorruptedLoopPairsAreRejected) {
   EXPECT_LE(bad.ate.rmse_px, 2.0 * clean.ate.rmse_px);
   std::cout << "ATE rmse clean " << clean.ate.rmse_px << " px, with " << bad.corrupted
             << " corrupted loop pairs " << bad.ate.rmse_px << " px (" << bad.rejected << " pairs rejected)\n";
+}
+
+// Rounds relax the chained poses (RelaxPoses): with a prediction check as tight as the chain's
+// drift (2 px on this capture, as 60 px is at the far ends of 6 m sweeps), candidates that
+// matched but missed the chained prediction agree with the relaxed poses of the next round;
+// every pair they add is right.
+TEST(EndToEnd, RoundsRelaxThePosesAndCheckTheMissedCandidatesAgain) {
+  const Capture capture = ReadCapture(CaptureDir());
+  LoopStageResult r[2];
+  for (const bool relax : {false, true}) {
+    const std::string work = NewWork(relax ? "relax-on" : "relax-off");
+    MatchStageOptions match;
+    match.threads = 2;
+    RunMatchStage(capture, work, match);
+    LoopStageOptions loops;
+    loops.threads = 2;
+    loops.max_deviation_px = 2.0;
+    loops.relax = relax;
+    r[relax] = RunLoopStage(capture, work, loops);
+  }
+  EXPECT_EQ(r[0].rechecked, 0u);
+  EXPECT_GE(r[1].rechecked, 3u);
+  EXPECT_GE(r[1].loops.pairs.size(), r[0].loops.pairs.size() + r[1].rechecked);
+  std::unordered_map<FrameId, Rigid2> truth;
+  for (const FrameRecord& f : capture.frames) truth[f.index] = f.truth_map_from_frame;
+  const Eigen::Vector2d c = FrameCentre(capture.info.camera.width, capture.info.camera.height);
+  // Off the rigid truth by no more than the pairs of the chained rounds are (height jitter and
+  // lens: a few px at the frame centre), far from a wrong pair's tens of px.
+  double worst[2] = {0, 0};
+  for (const bool relax : {false, true})
+    for (const FramePair& p : r[relax].loops.pairs)
+      worst[relax] = std::max(worst[relax], (p.j_from_i * c - truth[p.j].Inverse() * truth[p.i] * c).norm());
+  EXPECT_LE(worst[1], std::max(worst[0] * 1.5, 5.0));
+  std::cout << "relaxed rounds: " << r[1].loops.pairs.size() << " loop pairs (" << r[1].rechecked
+            << " rechecked) against " << r[0].loops.pairs.size() << " with chained poses only; worst offset from the rigid truth "
+            << worst[1] << " px against " << worst[0] << "\n";
 }
 
 TEST(EndToEnd, MosaicMatchesTheGroundTruthRendering) {
