@@ -277,7 +277,30 @@ PlaceVerdict JudgePlaces(const Capture& capture, const std::vector<const FramePa
     std::vector<const FramePair*> firm;
     for (const FramePair* p : rest)
       if (!judged.count(p->i) && !judged.count(p->j)) firm.push_back(p);
-    const std::vector<FramePose> chained = RelaxPoses(ChainPoses(graph), firm);
+    std::vector<FramePose> chained = RelaxPoses(ChainPoses(graph), firm);
+    // The other judged frames kept their chained poses: each goes where its strongest pair with
+    // a frame the firm pairs hold puts it (sequential pairs first, then by inliers).
+    {
+      std::unordered_map<FrameId, size_t> at;
+      for (size_t k = 0; k < chained.size(); ++k) at[chained[k].index] = k;
+      std::set<FrameId> held;
+      for (const FramePair* p : firm) held.insert({p->i, p->j});
+      std::vector<const FramePair*> links;
+      for (const FramePair* p : rest)
+        if (held.count(p->i) != held.count(p->j) && at.count(p->i) && at.count(p->j)) links.push_back(p);
+      std::stable_sort(links.begin(), links.end(), [](const FramePair* x, const FramePair* y) {
+        if ((x->kind == PairKind::kSequential) != (y->kind == PairKind::kSequential)) return x->kind == PairKind::kSequential;
+        return x->inliers() > y->inliers();
+      });
+      std::set<FrameId> placed;
+      for (const FramePair* p : links) {
+        const bool loose_i = !held.count(p->i);
+        const FrameId x = loose_i ? p->i : p->j, y = loose_i ? p->j : p->i;
+        if (!placed.insert(x).second) continue;
+        const Rigid2& map_from_y = chained[at[y]].map_from_frame;
+        chained[at[x]].map_from_frame = loose_i ? map_from_y * p->j_from_i : map_from_y * p->j_from_i.Inverse();
+      }
+    }
     const std::unordered_map<FrameId, FramePose> pose = PoseMap(chained);
     struct Place {
       Rigid2 map_from_f;
