@@ -78,7 +78,8 @@ struct PlaceTestOptions {
 
 // Where the pairs of one frame put it: pairs that agree (within max_deviation_px at the frame
 // centre and max_deviation_rad) under the poses chained over the other pairs, relaxed over those
-// that touch none of the judged frames (RelaxPoses), form a place;
+// that touch none of the judged frames (RelaxPoses; the other judged frames then placed from
+// their strongest pair with a frame those hold), form a place;
 // places are compared within one connected part of the graph without the frame.
 struct PlaceVerdict {
   // Frames judged whose pairs supported more than one place, and of those the frames whose

@@ -112,6 +112,8 @@ int LoopsCommand(int argc, const char* const* argv) {
               "are far apart in sequence are matched and checked against the prediction. Where the\n"
               "sequence fell apart (a gap, a smooth patch), the frames outside its largest piece are\n"
               "localized against the other pieces (by appearance) and the proposed pairs verified alike.\n"
+              "Frames of weak pairs (few inliers for their overlap) are localized against all places and\n"
+              "keep the place that explains their overlap best. Rounds relax the poses and repeat.\n"
               "Reads WORK_DIR/graph/{sequential.pairs,initial_poses.csv}, writes\n"
               "WORK_DIR/graph/loops.pairs (+ .txt).");
   io.AddTo(&p);
