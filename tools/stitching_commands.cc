@@ -123,7 +123,9 @@ int MosaicCommand(int argc, const char* const* argv) {
               "PNG preview (WORK_DIR/mosaic/preview.png), tile by tile with bilinear sampling and\n"
               "feather blending; memory stays bounded by --cache-frames whatever the area. Each\n"
               "frame's values are corrected by a flat field (vignetting, estimated from the frames)\n"
-              "and a gain per frame (from the overlaps), so the mosaic shows no frame grid.");
+              "and a gain per frame (from the overlaps), so the mosaic shows no frame grid. With a\n"
+              "WORK_DIR/geo_anchor.txt (mgps georef), map 0's TIFF gets a world file (mosaic.tfw, UTM\n"
+              "metres) and mosaic.prj beside it.");
   io.AddTo(&p);
   p.Add("map", &o.map, "map (component) to render");
   p.Add("tile", &o.tile, "TIFF tile size, px");
