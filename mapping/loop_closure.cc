@@ -15,6 +15,7 @@
 #include "core/parallel.h"
 #include "core/pose_error.h"
 #include "datasets/work_dir.h"
+#include "mapping/appearance.h"
 #include "mapping/match_graph.h"
 #include "mapping/match_stage.h"
 
@@ -32,7 +33,14 @@ bool LoopStageOptions::Check() const {
     return OptionError("loops: max-deviation-px and max-deviation-deg must be positive");
   if (threads < 0) return OptionError("loops: threads must be >= 0");
   if (max_rounds < 1) return OptionError("loops: max-rounds must be >= 1");
-  return candidates.Check() && appearance.Check() && pair.Check();
+  return candidates.Check() && appearance.Check() && places.Check() && pair.Check();
+}
+
+bool PlaceTestOptions::Check() const {
+  if (!(weak_density > 0 && weak_density < 1)) return OptionError("loops: place-weak-density must be in (0, 1)");
+  if (max_per_frame < 1) return OptionError("loops: place-max-per-frame must be >= 1");
+  if (!(min_lead >= 1)) return OptionError("loops: place-min-lead must be >= 1");
+  return true;
 }
 
 FootprintIndex::FootprintIndex(double cell) : cell_(cell) {}
@@ -242,6 +250,126 @@ BridgeCheck CheckBridges(const Capture& capture, const std::vector<const FramePa
   return out;
 }
 
+PlaceVerdict JudgePlaces(const Capture& capture, const std::vector<const FramePair*>& pairs,
+                         const std::vector<FrameId>& frames, int width, int height, double max_deviation_px,
+                         double max_deviation_rad, double min_lead) {
+  PlaceVerdict out;
+  std::vector<FrameId> ids;
+  for (const FrameRecord& f : capture.frames) ids.push_back(f.index);
+  const Eigen::Vector2d c((width - 1) * 0.5, (height - 1) * 0.5);
+  const double diag = std::hypot(width, height);
+  std::set<size_t> rejected;
+  const std::set<FrameId> judged(frames.begin(), frames.end());
+  for (const FrameId f : frames) {
+    std::vector<const FramePair*> rest;
+    std::vector<size_t> mine;
+    for (size_t k = 0; k < pairs.size(); ++k) {
+      if (rejected.count(k)) continue;
+      if (pairs[k]->i == f || pairs[k]->j == f) mine.push_back(k);
+      else rest.push_back(pairs[k]);
+    }
+    if (mine.size() < 2) continue;
+    // Where each pair puts f, under the poses chained over the other pairs and relaxed over those
+    // that touch no judged frame (chained poses drift along long sweeps and would split one
+    // place in two; the judged frames' pairs may contradict each other, and least squares would
+    // spread that over their neighbours).
+    const MatchGraph graph = MatchGraph::Build(ids, rest);
+    std::vector<const FramePair*> firm;
+    for (const FramePair* p : rest)
+      if (!judged.count(p->i) && !judged.count(p->j)) firm.push_back(p);
+    std::vector<FramePose> chained = RelaxPoses(ChainPoses(graph), firm);
+    // The other judged frames kept their chained poses: each goes where its strongest pair with
+    // a frame the firm pairs hold puts it (sequential pairs first, then by inliers).
+    {
+      std::unordered_map<FrameId, size_t> at;
+      for (size_t k = 0; k < chained.size(); ++k) at[chained[k].index] = k;
+      std::set<FrameId> held;
+      for (const FramePair* p : firm) held.insert({p->i, p->j});
+      std::vector<const FramePair*> links;
+      for (const FramePair* p : rest)
+        if (held.count(p->i) != held.count(p->j) && at.count(p->i) && at.count(p->j)) links.push_back(p);
+      std::stable_sort(links.begin(), links.end(), [](const FramePair* x, const FramePair* y) {
+        if ((x->kind == PairKind::kSequential) != (y->kind == PairKind::kSequential)) return x->kind == PairKind::kSequential;
+        return x->inliers() > y->inliers();
+      });
+      std::set<FrameId> placed;
+      for (const FramePair* p : links) {
+        const bool loose_i = !held.count(p->i);
+        const FrameId x = loose_i ? p->i : p->j, y = loose_i ? p->j : p->i;
+        if (!placed.insert(x).second) continue;
+        const Rigid2& map_from_y = chained[at[y]].map_from_frame;
+        chained[at[x]].map_from_frame = loose_i ? map_from_y * p->j_from_i : map_from_y * p->j_from_i.Inverse();
+      }
+    }
+    const std::unordered_map<FrameId, FramePose> pose = PoseMap(chained);
+    struct Place {
+      Rigid2 map_from_f;
+      int component;
+      std::vector<size_t> pairs;
+      long inliers = 0;
+      double score = 0;
+    };
+    std::vector<Place> places;
+    // The place f had before: that of its strongest pair (sequential first, as ChainPoses).
+    int before = -1;
+    const FramePair* strongest = nullptr;
+    for (size_t k : mine) {
+      const FramePair& p = *pairs[k];
+      const FrameId g = p.i == f ? p.j : p.i;
+      auto it = pose.find(g);
+      if (it == pose.end()) continue;
+      const Rigid2 g_from_f = p.i == f ? p.j_from_i : p.j_from_i.Inverse();
+      const Rigid2 map_from_f = it->second.map_from_frame * g_from_f;
+      int at = -1;
+      for (size_t q = 0; q < places.size() && at < 0; ++q)
+        if (places[q].component == it->second.component &&
+            (places[q].map_from_f * c - map_from_f * c).norm() <= max_deviation_px &&
+            AngleDistance(places[q].map_from_f.theta, map_from_f.theta) <= max_deviation_rad)
+          at = static_cast<int>(q);
+      if (at < 0) {
+        places.push_back({map_from_f, it->second.component, {}, 0, 0.0});
+        at = static_cast<int>(places.size()) - 1;
+      }
+      places[at].pairs.push_back(k);
+      places[at].inliers += p.inliers();
+      const bool stronger = !strongest || (p.kind == PairKind::kSequential && strongest->kind != PairKind::kSequential) ||
+                            (p.kind == strongest->kind && p.inliers() > strongest->inliers());
+      if (stronger) strongest = &p, before = at;
+    }
+    if (places.size() < 2) continue;
+    // Score: inliers over the overlap, at the place, with every frame posed in its part.
+    for (Place& place : places) {
+      double overlap = 0;
+      const Eigen::Vector2d at = place.map_from_f * c;
+      for (const FramePose& g : chained) {
+        if (g.component != place.component || g.index == f) continue;
+        if ((g.map_from_frame * c - at).norm() > diag) continue;
+        overlap += FootprintOverlap(g.map_from_frame.Inverse() * place.map_from_f, width, height);
+      }
+      place.score = place.inliers / std::max(overlap, 1e-3);
+    }
+    bool contested = false, moved = false;
+    std::set<int> components;
+    for (const Place& place : places) components.insert(place.component);
+    for (int comp : components) {
+      int best = -1;
+      for (size_t q = 0; q < places.size(); ++q)
+        if (places[q].component == comp && (best < 0 || places[q].score > places[best].score)) best = static_cast<int>(q);
+      for (size_t q = 0; q < places.size(); ++q) {
+        if (places[q].component != comp || static_cast<int>(q) == best) continue;
+        contested = true;
+        if (places[best].score < min_lead * places[q].score) continue;
+        for (size_t k : places[q].pairs) rejected.insert(k);
+        if (static_cast<int>(q) == before) moved = true;
+      }
+    }
+    if (contested) out.contested.push_back(f);
+    if (moved) out.moved.push_back(f);
+  }
+  out.rejected.assign(rejected.begin(), rejected.end());
+  return out;
+}
+
 LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
                            const std::vector<FramePose>& poses, const PairsFile& sequential,
                            const LoopStageOptions& options, const ProgressCallback& progress) {
@@ -262,8 +390,11 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
   result.loops.kind = PairKind::kLoop;
   const Eigen::Vector2d c = FrameCentre(w, h);
   // Matches each candidate and checks it against its prediction; adds the verified ones.
-  auto verify = [&](const std::vector<LoopCandidate>& cands) {
-    std::vector<std::optional<FramePair>> verified(cands.size());
+  // Candidates from footprint overlap whose match verified but missed the prediction: chained
+  // poses drift, so they are checked again against the relaxed poses of later rounds.
+  std::vector<FramePair> deviated;
+  auto verify = [&](const std::vector<LoopCandidate>& cands, bool keep_deviated) {
+    std::vector<std::optional<FramePair>> verified(cands.size()), missed(cands.size());
     {
       const SingleThreadedOpenCv cv_threads;
       ParallelForWithProgress(cands.size(), options.threads, progress, [&](size_t k) {
@@ -276,6 +407,8 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
           const double turn = AngleDistance(pair->j_from_i.theta, cand.predicted_j_from_i.theta);
           if (dev <= options.max_deviation_px && turn <= options.max_deviation_deg * M_PI / 180.0)
             verified[k] = std::move(pair);
+          else if (keep_deviated)
+            missed[k] = std::move(pair);
         }
       });
     }
@@ -286,10 +419,40 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
         ++added;
       } else {
         result.loops.failed_candidates.emplace_back(cands[k].i, cands[k].j);
+        if (missed[k]) deviated.push_back(std::move(*missed[k]));
       }
     }
     result.candidates += cands.size();
     return added;
+  };
+  // The deviated pairs that agree with `poses` now join the loop pairs.
+  auto recheck = [&](const std::vector<FramePose>& poses) {
+    const std::unordered_map<FrameId, FramePose> at = PoseMap(poses);
+    std::vector<FramePair> still;
+    std::set<std::pair<FrameId, FrameId>> joined;
+    for (FramePair& p : deviated) {
+      auto a = at.find(p.i), b = at.find(p.j);
+      bool ok = a != at.end() && b != at.end() && a->second.component == b->second.component;
+      if (ok) {
+        const Rigid2 predicted = b->second.map_from_frame.Inverse() * a->second.map_from_frame;
+        ok = (p.j_from_i * c - predicted * c).norm() <= options.max_deviation_px &&
+             AngleDistance(p.j_from_i.theta, predicted.theta) <= options.max_deviation_deg * M_PI / 180.0;
+      }
+      if (ok) {
+        joined.insert({p.i, p.j});
+        result.loops.pairs.push_back(std::move(p));
+      } else {
+        still.push_back(std::move(p));
+      }
+    }
+    deviated = std::move(still);
+    if (!joined.empty()) {
+      auto& failed = result.loops.failed_candidates;
+      failed.erase(std::remove_if(failed.begin(), failed.end(), [&](const std::pair<FrameId, FrameId>& e) { return joined.count(e) > 0; }),
+                   failed.end());
+    }
+    result.rechecked += joined.size();
+    return joined.size();
   };
   // The sequential pairs that still stand (a bridge check may overrule some).
   std::set<std::pair<FrameId, FrameId>> overruled;
@@ -300,7 +463,7 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
     for (const FramePair& p : result.loops.pairs) all.push_back(&p);
     return all;
   };
-  size_t added = verify(candidates);
+  size_t added = verify(candidates, true);
 
   // Where the graph falls apart or hangs by a bridge (a gap, a smooth patch, a dropped frame, a
   // pair on a repeated pattern), candidates by appearance join the pieces that hold together.
@@ -319,7 +482,7 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
   result.appearance_queries = by_appearance.queries;
   result.appearance_localized = by_appearance.localized;
   const size_t before = result.loops.pairs.size();
-  const size_t by_appearance_added = verify(by_appearance.candidates);
+  const size_t by_appearance_added = verify(by_appearance.candidates, false);
   added += by_appearance_added;
   result.appearance_verified = by_appearance_added;
   if (by_appearance_added > 0) {
@@ -352,13 +515,97 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
   result.rounds = 1;
   // Further rounds: candidates from the poses chained over everything verified so far (pieces
   // joined by appearance now lie where they belong), until a round verifies nothing new.
-  while (added > 0 && result.rounds < options.max_rounds) {
-    const std::vector<FramePose> chained = ChainCapture(capture, standing(), nullptr, /*bridge_gaps=*/true);
-    candidates = FindLoopCandidates(chained, w, h, position, existing, options.candidates);
-    if (candidates.empty()) break;
-    for (const LoopCandidate& cand : candidates) existing.emplace_back(cand.i, cand.j);
-    added = verify(candidates);
-    ++result.rounds;
+  // With options.relax, the chained poses are relaxed over the pairs (RelaxPoses) first, and the
+  // pairs that matched but missed their prediction are checked against them again.
+  auto more_rounds = [&](int limit) {
+    while (added > 0 && result.rounds < limit) {
+      std::vector<FramePose> poses = ChainCapture(capture, standing(), nullptr, /*bridge_gaps=*/true);
+      added = 0;
+      if (options.relax) {
+        poses = RelaxPoses(poses, standing());
+        added += recheck(poses);
+      }
+      candidates = FindLoopCandidates(poses, w, h, position, existing, options.candidates);
+      if (candidates.empty() && added == 0) break;
+      for (const LoopCandidate& cand : candidates) existing.emplace_back(cand.i, cand.j);
+      added += verify(candidates, true);
+      ++result.rounds;
+    }
+  };
+  more_rounds(options.max_rounds);
+
+  // Each frame of a weak pair against all places: localized by appearance among the frames it
+  // has no pair with; the places its pairs support are judged, the losers' pairs rejected.
+  if (options.places.enabled && options.appearance.enabled) {
+    const std::vector<const FramePair*> all = standing();
+    std::vector<double> density(all.size());
+    for (size_t k = 0; k < all.size(); ++k)
+      density[k] = all[k]->inliers() / std::max(FootprintOverlap(all[k]->j_from_i, w, h), 1e-3);
+    std::vector<double> sorted = density;
+    std::sort(sorted.begin(), sorted.end());
+    std::set<FrameId> weak;
+    if (!sorted.empty()) {
+      const double median = sorted[sorted.size() / 2];
+      for (size_t k = 0; k < all.size(); ++k)
+        if (density[k] < options.places.weak_density * median) weak.insert({all[k]->i, all[k]->j});
+    }
+    std::vector<size_t> tested;  // positions in capture.frames
+    for (size_t k = 0; k < capture.frames.size(); ++k)
+      if (weak.count(capture.frames[k].index)) tested.push_back(k);
+    result.place_tested = tested.size();
+    if (!tested.empty()) {
+      std::set<std::pair<FrameId, FrameId>> known;
+      for (const auto& e : existing) known.insert({std::min(e.first, e.second), std::max(e.first, e.second)});
+      for (const FramePair* p : all) known.insert({std::min(p->i, p->j), std::max(p->i, p->j)});
+      auto load = [&](size_t k) { return LoadFrameFeatures(work_dir, capture.frames[k]); };
+      const AppearanceIndex index(capture, load, options.appearance, options.threads);
+      std::vector<std::vector<LoopCandidate>> found(tested.size());
+      ParallelFor(tested.size(), options.threads, [&](size_t q) {
+        const size_t k = tested[q];
+        const FrameId f = capture.frames[k].index;
+        found[q] = index.Propose(k, load(k), [&](size_t m) {
+          const FrameId g = capture.frames[m].index;
+          return m != k && !known.count({std::min(f, g), std::max(f, g)});
+        }, options.places.max_per_frame);
+      });
+      std::vector<LoopCandidate> cands;
+      for (const auto& list : found)
+        for (const LoopCandidate& cand : list)
+          if (known.insert({cand.i, cand.j}).second) cands.push_back(cand);
+      for (const LoopCandidate& cand : cands) existing.emplace_back(cand.i, cand.j);
+      result.place_candidates = cands.size();
+      const size_t new_pairs = verify(cands, false);
+      result.place_verified = new_pairs;
+      std::vector<FrameId> judged;
+      for (size_t k : tested) judged.push_back(capture.frames[k].index);
+      const std::vector<const FramePair*> now = standing();
+      const PlaceVerdict verdict = JudgePlaces(capture, now, judged, w, h, options.max_deviation_px,
+                                               options.max_deviation_deg * M_PI / 180.0, options.places.min_lead);
+      result.place_contested = verdict.contested.size();
+      result.place_moved = verdict.moved.size();
+      result.place_rejected = verdict.rejected.size();
+      std::set<std::pair<FrameId, FrameId>> drop;
+      for (size_t q : verdict.rejected) {
+        const FramePair& p = *now[q];
+        if (p.kind == PairKind::kSequential) {
+          overruled.insert({p.i, p.j});
+          result.loops.overruled.emplace_back(p.i, p.j);
+        } else {
+          drop.insert({p.i, p.j});
+        }
+      }
+      if (!drop.empty()) {
+        std::vector<FramePair> kept;
+        for (FramePair& p : result.loops.pairs) {
+          if (!drop.count({p.i, p.j})) kept.push_back(std::move(p));
+          else result.loops.failed_candidates.emplace_back(p.i, p.j);
+        }
+        result.loops.pairs = std::move(kept);
+      }
+      // A frame moved to its place overlaps other frames there: look for them.
+      added = new_pairs + verdict.rejected.size();
+      more_rounds(result.rounds + options.max_rounds);
+    }
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;

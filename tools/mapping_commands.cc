@@ -140,6 +140,8 @@ int LoopsCommand(int argc, const char* const* argv) {
               "are far apart in sequence are matched and checked against the prediction. Where the\n"
               "sequence fell apart (a gap, a smooth patch), the frames outside its largest piece are\n"
               "localized against the other pieces (by appearance) and the proposed pairs verified alike.\n"
+              "Frames of weak pairs (few inliers for their overlap) are localized against all places and\n"
+              "keep the place that explains their overlap best. Rounds relax the poses and repeat.\n"
               "Reads WORK_DIR/graph/{sequential.pairs,initial_poses.csv}, writes\n"
               "WORK_DIR/graph/loops.pairs (+ .txt).");
   io.AddTo(&p);
@@ -153,6 +155,14 @@ int LoopsCommand(int argc, const char* const* argv) {
   p.Add("appearance-max-per-frame", &o.appearance.max_per_frame, "appearance: pairs proposed per localized frame");
   p.Add("appearance-min-inliers", &o.appearance.min_frame_inliers,
         "appearance: inliers in the proposed frame at least");
+  p.Add("places", &o.places.enabled,
+        "localize the frames of weak pairs (few inliers for their overlap) against all places and keep the place that explains them best");
+  p.Add("place-weak-density", &o.places.weak_density,
+        "places: a pair is weak below this fraction of the median inliers per frame of overlap");
+  p.Add("place-max-per-frame", &o.places.max_per_frame, "places: pairs proposed per tested frame");
+  p.Add("place-min-lead", &o.places.min_lead, "places: the best place's score over a losing one's at least");
+  p.Add("relax", &o.relax,
+        "between rounds, relax the chained poses over the verified pairs and check the candidates that missed their prediction again");
   p.Add("max-rounds", &o.max_rounds,
         "rounds at most; after the first, candidates come from the poses chained over what was verified");
   p.Add("threads", &o.threads, "threads (0 = all)");
@@ -167,6 +177,9 @@ int LoopsCommand(int argc, const char* const* argv) {
              " candidates verified in " + std::to_string(r.rounds) + " round(s), " +
              FormatFixed(r.candidates / std::max(r.seconds, 1e-9), 1) +
              " candidates/s -> " + WorkDir(io.work).LoopPairs());
+  if (r.rechecked > 0)
+    LogSummary("loops: " + std::to_string(r.rechecked) +
+               " candidate(s) that missed the chained prediction agree with the relaxed poses of a later round");
   if (r.pieces > 1 && o.appearance.enabled)
     LogSummary("loops: the graph is " + std::to_string(r.pieces) + " pieces that hold together; by appearance " +
                std::to_string(r.appearance_localized) + " of " + std::to_string(r.appearance_queries) +
@@ -177,6 +190,12 @@ int LoopsCommand(int argc, const char* const* argv) {
     LogSummary("loops: " + std::to_string(r.bridges_checked) + " bridge(s) of the graph checked by those pairs, " +
                std::to_string(r.overruled) + " overruled" +
                (r.overruled ? " (listed in " + WorkDir(io.work).LoopPairs() + ".txt)" : std::string()));
+  if (r.place_tested > 0)
+    LogSummary("loops: " + std::to_string(r.place_tested) + " frame(s) of weak pairs tested against all places, " +
+               std::to_string(r.place_verified) + " of " + std::to_string(r.place_candidates) +
+               " pairs by appearance verified; " + std::to_string(r.place_contested) +
+               " frame(s) on more than one place, " + std::to_string(r.place_moved) + " moved, " +
+               std::to_string(r.place_rejected) + " pair(s) rejected");
   return 0;
 }
 
