@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <functional>
 #include <iostream>
 #include <limits>
 #include <map>
@@ -361,18 +362,20 @@ void LocateEach(const LocateStageOptions& o, const Localizer& localizer, const Q
   });
 }
 
-// One sequence, in order: each frame predicted from the ones before (and the odometry).
-void TrackSequence(const LocateStageOptions& o, const Localizer& localizer,
+// One sequence, in order: each frame predicted from the ones before (and the odometry), by the
+// tracker tracker_for(i) gives for frame i (one for a single database; on a sharded map, one over
+// the tiles near the track, which takes over the track's state when the tiles change).
+void TrackSequence(const LocateStageOptions& o, const std::function<Tracker&(size_t)>& tracker_for,
                    const MapDatabase& db, const QuerySet& set, std::vector<ResultRow>* rows,
                    std::vector<std::string>* failure, LocateStageSummary* summary, const ProgressCallback& progress) {
-  Tracker tracker(localizer, o.tracking);
   const std::map<int64_t, Rigid2> odometry = o.odometry.empty()
       ? std::map<int64_t, Rigid2>() : ReadOdometry(o.odometry, db.mm_per_px, set.width, set.height);
   for (size_t i = 0; i < set.queries.size(); ++i) {
     (*rows)[i].mode = TrackModeName(TrackMode::kLost);
     Attempt(i, set, rows, failure, [&]() {
+      Tracker& tracker = tracker_for(i);
       const auto t_read = Clock::now();
-      const cv::Mat image = localizer.ReadQueryImage(set.queries[i].path, set.camera);
+      const cv::Mat image = tracker.localizer().ReadQueryImage(set.queries[i].path, set.camera);
       const double t_image = Since(t_read);
       const Rigid2* motion = nullptr;
       if (set.queries[i].frame) {
@@ -536,6 +539,41 @@ void LocateInShards(const LocateStageOptions& o, ShardedMap* map, const QuerySet
   }
 }
 
+// A sequence tracked over a sharded map: the tiles within the prior radius of the track's last
+// pose (of the query's prior, or all tiles, while the track has none).
+void TrackInShards(const LocateStageOptions& o, ShardedMap* map, const QuerySet& set,
+                   const std::vector<std::optional<Eigen::Vector2d>>& priors, std::vector<ResultRow>* rows,
+                   std::vector<std::string>* failure, LocateStageSummary* summary, const ProgressCallback& progress) {
+  const double radius_px = o.prior_radius_m * 1000.0 / map->manifest().mm_per_px;
+  const std::vector<int> all = map->AllTiles();
+  const Eigen::Vector2d centre = FrameCentre(set.width, set.height);
+  std::shared_ptr<const ShardSearch> search;
+  std::unique_ptr<Tracker> tracker;
+  auto tracker_for = [&](size_t i) -> Tracker& {
+    std::optional<Eigen::Vector2d> near = priors[i];
+    if (tracker && tracker->LastPose()) near = *tracker->LastPose() * centre;
+    std::vector<int> tiles = near ? map->manifest().TilesNear(*near, radius_px) : all;
+    if (tiles.empty()) tiles = all;  // the track left the tiles: search them all
+    std::shared_ptr<const ShardSearch> s = map->Search(tiles);
+    if (s != search) {
+      auto next = std::make_unique<Tracker>(*s->localizer, o.tracking);
+      if (tracker) next->TakeStateFrom(*tracker);
+      tracker = std::move(next);
+      search = s;
+    }
+    summary->queries_with_prior += near.has_value();
+    summary->mean_tiles_searched += static_cast<double>(tiles.size());
+    summary->mean_area_searched_m2 += s->area_m2;
+    return *tracker;
+  };
+  TrackSequence(o, tracker_for, map->header(), set, rows, failure, summary, progress);
+  summary->queries_all_tiles = set.queries.size() - summary->queries_with_prior;
+  if (!set.queries.empty()) {
+    summary->mean_tiles_searched /= static_cast<double>(set.queries.size());
+    summary->mean_area_searched_m2 /= static_cast<double>(set.queries.size());
+  }
+}
+
 double PeakRssBytes() {
   struct rusage ru;
   getrusage(RUSAGE_SELF, &ru);
@@ -590,10 +628,12 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
   std::vector<std::string> failure(rows.size());  // "FILE: problem" of a frame that failed
   std::vector<VoteMap> votes(std::min<size_t>(rows.size(), o.debug_dir.empty() ? 0 : o.debug_max));
   t0 = Clock::now();
-  if (o.track)
-    TrackSequence(o, localizer, db, set, &rows, &failure, &summary, progress);
-  else
+  if (o.track) {
+    Tracker tracker(localizer, o.tracking);
+    TrackSequence(o, [&](size_t) -> Tracker& { return tracker; }, db, set, &rows, &failure, &summary, progress);
+  } else {
     LocateEach(o, localizer, set, &rows, &failure, &votes, progress);
+  }
   summary.wall_seconds = Since(t0);
   ReportFailures(failure, &summary);
   summary.peak_rss_bytes = PeakRssBytes();
@@ -608,7 +648,6 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCal
 }
 
 LocateStageSummary RunShardedLocateStage(const LocateStageOptions& o, const ProgressCallback& progress) {
-  if (o.track) throw UsageError("locate: track mode needs one database (.mgpsdb), not the manifest " + o.db);
   if (!o.debug_dir.empty()) throw UsageError("locate: --debug-dir heat maps need one database (.mgpsdb), not the manifest " + o.db);
   LocateStageSummary summary;
   summary.sharded = true;
@@ -625,7 +664,11 @@ LocateStageSummary RunShardedLocateStage(const LocateStageOptions& o, const Prog
   for (size_t i = 0; i < rows.size(); ++i) rows[i].image = set.queries[i].shown;
   std::vector<std::string> failure(rows.size());
   t0 = Clock::now();
-  LocateInShards(o, &map, set, priors, &rows, &failure, &summary, progress);
+  if (o.track) {
+    TrackInShards(o, &map, set, priors, &rows, &failure, &summary, progress);
+  } else {
+    LocateInShards(o, &map, set, priors, &rows, &failure, &summary, progress);
+  }
   summary.wall_seconds = Since(t0);
   summary.load_seconds = header_seconds + map.load_seconds();
   summary.index_seconds = map.index_seconds();

@@ -71,6 +71,12 @@ Tracker::Tracker(const Localizer& localizer, const TrackOptions& options) : loca
   }
 }
 
+void Tracker::TakeStateFrom(const Tracker& other) {
+  last_ = other.last_;
+  previous_ = other.previous_;
+  coasted_ = other.coasted_;
+}
+
 void Tracker::Reset() {
   last_.reset();
   previous_.reset();

@@ -86,6 +86,12 @@ class Tracker {
   TrackResult TrackFrame(const cv::Mat& gray, const CameraModel* camera, const Rigid2* last_from_this = nullptr);
   // Forget the past (the next frame localizes globally).
   void Reset();
+  // Continue the track of another tracker (its last poses and lost frames), e.g. over the next
+  // tiles of a sharded map.
+  void TakeStateFrom(const Tracker& other);
+  // The last pose found, if the track has one.
+  const std::optional<Rigid2>& LastPose() const { return last_; }
+  const Localizer& localizer() const { return localizer_; }
   // The pose the next frame is predicted at, if any.
   std::optional<Rigid2> Prediction(const Rigid2* last_from_this = nullptr) const;
 

@@ -115,7 +115,7 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
   o.track = track;
   LocateOptions& l = o.locate;
   const std::string usage = track
-      ? "mgps track --db MAP.mgpsdb (--list SEQ.test | --capture DIR) --out RESULTS.csv [options]"
+      ? "mgps track --db (MAP.mgpsdb | MANIFEST) (--list SEQ.test | --capture DIR) --out RESULTS.csv [options]"
       : "mgps locate --db (MAP.mgpsdb | MANIFEST [--prior LAT,LON | --prior-map X,Y | --priors CSV]) (--image FILE | --list SEQ.test | --capture DIR) --out RESULTS.csv [options]";
   const std::string about = track
       ? "Tracks a sequence of frames through the map, in order: each frame is localized near\n"
@@ -156,13 +156,13 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
   p.Add("debug-dir", &o.debug_dir, "write voting heat maps here");
   p.Add("debug-max", &o.debug_max, "heat maps for at most this many queries");
   p.Add("threads", &o.threads, "threads over queries (0 = all)");
-  if (!track) {
-    p.Add("prior", &o.prior, "sharded map: LAT,LON (degrees) near which every query lies");
-    p.Add("prior-map", &o.prior_map, "sharded map: X,Y (map px) near which every query lies");
-    p.Add("priors", &o.priors, "sharded map: CSV of image and x_px,y_px or lat,lon per query (others: every tile)");
-    p.Add("prior-radius-m", &o.prior_radius_m, "sharded map: search the tiles within this many metres of the prior");
-    p.Add("shard-cache", &o.shard_cache.max_searches, "sharded map: tile sets (with their kd-trees) kept between queries");
-  }
+  p.Add("prior", &o.prior, "sharded map: LAT,LON (degrees) near which every query lies");
+  p.Add("prior-map", &o.prior_map, "sharded map: X,Y (map px) near which every query lies");
+  p.Add("priors", &o.priors, "sharded map: CSV of image and x_px,y_px or lat,lon per query (others: every tile)");
+  p.Add("prior-radius-m", &o.prior_radius_m,
+        track ? "sharded map: search the tiles within this many metres of the track's last pose (before it: of the prior)"
+              : "sharded map: search the tiles within this many metres of the prior");
+  p.Add("shard-cache", &o.shard_cache.max_searches, "sharded map: tile sets (with their kd-trees) kept between queries");
   p.Add("kdtree-leaf-size", &l.kdtree_leaf_size, "points per leaf (bucket) of the kd-tree of each scale group");
   p.Add("search-leaves", &l.search_leaves,
         "leaves the search scans per query feature and scale group (0 = exact; a bound makes the cost independent of the map size)");

@@ -404,6 +404,32 @@ TEST_F(ShardedLocate, APriorSearchesOnlyTheNearTilesAndFindsQueriesAtTileBorders
   EXPECT_GT(border_correct, 0);
 }
 
+TEST_F(ShardedLocate, ASequenceIsTrackedOverTheTilesNearItsLastPose) {
+  const size_t tiles = ReadShardManifest(D("shards/map.mgpsshards")).tiles.size();
+  LocateStageOptions o;
+  o.capture = D("test");
+  o.track = true;
+  o.prior_radius_m = 0.03;
+  o.db = D("work/map.mgpsdb");
+  o.out = D("track-whole.csv");
+  const LocateStageSummary whole = RunLocateStage(o);
+  o.db = D("shards/map.mgpsshards");
+  o.out = D("track-tiles.csv");
+  const LocateStageSummary sharded = RunLocateStage(o);
+  EXPECT_TRUE(sharded.sharded);
+  EXPECT_EQ(sharded.wrong_localized, 0u);
+  EXPECT_GE(sharded.localized + 1, whole.localized);
+  // The first frame searches every tile; once the track has a pose, only those near it.
+  EXPECT_GE(sharded.queries_with_prior + 1, sharded.queries);
+  EXPECT_LT(sharded.mean_tiles_searched, 0.75 * static_cast<double>(tiles));
+  const std::vector<ResultRow> rows = ReadResultsCsv(D("track-tiles.csv"));
+  ASSERT_EQ(rows.size(), sharded.queries);
+  for (const ResultRow& r : rows) EXPECT_TRUE(r.mode == "tracked" || r.mode == "global" || r.mode == "lost") << r.mode;
+  std::cout << "track over " << tiles << " tiles: " << sharded.localized << " of " << sharded.queries << " ("
+            << sharded.tracked << " tracked), " << sharded.mean_tiles_searched << " tiles per frame; one database: "
+            << whole.localized << " (" << whole.tracked << " tracked)\n";
+}
+
 TEST_F(ShardedLocate, WithoutAPriorEveryTileIsSearched) {
   const size_t tiles = ReadShardManifest(D("shards/map.mgpsshards")).tiles.size();
   const LocateStageSummary all = Locate(D("shards/map.mgpsshards"), D("all.csv"));
