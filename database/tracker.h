@@ -8,10 +8,11 @@
 //            `neighbours` nearest of them by brute force in the PCA space;
 //   Vote, Verify, Decide: the localizer's steps (localizer.h), so a tracked pose passes the
 //            same tests as a global one; it must also lie within the gate of the prediction.
-// When tracking fails (no prediction, too few local features, no verdict, outside the gate) the
-// frame is localized globally (Localizer::Locate); when that fails too the frame is lost. The
-// next frames are still predicted from the last pose for max_coast_frames frames; after that
-// the track starts again from global localization. A jump of the camera (a kidnapped
+// When tracking fails (no prediction, too few local features, no verdict, outside the gate),
+// TrackFrame tries again on the frame deconvolved along the predicted motion; then the frame
+// is localized globally (Localizer::Locate, or LocateFrame with its retries); when that fails
+// too the frame is lost. The next frames are still predicted from the last pose for
+// max_coast_frames frames; after that the track starts again from global localization. A jump of the camera (a kidnapped
 // robot) therefore gives "global" or "lost" for that frame, never a tracked pose at the old place.
 #pragma once
 
@@ -81,7 +82,8 @@ class Tracker {
   TrackResult Track(const FeatureSet& query, cv::Size frame_size, const Rigid2* last_from_this = nullptr);
   // The same for the frame's image (8- or 16-bit gray, as Localizer::ReadQueryImage gives it):
   // its features, the tracked search, the search again on the image deblurred along the
-  // predicted motion, then Localizer::LocateFrame with its blurred-frame retries.
+  // predicted motion (then for that motion blur with a defocus), then Localizer::LocateFrame
+  // with its blurred-frame retries.
   // timings.features includes SIFT and the deconvolutions.
   TrackResult TrackFrame(const cv::Mat& gray, const CameraModel* camera, const Rigid2* last_from_this = nullptr);
   // Forget the past (the next frame localizes globally).
