@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <iostream>
 
 namespace mgps {
@@ -182,6 +183,19 @@ std::optional<Eigen::Vector2d> Tracker::PredictedMotion(const Rigid2* last_from_
   return Eigen::Vector2d(step * centre - centre);
 }
 
+void Tracker::FallBack(const LocateTimings& spent, const std::function<LocateResult()>& global,
+                       TrackResult* out) const {
+  if (options_.global_fallback) {
+    out->locate = global();
+    // The failed tracked attempts count too.
+    out->locate.timings += spent;
+  } else {
+    out->locate = LocateResult();
+    out->locate.reason = out->fallback_reason;
+  }
+  out->mode = out->locate.localized ? TrackMode::kGlobal : TrackMode::kLost;
+}
+
 void Tracker::Advance(const TrackResult& out) {
   if (out.locate.localized) {
     // The velocity over the frames since the last pose, per frame (none after a global fix, or
@@ -207,18 +221,8 @@ TrackResult Tracker::Track(const FeatureSet& query, cv::Size frame_size, const R
     if (out.locate.localized) out.mode = TrackMode::kTracked;
     else out.fallback_reason = out.locate.reason;
   }
-  if (out.mode != TrackMode::kTracked) {
-    const LocateTimings tracked = out.locate.timings;
-    if (options_.global_fallback) {
-      out.locate = localizer_.Locate(query, nullptr, frame_size);
-      // The failed tracked search counts too (its total is taken below, over both).
-      out.locate.timings += tracked;
-    } else {
-      out.locate = LocateResult();
-      out.locate.reason = out.fallback_reason;
-    }
-    out.mode = out.locate.localized ? TrackMode::kGlobal : TrackMode::kLost;
-  }
+  if (out.mode != TrackMode::kTracked)
+    FallBack(out.locate.timings, [&] { return localizer_.Locate(query, nullptr, frame_size); }, &out);
   Advance(out);
   out.locate.timings.total = Since(t_start);
   return out;
@@ -266,14 +270,7 @@ TrackResult Tracker::TrackFrame(const cv::Mat& gray, const CameraModel* camera, 
     }
   }
   if (out.mode != TrackMode::kTracked) {
-    if (options_.global_fallback) {
-      out.locate = localizer_.LocateFrame(gray, camera, nullptr, &query);
-      out.locate.timings += spent;
-    } else {
-      out.locate = LocateResult();
-      out.locate.reason = out.fallback_reason;
-    }
-    out.mode = out.locate.localized ? TrackMode::kGlobal : TrackMode::kLost;
+    FallBack(spent, [&] { return localizer_.LocateFrame(gray, camera, nullptr, &query); }, &out);
   } else {
     out.locate.timings = spent;
   }

@@ -17,6 +17,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 #include <unordered_map>
@@ -105,6 +106,9 @@ class Tracker {
   // The image motion of the frame centre since the last frame, frame px (sign irrelevant), if
   // the prediction has one.
   std::optional<Eigen::Vector2d> PredictedMotion(const Rigid2* last_from_this, const Eigen::Vector2d& centre) const;
+  // A frame the tracked attempts (which took `spent`) did not give: `global` localizes it when
+  // global_fallback is on, else it is lost; sets out's locate and mode.
+  void FallBack(const LocateTimings& spent, const std::function<LocateResult()>& global, TrackResult* out) const;
   // The track's state after a frame: the last poses, the frames coasted.
   void Advance(const TrackResult& result);
 
