@@ -92,9 +92,22 @@ bool LocateOptions::Check() const {
   if (!(min_own_distinctness >= 1)) return fail("min_own_distinctness must be >= 1");
   if (!(max_log10_split <= 0)) return fail("max_log10_split must be <= 0");
   if (!(deblur_px >= 0 && deblur_px <= 100)) return fail("deblur_px must be in [0, 100] (0 = off)");
+  if (!(deblur_long_px >= 0 && deblur_long_px <= 100)) return fail("deblur_long_px must be in [0, 100] (0 = off)");
   if (deblur_directions < 0 || deblur_directions > 36) return fail("deblur_directions must be in [0, 36]");
   if (!(deblur_nsr > 0 && deblur_nsr < 10)) return fail("deblur_nsr must be in (0, 10)");
+  if (!(query_adaptive_fill == 0 || (query_adaptive_fill >= 1 && query_adaptive_fill <= 100)))
+    return fail("query_adaptive_fill must be 0 (the map's) or in [1, 100]");
+  if (!(query_min_contrast_threshold >= 0 && query_min_contrast_threshold <= 1))
+    return fail("query_min_contrast_threshold must be in [0, 1] (0 = the map's)");
   return sift.Check();
+}
+
+SiftOptions LocateOptions::QuerySift() const {
+  SiftOptions q = sift;
+  if (query_adaptive_fill > 0) q.adaptive_fill = std::max(q.adaptive_fill, query_adaptive_fill);
+  if (query_min_contrast_threshold > 0)
+    q.min_contrast_threshold = std::min(q.min_contrast_threshold, query_min_contrast_threshold);
+  return q;
 }
 
 struct Localizer::Index {
@@ -193,7 +206,7 @@ LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* cam
   VoteMap first_votes, retry_votes;
   auto once = [&](const cv::Mat& gray, VoteMap* attempt_votes, const FeatureSet* known) {
     const auto t0 = Clock::now();
-    const FeatureSet f = known ? FeatureSet() : QueryFeatures(gray, options_.sift, camera);
+    const FeatureSet f = known ? FeatureSet() : QueryFeatures(gray, options_.QuerySift(), camera);
     const double t_features = Since(t0);
     if (attempt_votes) *attempt_votes = VoteMap();
     LocateResult r = Locate(known ? *known : f, attempt_votes, image.size());
@@ -212,12 +225,15 @@ LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* cam
   LocateTimings spent = r.timings;
   spent.features += Since(t0);
   spent.total += Since(t0);
-  const double log10_attempts = std::log10(1.0 + retries);
-  for (int k = 0; k < retries; ++k) {
-    const double angle = std::fmod(first + k * M_PI / retries, M_PI);
+  // Every direction at deblur_px, then (a longer blur) every direction at deblur_long_px.
+  const int total = options_.deblur_long_px > 0 ? 2 * retries : retries;
+  const double log10_attempts = std::log10(1.0 + total);
+  for (int k = 0; k < total; ++k) {
+    const double angle = std::fmod(first + (k % retries) * M_PI / retries, M_PI);
+    const double length = k < retries ? options_.deblur_px : options_.deblur_long_px;
     const auto t1 = Clock::now();
-    const cv::Mat sharp = RemoveLineBlur(image, Eigen::Vector2d(std::cos(angle), std::sin(angle)), options_.deblur_px,
-                                         options_.deblur_nsr);
+    const cv::Mat sharp =
+        RemoveLineBlur(image, Eigen::Vector2d(std::cos(angle), std::sin(angle)), length, options_.deblur_nsr);
     const double t_deblur = Since(t1);
     LocateResult retry = once(sharp, votes ? &retry_votes : nullptr, nullptr);
     retry.timings.features += t_deblur;

@@ -104,19 +104,38 @@ struct LocateOptions {
   // blur of deblur_px px along each of deblur_directions directions in turn (spaced evenly over
   // 180 deg from the direction of its weakest gradients), and located again until one
   // localizes; each retry's chance count includes all the attempts (log10 NFA + log10 of the
-  // attempts). The length need not be right: 8 px recovers as many frames of a hard day with
-  // 3-11 px of blur as the true length and direction of each frame (docs/evaluation.md).
+  // attempts). The length need not be right: 8 px recovers about as many frames of a hard day
+  // with 3-11 px of blur as the true length and direction of each frame (docs/evaluation.md).
   // 0 = off. Costs time only on frames that fail.
   double deblur_px = 8.0;
   int deblur_directions = 4;
+  // A frame that no deblur_px attempt localizes is tried along the same directions for a blur
+  // this long (the longest blurs of a hard day leave too few keypoints after an 8 px
+  // deconvolution); the chance count then includes both rounds. Hard day, 8 dims: tiles 96.0 ->
+  // 97.0 %, wood 96.0 -> 97.5 %, concrete 99.0 -> 99.5 %, asphalt photo 99.0 -> 100 %, no wrong
+  // verdict (docs/evaluation.md). 0 = off.
+  double deblur_long_px = 11.0;
   // Wiener noise-to-signal ratio of the deconvolution.
   double deblur_nsr = 0.05;
   // Seed of RANSAC (deterministic results).
   uint64_t seed = 7;
   // SIFT of the query (must match the database's settings).
   SiftOptions sift;
+  // A query keeps more keypoints than a map image where the adaptive contrast rule of sift
+  // (SiftOptions::min_features_per_mpx) triggers: the map holds a sample of a few dozen features
+  // per image anyway, and every further query keypoint is one more chance to meet one of them
+  // (a blurred, dim or partly covered query on smooth ground keeps too few at the map's fill).
+  // On a query the rule fills to the larger of sift.adaptive_fill and query_adaptive_fill and
+  // goes down to the smaller of sift.min_contrast_threshold and query_min_contrast_threshold;
+  // the trigger is the map's, so a query above it is extracted exactly as a map image is.
+  // Hard day, 8 dims (docs/evaluation.md): tiles 93.0 -> 96.0 %, wood 93.5 -> 96.0 %, concrete
+  // 98.0 -> 99.0 %, asphalt photo 97.0 -> 99.0 %, no wrong verdict. 0 = the map's values.
+  double query_adaptive_fill = 6.0;
+  double query_min_contrast_threshold = 0.005;
 
   bool Check() const;
+  // sift with the query overrides above: the settings a query is extracted with.
+  SiftOptions QuerySift() const;
 };
 
 // Seconds spent in each step of one query.

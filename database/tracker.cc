@@ -270,7 +270,14 @@ TrackResult Tracker::TrackFrame(const cv::Mat& gray, const CameraModel* camera, 
     }
   }
   if (out.mode != TrackMode::kTracked) {
-    FallBack(spent, [&] { return localizer_.LocateFrame(gray, camera, nullptr, &query); }, &out);
+    // The global search extracts the frame as locate does (LocateOptions::QuerySift): the
+    // tracked search keeps the map's keypoint rule, since its smaller area lets more chance
+    // matches through from the further-filled keypoints of a blurred, noisy frame (a wrong pose
+    // in Tracking.AFrameBlurredAlongTheMotion... with them). Where the rules agree, the frame's
+    // features are reused.
+    const bool same_rule = SameSiftSettings(lo.QuerySift(), lo.sift);
+    FallBack(spent, [&] { return localizer_.LocateFrame(gray, camera, nullptr, same_rule ? &query : nullptr); },
+             &out);
   } else {
     out.locate.timings = spent;
   }

@@ -185,9 +185,15 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
   p.Add("max-log10-split", &l.max_log10_split, "verdict: log10 chance of so lopsided a split on a repeated ground");
   p.Add("max-log10-nfa", &l.max_log10_nfa, "verdict: log10 expected chance hypotheses at most");
   p.Add("deblur-px", &l.deblur_px, "a frame that fails is deconvolved for a motion blur this long (px) and located again (0 = off)");
+  p.Add("deblur-long-px", &l.deblur_long_px,
+        "a frame no --deblur-px attempt localizes is tried again for a blur this long (px; 0 = off)");
   p.Add("deblur-directions", &l.deblur_directions, "blur directions tried in turn, evenly over 180 deg");
   p.Add("deblur-nsr", &l.deblur_nsr, "Wiener noise-to-signal ratio of the deconvolution");
   p.Add("seed", &l.seed, "RANSAC seed");
+  p.Add("query-adaptive-fill", &l.query_adaptive_fill,
+        "adaptive contrast on a query: fill to this multiple of the trigger count at least (0 = the map's)");
+  p.Add("query-min-contrast-threshold", &l.query_min_contrast_threshold,
+        "adaptive contrast on a query: down to this threshold at the lowest (0 = the map's)");
   AddSiftFlags(&p, &l.sift);
   if (track) {
     p.Add("search-radius-px", &o.tracking.search_radius_px,

@@ -1,6 +1,8 @@
 // Queries from a camera whose height and tilt differ from the mapping day's, rendered over a
 // small synthetic map: the scale-aware localizer finds them within 1 px at the frame centre
 // and reports the frame scale.
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <iostream>
 #include <string>
@@ -111,6 +113,7 @@ TEST_F(HardQuery, RigidModelDoesNotCoverScale) {
   LocateOptions rigid;
   rigid.max_scale_change = 0;
   rigid.max_perspective = 0;
+  rigid.deblur_px = 0;  // the model alone (a deconvolved retry is another frame)
   const LocateResult r = Localizer(*db_, rigid).LocateImage(path, &camera);
   const double error_px =
       r.localized ? ComputePoseError(r.map_from_frame, f.map_from_frame, FrameCentre(o.width, o.height)).px : 0.0;
@@ -163,6 +166,84 @@ TEST_F(HardQuery, MotionBlurredFrameLocalizes) {
   const LocateResult sharp = Localizer(*db_, retry).LocateImage(path, &camera);
   ASSERT_TRUE(sharp.localized) << sharp.reason;
   EXPECT_LT(sharp.deblur_deg, 0);
+}
+
+// A frame whose longest blur an 8 px deconvolution does not undo: 8 px along the four
+// directions alone leaves it unlocalized; the second round, for a longer blur along the same
+// directions, localizes it within 1 px.
+TEST_F(HardQuery, ALongBlurIsUndoneByTheSecondRound) {
+  SynthOptions o = MapOptions();
+  o.session = "test";
+  o.test.wear = false;
+  o.test.occluded_fraction = 0;
+  const CameraModel camera = SynthCamera(o);
+  const SynthGround ground(o, true);
+  PlannedFrame f;
+  f.map_from_frame = Sim2(1.0, -0.7, Eigen::Vector2d::Zero());
+  f.map_from_frame.t = Eigen::Vector2d(120, 100) / o.mm_per_px - f.map_from_frame * Eigen::Vector2d(camera.cx, camera.cy);
+  f.has_hard_day = true;
+  f.hard.motion_blur_px = 24;
+  f.motion_in_map = Eigen::Vector2d(1.0, 0.0);
+  const std::string path = D("query_long_blur.png");
+  WriteImage(path, RenderFrame(ground, camera, o, true, f, 29));
+  LocateOptions short_only;
+  short_only.deblur_px = 8;
+  short_only.deblur_long_px = 0;
+  const LocateResult without = Localizer(*db_, short_only).LocateImage(path, &camera);
+  LocateOptions both = short_only;
+  both.deblur_long_px = 24;
+  const LocateResult with = Localizer(*db_, both).LocateImage(path, &camera);
+  std::cout << "24 px blur: 8 px rounds " << (without.localized ? "localized" : without.reason) << ", with the "
+            << "24 px round " << (with.localized ? "localized" : with.reason) << " (" << with.inliers << " inliers)\n";
+  EXPECT_FALSE(without.localized);
+  ASSERT_TRUE(with.localized) << with.reason;
+  EXPECT_LT(ComputePoseError(with.map_from_frame, f.map_from_frame, FrameCentre(o.width, o.height)).px, 1.0);
+  EXPECT_GE(with.deblur_deg, 0);
+}
+
+// Queries keep more keypoints than map images on faint ground (the adaptive rule fills a query
+// further and lower), and exactly a map image's keypoints on ground above the rule's trigger.
+TEST_F(HardQuery, AFaintQueryKeepsMoreKeypointsThanAMapImage) {
+  SynthOptions o = MapOptions();
+  o.session = "test";
+  o.test.wear = false;
+  o.test.occluded_fraction = 0;
+  const CameraModel camera = SynthCamera(o);
+  const SynthGround ground(o, true);
+  PlannedFrame f;
+  f.map_from_frame = Sim2(1.0, 0.4, Eigen::Vector2d::Zero());
+  f.map_from_frame.t = Eigen::Vector2d(110, 100) / o.mm_per_px - f.map_from_frame * Eigen::Vector2d(camera.cx, camera.cy);
+  const cv::Mat rich = RenderFrame(ground, camera, o, true, f, 31);
+  cv::Mat faint;
+  rich.convertTo(faint, CV_8U, 0.15, 128.0 * 0.85);
+  const LocateOptions lo;
+  const SiftOptions query = lo.QuerySift();
+  EXPECT_EQ(query.adaptive_fill, std::max(lo.sift.adaptive_fill, lo.query_adaptive_fill));
+  EXPECT_EQ(query.min_contrast_threshold, std::min(lo.sift.min_contrast_threshold, lo.query_min_contrast_threshold));
+  const FeatureSet map_faint = ExtractSift(faint, lo.sift), query_faint = ExtractSift(faint, query);
+  std::cout << "faint frame: " << map_faint.size() << " keypoints as a map image, " << query_faint.size()
+            << " as a query\n";
+  ASSERT_GE(map_faint.size(), 20u);
+  EXPECT_GT(query_faint.size(), map_faint.size() * 3 / 2);
+  EXPECT_LE(query_faint.size(), static_cast<size_t>(std::ceil(query.min_features_per_mpx * query.adaptive_fill *
+                                                             faint.cols * faint.rows * 1e-6)));
+  size_t found = 0;
+  for (const Keypoint& a : map_faint.keypoints)
+    for (const Keypoint& b : query_faint.keypoints)
+      if (std::abs(a.x - b.x) < 1e-3 && std::abs(a.y - b.y) < 1e-3) {
+        ++found;
+        break;
+      }
+  EXPECT_GE(found, map_faint.size() * 9 / 10);
+  // Rich ground: the same keypoints either way.
+  const FeatureSet map_rich = ExtractSift(rich, lo.sift), query_rich = ExtractSift(rich, query);
+  ASSERT_GE(map_rich.size(), static_cast<size_t>(lo.sift.min_features_per_mpx * rich.cols * rich.rows * 1e-6));
+  EXPECT_EQ(map_rich.size(), query_rich.size());
+  // 0 = the map's values.
+  LocateOptions off;
+  off.query_adaptive_fill = 0;
+  off.query_min_contrast_threshold = 0;
+  EXPECT_TRUE(SameSiftSettings(off.QuerySift(), off.sift));
 }
 
 }  // namespace

@@ -219,7 +219,7 @@ TEST_F(Tracking, AFrameBlurredAlongTheMotionIsTrackedAfterDeblurringAlongThePred
       const TrackResult r = tracker.TrackFrame(k < 2 ? ReadGrayImage(test_->ImagePath(test_->frames[k])) : blurred[k],
                                                &cam);
       if (r.mode == TrackMode::kLost) continue;
-      EXPECT_LE(Error(r.locate.map_from_frame, k), 30.0) << "frame " << k;
+      EXPECT_LE(Error(r.locate.map_from_frame, k), 30.0) << "frame " << k << " (" << TrackModeName(r.mode) << ", " << r.locate.inliers << " inliers)";
       if (r.mode != TrackMode::kTracked || k < 2) continue;
       ++*tracked;
       *deblurred += r.locate.deblur_deg >= 0;
