@@ -1,6 +1,6 @@
 // Localization speed on a fixed synthetic set, a Google Benchmark program:
 //   build/mgps_locate_bench [--data=DIR] [--leaves=N] [--leaf-size=N] [--max-features=N]
-//   [--keypoint-grid=N] [benchmark flags]
+//   [--keypoint-grid=N] [--octaves=N] [benchmark flags]
 // At start it renders (or, with --data=DIR holding them, reuses) with the project's synthetic
 // generator: a 1 m x 1 m asphalt map (1280x1024 frames, seed 7, 90 frames), 20 test frames of
 // another day over it, and 20 frames of other asphalt (seed 8) whose features fill the reduced
@@ -17,7 +17,10 @@
 //   paper:  the default SIFT (downscale 0.5, every keypoint) and the exact search;
 //   fast:   SIFT at downscale 0.25 (OpenCV's upsampled first octave then works at the 0.5
 //           frame's resolution, so it is the 0.5 pyramid without its upsampled octave), the 400
-//           strongest keypoints spread over a 4 x 4 grid, the search bounded to 32 leaves of 32.
+//           strongest keypoints spread over a 4 x 4 grid, the search bounded to 32 leaves of 32;
+//   own:    the fast profile on mgps's own scale space (SiftOptions::first_octave 0) at downscale
+//           0.5: the same first-octave resolution from the frame's own pixels, no upsampling,
+//           only the kept keypoints oriented and described.
 // Each map and profile gets its own database (the map's features extracted with the profile's
 // SIFT). Reported per benchmark:
 //   Locate/MAP/PROFILE: time per query (features .. verdict, image in memory), queries per
@@ -77,6 +80,21 @@ Profile FastProfile() {
   p.sift.downscale = 0.25;
   p.sift.max_features = g_fast_max_features;
   p.sift.keypoint_grid = g_fast_grid;
+  return p;
+}
+
+// The own profile's octaves (--octaves=N overrides it; 0 = all).
+int g_own_octaves = 0;
+
+// The fast profile on mgps's own scale space: SIFT at downscale 0.5 with no upsampled octave
+// (first_octave 0: the same first-octave resolution as the fast profile's, from the frame's own
+// pixels), the keypoints chosen before they are oriented and described.
+Profile OwnProfile() {
+  Profile p = FastProfile();
+  p.name = "own";
+  p.sift.downscale = 0.5;
+  p.sift.first_octave = 0;
+  p.sift.octaves = g_own_octaves;
   return p;
 }
 
@@ -324,6 +342,8 @@ int main(int argc, char** argv) {
       mgps::g_fast_grid = std::stoi(a.substr(16));
     } else if (a.rfind("--leaf-size=", 0) == 0) {
       mgps::g_leaf_size = std::stoi(a.substr(12));
+    } else if (a.rfind("--octaves=", 0) == 0) {
+      mgps::g_own_octaves = std::stoi(a.substr(10));
     } else if (a.rfind("--leaves=", 0) == 0) {
       mgps::g_fast_leaves = std::stoi(a.substr(9));
     } else {
@@ -338,7 +358,7 @@ int main(int argc, char** argv) {
   mgps::g_set = &set;
   const int queries = static_cast<int>(set.queries().size());
   for (const std::string map : {"1m2", "20m2"})
-    for (const mgps::Profile& p : {mgps::PaperProfile(), mgps::FastProfile()}) {
+    for (const mgps::Profile& p : {mgps::PaperProfile(), mgps::FastProfile(), mgps::OwnProfile()}) {
       benchmark::RegisterBenchmark(("Search/" + map + "/" + p.name).c_str(), mgps::BM_Search, map, p)
           ->Unit(benchmark::kMillisecond);
       benchmark::RegisterBenchmark(("Locate/" + map + "/" + p.name).c_str(), mgps::BM_Locate, map, p)

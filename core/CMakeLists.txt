@@ -14,6 +14,7 @@ add_library(mgps_core
   progress.cc
   rigid2.cc
   rigid_fit.cc
+  sift_scale_space.cc
 )
 target_include_directories(mgps_core PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(mgps_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} Threads::Threads)

@@ -16,6 +16,7 @@
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/options.h"
+#include "core/sift_scale_space.h"
 
 namespace mgps {
 namespace {
@@ -70,6 +71,64 @@ std::vector<cv::KeyPoint> SpreadStrongest(std::vector<cv::KeyPoint> kps, size_t 
   return out;
 }
 
+// Keypoints of the SIFT image (scale s of the full-resolution frame) in full-resolution pixels,
+// less `offset` SIFT-image pixels, with their unit descriptors.
+FeatureSet ToFeatureSet(const std::vector<cv::KeyPoint>& kps, const cv::Mat& desc, float s, float offset) {
+  FeatureSet out;
+  out.keypoints.reserve(kps.size());
+  for (const cv::KeyPoint& k : kps) {
+    Keypoint kp;
+    // Pixel centres at integers: full = (small + 0.5) / s - 0.5.
+    kp.x = (k.pt.x - offset + 0.5f) / s - 0.5f;
+    kp.y = (k.pt.y - offset + 0.5f) / s - 0.5f;
+    // OpenCV's degrees already turn with the x-right/y-down convention of Rigid2 (tested).
+    kp.angle = static_cast<float>(k.angle * M_PI / 180.0);
+    kp.angle = static_cast<float>(std::remainder(kp.angle, 2.0 * M_PI));
+    kp.scale = k.size / s;
+    kp.response = k.response;
+    out.keypoints.push_back(kp);
+  }
+  desc.convertTo(out.descriptors, CV_32F);
+  if (out.descriptors.empty()) out.descriptors = cv::Mat(0, 128, CV_32F);
+  NormalizeRows(&out.descriptors);
+  return out;
+}
+
+// SIFT on mgps's own scale space (first_octave 0): the same contrast rule and keypoint choice as
+// OpenCV's path, but the candidates are chosen before orientation and description, and the
+// adaptive pass reuses the pyramid. full_cols x full_rows: the frame before downscaling.
+FeatureSet OwnSift(const cv::Mat& small, int full_cols, int full_rows, const SiftOptions& options) {
+  const SiftScaleSpace space(small, options.octave_layers, options.sigma, options.octaves);
+  std::vector<cv::KeyPoint> kps = space.Detect(options.contrast_threshold, options.edge_threshold);
+  const double mpx = 1e-6 * full_cols * full_rows;
+  const size_t trigger = static_cast<size_t>(std::ceil(options.min_features_per_mpx * mpx));
+  size_t wanted = static_cast<size_t>(std::ceil(options.min_features_per_mpx * options.adaptive_fill * mpx));
+  if (options.max_features > 0) wanted = std::min<size_t>(wanted, options.max_features);
+  if (kps.size() < trigger && kps.size() < wanted && options.min_contrast_threshold < options.contrast_threshold) {
+    std::vector<cv::KeyPoint> all = space.Detect(options.min_contrast_threshold, options.edge_threshold);
+    if (options.max_features > 0 && options.keypoint_grid > 0) {
+      all = SpreadStrongest(std::move(all), wanted, options.keypoint_grid, small.cols, small.rows);
+    } else {
+      std::stable_sort(all.begin(), all.end(), Stronger);
+      if (all.size() > wanted) all.resize(wanted);
+    }
+    if (all.size() > kps.size()) kps = std::move(all);
+  }
+  const size_t keep = options.max_features > 0 ? static_cast<size_t>(options.max_features) : kps.size();
+  if (options.keypoint_grid > 0) {
+    kps = SpreadStrongest(std::move(kps), keep, options.keypoint_grid, small.cols, small.rows);
+  } else {
+    std::stable_sort(kps.begin(), kps.end(), Stronger);
+    if (kps.size() > keep) kps.resize(keep);
+  }
+  // A keypoint with several dominant orientations becomes several (as in OpenCV); the budget
+  // keeps the strongest (a stable sort: the orientations of one point stay in bin order).
+  kps = space.Orient(kps);
+  std::stable_sort(kps.begin(), kps.end(), Stronger);
+  if (kps.size() > keep) kps.resize(keep);
+  return ToFeatureSet(kps, space.Describe(kps), static_cast<float>(options.downscale), 0.0f);
+}
+
 }  // namespace
 
 bool SiftOptions::Check() const {
@@ -82,6 +141,9 @@ bool SiftOptions::Check() const {
   if (!(downscale >= 1.0 / 64 && downscale <= 2.0)) return fail("downscale must be in [1/64, 2]");
   if (max_features < 0) return fail("max_features must be >= 0");
   if (keypoint_grid < 0 || keypoint_grid > 64) return fail("keypoint_grid must be in [0, 64]");
+  if (first_octave != -1 && first_octave != 0) return fail("first_octave must be -1 (OpenCV's SIFT) or 0");
+  if (octaves < 0 || octaves > 16) return fail("octaves must be in [0, 16]");
+  if (octaves != 0 && first_octave != 0) return fail("octaves needs first_octave 0 (OpenCV's SIFT computes all)");
   if (octave_layers < 1 || octave_layers > 16) return fail("octave_layers must be in [1, 16]");
   if (!(contrast_threshold > 0 && contrast_threshold <= 1)) return fail("contrast_threshold must be in (0, 1]");
   if (!(min_features_per_mpx >= 0 && min_features_per_mpx <= 1e6))
@@ -99,6 +161,9 @@ void AddSiftFlags(ArgParser* p, SiftOptions* s) {
   p->Add("max-features", &s->max_features, "keep at most this many strongest features (0 = all)");
   p->Add("keypoint-grid", &s->keypoint_grid,
          "spread the --max-features strongest over an N x N grid of the frame (0 = the strongest anywhere)");
+  p->Add("first-octave", &s->first_octave,
+         "-1: OpenCV's SIFT (first octave upsampled); 0: mgps's own, no upsampling, only kept keypoints described");
+  p->Add("octaves", &s->octaves, "with --first-octave 0: octaves computed (0 = all)");
   p->Add("octave-layers", &s->octave_layers, "SIFT layers per octave");
   p->Add("contrast-threshold", &s->contrast_threshold, "SIFT contrast threshold");
   p->Add("min-features-per-mpx", &s->min_features_per_mpx,
@@ -110,7 +175,7 @@ void AddSiftFlags(ArgParser* p, SiftOptions* s) {
 }
 
 const std::vector<std::string>& SiftFlagNames() {
-  static const std::vector<std::string> names = {"downscale", "max-features", "keypoint-grid", "octave-layers", "contrast-threshold",
+  static const std::vector<std::string> names = {"downscale", "max-features", "keypoint-grid", "first-octave", "octaves", "octave-layers", "contrast-threshold",
                                                  "min-features-per-mpx", "adaptive-fill", "min-contrast-threshold",
                                                  "edge-threshold", "sigma"};
   return names;
@@ -118,7 +183,7 @@ const std::vector<std::string>& SiftFlagNames() {
 
 bool SameSiftSettings(const SiftOptions& a, const SiftOptions& b) {
   return a.downscale == b.downscale && a.max_features == b.max_features && a.keypoint_grid == b.keypoint_grid &&
-         a.octave_layers == b.octave_layers &&
+         a.first_octave == b.first_octave && a.octaves == b.octaves && a.octave_layers == b.octave_layers &&
          a.contrast_threshold == b.contrast_threshold && a.min_features_per_mpx == b.min_features_per_mpx &&
          a.adaptive_fill == b.adaptive_fill && a.min_contrast_threshold == b.min_contrast_threshold &&
          a.edge_threshold == b.edge_threshold && a.sigma == b.sigma;
@@ -126,8 +191,9 @@ bool SameSiftSettings(const SiftOptions& a, const SiftOptions& b) {
 
 std::string DescribeSift(const SiftOptions& s) {
   std::ostringstream t;
-  t << "downscale " << s.downscale << ", max-features " << s.max_features << ", keypoint-grid " << s.keypoint_grid
-    << ", octave-layers " << s.octave_layers
+  t << "downscale " << s.downscale << ", max-features " << s.max_features << ", keypoint-grid " << s.keypoint_grid;
+  if (s.first_octave != -1 || s.octaves != 0) t << ", first-octave " << s.first_octave << ", octaves " << s.octaves;
+  t << ", octave-layers " << s.octave_layers
     << ", contrast-threshold " << s.contrast_threshold << ", min-features-per-mpx " << s.min_features_per_mpx
     << ", adaptive-fill " << s.adaptive_fill << ", min-contrast-threshold " << s.min_contrast_threshold
     << ", edge-threshold " << s.edge_threshold << ", sigma " << s.sigma;
@@ -160,6 +226,7 @@ FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {
     cv::resize(image8, small, cv::Size(), options.downscale, options.downscale,
                options.downscale < 1.0 ? cv::INTER_AREA : cv::INTER_LINEAR);
   }
+  if (options.first_octave == 0) return OwnSift(small, image8.cols, image8.rows, options);
   const bool spread = options.max_features > 0 && options.keypoint_grid > 0;
   auto sift = cv::SIFT::create(spread ? 0 : options.max_features, options.octave_layers,
                                options.contrast_threshold, options.edge_threshold, options.sigma);
@@ -200,29 +267,12 @@ FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {
     sift->compute(small, kps, desc);
   }
 
-  FeatureSet out;
-  out.keypoints.reserve(kps.size());
-  // Pixel centres at integers: full = (small + 0.5) / s - 0.5. OpenCV's SIFT upsamples its first
-  // octave by 2 and halves the coordinates found there, which puts every keypoint 0.25 input
-  // pixels right of and below the structure (measured on a Gaussian blob, see features_test);
-  // take that off first, or it becomes a 0.5 px bias at full resolution.
+  // OpenCV's SIFT upsamples its first octave by 2 and halves the coordinates found there, which
+  // puts every keypoint 0.25 input pixels right of and below the structure (measured on a
+  // Gaussian blob, see features_test); take that off first, or it becomes a 0.5 px bias at full
+  // resolution.
   constexpr float kOpenCvUpsamplingOffset = 0.25f;
-  const float s = static_cast<float>(options.downscale);
-  for (const cv::KeyPoint& k : kps) {
-    Keypoint kp;
-    kp.x = (k.pt.x - kOpenCvUpsamplingOffset + 0.5f) / s - 0.5f;
-    kp.y = (k.pt.y - kOpenCvUpsamplingOffset + 0.5f) / s - 0.5f;
-    // OpenCV's degrees already turn with the x-right/y-down convention of Rigid2 (tested).
-    kp.angle = static_cast<float>(k.angle * M_PI / 180.0);
-    kp.angle = static_cast<float>(std::remainder(kp.angle, 2.0 * M_PI));
-    kp.scale = k.size / s;
-    kp.response = k.response;
-    out.keypoints.push_back(kp);
-  }
-  desc.convertTo(out.descriptors, CV_32F);
-  if (out.descriptors.empty()) out.descriptors = cv::Mat(0, 128, CV_32F);
-  NormalizeRows(&out.descriptors);
-  return out;
+  return ToFeatureSet(kps, desc, static_cast<float>(options.downscale), kOpenCvUpsamplingOffset);
 }
 
 void WriteFeatures(const std::string& path, const FeatureSet& features, uint32_t settings_tag) {
@@ -400,6 +450,8 @@ std::string FeatureSettingsText(const SiftOptions& s, const CameraModel& c) {
   t << "mgps features v3\ndownscale " << s.downscale << "\nmax_features " << s.max_features;
   // Only when set, so that the settings of features made before the option still match.
   if (s.keypoint_grid != 0) t << "\nkeypoint_grid " << s.keypoint_grid;
+  if (s.first_octave != -1) t << "\nfirst_octave " << s.first_octave;
+  if (s.octaves != 0) t << "\noctaves " << s.octaves;
   t
     << "\noctave_layers " << s.octave_layers << "\ncontrast_threshold " << s.contrast_threshold
     << "\nmin_features_per_mpx " << s.min_features_per_mpx << "\nadaptive_fill " << s.adaptive_fill

@@ -51,6 +51,17 @@ struct SiftOptions {
   // are computed for the kept keypoints only, so a frame of a few thousand keypoints pays for
   // a few hundred descriptors.
   int keypoint_grid = 0;
+  // Where the scale space starts: -1 = OpenCV's SIFT, whose first octave is the SIFT image
+  // upsampled by 2 (the paper's; the default); 0 = mgps's own scale space
+  // (core/sift_scale_space.h) on the SIFT image itself, no upsampling: a quarter of the pixels
+  // of OpenCV's first octave, the candidates chosen (max_features, keypoint_grid) before any is
+  // oriented or described, one pyramid for the adaptive contrast pass as well. At downscale 0.5
+  // its first octave is the 640 x 512 image that OpenCV reaches at downscale 0.25 by upsampling
+  // a 320 x 256 one. Map and queries must use the same value (the database records it).
+  int first_octave = -1;
+  // With first_octave 0: octaves computed (0 = all, down to 8 px on the shorter side). A fixed
+  // camera height needs only the octaves of the map's keypoint scales.
+  int octaves = 0;
   // Scale-space layers per octave (Lowe: 3).
   int octave_layers = 3;
   // DoG contrast threshold (OpenCV default 0.04).
@@ -75,8 +86,9 @@ struct SiftOptions {
   bool Check() const;
 };
 
-// Binds the SIFT flags (--downscale, --max-features, --keypoint-grid, --octave-layers, --contrast-threshold,
-// --edge-threshold, --sigma) of every stage that extracts features.
+// Binds the SIFT flags (--downscale, --max-features, --keypoint-grid, --first-octave, --octaves,
+// --octave-layers, --contrast-threshold, --edge-threshold, --sigma) of every stage that extracts
+// features.
 void AddSiftFlags(ArgParser* parser, SiftOptions* options);
 
 // The names of the flags AddSiftFlags binds (to ask ArgParser::WasSet whether any was given).

@@ -342,15 +342,71 @@ MatchGeometry GeometryOf(const Keypoint& k, const DatabaseFeature& d) {
   return {WrapAngle(d.angle - k.angle), k.scale > 0 ? d.scale / k.scale : 0.0};
 }
 
-// Where the match puts the frame centre at frame scale s.
+// Where the match puts the frame centre at frame scale s (rotation: Rigid2(rotation).R(), which
+// Vote computes once per match for all its scales).
+Eigen::Vector2d CentreVote(const Keypoint& k, const DatabaseFeature& d, const Eigen::Matrix2d& rotation, double s,
+                           const Eigen::Vector2d& centre) {
+  return Eigen::Vector2d(d.x, d.y) + s * rotation * (centre - Eigen::Vector2d(k.x, k.y));
+}
 Eigen::Vector2d CentreVote(const Keypoint& k, const DatabaseFeature& d, double rotation, double s,
                            const Eigen::Vector2d& centre) {
-  return Eigen::Vector2d(d.x, d.y) + s * Rigid2(rotation, 0, 0).R() * (centre - Eigen::Vector2d(k.x, k.y));
+  return CentreVote(k, d, Rigid2(rotation, 0, 0).R(), s, centre);
 }
 
 bool RatioAgrees(double ratio, double scale, double tolerance) {
   return ratio > 0 && std::abs(std::log(ratio / scale)) <= std::log1p(tolerance);
 }
+
+// Vote counts per (scale hypothesis, cell): open addressing with linear probing in a table of
+// twice the expected votes, grown when half full.
+class VoteCounter {
+ public:
+  explicit VoteCounter(size_t expected) {
+    size_t cap = 64;
+    while (cap < 2 * expected) cap *= 2;
+    slots_.assign(cap, Slot());
+  }
+  void Add(int h, int64_t key) {
+    if (2 * (size_ + 1) > slots_.size()) Grow();
+    Slot& s = Find(h, key);
+    if (s.votes == 0) {
+      s.h = h, s.key = key;
+      ++size_;
+    }
+    ++s.votes;
+  }
+  size_t size() const { return size_; }
+  template <typename F>
+  void ForEach(F f) const {
+    for (const Slot& s : slots_)
+      if (s.votes > 0) f(s.h, s.key, s.votes);
+  }
+
+ private:
+  struct Slot {
+    int64_t key = 0;
+    int32_t h = 0;
+    int32_t votes = 0;
+  };
+  Slot& Find(int h, int64_t key) {
+    uint64_t x = static_cast<uint64_t>(key) * 0x9E3779B97F4A7C15ull + static_cast<uint64_t>(h) * 0xC2B2AE3D27D4EB4Full;
+    x ^= x >> 29;
+    const size_t mask = slots_.size() - 1;
+    for (size_t i = x & mask;; i = (i + 1) & mask) {
+      Slot& s = slots_[i];
+      if (s.votes == 0 || (s.key == key && s.h == h)) return s;
+    }
+  }
+  void Grow() {
+    std::vector<Slot> old;
+    old.swap(slots_);
+    slots_.assign(2 * old.size(), Slot());
+    for (const Slot& s : old)
+      if (s.votes > 0) Find(s.h, s.key) = s;
+  }
+  std::vector<Slot> slots_;
+  size_t size_ = 0;
+};
 
 
 }  // namespace
@@ -358,17 +414,27 @@ bool RatioAgrees(double ratio, double scale, double tolerance) {
 VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<MapMatch>& matches,
                            const Eigen::Vector2d& centre, VoteMap* votes) const {
   const int ns = static_cast<int>(scales_.size());
-  // One grid per scale hypothesis.
-  std::vector<std::unordered_map<int64_t, int>> grids(ns);
-  for (auto& g : grids) g.reserve(matches.size() + 1);
+  // One grid per scale hypothesis, all in one open-addressing table of (scale, cell) keys:
+  // no allocation per vote. The counts, hence the peaks, are those of one hash map per scale.
+  VoteCounter counter(matches.size() * static_cast<size_t>(std::min(ns, 4)) + 16);
+  std::vector<double> log_scales(ns);
+  for (int h = 0; h < ns; ++h) log_scales[h] = std::log(scales_[h]);
+  const double log_tolerance = std::log1p(options_.max_scale_ratio_error);
   for (const MapMatch& m : matches) {
     const Keypoint& k = query.keypoints[m.query];
     const DatabaseFeature& d = db_.features[m.db];
     const MatchGeometry g = GeometryOf(k, d);
+    if (!(g.scale_ratio > 0)) continue;
+    const double log_ratio = std::log(g.scale_ratio);
+    const Eigen::Matrix2d rotation = Rigid2(g.rotation, 0, 0).R();
     for (int h = 0; h < ns; ++h) {
-      if (!RatioAgrees(g.scale_ratio, scales_[h], options_.max_scale_ratio_error)) continue;
-      const Eigen::Vector2d c = CentreVote(k, d, g.rotation, scales_[h], centre);
-      ++grids[h][CellKey(CellOf(c.x(), options_.cell_px), CellOf(c.y(), options_.cell_px))];
+      // RatioAgrees, with its logarithm taken only near the boundary.
+      const double off = std::abs(log_ratio - log_scales[h]);
+      if (off > log_tolerance + 1e-9) continue;
+      if (off > log_tolerance - 1e-9 && !RatioAgrees(g.scale_ratio, scales_[h], options_.max_scale_ratio_error))
+        continue;
+      const Eigen::Vector2d c = CentreVote(k, d, rotation, scales_[h], centre);
+      counter.Add(h, CellKey(CellOf(c.x(), options_.cell_px), CellOf(c.y(), options_.cell_px)));
     }
   }
   struct Cell {
@@ -377,8 +443,8 @@ VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<MapMatch>&
     int64_t key;
   };
   std::vector<Cell> cells;
-  for (int h = 0; h < ns; ++h)
-    for (const auto& c : grids[h]) cells.push_back({c.second, h, c.first});
+  cells.reserve(counter.size());
+  counter.ForEach([&](int h, int64_t key, int n) { cells.push_back({n, h, key}); });
   // Peaks by decreasing count; ties go to the scale nearest 1, then the cell (deterministic).
   // The walk below rarely goes past the first few hundred cells: sort those first, and the
   // rest only when it does (the same order as one full sort, the order being total).

@@ -19,7 +19,7 @@ namespace mgps {
 namespace {
 
 constexpr char kDbMagic[8] = {'M', 'G', 'P', 'S', 'M', 'P', 'D', 'B'};
-constexpr uint32_t kDbVersion = 5;
+constexpr uint32_t kDbVersion = 6;
 constexpr uint32_t kDbOldestVersion = 1;
 
 // Largest magnitude of a basis, quantization or descriptor value: projected SIFT descriptors
@@ -328,6 +328,8 @@ void WriteMapDatabase(const std::string& path, const MapDatabase& db) {
                    sift.edge_threshold, sift.sigma})
     w.Put<double>(v);
   w.Put<int32_t>(sift.keypoint_grid);
+  w.Put<int32_t>(sift.first_octave);
+  w.Put<int32_t>(sift.octaves);
   const uint32_t d = static_cast<uint32_t>(db.basis.input_dim());
   CV_Assert(db.basis.max_dims() == db.dims);
   w.Put<uint32_t>(d);
@@ -461,6 +463,10 @@ MapDatabase ReadMapDatabase(const std::string& path) {
                       &s.edge_threshold, &s.sigma})
       *v = r.Get<double>();
     if (version >= 4) s.keypoint_grid = r.Get<int32_t>();
+    if (version >= 6) {
+      s.first_octave = r.Get<int32_t>();
+      s.octaves = r.Get<int32_t>();
+    }
     if (has_sift > 1) throw FileError(path, "bad SIFT settings flag");
     if (has_sift) {
       if (!std::isfinite(s.downscale) || !std::isfinite(s.contrast_threshold) || !s.Check())

@@ -2,7 +2,7 @@
 // random sample of its SIFT features, projected onto k principal components, each stored with
 // its pose in the map; features split into scale groups cut at scale quantiles.
 //
-// `.mgpsdb` file: the common header (magic "MGPSMPDB", version 5; versions 1 to 4 are read
+// `.mgpsdb` file: the common header (magic "MGPSMPDB", version 6; versions 1 to 5 are read
 // too), then
 // (little endian)
 //   uint32 dims k, uint32 encoding (0 = float32, 1 = uint8), uint32 images, uint32 features,
@@ -14,6 +14,8 @@
 //     double contrast_threshold, min_features_per_mpx, adaptive_fill, min_contrast_threshold,
 //     edge_threshold, sigma (the SIFT settings of the features),
 //   version 4: int32 keypoint_grid (of the SIFT settings; 0 when read from older files),
+//   version 6: int32 first_octave, int32 octaves (of the SIFT settings; -1 and 0, OpenCV's SIFT,
+//     when read from older files),
 //   float mean[D], float components[k][D] with uint32 D first (the projection used to build it,
 //     so `locate` always projects queries with the same basis),
 //   float group_cuts[G - 1] (scale upper bounds of groups 0..G-2), uint32 group_begin[G + 1],

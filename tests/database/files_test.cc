@@ -161,7 +161,7 @@ TEST_F(DatabaseFiles, CompactPosesRoundTripAndTheirCountsAreChecked) {
   EXPECT_EQ(back.pose_codes.x, db.pose_codes.x);
   EXPECT_EQ(back.pose_codes.angle, db.pose_codes.angle);
   EXPECT_EQ(back.pose_codes.scale, db.pose_codes.scale);
-  const std::string payload = ReadBinaryFile(D("c.mgpsdb"), "MGPSMPDB", 5, 5);
+  const std::string payload = ReadBinaryFile(D("c.mgpsdb"), "MGPSMPDB", 6, 6);
   const size_t counts = PoseBlock(payload, db) + 40;
   uint16_t first = 0;
   std::memcpy(&first, payload.data() + counts, 2);
@@ -170,7 +170,7 @@ TEST_F(DatabaseFiles, CompactPosesRoundTripAndTheirCountsAreChecked) {
     std::string bad = payload;
     const uint16_t v = static_cast<uint16_t>(first + delta);
     std::memcpy(&bad[counts], &v, 2);
-    WriteBinaryFile(D("counts.mgpsdb"), "MGPSMPDB", 5, bad);
+    WriteBinaryFile(D("counts.mgpsdb"), "MGPSMPDB", 6, bad);
     ExpectRejected([&] { ReadMapDatabase(D("counts.mgpsdb")); }, D("counts.mgpsdb"), "feature counts of scale group 0");
   }
 }
@@ -182,18 +182,40 @@ TEST_F(DatabaseFiles, SiftSettingsTravelWithTheDatabase) {
   db.sift->min_features_per_mpx = 700;
   db.sift->max_features = 400;
   db.sift->keypoint_grid = 4;
+  db.sift->first_octave = 0;
+  db.sift->octaves = 5;
   WriteMapDatabase(D("s.mgpsdb"), db);
   const MapDatabase back = ReadMapDatabase(D("s.mgpsdb"));
   ASSERT_TRUE(back.sift.has_value());
   EXPECT_EQ(back.sift->contrast_threshold, 0.03);
   EXPECT_EQ(back.sift->min_features_per_mpx, 700);
   EXPECT_EQ(back.sift->keypoint_grid, 4);
+  EXPECT_EQ(back.sift->first_octave, 0);
+  EXPECT_EQ(back.sift->octaves, 5);
   EXPECT_TRUE(SameSiftSettings(*back.sift, *db.sift));
   ExpectSame(db, back);
   uint32_t version = 0;
-  std::string payload = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 5, &version);
-  EXPECT_EQ(version, 5u);
+  std::string payload = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 6, &version);
+  EXPECT_EQ(version, 6u);
   const size_t at = StringsEnd(payload);
+  // Settings out of range behind a valid checksum are refused: a first octave other than -1
+  // or 0, a negative octave count, octaves with OpenCV's SIFT.
+  for (const std::pair<int32_t, int32_t>& bad : {std::pair<int32_t, int32_t>{1, 0}, {0, -1}, {-1, 3}}) {
+    std::string p = payload;
+    std::memcpy(&p[at + 69], &bad.first, 4);
+    std::memcpy(&p[at + 73], &bad.second, 4);
+    WriteBinaryFile(D("bad_octave.mgpsdb"), "MGPSMPDB", 6, p);
+    EXPECT_THROW(ReadMapDatabase(D("bad_octave.mgpsdb")), FileError) << bad.first << " " << bad.second;
+  }
+  // A version 5 file (no first octave and octaves after the grid) reads with OpenCV's SIFT.
+  payload.erase(at + 69, 8);
+  db.sift->first_octave = -1;
+  db.sift->octaves = 0;
+  WriteBinaryFile(D("v5.mgpsdb"), "MGPSMPDB", 5, payload);
+  const MapDatabase v5 = ReadMapDatabase(D("v5.mgpsdb"));
+  ASSERT_TRUE(v5.sift.has_value());
+  EXPECT_TRUE(SameSiftSettings(*v5.sift, *db.sift));
+  ExpectSame(db, v5);
   // A version 4 file (float feature poses) reads to the same database.
   payload = AsVersion4(payload, db);
   WriteBinaryFile(D("v4.mgpsdb"), "MGPSMPDB", 4, payload);
@@ -220,15 +242,15 @@ TEST_F(DatabaseFiles, SiftSettingsTravelWithTheDatabase) {
   EXPECT_EQ(old.features.size(), db.features.size());
   EXPECT_EQ(cv::norm(old.descriptors, db.descriptors, cv::NORM_INF), 0.0);
   // A settings block that fails its checks is refused.
-  std::string bad = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 5);
+  std::string bad = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 6);
   const double nan = std::nan("");
   std::memcpy(&bad[at + 1], &nan, sizeof(double));  // downscale
-  WriteBinaryFile(D("bad.mgpsdb"), "MGPSMPDB", 5, bad);
+  WriteBinaryFile(D("bad.mgpsdb"), "MGPSMPDB", 6, bad);
   EXPECT_THROW(ReadMapDatabase(D("bad.mgpsdb")), FileError);
-  std::string bad_grid = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 5);
+  std::string bad_grid = ReadBinaryFile(D("s.mgpsdb"), "MGPSMPDB", 1, 6);
   const int32_t grid = -1;
   std::memcpy(&bad_grid[at + 65], &grid, sizeof(grid));
-  WriteBinaryFile(D("bad_grid.mgpsdb"), "MGPSMPDB", 5, bad_grid);
+  WriteBinaryFile(D("bad_grid.mgpsdb"), "MGPSMPDB", 6, bad_grid);
   EXPECT_THROW(ReadMapDatabase(D("bad_grid.mgpsdb")), FileError);
 }
 

@@ -1,0 +1,345 @@
+#include "core/sift_scale_space.h"
+
+#include <algorithm>
+#include <cfloat>
+#include <cmath>
+
+#include <opencv2/imgproc.hpp>
+
+namespace mgps {
+namespace {
+
+constexpr float kInputSigma = 0.5f;     // blur assumed in the input image
+constexpr int kBorder = 5;              // no keypoint this close to an octave's edge
+constexpr int kMaxRefineSteps = 5;      // Newton steps of the sub-pixel refinement
+constexpr int kOrientationBins = 36;
+constexpr float kOrientationSigma = 1.5f;   // x keypoint sigma: the orientation window's blur
+constexpr float kOrientationRadius = 4.5f;  // x keypoint sigma: its radius (3 x its blur)
+constexpr float kOrientationPeak = 0.8f;    // a second orientation within this of the highest
+constexpr int kDescriptorWidth = 4;         // 4 x 4 cells ...
+constexpr int kDescriptorBins = 8;          // ... of 8 orientations
+constexpr float kDescriptorCell = 3.0f;     // cell side, x keypoint sigma
+constexpr float kDescriptorClamp = 0.2f;    // components clamped at this after normalisation
+constexpr float kDescriptorQuantum = 512.0f;
+
+// atan2 in degrees in [0, 360), Abramowitz and Stegun 4.4.49 on [0, 1] (error 1e-5 rad), plain
+// float arithmetic so that it gives the same bits on every run.
+inline float Atan2Deg(float y, float x) {
+  const float ax = std::abs(x), ay = std::abs(y);
+  const bool steep = ay > ax;
+  const float t = steep ? ax / ay : (ax > 0 ? ay / ax : 0.0f);
+  const float t2 = t * t;
+  float a = t * (0.9998660f + t2 * (-0.3302995f + t2 * (0.1801410f + t2 * (-0.0851330f + t2 * 0.0208351f))));
+  a *= 57.29577951f;
+  if (steep) a = 90.0f - a;
+  if (x < 0) a = 180.0f - a;
+  if (y < 0) a = 360.0f - a;
+  return a >= 360.0f ? a - 360.0f : a;
+}
+
+// dst(y, x) = src(2y, 2x): the next octave's first layer (its blur is twice sigma already).
+cv::Mat HalfSize(const cv::Mat& src) {
+  cv::Mat dst(src.rows / 2, src.cols / 2, CV_32F);
+  for (int y = 0; y < dst.rows; ++y) {
+    const float* s = src.ptr<float>(2 * y);
+    float* d = dst.ptr<float>(y);
+    for (int x = 0; x < dst.cols; ++x) d[x] = s[2 * x];
+  }
+  return dst;
+}
+
+// Solves the symmetric 3 x 3 system h x = b; false when singular.
+bool Solve3(const float h[3][3], const float b[3], float x[3]) {
+  cv::Matx33f a(h[0][0], h[0][1], h[0][2], h[1][0], h[1][1], h[1][2], h[2][0], h[2][1], h[2][2]);
+  cv::Vec3f out;
+  if (!cv::solve(a, cv::Vec3f(b[0], b[1], b[2]), out, cv::DECOMP_LU)) return false;
+  x[0] = out[0], x[1] = out[1], x[2] = out[2];
+  return true;
+}
+
+}  // namespace
+
+SiftScaleSpace::SiftScaleSpace(const cv::Mat& image, int octave_layers, double sigma, int octaves)
+    : layers_(octave_layers), sigma_(sigma) {
+  CV_Assert(image.type() == CV_8UC1 && image.cols >= 16 && image.rows >= 16);
+  CV_Assert(octave_layers >= 1 && sigma > 0 && octaves >= 0);
+  const int fit = std::max(1, cvRound(std::log2(static_cast<double>(std::min(image.cols, image.rows)))) - 2);
+  octaves_ = octaves > 0 ? std::min(octaves, fit) : fit;
+  cv::Mat f, base;
+  image.convertTo(f, CV_32F);
+  const double first = std::sqrt(std::max(sigma * sigma - kInputSigma * kInputSigma, 0.01));
+  cv::GaussianBlur(f, base, cv::Size(), first, first);
+  // The blur added between layers i - 1 and i: total sigma k^i sigma with k = 2^(1 / layers).
+  const int per = layers_ + 3;
+  std::vector<double> step(per);
+  const double k = std::pow(2.0, 1.0 / layers_);
+  step[0] = sigma;
+  for (int i = 1; i < per; ++i) {
+    const double prev = std::pow(k, i - 1) * sigma, total = prev * k;
+    step[i] = std::sqrt(total * total - prev * prev);
+  }
+  gauss_.resize(static_cast<size_t>(octaves_) * per);
+  dog_.resize(static_cast<size_t>(octaves_) * (layers_ + 2));
+  for (int o = 0; o < octaves_; ++o) {
+    for (int i = 0; i < per; ++i) {
+      cv::Mat& g = gauss_[o * per + i];
+      if (i == 0) {
+        g = o == 0 ? base : HalfSize(gauss_[(o - 1) * per + layers_]);
+      } else {
+        cv::GaussianBlur(gauss_[o * per + i - 1], g, cv::Size(), step[i], step[i]);
+      }
+    }
+    for (int i = 0; i < layers_ + 2; ++i)
+      cv::subtract(gauss_[o * per + i + 1], gauss_[o * per + i], dog_[o * (layers_ + 2) + i]);
+  }
+}
+
+std::vector<cv::KeyPoint> SiftScaleSpace::Detect(double contrast_threshold, double edge_threshold) const {
+  std::vector<cv::KeyPoint> out;
+  // A candidate's |DoG| (intensities 0..255) must pass half the final contrast test first.
+  const float threshold = std::floor(0.5 * contrast_threshold / layers_ * 255);
+  const float img_scale = 1.0f / 255, deriv = 0.5f * img_scale, second = img_scale, cross = 0.25f * img_scale;
+  const float edge = static_cast<float>(edge_threshold);
+  for (int o = 0; o < octaves_; ++o) {
+    const int rows = Dog(o, 0).rows, cols = Dog(o, 0).cols;
+    if (rows <= 2 * kBorder || cols <= 2 * kBorder) continue;
+    for (int l = 1; l <= layers_; ++l) {
+      const cv::Mat &cur = Dog(o, l), &below = Dog(o, l - 1), &above = Dog(o, l + 1);
+      for (int r = kBorder; r < rows - kBorder; ++r) {
+        const float* c0 = cur.ptr<float>(r);
+        for (int c = kBorder; c < cols - kBorder; ++c) {
+          const float v = c0[c];
+          if (!(std::abs(v) > threshold)) continue;
+          // An extremum among its 26 neighbours in space and scale.
+          bool extremum = true;
+          for (int s = 0; s < 3 && extremum; ++s) {
+            const cv::Mat& m = s == 0 ? below : (s == 1 ? cur : above);
+            for (int dr = -1; dr <= 1 && extremum; ++dr) {
+              const float* p = m.ptr<float>(r + dr) + c;
+              for (int dc = -1; dc <= 1; ++dc) {
+                if (s == 1 && dr == 0 && dc == 0) continue;
+                if (v > 0 ? p[dc] > v : p[dc] < v) {
+                  extremum = false;
+                  break;
+                }
+              }
+            }
+          }
+          if (!extremum) continue;
+          // Sub-pixel, sub-layer refinement: Newton steps on the DoG's quadratic fit.
+          int rr = r, cc = c, ll = l;
+          float xr = 0, xc = 0, xl = 0;
+          bool ok = false;
+          for (int step = 0; step < kMaxRefineSteps; ++step) {
+            const cv::Mat &d = Dog(o, ll), &p = Dog(o, ll - 1), &n = Dog(o, ll + 1);
+            auto at = [&](const cv::Mat& m, int y, int x) { return m.at<float>(y, x); };
+            const float g[3] = {(at(d, rr, cc + 1) - at(d, rr, cc - 1)) * deriv,
+                                (at(d, rr + 1, cc) - at(d, rr - 1, cc)) * deriv,
+                                (at(n, rr, cc) - at(p, rr, cc)) * deriv};
+            const float v2 = at(d, rr, cc) * 2;
+            const float dxx = (at(d, rr, cc + 1) + at(d, rr, cc - 1) - v2) * second;
+            const float dyy = (at(d, rr + 1, cc) + at(d, rr - 1, cc) - v2) * second;
+            const float dss = (at(n, rr, cc) + at(p, rr, cc) - v2) * second;
+            const float dxy = (at(d, rr + 1, cc + 1) - at(d, rr + 1, cc - 1) - at(d, rr - 1, cc + 1) +
+                               at(d, rr - 1, cc - 1)) * cross;
+            const float dxs = (at(n, rr, cc + 1) - at(n, rr, cc - 1) - at(p, rr, cc + 1) + at(p, rr, cc - 1)) * cross;
+            const float dys = (at(n, rr + 1, cc) - at(n, rr - 1, cc) - at(p, rr + 1, cc) + at(p, rr - 1, cc)) * cross;
+            const float h[3][3] = {{dxx, dxy, dxs}, {dxy, dyy, dys}, {dxs, dys, dss}};
+            float x[3];
+            if (!Solve3(h, g, x)) break;
+            xc = -x[0], xr = -x[1], xl = -x[2];
+            if (std::abs(xc) < 0.5f && std::abs(xr) < 0.5f && std::abs(xl) < 0.5f) {
+              ok = true;
+              break;
+            }
+            if (!(std::abs(xc) < 1e6f && std::abs(xr) < 1e6f && std::abs(xl) < 1e6f)) break;
+            cc += cvRound(xc), rr += cvRound(xr), ll += cvRound(xl);
+            if (ll < 1 || ll > layers_ || cc < kBorder || cc >= cols - kBorder || rr < kBorder || rr >= rows - kBorder)
+              break;
+          }
+          if (!ok) continue;
+          const cv::Mat &d = Dog(o, ll), &p = Dog(o, ll - 1), &n = Dog(o, ll + 1);
+          auto at = [&](const cv::Mat& m, int y, int x) { return m.at<float>(y, x); };
+          const float gx = (at(d, rr, cc + 1) - at(d, rr, cc - 1)) * deriv;
+          const float gy = (at(d, rr + 1, cc) - at(d, rr - 1, cc)) * deriv;
+          const float gs = (at(n, rr, cc) - at(p, rr, cc)) * deriv;
+          const float contrast = at(d, rr, cc) * img_scale + 0.5f * (gx * xc + gy * xr + gs * xl);
+          if (std::abs(contrast) * layers_ < contrast_threshold) continue;
+          // Edge test (Lowe 4.1): the ratio of the principal curvatures below edge_threshold.
+          const float v2 = at(d, rr, cc) * 2;
+          const float dxx = (at(d, rr, cc + 1) + at(d, rr, cc - 1) - v2) * second;
+          const float dyy = (at(d, rr + 1, cc) + at(d, rr - 1, cc) - v2) * second;
+          const float dxy = (at(d, rr + 1, cc + 1) - at(d, rr + 1, cc - 1) - at(d, rr - 1, cc + 1) +
+                             at(d, rr - 1, cc - 1)) * cross;
+          const float tr = dxx + dyy, det = dxx * dyy - dxy * dxy;
+          if (det <= 0 || tr * tr * edge >= (edge + 1) * (edge + 1) * det) continue;
+          cv::KeyPoint kp;
+          const float unit = static_cast<float>(1 << o);
+          kp.pt = cv::Point2f((cc + xc) * unit, (rr + xr) * unit);
+          kp.size = static_cast<float>(sigma_ * std::pow(2.0, (ll + xl) / layers_) * unit * 2);
+          kp.response = std::abs(contrast);
+          kp.angle = -1;
+          kp.octave = o + 256 * ll;
+          out.push_back(kp);
+        }
+      }
+    }
+  }
+  // Two starting pixels can refine to the same keypoint: keep one (by position, then size).
+  auto before = [](const cv::KeyPoint& a, const cv::KeyPoint& b) {
+    if (a.pt.y != b.pt.y) return a.pt.y < b.pt.y;
+    if (a.pt.x != b.pt.x) return a.pt.x < b.pt.x;
+    if (a.size != b.size) return a.size < b.size;
+    return a.response > b.response;
+  };
+  std::sort(out.begin(), out.end(), before);
+  out.erase(std::unique(out.begin(), out.end(),
+                        [](const cv::KeyPoint& a, const cv::KeyPoint& b) { return a.pt == b.pt && a.size == b.size; }),
+            out.end());
+  return out;
+}
+
+std::vector<cv::KeyPoint> SiftScaleSpace::Orient(const std::vector<cv::KeyPoint>& keypoints) const {
+  std::vector<cv::KeyPoint> out;
+  out.reserve(keypoints.size() + keypoints.size() / 4);
+  const int n = kOrientationBins;
+  std::vector<float> weight;
+  for (const cv::KeyPoint& kp : keypoints) {
+    const int o = kp.octave & 255, l = kp.octave >> 8;
+    const cv::Mat& img = Gaussian(o, l);
+    const float unit = 1.0f / (1 << o);
+    const float scl = kp.size * 0.5f * unit;
+    const int px = cvRound(kp.pt.x * unit), py = cvRound(kp.pt.y * unit);
+    const int radius = cvRound(kOrientationRadius * scl);
+    const float blur = kOrientationSigma * scl;
+    // exp(-(i^2 + j^2) / (2 blur^2)) = w(i) w(j).
+    weight.resize(2 * radius + 1);
+    for (int i = -radius; i <= radius; ++i) weight[i + radius] = std::exp(-(i * i) / (2.0f * blur * blur));
+    float raw[kOrientationBins] = {0};
+    for (int i = -radius; i <= radius; ++i) {
+      const int y = py + i;
+      if (y <= 0 || y >= img.rows - 1) continue;
+      const float* row = img.ptr<float>(y);
+      const float* up = img.ptr<float>(y - 1);
+      const float* down = img.ptr<float>(y + 1);
+      const float wi = weight[i + radius];
+      for (int j = -radius; j <= radius; ++j) {
+        const int x = px + j;
+        if (x <= 0 || x >= img.cols - 1) continue;
+        const float dx = row[x + 1] - row[x - 1], dy = up[x] - down[x];
+        int bin = cvRound(Atan2Deg(dy, dx) * (n / 360.0f));
+        if (bin >= n) bin -= n;
+        raw[bin] += wi * weight[j + radius] * std::sqrt(dx * dx + dy * dy);
+      }
+    }
+    float hist[kOrientationBins];
+    for (int i = 0; i < n; ++i)
+      hist[i] = (raw[(i + n - 2) % n] + raw[(i + 2) % n]) * (1.0f / 16) +
+                (raw[(i + n - 1) % n] + raw[(i + 1) % n]) * (4.0f / 16) + raw[i] * (6.0f / 16);
+    const float highest = *std::max_element(hist, hist + n);
+    for (int j = 0; j < n; ++j) {
+      const int left = j > 0 ? j - 1 : n - 1, right = j < n - 1 ? j + 1 : 0;
+      if (!(hist[j] > hist[left] && hist[j] > hist[right] && hist[j] >= kOrientationPeak * highest)) continue;
+      float bin = j + 0.5f * (hist[left] - hist[right]) / (hist[left] - 2 * hist[j] + hist[right]);
+      bin = bin < 0 ? n + bin : (bin >= n ? bin - n : bin);
+      cv::KeyPoint oriented = kp;
+      // OpenCV's convention: 360 minus the gradient angle (y up), which turns with x right, y down.
+      oriented.angle = 360.0f - (360.0f / n) * bin;
+      if (std::abs(oriented.angle - 360.0f) < FLT_EPSILON) oriented.angle = 0.0f;
+      out.push_back(oriented);
+    }
+  }
+  return out;
+}
+
+cv::Mat SiftScaleSpace::Describe(const std::vector<cv::KeyPoint>& keypoints) const {
+  constexpr int d = kDescriptorWidth, n = kDescriptorBins;
+  constexpr int len = d * d * n;
+  cv::Mat out(static_cast<int>(keypoints.size()), len, CV_32F);
+  // Histogram with a cell of margin on each side in space and one extra orientation bin each way.
+  constexpr int hist_len = (d + 2) * (d + 2) * (n + 2);
+  float hist[hist_len];
+  std::vector<float> weight;
+  for (size_t k = 0; k < keypoints.size(); ++k) {
+    const cv::KeyPoint& kp = keypoints[k];
+    const int o = kp.octave & 255, l = kp.octave >> 8;
+    const cv::Mat& img = Gaussian(o, l);
+    const float unit = 1.0f / (1 << o);
+    const float scl = kp.size * 0.5f * unit;
+    const int px = cvRound(kp.pt.x * unit), py = cvRound(kp.pt.y * unit);
+    float ori = 360.0f - kp.angle;
+    if (std::abs(ori - 360.0f) < FLT_EPSILON) ori = 0.0f;
+    const float cell = kDescriptorCell * scl;
+    int radius = cvRound(cell * std::sqrt(2.0f) * (d + 1) * 0.5f);
+    radius = std::min(radius, static_cast<int>(std::sqrt(double(img.cols) * img.cols + double(img.rows) * img.rows)));
+    const float cos_t = std::cos(ori * static_cast<float>(CV_PI / 180)) / cell;
+    const float sin_t = std::sin(ori * static_cast<float>(CV_PI / 180)) / cell;
+    const float bins_per_deg = n / 360.0f;
+    // The window's Gaussian, exp(-(i^2 + j^2) / (2 (d / 2)^2 cell^2)), is separable too.
+    weight.resize(2 * radius + 1);
+    for (int i = -radius; i <= radius; ++i)
+      weight[i + radius] = std::exp(-(i * i) / (0.5f * d * d * cell * cell));
+    std::fill(hist, hist + hist_len, 0.0f);
+    for (int i = -radius; i <= radius; ++i) {
+      const int y = py + i;
+      if (y <= 0 || y >= img.rows - 1) continue;
+      const float* row = img.ptr<float>(y);
+      const float* up = img.ptr<float>(y - 1);
+      const float* down = img.ptr<float>(y + 1);
+      const float wi = weight[i + radius];
+      for (int j = -radius; j <= radius; ++j) {
+        const int x = px + j;
+        if (x <= 0 || x >= img.cols - 1) continue;
+        const float c_rot = j * cos_t - i * sin_t, r_rot = j * sin_t + i * cos_t;
+        float rbin = r_rot + d / 2 - 0.5f, cbin = c_rot + d / 2 - 0.5f;
+        if (!(rbin > -1 && rbin < d && cbin > -1 && cbin < d)) continue;
+        const float dx = row[x + 1] - row[x - 1], dy = up[x] - down[x];
+        const float mag = std::sqrt(dx * dx + dy * dy) * wi * weight[j + radius];
+        float obin = (Atan2Deg(dy, dx) - ori) * bins_per_deg;
+        const int r0 = static_cast<int>(std::floor(rbin)), c0 = static_cast<int>(std::floor(cbin));
+        int o0 = static_cast<int>(std::floor(obin));
+        rbin -= r0, cbin -= c0, obin -= o0;
+        if (o0 < 0) o0 += n;
+        if (o0 >= n) o0 -= n;
+        // Trilinear: the sample's magnitude over the 2 x 2 x 2 bins around it.
+        const float v_r1 = mag * rbin, v_r0 = mag - v_r1;
+        const float v_rc11 = v_r1 * cbin, v_rc10 = v_r1 - v_rc11;
+        const float v_rc01 = v_r0 * cbin, v_rc00 = v_r0 - v_rc01;
+        const float v_rco111 = v_rc11 * obin, v_rco110 = v_rc11 - v_rco111;
+        const float v_rco101 = v_rc10 * obin, v_rco100 = v_rc10 - v_rco101;
+        const float v_rco011 = v_rc01 * obin, v_rco010 = v_rc01 - v_rco011;
+        const float v_rco001 = v_rc00 * obin, v_rco000 = v_rc00 - v_rco001;
+        const int idx = ((r0 + 1) * (d + 2) + c0 + 1) * (n + 2) + o0;
+        hist[idx] += v_rco000;
+        hist[idx + 1] += v_rco001;
+        hist[idx + (n + 2)] += v_rco010;
+        hist[idx + (n + 3)] += v_rco011;
+        hist[idx + (d + 2) * (n + 2)] += v_rco100;
+        hist[idx + (d + 2) * (n + 2) + 1] += v_rco101;
+        hist[idx + (d + 3) * (n + 2)] += v_rco110;
+        hist[idx + (d + 3) * (n + 2) + 1] += v_rco111;
+      }
+    }
+    float* dst = out.ptr<float>(static_cast<int>(k));
+    for (int i = 0; i < d; ++i)
+      for (int j = 0; j < d; ++j) {
+        const int idx = ((i + 1) * (d + 2) + (j + 1)) * (n + 2);
+        hist[idx] += hist[idx + n];
+        hist[idx + 1] += hist[idx + n + 1];
+        for (int b = 0; b < n; ++b) dst[(i * d + j) * n + b] = hist[idx + b];
+      }
+    float norm2 = 0;
+    for (int b = 0; b < len; ++b) norm2 += dst[b] * dst[b];
+    const float clamp = std::sqrt(norm2) * kDescriptorClamp;
+    norm2 = 0;
+    for (int b = 0; b < len; ++b) {
+      dst[b] = std::min(dst[b], clamp);
+      norm2 += dst[b] * dst[b];
+    }
+    const float scale = kDescriptorQuantum / std::max(std::sqrt(norm2), FLT_EPSILON);
+    for (int b = 0; b < len; ++b) dst[b] = static_cast<float>(cv::saturate_cast<uchar>(dst[b] * scale));
+  }
+  return out;
+}
+
+}  // namespace mgps

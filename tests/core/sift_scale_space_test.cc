@@ -1,0 +1,169 @@
+// mgps's own SIFT scale space (core/sift_scale_space.h) and the first_octave 0 path of
+// ExtractSift: descriptors against OpenCV's for the same keypoints on the same pyramid, the
+// rigid conventions, a blob's position, the keypoint budget and determinism.
+#include <algorithm>
+#include <cmath>
+
+#include <gtest/gtest.h>
+#include <opencv2/features2d.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "core/features.h"
+#include "core/matching.h"
+#include "core/sift_scale_space.h"
+
+namespace mgps {
+namespace {
+
+cv::Mat Blobs(int w, int h, uint64_t seed) {
+  cv::RNG rng(seed);
+  cv::Mat noise(h / 4, w / 4, CV_32F);
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::Mat up;
+  cv::resize(noise, up, cv::Size(w, h), 0, 0, cv::INTER_CUBIC);
+  cv::GaussianBlur(up, up, cv::Size(0, 0), 1.5);
+  cv::Mat out;
+  up.convertTo(out, CV_8U);
+  return out;
+}
+
+SiftOptions Own() {
+  SiftOptions o;
+  o.first_octave = 0;
+  return o;
+}
+
+// OpenCV's compute() on keypoints of octave >= 0 builds its pyramid without upsampling, as
+// ours: then the two descriptors of a keypoint should nearly agree.
+TEST(SiftScaleSpace, DescriptorsAgreeWithOpenCvsOnTheSameKeypoints) {
+  const cv::Mat image = Blobs(640, 512, 3);
+  const SiftScaleSpace space(image, 3, 1.6, 0);
+  std::vector<cv::KeyPoint> kps = space.Orient(space.Detect(0.04, 10));
+  ASSERT_GT(kps.size(), 200u);
+  const cv::Mat ours = space.Describe(kps);
+  std::vector<cv::KeyPoint> theirs_kps = kps;
+  cv::Mat theirs;
+  cv::SIFT::create()->compute(image, theirs_kps, theirs);
+  ASSERT_EQ(theirs.rows, ours.rows);
+  double sum = 0, worst = 1;
+  std::vector<double> cosines;
+  for (int r = 0; r < ours.rows; ++r) {
+    const double c = ours.row(r).dot(theirs.row(r)) / (cv::norm(ours.row(r)) * cv::norm(theirs.row(r)));
+    cosines.push_back(c);
+    sum += c;
+    worst = std::min(worst, c);
+  }
+  std::sort(cosines.begin(), cosines.end());
+  const double mean = sum / ours.rows, tenth = cosines[cosines.size() / 10];
+  RecordProperty("mean_cosine", std::to_string(mean));
+  std::cout << "descriptor cosine ours vs OpenCV: mean " << mean << ", 10th percentile " << tenth << ", worst "
+            << worst << " over " << ours.rows << " keypoints\n";
+  EXPECT_GT(mean, 0.99);
+  EXPECT_GT(tenth, 0.98);
+}
+
+TEST(SiftScaleSpace, AngleAndPositionFollowTheRigidConvention) {
+  const cv::Mat image = Blobs(640, 512, 1);
+  const double a = 0.5;
+  Rigid2 rot(a, 0, 0);
+  const Eigen::Vector2d c(319.5, 255.5);
+  rot.t = c - rot.R() * c;
+  const Eigen::Matrix3d m = rot.ToMatrix();
+  cv::Mat affine = (cv::Mat_<double>(2, 3) << m(0, 0), m(0, 1), m(0, 2), m(1, 0), m(1, 1), m(1, 2));
+  cv::Mat rotated;
+  cv::warpAffine(image, rotated, affine, image.size(), cv::INTER_CUBIC, cv::BORDER_REFLECT);
+  const FeatureSet f0 = ExtractSift(image, Own()), f1 = ExtractSift(rotated, Own());
+  ASSERT_GT(f0.size(), 100u);
+  const PairFit fit = FitFramePair(f0, f1, MatchOptions(), RansacOptions());
+  ASSERT_TRUE(fit.ransac.success);
+  EXPECT_GT(fit.ransac.inliers.size(), 50u);
+  EXPECT_NEAR(fit.ransac.model.theta, a, 0.01);
+  EXPECT_NEAR((fit.ransac.model.t - rot.t).norm(), 0.0, 1.0);
+  std::vector<double> diffs;
+  for (int i : fit.ransac.inliers) {
+    const FeatureMatch& mt = fit.matches[i];
+    diffs.push_back(WrapAngle(f1.keypoints[mt.train].angle - f0.keypoints[mt.query].angle));
+  }
+  std::nth_element(diffs.begin(), diffs.begin() + diffs.size() / 2, diffs.end());
+  EXPECT_NEAR(diffs[diffs.size() / 2], a, 0.05);
+}
+
+// The same frame through OpenCV's SIFT and ours matches as the identity.
+TEST(SiftScaleSpace, SameGeometryAsOpenCvsSift) {
+  const cv::Mat image = Blobs(640, 512, 2);
+  const FeatureSet a = ExtractSift(image, SiftOptions()), b = ExtractSift(image, Own());
+  const PairFit fit = FitFramePair(a, b, MatchOptions(), RansacOptions());
+  ASSERT_TRUE(fit.ransac.success);
+  EXPECT_GT(fit.ransac.inliers.size(), 50u);
+  EXPECT_NEAR(fit.ransac.model.theta, 0.0, 0.005);
+  EXPECT_NEAR(fit.ransac.model.t.norm(), 0.0, 0.5);
+  std::vector<double> ratios;
+  for (int i : fit.ransac.inliers) {
+    const FeatureMatch& mt = fit.matches[i];
+    ratios.push_back(b.keypoints[mt.train].scale / a.keypoints[mt.query].scale);
+  }
+  std::nth_element(ratios.begin(), ratios.begin() + ratios.size() / 2, ratios.end());
+  EXPECT_NEAR(ratios[ratios.size() / 2], 1.0, 0.05);
+}
+
+TEST(SiftScaleSpace, KeypointOfABlobIsAtTheBlob) {
+  cv::Mat im(200, 200, CV_8U);
+  const double cx = 100.0, cy = 90.0;
+  for (int y = 0; y < im.rows; ++y)
+    for (int x = 0; x < im.cols; ++x) {
+      const double r2 = (x - cx) * (x - cx) + (y - cy) * (y - cy);
+      im.at<uchar>(y, x) = static_cast<uchar>(40 + 180 * std::exp(-r2 / (2 * 36.0)));
+    }
+  for (double downscale : {1.0, 0.5}) {
+    SiftOptions o = Own();
+    o.downscale = downscale;
+    const FeatureSet f = ExtractSift(im, o);
+    double best = 1e9;
+    for (const Keypoint& k : f.keypoints) best = std::min(best, std::hypot(k.x - cx, k.y - cy));
+    EXPECT_LT(best, 0.05) << "downscale " << downscale;
+  }
+}
+
+TEST(SiftScaleSpace, BudgetGridOctavesAndDeterminism) {
+  const cv::Mat image = Blobs(640, 512, 7);
+  SiftOptions o = Own();
+  o.downscale = 1.0;
+  o.min_features_per_mpx = 0;
+  const FeatureSet every = ExtractSift(image, o);
+  o.max_features = 100;
+  o.keypoint_grid = 4;
+  const FeatureSet kept = ExtractSift(image, o);
+  ASSERT_GT(every.size(), 200u);
+  EXPECT_EQ(kept.size(), 100u);
+  EXPECT_EQ(kept.descriptors.rows, 100);
+  // Every kept keypoint and descriptor is one of the full extraction's.
+  for (size_t i = 0; i < kept.size(); ++i) {
+    bool found = false;
+    for (size_t j = 0; j < every.size() && !found; ++j)
+      found = every.keypoints[j].x == kept.keypoints[i].x && every.keypoints[j].y == kept.keypoints[i].y &&
+              every.keypoints[j].angle == kept.keypoints[i].angle &&
+              cv::norm(every.descriptors.row(static_cast<int>(j)), kept.descriptors.row(static_cast<int>(i))) < 1e-6;
+    EXPECT_TRUE(found) << "keypoint " << i;
+  }
+  const FeatureSet again = ExtractSift(image, o);
+  ASSERT_EQ(again.size(), kept.size());
+  EXPECT_EQ(cv::norm(again.descriptors - kept.descriptors), 0.0);
+  // Fewer octaves: only the small scales remain.
+  SiftOptions two = o;
+  two.max_features = 0;
+  two.keypoint_grid = 0;
+  two.octaves = 2;
+  const FeatureSet small = ExtractSift(image, two);
+  ASSERT_GT(small.size(), 0u);
+  float largest = 0;
+  for (const Keypoint& k : small.keypoints) largest = std::max(largest, k.scale);
+  // Octave 1 at downscale 1: sigma up to 1.6 * 2^(4/3) * 2 px, the diameter twice that.
+  EXPECT_LT(largest, 2 * 1.6 * std::pow(2.0, 4.0 / 3) * 2 + 1e-3);
+  EXPECT_LT(small.size(), every.size());
+  SiftOptions bad = two;
+  bad.first_octave = -1;
+  EXPECT_FALSE(bad.Check());  // OpenCV's SIFT cannot stop at an octave
+}
+
+}  // namespace
+}  // namespace mgps
