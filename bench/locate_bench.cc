@@ -1,6 +1,6 @@
 // Localization speed on a fixed synthetic set, a Google Benchmark program:
 //   build/mgps_locate_bench [--data=DIR] [--leaves=N] [--leaf-size=N] [--max-features=N]
-//   [--keypoint-grid=N] [--octaves=N] [benchmark flags]
+//   [--keypoint-grid=N] [--own-downscale=X] [--octaves=N] [benchmark flags]
 // At start it renders (or, with --data=DIR holding them, reuses) with the project's synthetic
 // generator: a 1 m x 1 m asphalt map (1280x1024 frames, seed 7, 90 frames), 20 test frames of
 // another day over it, and 20 frames of other asphalt (seed 8) whose features fill the reduced
@@ -85,6 +85,8 @@ Profile FastProfile() {
 
 // The own profile's octaves (--octaves=N overrides it; 0 = all).
 int g_own_octaves = 0;
+// The own profile's SIFT scale (--own-downscale=X overrides it).
+double g_own_downscale = 0.5;
 
 // The fast profile on mgps's own scale space: SIFT at downscale 0.5 with no upsampled octave
 // (first_octave 0: the same first-octave resolution as the fast profile's, from the frame's own
@@ -92,7 +94,7 @@ int g_own_octaves = 0;
 Profile OwnProfile() {
   Profile p = FastProfile();
   p.name = "own";
-  p.sift.downscale = 0.5;
+  p.sift.downscale = g_own_downscale;
   p.sift.first_octave = 0;
   p.sift.octaves = g_own_octaves;
   return p;
@@ -342,6 +344,8 @@ int main(int argc, char** argv) {
       mgps::g_fast_grid = std::stoi(a.substr(16));
     } else if (a.rfind("--leaf-size=", 0) == 0) {
       mgps::g_leaf_size = std::stoi(a.substr(12));
+    } else if (a.rfind("--own-downscale=", 0) == 0) {
+      mgps::g_own_downscale = std::stod(a.substr(16));
     } else if (a.rfind("--octaves=", 0) == 0) {
       mgps::g_own_octaves = std::stoi(a.substr(10));
     } else if (a.rfind("--leaves=", 0) == 0) {

@@ -94,6 +94,11 @@ FeatureSet ToFeatureSet(const std::vector<cv::KeyPoint>& kps, const cv::Mat& des
   return out;
 }
 
+// The own scale space's descriptors sample every second pixel of their windows (the layers are
+// blurred by 2 px and more): a third of the time of every pixel, within 0.999 in cosine of it
+// (sift_scale_space_test).
+constexpr int kOwnSampleStep = 2;
+
 // SIFT on mgps's own scale space (first_octave 0): the same contrast rule and keypoint choice as
 // OpenCV's path, but the candidates are chosen before orientation and description, and the
 // adaptive pass reuses the pyramid. full_cols x full_rows: the frame before downscaling.
@@ -126,7 +131,7 @@ FeatureSet OwnSift(const cv::Mat& small, int full_cols, int full_rows, const Sif
   kps = space.Orient(kps);
   std::stable_sort(kps.begin(), kps.end(), Stronger);
   if (kps.size() > keep) kps.resize(keep);
-  return ToFeatureSet(kps, space.Describe(kps), static_cast<float>(options.downscale), 0.0f);
+  return ToFeatureSet(kps, space.Describe(kps, kOwnSampleStep), static_cast<float>(options.downscale), 0.0f);
 }
 
 }  // namespace

@@ -6,6 +6,10 @@
 
 #include <opencv2/imgproc.hpp>
 
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
+
 namespace mgps {
 namespace {
 
@@ -37,6 +41,27 @@ inline float Atan2Deg(float y, float x) {
   return a >= 360.0f ? a - 360.0f : a;
 }
 
+#if defined(__SSE2__)
+// Whether any of the 4 pixels at v can be an extremum of |DoG| > threshold: a necessary test
+// (beyond the threshold and at least, or at most, its left, right, upper and lower neighbour).
+inline bool MayBeExtremum4(const float* v, const float* up, const float* down, float threshold) {
+  const __m128 x = _mm_loadu_ps(v), l = _mm_loadu_ps(v - 1), r = _mm_loadu_ps(v + 1);
+  const __m128 u = _mm_loadu_ps(up), d = _mm_loadu_ps(down);
+  const __m128 hi = _mm_and_ps(_mm_and_ps(_mm_cmpgt_ps(x, _mm_set1_ps(threshold)), _mm_cmpge_ps(x, l)),
+                               _mm_and_ps(_mm_and_ps(_mm_cmpge_ps(x, r), _mm_cmpge_ps(x, u)), _mm_cmpge_ps(x, d)));
+  const __m128 lo = _mm_and_ps(_mm_and_ps(_mm_cmplt_ps(x, _mm_set1_ps(-threshold)), _mm_cmple_ps(x, l)),
+                               _mm_and_ps(_mm_and_ps(_mm_cmple_ps(x, r), _mm_cmple_ps(x, u)), _mm_cmple_ps(x, d)));
+  return _mm_movemask_ps(_mm_or_ps(hi, lo)) != 0;
+}
+#endif
+
+// Gaussian kernels cut at 3 sigma (OpenCV's default for float images is 4 sigma): 0.3 % of the
+// weight, a quarter fewer taps in the blurs that are most of the pyramid's time.
+cv::Size KernelSize(double sigma) {
+  const int k = 2 * static_cast<int>(std::ceil(3 * sigma)) + 1;
+  return cv::Size(k, k);
+}
+
 // dst(y, x) = src(2y, 2x): the next octave's first layer (its blur is twice sigma already).
 cv::Mat HalfSize(const cv::Mat& src) {
   cv::Mat dst(src.rows / 2, src.cols / 2, CV_32F);
@@ -48,12 +73,31 @@ cv::Mat HalfSize(const cv::Mat& src) {
   return dst;
 }
 
-// Solves the symmetric 3 x 3 system h x = b; false when singular.
+// Solves the 3 x 3 system h x = b by Gaussian elimination with partial pivoting; false when
+// singular (inline: a Newton step of every candidate keypoint solves one).
 bool Solve3(const float h[3][3], const float b[3], float x[3]) {
-  cv::Matx33f a(h[0][0], h[0][1], h[0][2], h[1][0], h[1][1], h[1][2], h[2][0], h[2][1], h[2][2]);
-  cv::Vec3f out;
-  if (!cv::solve(a, cv::Vec3f(b[0], b[1], b[2]), out, cv::DECOMP_LU)) return false;
-  x[0] = out[0], x[1] = out[1], x[2] = out[2];
+  double a[3][4];
+  for (int r = 0; r < 3; ++r) {
+    for (int c = 0; c < 3; ++c) a[r][c] = h[r][c];
+    a[r][3] = b[r];
+  }
+  for (int c = 0; c < 3; ++c) {
+    int p = c;
+    for (int r = c + 1; r < 3; ++r)
+      if (std::abs(a[r][c]) > std::abs(a[p][c])) p = r;
+    if (!(std::abs(a[p][c]) > 1e-30)) return false;
+    if (p != c)
+      for (int k = 0; k < 4; ++k) std::swap(a[c][k], a[p][k]);
+    for (int r = c + 1; r < 3; ++r) {
+      const double f = a[r][c] / a[c][c];
+      for (int k = c; k < 4; ++k) a[r][k] -= f * a[c][k];
+    }
+  }
+  for (int r = 2; r >= 0; --r) {
+    double v = a[r][3];
+    for (int k = r + 1; k < 3; ++k) v -= a[r][k] * x[k];
+    x[r] = static_cast<float>(v / a[r][r]);
+  }
   return true;
 }
 
@@ -68,7 +112,7 @@ SiftScaleSpace::SiftScaleSpace(const cv::Mat& image, int octave_layers, double s
   cv::Mat f, base;
   image.convertTo(f, CV_32F);
   const double first = std::sqrt(std::max(sigma * sigma - kInputSigma * kInputSigma, 0.01));
-  cv::GaussianBlur(f, base, cv::Size(), first, first);
+  cv::GaussianBlur(f, base, KernelSize(first), first, first);
   // The blur added between layers i - 1 and i: total sigma k^i sigma with k = 2^(1 / layers).
   const int per = layers_ + 3;
   std::vector<double> step(per);
@@ -86,7 +130,7 @@ SiftScaleSpace::SiftScaleSpace(const cv::Mat& image, int octave_layers, double s
       if (i == 0) {
         g = o == 0 ? base : HalfSize(gauss_[(o - 1) * per + layers_]);
       } else {
-        cv::GaussianBlur(gauss_[o * per + i - 1], g, cv::Size(), step[i], step[i]);
+        cv::GaussianBlur(gauss_[o * per + i - 1], g, KernelSize(step[i]), step[i], step[i]);
       }
     }
     for (int i = 0; i < layers_ + 2; ++i)
@@ -106,24 +150,37 @@ std::vector<cv::KeyPoint> SiftScaleSpace::Detect(double contrast_threshold, doub
     for (int l = 1; l <= layers_; ++l) {
       const cv::Mat &cur = Dog(o, l), &below = Dog(o, l - 1), &above = Dog(o, l + 1);
       for (int r = kBorder; r < rows - kBorder; ++r) {
-        const float* c0 = cur.ptr<float>(r);
+        const float *c0 = cur.ptr<float>(r), *cm = cur.ptr<float>(r - 1), *cp = cur.ptr<float>(r + 1);
+        const float *b0 = below.ptr<float>(r), *bm = below.ptr<float>(r - 1), *bp = below.ptr<float>(r + 1);
+        const float *a0 = above.ptr<float>(r), *am = above.ptr<float>(r - 1), *ap = above.ptr<float>(r + 1);
         for (int c = kBorder; c < cols - kBorder; ++c) {
+#if defined(__SSE2__)
+          // Four pixels at a time: skip them when none can be an extremum (none beyond the
+          // threshold and above, or below, its four neighbours in the layer).
+          if (((c - kBorder) & 3) == 0 && c + 4 <= cols - kBorder && !MayBeExtremum4(c0 + c, cm + c, cp + c, threshold)) {
+            c += 3;
+            continue;
+          }
+#endif
           const float v = c0[c];
-          if (!(std::abs(v) > threshold)) continue;
-          // An extremum among its 26 neighbours in space and scale.
-          bool extremum = true;
-          for (int s = 0; s < 3 && extremum; ++s) {
-            const cv::Mat& m = s == 0 ? below : (s == 1 ? cur : above);
-            for (int dr = -1; dr <= 1 && extremum; ++dr) {
-              const float* p = m.ptr<float>(r + dr) + c;
-              for (int dc = -1; dc <= 1; ++dc) {
-                if (s == 1 && dr == 0 && dc == 0) continue;
-                if (v > 0 ? p[dc] > v : p[dc] < v) {
-                  extremum = false;
-                  break;
-                }
-              }
-            }
+          // An extremum among its 26 neighbours in space and scale (ties allowed, as OpenCV).
+          bool extremum;
+          if (v > threshold) {
+            extremum = v >= c0[c - 1] && v >= c0[c + 1] && v >= cm[c - 1] && v >= cm[c] && v >= cm[c + 1] &&
+                       v >= cp[c - 1] && v >= cp[c] && v >= cp[c + 1] && v >= b0[c - 1] && v >= b0[c] &&
+                       v >= b0[c + 1] && v >= bm[c - 1] && v >= bm[c] && v >= bm[c + 1] && v >= bp[c - 1] &&
+                       v >= bp[c] && v >= bp[c + 1] && v >= a0[c - 1] && v >= a0[c] && v >= a0[c + 1] &&
+                       v >= am[c - 1] && v >= am[c] && v >= am[c + 1] && v >= ap[c - 1] && v >= ap[c] &&
+                       v >= ap[c + 1];
+          } else if (v < -threshold) {
+            extremum = v <= c0[c - 1] && v <= c0[c + 1] && v <= cm[c - 1] && v <= cm[c] && v <= cm[c + 1] &&
+                       v <= cp[c - 1] && v <= cp[c] && v <= cp[c + 1] && v <= b0[c - 1] && v <= b0[c] &&
+                       v <= b0[c + 1] && v <= bm[c - 1] && v <= bm[c] && v <= bm[c + 1] && v <= bp[c - 1] &&
+                       v <= bp[c] && v <= bp[c + 1] && v <= a0[c - 1] && v <= a0[c] && v <= a0[c + 1] &&
+                       v <= am[c - 1] && v <= am[c] && v <= am[c + 1] && v <= ap[c - 1] && v <= ap[c] &&
+                       v <= ap[c + 1];
+          } else {
+            continue;
           }
           if (!extremum) continue;
           // Sub-pixel, sub-layer refinement: Newton steps on the DoG's quadratic fit.
@@ -252,7 +309,8 @@ std::vector<cv::KeyPoint> SiftScaleSpace::Orient(const std::vector<cv::KeyPoint>
   return out;
 }
 
-cv::Mat SiftScaleSpace::Describe(const std::vector<cv::KeyPoint>& keypoints) const {
+cv::Mat SiftScaleSpace::Describe(const std::vector<cv::KeyPoint>& keypoints, int step) const {
+  CV_Assert(step >= 1);
   constexpr int d = kDescriptorWidth, n = kDescriptorBins;
   constexpr int len = d * d * n;
   cv::Mat out(static_cast<int>(keypoints.size()), len, CV_32F);
@@ -280,14 +338,38 @@ cv::Mat SiftScaleSpace::Describe(const std::vector<cv::KeyPoint>& keypoints) con
     for (int i = -radius; i <= radius; ++i)
       weight[i + radius] = std::exp(-(i * i) / (0.5f * d * d * cell * cell));
     std::fill(hist, hist + hist_len, 0.0f);
-    for (int i = -radius; i <= radius; ++i) {
+    // Samples on a grid of `step` px centred on the keypoint (every pixel at step 1).
+    const int first = -(radius / step) * step;
+    for (int i = first; i <= radius; i += step) {
       const int y = py + i;
       if (y <= 0 || y >= img.rows - 1) continue;
       const float* row = img.ptr<float>(y);
       const float* up = img.ptr<float>(y - 1);
       const float* down = img.ptr<float>(y + 1);
       const float wi = weight[i + radius];
-      for (int j = -radius; j <= radius; ++j) {
+      // Only the samples of this row that can fall in the rotated square of the d + 1 cells
+      // the bins reach, |j cos - i sin| and |j sin + i cos| below (d + 1) / 2 cells (the test
+      // below still decides; this skips the samples certainly outside, about half).
+      int j0 = first, j1 = radius;
+      {
+        const float half = 0.5f * (d + 1) + 0.01f;
+        double lo = -1e30, hi = 1e30;
+        const float slope[2] = {cos_t, sin_t}, offset[2] = {-i * sin_t, i * cos_t};
+        for (int t = 0; t < 2; ++t) {
+          if (std::abs(slope[t]) > 1e-9f) {
+            double u = (-half - offset[t]) / slope[t], v = (half - offset[t]) / slope[t];
+            if (u > v) std::swap(u, v);
+            lo = std::max(lo, u), hi = std::min(hi, v);
+          } else if (std::abs(offset[t]) >= half) {
+            lo = 1, hi = 0;
+          }
+        }
+        if (!(lo <= hi)) continue;
+        while (j0 < lo - 1) j0 += step;
+        while (j1 > hi + 1) j1 -= step;
+        j1 = std::max(j1, j0 - step);
+      }
+      for (int j = j0; j <= j1; j += step) {
         const int x = px + j;
         if (x <= 0 || x >= img.cols - 1) continue;
         const float c_rot = j * cos_t - i * sin_t, r_rot = j * sin_t + i * cos_t;
@@ -296,8 +378,8 @@ cv::Mat SiftScaleSpace::Describe(const std::vector<cv::KeyPoint>& keypoints) con
         const float dx = row[x + 1] - row[x - 1], dy = up[x] - down[x];
         const float mag = std::sqrt(dx * dx + dy * dy) * wi * weight[j + radius];
         float obin = (Atan2Deg(dy, dx) - ori) * bins_per_deg;
-        const int r0 = static_cast<int>(std::floor(rbin)), c0 = static_cast<int>(std::floor(cbin));
-        int o0 = static_cast<int>(std::floor(obin));
+        const int r0 = cvFloor(rbin), c0 = cvFloor(cbin);
+        int o0 = cvFloor(obin);
         rbin -= r0, cbin -= c0, obin -= o0;
         if (o0 < 0) o0 += n;
         if (o0 >= n) o0 -= n;

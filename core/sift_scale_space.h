@@ -13,8 +13,9 @@
 //             80 % of the highest: one keypoint per peak; section 5), angle in OpenCV degrees;
 //   Describe  the 4 x 4 x 8 gradient histograms of each (section 6), unit L2 norm, components
 //             clamped at 0.2 and renormalised, quantized to 512 x v in [0, 255] as OpenCV does.
-// The constants are Lowe's (and OpenCV's), so descriptors are interchangeable with OpenCV's for
-// the same keypoint on the same pyramid (tests/core/sift_scale_space_test.cc measures how close).
+// The constants are Lowe's (and OpenCV's; the blurs' kernels are cut at 3 sigma instead of 4), so
+// descriptors are interchangeable with OpenCV's for the same keypoint (tests/core/
+// sift_scale_space_test.cc measures how close).
 // Deterministic: single-threaded, fixed summation order.
 #pragma once
 
@@ -38,12 +39,16 @@ class SiftScaleSpace {
   // layer are packed in KeyPoint::octave (octave + 256 * layer) for Orient and Describe.
   std::vector<cv::KeyPoint> Detect(double contrast_threshold, double edge_threshold) const;
 
-  // Each keypoint once per dominant orientation (in the order given, peaks by bin).
+  // Each keypoint once per dominant orientation (in the order given, peaks by bin). Every pixel
+  // of the window counts (sampling every second one, as Describe may, moved the angles by 1.6
+  // deg median and 7 deg at the 90th percentile on a test texture: not worth its 3 ms).
   std::vector<cv::KeyPoint> Orient(const std::vector<cv::KeyPoint>& keypoints) const;
 
   // N x 128 CV_32F descriptors (values 0..255, as OpenCV's CV_32F SIFT output) of keypoints
-  // that Orient returned.
-  cv::Mat Describe(const std::vector<cv::KeyPoint>& keypoints) const;
+  // that Orient returned. step: the window sampled every `step` px of the keypoint's octave
+  // (1 = every pixel, Lowe's and OpenCV's; 2 = a quarter of the samples: the layers are blurred
+  // by 2 px and more, so the histograms change little, measured in sift_scale_space_test).
+  cv::Mat Describe(const std::vector<cv::KeyPoint>& keypoints, int step = 1) const;
 
  private:
   const cv::Mat& Gaussian(int octave, int layer) const { return gauss_[octave * (layers_ + 3) + layer]; }

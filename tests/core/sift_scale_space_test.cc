@@ -60,6 +60,13 @@ TEST(SiftScaleSpace, DescriptorsAgreeWithOpenCvsOnTheSameKeypoints) {
             << worst << " over " << ours.rows << " keypoints\n";
   EXPECT_GT(mean, 0.99);
   EXPECT_GT(tenth, 0.98);
+  // ExtractSift's own path samples the windows every second pixel: close to every pixel.
+  const cv::Mat half = space.Describe(kps, 2);
+  double half_sum = 0;
+  for (int r = 0; r < ours.rows; ++r)
+    half_sum += ours.row(r).dot(half.row(r)) / (cv::norm(ours.row(r)) * cv::norm(half.row(r)));
+  std::cout << "descriptor cosine step 2 vs step 1: mean " << half_sum / ours.rows << "\n";
+  EXPECT_GT(half_sum / ours.rows, 0.99);
 }
 
 TEST(SiftScaleSpace, AngleAndPositionFollowTheRigidConvention) {

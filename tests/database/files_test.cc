@@ -121,9 +121,10 @@ size_t StringsEnd(const std::string& payload) {
   return at;
 }
 
-// Offset of the compact pose block (quantization, counts, codes) of the payload of `db`.
-size_t PoseBlock(const std::string& payload, const MapDatabase& db) {
-  size_t at = StringsEnd(payload) + 65 + 4;  // SIFT settings with the keypoint grid
+// Offset of the compact pose block (quantization, counts, codes) of the payload of `db` (of the
+// given file version: 6 has the first octave and octaves after the keypoint grid).
+size_t PoseBlock(const std::string& payload, const MapDatabase& db, int version = 6) {
+  size_t at = StringsEnd(payload) + 65 + 4 + (version >= 6 ? 8 : 0);  // SIFT settings
   uint32_t d = 0;
   std::memcpy(&d, payload.data() + at, 4);
   at += 4 + size_t(d) * 4 * (1 + db.dims);                   // basis
@@ -136,10 +137,10 @@ size_t PoseBlock(const std::string& payload, const MapDatabase& db) {
   return at;
 }
 
-// The version 5 payload of `db` rewritten as version 4: the compact pose block replaced by the
+// The version 5 payload of `db` (a version 6 one less its 8 octave bytes) rewritten as version 4: the compact pose block replaced by the
 // float map poses and image index of every feature.
 std::string AsVersion4(const std::string& payload, const MapDatabase& db) {
-  const size_t at = PoseBlock(payload, db);
+  const size_t at = PoseBlock(payload, db, 5);
   const size_t compact = 40 + 2 * size_t(db.num_groups()) * db.images.size() + 7 * db.features.size();
   std::string floats;
   for (const DatabaseFeature& f : db.features) {
