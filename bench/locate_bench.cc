@@ -28,7 +28,8 @@
 //     elsewhere), the mean per-step times in ms, database bytes per map image;
 //   Search/MAP/PROFILE: the search alone on the projected query features, recall@1 (the first
 //     neighbour is at the exact first neighbour's distance) and recall@8 (share of the exact 8
-//     nearest found) against the exact search.
+//     nearest found) against the exact search; Search/MAP/PROFILE-floats: the same bounded search
+//     over the floats instead of the uint8 codes (LocateOptions::search_codes false).
 #include <sys/resource.h>
 
 #include <filesystem>
@@ -109,7 +110,8 @@ struct Query {
 struct BenchMap {
   MapDatabase db;
   std::unique_ptr<Localizer> localizer;
-  std::unique_ptr<Localizer> exact;  // the same, exact search (for recall)
+  std::unique_ptr<Localizer> exact;   // the same, exact search (for recall)
+  std::unique_ptr<Localizer> floats;  // the same bounded search over the floats, not the codes
   std::vector<FeatureSet> query_features;
   std::vector<cv::Mat> query_projected;
   double bytes_per_image = 0;
@@ -219,6 +221,9 @@ class BenchSet {
     lo.sift = profile.sift;
     lo.search_leaves = profile.search_leaves;
     m->localizer = std::make_unique<Localizer>(m->db, lo);
+    lo.search_codes = false;
+    m->floats = std::make_unique<Localizer>(m->db, lo);
+    lo.search_codes = true;
     lo.search_leaves = 0;
     m->exact = std::make_unique<Localizer>(m->db, lo);
     for (const Query& q : queries_) {
@@ -289,12 +294,13 @@ void BM_Locate(benchmark::State& state, const std::string& map, const Profile& p
   state.counters["map_features"] = static_cast<double>(m.db.features.size());
 }
 
-void BM_Search(benchmark::State& state, const std::string& map, const Profile& profile) {
+void BM_Search(benchmark::State& state, const std::string& map, const Profile& profile, bool floats) {
   BenchMap& m = g_set->Get(map, profile);
+  const Localizer& searcher = floats ? *m.floats : *m.localizer;
   // Recall against the exact search, over every query feature.
   double hit1 = 0, hit8 = 0, n1 = 0, n8 = 0;
   for (size_t q = 0; q < m.query_features.size(); ++q) {
-    const std::vector<MapMatch> got = m.localizer->Search(m.query_features[q], m.query_projected[q]);
+    const std::vector<MapMatch> got = searcher.Search(m.query_features[q], m.query_projected[q]);
     const std::vector<MapMatch> want = m.exact->Search(m.query_features[q], m.query_projected[q]);
     std::map<int, std::vector<MapMatch>> g, w;
     for (const MapMatch& x : got) g[x.query].push_back(x);
@@ -317,7 +323,7 @@ void BM_Search(benchmark::State& state, const std::string& map, const Profile& p
   size_t i = 0, features = 0;
   for (auto _ : state) {
     const size_t q = i++ % m.query_features.size();
-    const std::vector<MapMatch> r = m.localizer->Search(m.query_features[q], m.query_projected[q]);
+    const std::vector<MapMatch> r = searcher.Search(m.query_features[q], m.query_projected[q]);
     benchmark::DoNotOptimize(r.data());
     features += m.query_features[q].size();
   }
@@ -363,8 +369,11 @@ int main(int argc, char** argv) {
   const int queries = static_cast<int>(set.queries().size());
   for (const std::string map : {"1m2", "20m2"})
     for (const mgps::Profile& p : {mgps::PaperProfile(), mgps::FastProfile(), mgps::OwnProfile()}) {
-      benchmark::RegisterBenchmark(("Search/" + map + "/" + p.name).c_str(), mgps::BM_Search, map, p)
+      benchmark::RegisterBenchmark(("Search/" + map + "/" + p.name).c_str(), mgps::BM_Search, map, p, false)
           ->Unit(benchmark::kMillisecond);
+      if (p.search_leaves > 0)
+        benchmark::RegisterBenchmark(("Search/" + map + "/" + p.name + "-floats").c_str(), mgps::BM_Search, map, p, true)
+            ->Unit(benchmark::kMillisecond);
       benchmark::RegisterBenchmark(("Locate/" + map + "/" + p.name).c_str(), mgps::BM_Locate, map, p)
           ->Unit(benchmark::kMillisecond)
           ->Iterations(queries);

@@ -1,6 +1,7 @@
 #include "database/descriptor_index.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cassert>
 #include <limits>
 #include <queue>
@@ -43,6 +44,45 @@ float Distance2(const float* a, const float* b, int dims) {
   for (int d = 0; d < dims; ++d) {
     const float t = a[d] - b[d];
     s += t * t;
+  }
+  return s;
+}
+
+// sum_d w_d (u_d - c_d)^2 over uint8 codes c, fixed trip counts for 8 and 16 dimensions.
+template <int kDims>
+float CodeDistance2Fixed(const float* u, const float* w, const uint8_t* c) {
+#if defined(__SSE2__)
+  const __m128i zero = _mm_setzero_si128();
+  __m128 acc = _mm_setzero_ps();
+  for (int d = 0; d < kDims; d += 8) {
+    const __m128i bytes = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(c + d));
+    const __m128i words = _mm_unpacklo_epi8(bytes, zero);
+    const __m128 lo = _mm_cvtepi32_ps(_mm_unpacklo_epi16(words, zero));
+    const __m128 hi = _mm_cvtepi32_ps(_mm_unpackhi_epi16(words, zero));
+    const __m128 tl = _mm_sub_ps(_mm_loadu_ps(u + d), lo), th = _mm_sub_ps(_mm_loadu_ps(u + d + 4), hi);
+    acc = _mm_add_ps(acc, _mm_mul_ps(_mm_mul_ps(tl, tl), _mm_loadu_ps(w + d)));
+    acc = _mm_add_ps(acc, _mm_mul_ps(_mm_mul_ps(th, th), _mm_loadu_ps(w + d + 4)));
+  }
+  alignas(16) float lanes[4];
+  _mm_store_ps(lanes, acc);
+  return (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+#else
+  float s = 0;
+  for (int d = 0; d < kDims; ++d) {
+    const float t = u[d] - c[d];
+    s += w[d] * t * t;
+  }
+  return s;
+#endif
+}
+
+float CodeDistance2(const float* u, const float* w, const uint8_t* c, int dims) {
+  if (dims == 16) return CodeDistance2Fixed<16>(u, w, c);
+  if (dims == 8) return CodeDistance2Fixed<8>(u, w, c);
+  float s = 0;
+  for (int d = 0; d < dims; ++d) {
+    const float t = u[d] - c[d];
+    s += w[d] * t * t;
   }
   return s;
 }
@@ -112,6 +152,26 @@ int DescriptorIndex::Build(int begin, int end, std::vector<int>* order, const fl
   return id;
 }
 
+bool DescriptorIndex::UseCodes(const float* offset, const float* step) {
+  std::vector<uint8_t> codes(data_.size());
+  for (int d = 0; d < dims_; ++d)
+    if (!(step[d] > 0)) return false;
+  for (size_t i = 0; i < data_.size(); ++i) {
+    const int d = static_cast<int>(i % dims_);
+    const float q = std::round((data_[i] - offset[d]) / step[d]);
+    if (!(q >= 0 && q <= 255) || offset[d] + step[d] * q != data_[i]) return false;
+    codes[i] = static_cast<uint8_t>(q);
+  }
+  codes_ = std::move(codes);
+  position_of_row_.assign(n_, 0);
+  for (int i = 0; i < n_; ++i) position_of_row_[row_[i]] = i;
+  code_offset_.assign(offset, offset + dims_);
+  code_step_.assign(step, step + dims_);
+  code_weight_.resize(dims_);
+  for (int d = 0; d < dims_; ++d) code_weight_[d] = step[d] * step[d];
+  return true;
+}
+
 void DescriptorIndex::Search(const float* q, int k, int max_leaves, std::vector<Neighbour>* out,
                              int* leaves_scanned) const {
   SearchJoint({this}, {0}, q, k, max_leaves, out, leaves_scanned);
@@ -147,6 +207,16 @@ void DescriptorIndex::SearchJoint(const std::vector<const DescriptorIndex*>& tre
   for (size_t t = 0; t < trees.size(); ++t)
     if (trees[t]->n_ > 0) queue.push({0.0f, static_cast<int>(t), 0, 0});
   std::vector<float> offset(dims);
+  // A bounded search over coded trees of one grid scans the codes (UseCodes).
+  bool coded = max_leaves > 0;
+  for (const DescriptorIndex* t : trees)
+    coded = coded && t->has_codes() && t->code_offset_ == trees[0]->code_offset_ &&
+            t->code_step_ == trees[0]->code_step_;
+  std::vector<float> grid_query;
+  if (coded) {
+    grid_query.resize(dims);
+    for (int d = 0; d < dims; ++d) grid_query[d] = (q[d] - trees[0]->code_offset_[d]) / trees[0]->code_step_[d];
+  }
   int scanned = 0;
   auto worst = [&]() {
     return static_cast<int>(out->size()) < k ? std::numeric_limits<float>::max() : out->back().distance2;
@@ -177,17 +247,32 @@ void DescriptorIndex::SearchJoint(const std::vector<const DescriptorIndex*>& tre
     }
     const Node& leaf = tree.nodes_[node];
     for (int i = leaf.begin; i < leaf.end; ++i) {
-      const float d2 = Distance2(q, &tree.data_[static_cast<size_t>(i) * dims], dims);
+      const float d2 = coded ? CodeDistance2(grid_query.data(), tree.code_weight_.data(),
+                                             &tree.codes_[static_cast<size_t>(i) * dims], dims)
+                             : Distance2(q, &tree.data_[static_cast<size_t>(i) * dims], dims);
       if (static_cast<int>(out->size()) < k || d2 <= out->back().distance2) Offer(out, k, d2, offsets[top.tree] + tree.row_[i]);
     }
     ++scanned;
+  }
+  if (coded) {
+    // The float distances of the k found, nearest first (ties by row), as the exact search's.
+    for (Neighbour& f : *out) {
+      size_t t = 0;
+      while (t + 1 < trees.size() && !(f.index >= offsets[t] && f.index < offsets[t] + trees[t]->n_)) ++t;
+      const DescriptorIndex& tree = *trees[t];
+      const int at = tree.position_of_row_[f.index - offsets[t]];
+      f.distance2 = Distance2(q, &tree.data_[static_cast<size_t>(at) * dims], dims);
+    }
+    std::sort(out->begin(), out->end(), [](const Neighbour& a, const Neighbour& b) {
+      return a.distance2 != b.distance2 ? a.distance2 < b.distance2 : a.index < b.index;
+    });
   }
   if (leaves_scanned) *leaves_scanned = scanned;
 }
 
 size_t DescriptorIndex::MemoryBytes() const {
   return data_.size() * sizeof(float) + row_.size() * sizeof(int) + nodes_.size() * sizeof(Node) +
-         boxes_.size() * sizeof(float);
+         boxes_.size() * sizeof(float) + codes_.size() + position_of_row_.size() * sizeof(int);
 }
 
 }  // namespace mgps

@@ -44,6 +44,17 @@ class DescriptorIndex {
                           const float* query, int k, int max_leaves, std::vector<Neighbour>* out,
                           int* leaves_scanned = nullptr);
 
+  // Declares the rows uint8 codes of a per-dimension grid, value = offset[d] + step[d] * code
+  // (as a uint8 database decodes its descriptors): a bounded search (max_leaves > 0) then scans
+  // each leaf's codes, a quarter of the bytes of its floats, so that a map several times the
+  // caches' size costs little more per leaf than a small one. The leaves are ranked by sum_d
+  // step_d^2 (u_d - code_d)^2 of the query's grid coordinates u (the float distance but for
+  // rounding); the k found are then given their float distances and sorted by them, so that
+  // the answer is in the same terms as the exact search's. The exact search keeps the floats. Returns false (and changes nothing) when a row is off the
+  // grid or a step is not positive.
+  bool UseCodes(const float* offset, const float* step);
+  bool has_codes() const { return !codes_.empty(); }
+
   int size() const { return n_; }
   int dims() const { return dims_; }
   // Bytes held (descriptors, row ids and nodes).
@@ -67,6 +78,10 @@ class DescriptorIndex {
   std::vector<float> data_;
   std::vector<int> row_;
   std::vector<Node> nodes_;
+  // UseCodes: the rows' codes in leaf order, the grid and the weights step^2.
+  std::vector<uint8_t> codes_;
+  std::vector<float> code_offset_, code_step_, code_weight_;
+  std::vector<int> position_of_row_;  // leaf-order position of each row
   // Per node while building: dims lower bounds then dims upper bounds of its rows (empty after).
   std::vector<float> boxes_;
 };

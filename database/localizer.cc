@@ -115,6 +115,10 @@ Localizer::Localizer(const MapDatabase& db, const LocateOptions& options, double
     if (idx->size > 0)
       idx->index = std::make_unique<DescriptorIndex>(db.descriptors.ptr<float>(idx->begin), idx->size, db.dims,
                                                      options_.kdtree_leaf_size);
+    // A bounded search scans a uint8 database's own codes (a quarter of the bytes).
+    if (idx->index && options_.search_leaves > 0 && options_.search_codes && db.encoding == DescriptorEncoding::kUint8 &&
+        static_cast<int>(db.quant_offset.size()) == db.dims && static_cast<int>(db.quant_step.size()) == db.dims)
+      idx->index->UseCodes(db.quant_offset.data(), db.quant_step.data());
     groups_.push_back(std::move(idx));
   }
   const double area_m2 = searched_area_m2 > 0 ? searched_area_m2 : db.CoveredAreaM2();

@@ -42,6 +42,10 @@ struct LocateOptions {
   // a growing share of a growing map); its recall against the exact search is in
   // docs/database.md.
   int search_leaves = 0;
+  // A bounded search over a uint8 database scans the database's own 8-bit codes in each leaf (a
+  // quarter of the bytes of the floats; DescriptorIndex::UseCodes) and reports the float
+  // distances of what it finds; false = the floats. No effect on the exact search.
+  bool search_codes = true;
   // Map features matched to each query feature, nearest first (paper: 1). With 2, a ground
   // pattern that the map holds twice gives both copies the same support, so the verdict's
   // distinctness test sees the repeat; the nearest neighbour in few PCA dimensions is often

@@ -2,6 +2,7 @@
 // scans no more leaves than asked and keeps a high recall on clustered data like PCA
 // descriptors.
 #include <algorithm>
+#include <cmath>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -102,6 +103,58 @@ TEST(DescriptorIndex, BoundedSearchScansAtMostItsLeavesAndKeepsRecall) {
   }
   // Measured 0.99; a broken priority order drops it far below.
   EXPECT_GE(hits, 0.9 * queries);
+}
+
+// A bounded search over uint8 codes (UseCodes) finds what the same search over their decoded
+// floats finds, with the same distances but for rounding; off-grid rows are refused.
+TEST(DescriptorIndex, CodedLeavesFindWhatTheirFloatsFind) {
+  const int dims = 16, n = 20000;
+  std::vector<float> data = ClusteredRows(n, dims, 200, 5);
+  std::vector<float> offset(dims), step(dims);
+  for (int d = 0; d < dims; ++d) {
+    float lo = 1e30f, hi = -1e30f;
+    for (int i = 0; i < n; ++i) lo = std::min(lo, data[size_t(i) * dims + d]), hi = std::max(hi, data[size_t(i) * dims + d]);
+    offset[d] = lo;
+    step[d] = (hi - lo) / 255;
+  }
+  DescriptorIndex off_grid(data.data(), n, dims, 32);
+  EXPECT_FALSE(off_grid.UseCodes(offset.data(), step.data()));
+  EXPECT_FALSE(off_grid.has_codes());
+  for (int i = 0; i < n; ++i)
+    for (int d = 0; d < dims; ++d) {
+      float& v = data[size_t(i) * dims + d];
+      v = offset[d] + step[d] * std::round((v - offset[d]) / step[d]);
+    }
+  const DescriptorIndex floats(data.data(), n, dims, 32);
+  DescriptorIndex coded(data.data(), n, dims, 32);
+  ASSERT_TRUE(coded.UseCodes(offset.data(), step.data()));
+  std::mt19937_64 rng(3);
+  std::normal_distribution<float> noise(0.0f, 0.02f);
+  std::uniform_int_distribution<int> pick(0, n - 1);
+  int same = 0, queries = 300;
+  std::vector<Neighbour> a, b, exact_a, exact_b;
+  for (int j = 0; j < queries; ++j) {
+    std::vector<float> q(dims);
+    const int row = pick(rng);
+    for (int d = 0; d < dims; ++d) q[d] = data[static_cast<size_t>(row) * dims + d] + noise(rng);
+    floats.Search(q.data(), 8, 32, &a);
+    coded.Search(q.data(), 8, 32, &b);
+    ASSERT_EQ(a.size(), b.size());
+    bool all = true;
+    for (size_t i = 0; i < a.size(); ++i) {
+      all = all && a[i].index == b[i].index;
+      EXPECT_NEAR(a[i].distance2, b[i].distance2, 1e-4f * (1 + a[i].distance2));
+    }
+    same += all;
+    // The exact search is the same search whether or not the index has codes.
+    floats.Search(q.data(), 8, 0, &exact_a);
+    coded.Search(q.data(), 8, 0, &exact_b);
+    for (size_t i = 0; i < exact_a.size(); ++i) {
+      EXPECT_EQ(exact_a[i].index, exact_b[i].index);
+      EXPECT_EQ(exact_a[i].distance2, exact_b[i].distance2);
+    }
+  }
+  EXPECT_GE(same, 0.98 * queries);
 }
 
 }  // namespace

@@ -121,37 +121,44 @@ TEST_F(EndToEnd, LocateRefusesAContrastThresholdFlagOtherThanTheDatabases) {
 }
 
 TEST_F(EndToEnd, TheFastProfileLocatesFromTheSameWorkFolder) {
-  // A database with other SIFT settings than the mapping's features (no upsampled octave at
-  // the frame's half resolution, the strongest keypoints spread over the frame), extracted by
-  // build-db itself, and the bounded search: the queries are extracted as the database records.
-  BuildDbStageOptions b;
-  b.capture = D("db");
-  b.work = D("work");
-  b.poses = "truth";
-  b.out = D("fast.mgpsdb");
-  b.reuse_features = false;
-  b.db.threads = 2;
-  b.db.sift.downscale = 0.25;
-  b.db.sift.max_features = 150;
-  b.db.sift.keypoint_grid = 4;
-  b.repeats.locate.kdtree_leaf_size = 32;
-  b.repeats.locate.search_leaves = 32;
-  const BuildDbStageSummary bs = RunBuildDbStage(b);
-  EXPECT_EQ(bs.reused_feature_files, 0u);
-  const MapDatabase db = ReadMapDatabase(b.out);
-  ASSERT_TRUE(db.sift.has_value());
-  EXPECT_EQ(db.sift->keypoint_grid, 4);
-  LocateStageOptions o;
-  o.db = b.out;
-  o.capture = D("test");
-  o.out = D("fast.csv");
-  o.threads = 2;
-  o.locate.kdtree_leaf_size = 32;
-  o.locate.search_leaves = 32;
-  const LocateStageSummary s = RunLocateStage(o);
-  ASSERT_EQ(s.queries, 16u);
-  EXPECT_GE(s.correct, 12u);
-  EXPECT_EQ(s.wrong_localized, 0u);
+  // A database with other SIFT settings than the mapping's features, extracted by build-db
+  // itself, and the bounded search: the queries are extracted as the database records. Two
+  // profiles: OpenCV's SIFT with no upsampled octave at the frame's half resolution (downscale
+  // 0.25), and mgps's own scale space at 0.5 with no upsampled octave (first_octave 0); both
+  // keep the strongest keypoints spread over the frame.
+  for (const int own : {0, 1}) {
+    const std::string name = own ? "own" : "fast";
+    BuildDbStageOptions b;
+    b.capture = D("db");
+    b.work = D("work");
+    b.poses = "truth";
+    b.out = D(name + ".mgpsdb");
+    b.reuse_features = false;
+    b.db.threads = 2;
+    b.db.sift.downscale = own ? 0.5 : 0.25;
+    b.db.sift.first_octave = own ? 0 : -1;
+    b.db.sift.max_features = 150;
+    b.db.sift.keypoint_grid = 4;
+    b.repeats.locate.kdtree_leaf_size = 32;
+    b.repeats.locate.search_leaves = 32;
+    const BuildDbStageSummary bs = RunBuildDbStage(b);
+    EXPECT_EQ(bs.reused_feature_files, 0u);
+    const MapDatabase db = ReadMapDatabase(b.out);
+    ASSERT_TRUE(db.sift.has_value());
+    EXPECT_EQ(db.sift->keypoint_grid, 4);
+    EXPECT_EQ(db.sift->first_octave, own ? 0 : -1);
+    LocateStageOptions o;
+    o.db = b.out;
+    o.capture = D("test");
+    o.out = D(name + ".csv");
+    o.threads = 2;
+    o.locate.kdtree_leaf_size = 32;
+    o.locate.search_leaves = 32;
+    const LocateStageSummary s = RunLocateStage(o);
+    ASSERT_EQ(s.queries, 16u) << name;
+    EXPECT_GE(s.correct, 12u) << name;
+    EXPECT_EQ(s.wrong_localized, 0u) << name;
+  }
 }
 
 TEST_F(EndToEnd, LocatesTheTestSessionWithoutWrongVerdicts) {

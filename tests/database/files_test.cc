@@ -270,22 +270,22 @@ TEST_F(DatabaseFiles, RepeatFlagsRoundTripAndAreChecked) {
   WriteMapDatabase(D("u.mgpsdb"), db);
   EXPECT_TRUE(ReadMapDatabase(D("u.mgpsdb")).repeated.empty());
   // A flag beyond the last feature, a bad checked byte, or a cut bit block is refused.
-  const std::string payload = ReadBinaryFile(D("r.mgpsdb"), "MGPSMPDB", 5, 5);
+  const std::string payload = ReadBinaryFile(D("r.mgpsdb"), "MGPSMPDB", 6, 6);
   const size_t bits = (n + 7) / 8;
   const size_t tail = 2 * db.dims * sizeof(float) + n * db.dims;  // uint8 codes and their scales
   const size_t last = payload.size() - tail - 1, flag = last - bits;
   ASSERT_EQ(payload[flag], 1);
   std::string beyond = payload;
   beyond[last] = static_cast<char>(0xff);
-  WriteBinaryFile(D("beyond.mgpsdb"), "MGPSMPDB", 5, beyond);
+  WriteBinaryFile(D("beyond.mgpsdb"), "MGPSMPDB", 6, beyond);
   EXPECT_THROW(ReadMapDatabase(D("beyond.mgpsdb")), FileError);
   std::string two = payload;
   two[flag] = 2;
-  WriteBinaryFile(D("two.mgpsdb"), "MGPSMPDB", 5, two);
+  WriteBinaryFile(D("two.mgpsdb"), "MGPSMPDB", 6, two);
   EXPECT_THROW(ReadMapDatabase(D("two.mgpsdb")), FileError);
   std::string cut = payload;
   cut.erase(flag + 1, 1);
-  WriteBinaryFile(D("cut.mgpsdb"), "MGPSMPDB", 5, cut);
+  WriteBinaryFile(D("cut.mgpsdb"), "MGPSMPDB", 6, cut);
   EXPECT_THROW(ReadMapDatabase(D("cut.mgpsdb")), FileError);
 }
 
@@ -471,7 +471,7 @@ TEST_F(DatabaseFiles, HostileValuesBehindAValidChecksumAreRefused) {
   // Group offsets the writer cannot hold (it counts each image's features per group): patched
   // into a good file's bytes.
   WriteMapDatabase(D("good.mgpsdb"), good[0]);
-  const std::string payload = ReadBinaryFile(D("good.mgpsdb"), "MGPSMPDB", 5, 5);
+  const std::string payload = ReadBinaryFile(D("good.mgpsdb"), "MGPSMPDB", 6, 6);
   const size_t groups_at = PoseBlock(payload, good[0]) - [&] {
     size_t images = 0;
     for (const DatabaseImage& im : good[0].images) images += 4 + im.path.size() + 32;
@@ -485,7 +485,7 @@ TEST_F(DatabaseFiles, HostileValuesBehindAValidChecksumAreRefused) {
     spoil == 0 ? std::swap(b[1], b[3]) : (void)(b.back() -= 1);  // not monotone; short of the features
     std::string bad = payload;
     std::memcpy(&bad[groups_at], b.data(), b.size() * 4);
-    WriteBinaryFile(D("groups.mgpsdb"), "MGPSMPDB", 5, bad);
+    WriteBinaryFile(D("groups.mgpsdb"), "MGPSMPDB", 6, bad);
     ExpectRejected([&] { ReadMapDatabase(D("groups.mgpsdb")); }, D("groups.mgpsdb"), "scale groups");
   }
   // The unspoilt ones still load (the cases above fail for their value, not the set-up).
