@@ -17,7 +17,7 @@ TEST_FRAMES ?= 100
 # Extra flags of the test session (e.g. --occluded-fraction 0.3 --motion-blur-px 8).
 TEST_FLAGS ?=
 # Extra flags of build-db and locate (e.g. the fast profile of docs/database.md:
-# DB_FLAGS="--no-reuse-features --downscale 0.25 --max-features 400 --keypoint-grid 4"
+# DB_FLAGS="--no-reuse-features --first-octave 0 --max-features 400 --keypoint-grid 4"
 # LOCATE_FLAGS="--search-leaves 32 --kdtree-leaf-size 32" VARIANT=fast).
 DB_FLAGS ?=
 LOCATE_FLAGS ?=
