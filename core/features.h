@@ -55,9 +55,10 @@ struct SiftOptions {
   // upsampled by 2 (the paper's; the default); 0 = mgps's own scale space
   // (core/sift_scale_space.h) on the SIFT image itself, no upsampling: a quarter of the pixels
   // of OpenCV's first octave, the candidates chosen (max_features, keypoint_grid) before any is
-  // oriented or described, one pyramid for the adaptive contrast pass as well. At downscale 0.5
-  // its first octave is the 640 x 512 image that OpenCV reaches at downscale 0.25 by upsampling
-  // a 320 x 256 one. Map and queries must use the same value (the database records it).
+  // oriented or described, descriptors sampled on every second pixel of their window, one
+  // pyramid for the adaptive contrast pass as well. At downscale 0.5 its first octave is the
+  // 640 x 512 image that OpenCV reaches at downscale 0.25 by upsampling a 320 x 256 one. Map and
+  // queries must use the same value (the database records it).
   int first_octave = -1;
   // With first_octave 0: octaves computed (0 = all, down to 8 px on the shorter side). A fixed
   // camera height needs only the octaves of the map's keypoint scales.
