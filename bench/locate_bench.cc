@@ -1,6 +1,6 @@
 // Localization speed on a fixed synthetic set, a Google Benchmark program:
 //   build/mgps_locate_bench [--data=DIR] [--leaves=N] [--leaf-size=N] [--max-features=N]
-//   [--keypoint-grid=N] [benchmark flags]
+//   [--keypoint-grid=N] [--own-downscale=X] [--octaves=N] [benchmark flags]
 // At start it renders (or, with --data=DIR holding them, reuses) with the project's synthetic
 // generator: a 1 m x 1 m asphalt map (1280x1024 frames, seed 7, 90 frames), 20 test frames of
 // another day over it, and 20 frames of other asphalt (seed 8) whose features fill the reduced
@@ -17,7 +17,10 @@
 //   paper:  the default SIFT (downscale 0.5, every keypoint) and the exact search;
 //   fast:   SIFT at downscale 0.25 (OpenCV's upsampled first octave then works at the 0.5
 //           frame's resolution, so it is the 0.5 pyramid without its upsampled octave), the 400
-//           strongest keypoints spread over a 4 x 4 grid, the search bounded to 32 leaves of 32.
+//           strongest keypoints spread over a 4 x 4 grid, the search bounded to 32 leaves of 32;
+//   own:    the fast profile on mgps's own scale space (SiftOptions::first_octave 0) at downscale
+//           0.5: the same first-octave resolution from the frame's own pixels, no upsampling,
+//           only the kept keypoints oriented and described.
 // Each map and profile gets its own database (the map's features extracted with the profile's
 // SIFT). Reported per benchmark:
 //   Locate/MAP/PROFILE: time per query (features .. verdict, image in memory), queries per
@@ -25,7 +28,8 @@
 //     elsewhere), the mean per-step times in ms, database bytes per map image;
 //   Search/MAP/PROFILE: the search alone on the projected query features, recall@1 (the first
 //     neighbour is at the exact first neighbour's distance) and recall@8 (share of the exact 8
-//     nearest found) against the exact search.
+//     nearest found) against the exact search; Search/MAP/PROFILE-floats: the same bounded search
+//     over the floats instead of the uint8 codes (LocateOptions::search_codes false).
 #include <sys/resource.h>
 
 #include <filesystem>
@@ -80,6 +84,23 @@ Profile FastProfile() {
   return p;
 }
 
+// The own profile's octaves (--octaves=N overrides it; 0 = all).
+int g_own_octaves = 0;
+// The own profile's SIFT scale (--own-downscale=X overrides it).
+double g_own_downscale = 0.5;
+
+// The fast profile on mgps's own scale space: SIFT at downscale 0.5 with no upsampled octave
+// (first_octave 0: the same first-octave resolution as the fast profile's, from the frame's own
+// pixels), the keypoints chosen before they are oriented and described.
+Profile OwnProfile() {
+  Profile p = FastProfile();
+  p.name = "own";
+  p.sift.downscale = g_own_downscale;
+  p.sift.first_octave = 0;
+  p.sift.octaves = g_own_octaves;
+  return p;
+}
+
 struct Query {
   cv::Mat gray;
   Sim2 truth;
@@ -89,7 +110,8 @@ struct Query {
 struct BenchMap {
   MapDatabase db;
   std::unique_ptr<Localizer> localizer;
-  std::unique_ptr<Localizer> exact;  // the same, exact search (for recall)
+  std::unique_ptr<Localizer> exact;   // the same, exact search (for recall)
+  std::unique_ptr<Localizer> floats;  // the same bounded search over the floats, not the codes
   std::vector<FeatureSet> query_features;
   std::vector<cv::Mat> query_projected;
   double bytes_per_image = 0;
@@ -199,6 +221,9 @@ class BenchSet {
     lo.sift = profile.sift;
     lo.search_leaves = profile.search_leaves;
     m->localizer = std::make_unique<Localizer>(m->db, lo);
+    lo.search_codes = false;
+    m->floats = std::make_unique<Localizer>(m->db, lo);
+    lo.search_codes = true;
     lo.search_leaves = 0;
     m->exact = std::make_unique<Localizer>(m->db, lo);
     for (const Query& q : queries_) {
@@ -269,12 +294,13 @@ void BM_Locate(benchmark::State& state, const std::string& map, const Profile& p
   state.counters["map_features"] = static_cast<double>(m.db.features.size());
 }
 
-void BM_Search(benchmark::State& state, const std::string& map, const Profile& profile) {
+void BM_Search(benchmark::State& state, const std::string& map, const Profile& profile, bool floats) {
   BenchMap& m = g_set->Get(map, profile);
+  const Localizer& searcher = floats ? *m.floats : *m.localizer;
   // Recall against the exact search, over every query feature.
   double hit1 = 0, hit8 = 0, n1 = 0, n8 = 0;
   for (size_t q = 0; q < m.query_features.size(); ++q) {
-    const std::vector<MapMatch> got = m.localizer->Search(m.query_features[q], m.query_projected[q]);
+    const std::vector<MapMatch> got = searcher.Search(m.query_features[q], m.query_projected[q]);
     const std::vector<MapMatch> want = m.exact->Search(m.query_features[q], m.query_projected[q]);
     std::map<int, std::vector<MapMatch>> g, w;
     for (const MapMatch& x : got) g[x.query].push_back(x);
@@ -297,7 +323,7 @@ void BM_Search(benchmark::State& state, const std::string& map, const Profile& p
   size_t i = 0, features = 0;
   for (auto _ : state) {
     const size_t q = i++ % m.query_features.size();
-    const std::vector<MapMatch> r = m.localizer->Search(m.query_features[q], m.query_projected[q]);
+    const std::vector<MapMatch> r = searcher.Search(m.query_features[q], m.query_projected[q]);
     benchmark::DoNotOptimize(r.data());
     features += m.query_features[q].size();
   }
@@ -324,6 +350,10 @@ int main(int argc, char** argv) {
       mgps::g_fast_grid = std::stoi(a.substr(16));
     } else if (a.rfind("--leaf-size=", 0) == 0) {
       mgps::g_leaf_size = std::stoi(a.substr(12));
+    } else if (a.rfind("--own-downscale=", 0) == 0) {
+      mgps::g_own_downscale = std::stod(a.substr(16));
+    } else if (a.rfind("--octaves=", 0) == 0) {
+      mgps::g_own_octaves = std::stoi(a.substr(10));
     } else if (a.rfind("--leaves=", 0) == 0) {
       mgps::g_fast_leaves = std::stoi(a.substr(9));
     } else {
@@ -338,9 +368,12 @@ int main(int argc, char** argv) {
   mgps::g_set = &set;
   const int queries = static_cast<int>(set.queries().size());
   for (const std::string map : {"1m2", "20m2"})
-    for (const mgps::Profile& p : {mgps::PaperProfile(), mgps::FastProfile()}) {
-      benchmark::RegisterBenchmark(("Search/" + map + "/" + p.name).c_str(), mgps::BM_Search, map, p)
+    for (const mgps::Profile& p : {mgps::PaperProfile(), mgps::FastProfile(), mgps::OwnProfile()}) {
+      benchmark::RegisterBenchmark(("Search/" + map + "/" + p.name).c_str(), mgps::BM_Search, map, p, false)
           ->Unit(benchmark::kMillisecond);
+      if (p.search_leaves > 0)
+        benchmark::RegisterBenchmark(("Search/" + map + "/" + p.name + "-floats").c_str(), mgps::BM_Search, map, p, true)
+            ->Unit(benchmark::kMillisecond);
       benchmark::RegisterBenchmark(("Locate/" + map + "/" + p.name).c_str(), mgps::BM_Locate, map, p)
           ->Unit(benchmark::kMillisecond)
           ->Iterations(queries);
