@@ -8,6 +8,29 @@
 
 namespace mgps {
 
+ProgressCallback StageProgress::Loop(const std::string&) const { return nullptr; }
+
+ConsoleProgress::~ConsoleProgress() { Finish(); }
+
+ProgressCallback ConsoleProgress::Loop(const std::string& label) const {
+  return [this, label](size_t done, size_t total) { Report(label, done, total); };
+}
+
+void ConsoleProgress::Report(const std::string& label, size_t done, size_t total) const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (!line_ || label != label_) {
+    if (line_) line_->Finish();
+    line_ = std::make_unique<Progress>(label, total);
+    label_ = label;
+  }
+  line_->Callback()(done, total);
+}
+
+void ConsoleProgress::Finish() const {
+  std::lock_guard<std::mutex> lock(mutex_);
+  if (line_) line_->Finish();
+}
+
 Progress::Progress(std::string label, size_t total)
     : label_(std::move(label)),
       total_(total),

@@ -37,27 +37,23 @@ struct RansacOptions {
   bool Check() const;
 };
 
-struct RansacResult {
+// What a RANSAC fit of a model (Rigid2, Sim2) found.
+template <typename Model>
+struct RansacFit {
   bool success = false;
   // dst_from_src, refit by least squares on the inliers.
-  Rigid2 model;
+  Model model;
   // Indices into the correspondence lists.
   std::vector<int> inliers;
   // Root mean square residual of the inliers after the refit.
   double rms = 0.0;
 };
+using RansacResult = RansacFit<Rigid2>;
+using RansacSim2Result = RansacFit<Sim2>;
 
 // 2-point RANSAC for dst = T src, then refit on the inliers (and re-collect them once).
 RansacResult RansacRigid2(const std::vector<Eigen::Vector2d>& src,
                           const std::vector<Eigen::Vector2d>& dst, const RansacOptions& options);
-
-struct RansacSim2Result {
-  bool success = false;
-  // dst_from_src, refit by least squares on the inliers.
-  Sim2 model;
-  std::vector<int> inliers;
-  double rms = 0.0;
-};
 
 // 2-point RANSAC for dst = s R src + t with s in [min_scale, max_scale], then refit on the
 // inliers (and re-collect them once). `accept(i, model)`, when given, must also hold for an

@@ -147,9 +147,9 @@ bool PcaStageOptions::Check() const {
   return sift.Check();
 }
 
-PcaBasis RunPcaStage(const PcaStageOptions& options, PcaStageSummary* summary,
-                     const ProgressCallback& progress) {
+PcaStageSummary RunPcaStage(const PcaStageOptions& options, const StageProgress& stage_progress) {
   if (!options.Check()) throw UsageError("pca: invalid options (see message above)");
+  const ProgressCallback progress = stage_progress.Loop("frames");
   if (!options.out.empty()) {
     std::vector<std::string> inputs;
     for (const std::string& c : options.captures)
@@ -205,22 +205,22 @@ PcaBasis RunPcaStage(const PcaStageOptions& options, PcaStageSummary* summary,
   for (const Capture& c : captures)
     description += (description.empty() ? "" : ", ") + c.info.texture + " (" + c.info.name + ")";
   basis.description = description;
-  if (summary) {
-    summary->frames = jobs.size();
-    summary->samples = static_cast<size_t>(all.rows);
-    // Total variance: trace of the covariance (the sum of all D eigenvalues).
-    cv::Mat centred = all - cv::repeat(basis.mean, all.rows, 1);
-    const double total = cv::sum(centred.mul(centred))[0] / all.rows;
-    double s8 = 0, s16 = 0;
-    for (int i = 0; i < static_cast<int>(basis.eigenvalues.size()); ++i) {
-      if (i < 8) s8 += basis.eigenvalues[i];
-      if (i < 16) s16 += basis.eigenvalues[i];
-    }
-    summary->variance_8 = total > 0 ? s8 / total : 0;
-    summary->variance_16 = total > 0 ? s16 / total : 0;
+  PcaStageSummary summary;
+  summary.frames = jobs.size();
+  summary.samples = static_cast<size_t>(all.rows);
+  // Total variance: trace of the covariance (the sum of all D eigenvalues).
+  cv::Mat centred = all - cv::repeat(basis.mean, all.rows, 1);
+  const double total = cv::sum(centred.mul(centred))[0] / all.rows;
+  double s8 = 0, s16 = 0;
+  for (int i = 0; i < static_cast<int>(basis.eigenvalues.size()); ++i) {
+    if (i < 8) s8 += basis.eigenvalues[i];
+    if (i < 16) s16 += basis.eigenvalues[i];
   }
+  summary.variance_8 = total > 0 ? s8 / total : 0;
+  summary.variance_16 = total > 0 ? s16 / total : 0;
   if (!options.out.empty()) WritePcaBasis(options.out, basis);
-  return basis;
+  summary.basis = std::move(basis);
+  return summary;
 }
 
 }  // namespace mgps

@@ -74,6 +74,8 @@ struct PcaStageOptions {
 };
 
 struct PcaStageSummary {
+  // The basis trained (also written to options.out).
+  PcaBasis basis;
   size_t frames = 0;
   size_t samples = 0;
   // Fraction of the total variance kept by the first 8 and 16 components.
@@ -82,10 +84,9 @@ struct PcaStageSummary {
 };
 
 // Samples descriptors (SIFT of the frames, as `mgps features` extracts them) and trains the
-// basis, and writes it to options.out. Deterministic for the options. Throws FileError for
-// unreadable captures or images, and UsageError, before any work, when out is one of the
-// captures' index files.
-PcaBasis RunPcaStage(const PcaStageOptions& options, PcaStageSummary* summary = nullptr,
-                     const ProgressCallback& progress = nullptr);
+// basis, and writes it to options.out (progress: loop "frames"). Deterministic for the options.
+// Throws FileError for unreadable captures or images, and UsageError, before any work, when out
+// is one of the captures' index files.
+PcaStageSummary RunPcaStage(const PcaStageOptions& options, const StageProgress& progress = {});
 
 }  // namespace mgps

@@ -55,9 +55,24 @@ bool BuildDbStageOptions::Check() const {
   return db.Check();
 }
 
-BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const ProgressCallback& progress,
-                                    const ProgressCallback& repeat_progress) {
+void AddTrackFlags(ArgParser* p, TrackOptions* o) {
+  p->Add("search-radius-px", &o->search_radius_px,
+         "map features searched around the predicted centre, map px (0 = 3/4 of the frame diagonal)");
+  p->Add("max-query-features", &o->max_query_features, "strongest query features the tracked search uses (0 = all)");
+  p->Add("gate-px", &o->gate_px, "a tracked pose within this of the prediction, map px (0 = half the diagonal)");
+  p->Add("gate-deg", &o->gate_deg, "... and within this many degrees");
+  p->Add("global-fallback", &o->global_fallback, "localize globally when tracking fails");
+  p->Add("max-coast-frames", &o->max_coast_frames, "lost frames in a row still predicted from the last pose");
+  p->Add("deblur-along-motion", &o->deblur_along_motion,
+         "a frame the tracked search fails is deconvolved along the predicted motion (--deblur-px) and tracked again");
+  p->Add("deblur-defocus-sigma-px", &o->deblur_defocus_sigma_px,
+         "... then for that motion blur with a defocus of this Gaussian sigma, px (0 = not)");
+}
+
+BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const StageProgress& stage_progress) {
   if (!o.Check()) throw UsageError("build-db: invalid options (see message above)");
+  const ProgressCallback progress = stage_progress.Loop("images");
+  const ProgressCallback repeat_progress = stage_progress.Loop("repeat check");
   const auto t0 = Clock::now();
   const std::string basis_path = o.basis.empty() ? UniversalBasisPath() : o.basis;
   const bool sharded = o.shards.shard_m > 0;
@@ -600,8 +615,9 @@ void WriteLocateResults(const LocateStageOptions& o, const MapDatabase& db, cons
 
 LocateStageSummary RunShardedLocateStage(const LocateStageOptions& o, const ProgressCallback& progress);
 
-LocateStageSummary RunLocateStage(const LocateStageOptions& o, const ProgressCallback& progress) {
+LocateStageSummary RunLocateStage(const LocateStageOptions& o, const StageProgress& stage_progress) {
   if (!o.Check()) throw UsageError("locate: invalid options (see message above)");
+  const ProgressCallback progress = stage_progress.Loop("queries");
   {
     std::vector<std::string> inputs = CaptureIndexFiles(o.capture);
     for (const std::string& f : CaptureIndexFiles(o.camera_from)) inputs.push_back(f);

@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "core/options.h"
 #include "core/progress.h"
 #include "database/localizer.h"
 #include "database/tracker.h"
@@ -66,9 +67,8 @@ struct BuildDbStageSummary {
 // Builds and writes the database. Throws FileError / UsageError with a clear message (e.g. no
 // poses.csv yet: suggests --poses truth; an output that is one of the inputs, e.g. --out the
 // poses.csv, before any work).
-// progress counts map images while building, repeat_progress while checking repeats.
-BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& options, const ProgressCallback& progress = nullptr,
-                                    const ProgressCallback& repeat_progress = nullptr);
+// progress: loop "images" while building, "repeat check" while checking repeats.
+BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& options, const StageProgress& progress = {});
 
 struct LocateStageOptions {
   // The .mgpsdb file, or the manifest of a sharded map (shards.h; told apart by its magic).
@@ -153,6 +153,11 @@ struct LocateStageSummary {
   size_t searches_built = 0;
 };
 
+// Binds the flags of the tracker's options (`mgps track`, `mgps simulate-path`): --search-radius-px,
+// --max-query-features, --gate-px, --gate-deg, --global-fallback, --max-coast-frames,
+// --deblur-along-motion, --deblur-defocus-sigma-px.
+void AddTrackFlags(ArgParser* parser, TrackOptions* options);
+
 // The exit code of `mgps locate` when the results were written but some frames failed (1 is
 // bad input that stopped the stage, 2 bad options).
 constexpr int kLocateSomeFramesFailed = 3;
@@ -168,7 +173,7 @@ std::map<int64_t, Rigid2> ReadOdometry(const std::string& path, double mm_per_px
 // searches the tiles near its prior, or all tiles; the summary says which (sharded fields).
 // A frame that cannot be read or is refused as a query does not stop the others: its row is
 // written as not localized with the reason, and summary.failed counts it (a warning names it).
-LocateStageSummary RunLocateStage(const LocateStageOptions& options,
-                                  const ProgressCallback& progress = nullptr);
+// progress: loop "queries".
+LocateStageSummary RunLocateStage(const LocateStageOptions& options, const StageProgress& progress = {});
 
 }  // namespace mgps

@@ -29,8 +29,6 @@ int ImportMicroGpsCommand(int argc, const char* const* argv) {
   p.Add("texture", &o.texture, "texture name to record");
   p.Add("link-images", &o.link_images, "hard-link images instead of copying");
   if (!p.Parse(argc, argv)) return 0;
-  if (!o.Check()) throw UsageError("import-microgps: invalid options");
-  RefuseOutputIsInput(o.out, {o.root, (fs::path(o.root) / "database.txt").string()}, "import-microgps");
   const Capture c = ImportMicroGps(o);
   LogSummary("import-microgps: " + std::to_string(c.frames.size()) + " frames -> " + o.out);
   return 0;
@@ -47,11 +45,6 @@ int ExportMicroGpsCommand(int argc, const char* const* argv) {
   p.Add("poses", &o.poses_csv, "poses.csv (index,x,y,theta) to use instead of the truth");
   p.Add("test-capture", &o.test_capture, "test session capture to export as a .test list");
   if (!p.Parse(argc, argv)) return 0;
-  if (!o.Check()) throw UsageError("export-microgps: invalid options");
-  std::vector<std::string> inputs = CaptureIndexFiles(o.capture);
-  for (const std::string& f : CaptureIndexFiles(o.test_capture)) inputs.push_back(f);
-  inputs.push_back(o.poses_csv);
-  RefuseOutputIsInput(o.out, inputs, "export-microgps");
   ExportMicroGps(o);
   LogSummary("export-microgps: wrote " + o.out);
   return 0;

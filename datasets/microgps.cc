@@ -175,6 +175,9 @@ bool ImportMicroGpsOptions::Check() const {
 }
 
 Capture ImportMicroGps(const ImportMicroGpsOptions& options) {
+  if (!options.Check()) throw UsageError("import-microgps: invalid options");
+  RefuseOutputIsInput(options.out, {options.root, (fs::path(options.root) / "database.txt").string()},
+                      "import-microgps");
   Capture capture;
   capture.dir = options.out;
   std::vector<MicroGpsImage> images;
@@ -218,6 +221,11 @@ bool ExportMicroGpsOptions::Check() const {
 }
 
 void ExportMicroGps(const ExportMicroGpsOptions& options) {
+  if (!options.Check()) throw UsageError("export-microgps: invalid options");
+  std::vector<std::string> inputs = CaptureIndexFiles(options.capture);
+  for (const std::string& f : CaptureIndexFiles(options.test_capture)) inputs.push_back(f);
+  inputs.push_back(options.poses_csv);
+  RefuseOutputIsInput(options.out, inputs, "export-microgps");
   const Capture capture = ReadCapture(options.capture);
   std::map<FrameId, Rigid2> poses;
   if (!options.poses_csv.empty()) {

@@ -55,7 +55,8 @@ struct ImportMicroGpsOptions {
 };
 
 // Writes a capture folder whose frames are the dataset's images; database poses become the
-// frames' truth with truth_source "microgps-database".
+// frames' truth with truth_source "microgps-database". Throws UsageError, before any work, for
+// bad options or an out that is the dataset root or its database.txt.
 Capture ImportMicroGps(const ImportMicroGpsOptions& options);
 
 struct ExportMicroGpsOptions {
@@ -72,6 +73,7 @@ struct ExportMicroGpsOptions {
 };
 
 // Writes ROOT/database.txt with ROOT/database/* images, and ROOT/<test>/ + ROOT/<test>.test.
+// Throws UsageError, before any work, for bad options or an out that is one of the inputs.
 void ExportMicroGps(const ExportMicroGpsOptions& options);
 
 }  // namespace mgps

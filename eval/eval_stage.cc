@@ -212,7 +212,8 @@ std::vector<ConditionSuccess> PerCondition(const std::vector<QueryEvaluation>& q
 
 }  // namespace
 
-EvalResult RunEvalStage(const EvalStageOptions& o, const ProgressCallback& progress) {
+EvalResult RunEvalStage(const EvalStageOptions& o, const StageProgress& stage_progress) {
+  const ProgressCallback progress = stage_progress.Loop("queries");
   if (!o.Check()) throw UsageError("eval: invalid options (see message above)");
   const EvalDir out(o.out_dir);
   for (const std::string& path : {out.Csv(), out.Json()})

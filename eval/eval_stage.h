@@ -102,10 +102,10 @@ struct EvalResult {
   std::vector<QueryEvaluation> queries;
 };
 
-// Evaluates the results and writes OUT/eval.csv and OUT/eval.json (EvalDir). Throws
-// UsageError, before any work, when one of those outputs is an input (--results, --list,
-// --poses, --db).
-EvalResult RunEvalStage(const EvalStageOptions& options, const ProgressCallback& progress = nullptr);
+// Evaluates the results and writes OUT/eval.csv and OUT/eval.json (EvalDir; progress: loop
+// "queries"). Throws UsageError, before any work, when one of those outputs is an input
+// (--results, --list, --poses, --db).
+EvalResult RunEvalStage(const EvalStageOptions& options, const StageProgress& progress = {});
 
 // The eval.csv and eval.json writers (RunEvalStage calls them).
 void WriteEvalCsv(const std::string& path, const EvalResult& result);

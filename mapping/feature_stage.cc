@@ -19,6 +19,7 @@ namespace mgps {
 namespace fs = std::filesystem;
 
 bool FeatureStageOptions::Check() const {
+  if (capture.empty() || work.empty()) return OptionError("features: the capture and work folders are required");
   if (threads < 0) return OptionError("features: threads must be >= 0");
   if (!frames.Check("features")) return false;
   if (!frames.whole() && frames.chunk < 0) return OptionError("features: --chunks needs --chunk");
@@ -26,10 +27,10 @@ bool FeatureStageOptions::Check() const {
 }
 
 
-FeatureStageSummary RunFeatureStage(const Capture& capture, const std::string& work_dir,
-                                    const FeatureStageOptions& options,
-                                    const ProgressCallback& progress) {
+FeatureStageSummary RunFeatureStage(const FeatureStageOptions& options, const StageProgress& progress) {
   if (!options.Check()) throw UsageError("features: invalid options (see message above)");
+  const Capture capture = ReadCapture(options.capture);
+  const std::string& work_dir = options.work;
   const auto start = std::chrono::steady_clock::now();
   const std::string settings_path = WorkDir(work_dir).FeatureSettings();
   const std::string settings = FeatureSettingsText(options.sift, capture.info.camera);
@@ -56,11 +57,12 @@ FeatureStageSummary RunFeatureStage(const Capture& capture, const std::string& w
   const bool trust_tags = same_settings || !have_settings || !whole;
 
   FeatureStageSummary summary;
+  summary.frames = chunk.size();
   std::atomic<size_t> skipped{0}, keypoints{0}, repaired{0};
   // Frames are the parallel unit; OpenCV's own threads would only compete with them.
   {
     const SingleThreadedOpenCv cv_threads;
-    ParallelForWithProgress(chunk.size(), options.threads, progress, [&](size_t k) {
+    ParallelForWithProgress(chunk.size(), options.threads, progress.Loop("frames"), [&](size_t k) {
       const FrameRecord& frame = capture.frames[chunk.begin + k];
       const std::string image = capture.ImagePath(frame);
       const std::string out = WorkDir(work_dir).Features(frame);

@@ -30,6 +30,9 @@
 namespace mgps {
 
 struct FeatureStageOptions {
+  // The capture folder and its work folder (WORK/features is written).
+  std::string capture;
+  std::string work;
   SiftOptions sift;
   // Threads over frames (0 = all).
   int threads = 0;
@@ -42,6 +45,8 @@ struct FeatureStageOptions {
 };
 
 struct FeatureStageSummary {
+  // Frames of this run (the capture's, or the chunk's).
+  size_t frames = 0;
   size_t extracted = 0;
   size_t skipped = 0;
   // Frames whose .feat was newer than the image but truncated, foreign or of other settings
@@ -51,10 +56,9 @@ struct FeatureStageSummary {
   double seconds = 0.0;
 };
 
-// Runs the stage. Throws FileError for unreadable images or a frame of the wrong size, and for
-// a work folder that another features run holds.
-FeatureStageSummary RunFeatureStage(const Capture& capture, const std::string& work_dir,
-                                    const FeatureStageOptions& options,
-                                    const ProgressCallback& progress = nullptr);
+// Runs the stage (progress: loop "frames"). Throws UsageError for bad options, FileError for an
+// unreadable capture or image or a frame of the wrong size, and for a work folder that another
+// features run holds.
+FeatureStageSummary RunFeatureStage(const FeatureStageOptions& options, const StageProgress& progress = {});
 
 }  // namespace mgps

@@ -29,6 +29,7 @@ bool LoopCandidateOptions::Check() const {
 }
 
 bool LoopStageOptions::Check() const {
+  if (capture.empty() || work.empty()) return OptionError("loops: the capture and work folders are required");
   if (!(max_deviation_px > 0) || !(max_deviation_deg > 0))
     return OptionError("loops: max-deviation-px and max-deviation-deg must be positive");
   if (threads < 0) return OptionError("loops: threads must be >= 0");
@@ -370,10 +371,11 @@ PlaceVerdict JudgePlaces(const Capture& capture, const std::vector<const FramePa
   return out;
 }
 
-LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
-                           const std::vector<FramePose>& poses, const PairsFile& sequential,
-                           const LoopStageOptions& options, const ProgressCallback& progress) {
+LoopStageSummary CloseLoops(const Capture& capture, const std::vector<FramePose>& poses,
+                            const PairsFile& sequential, const LoopStageOptions& options,
+                            const ProgressCallback& progress) {
   if (!options.Check()) throw UsageError("loops: invalid options (see message above)");
+  const std::string& work_dir = options.work;
   const auto start = std::chrono::steady_clock::now();
   const int w = capture.info.camera.width, h = capture.info.camera.height;
   std::unordered_map<FrameId, int> position;
@@ -386,7 +388,7 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
       FindLoopCandidates(poses, w, h, position, existing, options.candidates);
   for (const LoopCandidate& c : candidates) existing.emplace_back(c.i, c.j);
 
-  LoopStageResult result;
+  LoopStageSummary result;
   result.loops.kind = PairKind::kLoop;
   const Eigen::Vector2d c = FrameCentre(w, h);
   // Matches each candidate and checks it against its prediction; adds the verified ones.
@@ -611,12 +613,15 @@ LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
   return result;
 }
 
-LoopStageResult RunLoopStage(const Capture& capture, const std::string& work_dir,
-                             const LoopStageOptions& options, const ProgressCallback& progress) {
-  const PairsFile sequential = ReadPairs(WorkDir(work_dir).SequentialPairs());
-  const std::vector<FramePose> poses = ReadPoseTable(WorkDir(work_dir).InitialPoses());
-  LoopStageResult r = CloseLoops(capture, work_dir, poses, sequential, options, progress);
-  WritePairs(WorkDir(work_dir).LoopPairs(), r.loops);
+LoopStageSummary RunLoopStage(const LoopStageOptions& options, const StageProgress& progress) {
+  if (!options.Check()) throw UsageError("loops: invalid options (see message above)");
+  const Capture capture = ReadCapture(options.capture);
+  const WorkDir work(options.work);
+  const PairsFile sequential = ReadPairs(work.SequentialPairs());
+  const std::vector<FramePose> poses = ReadPoseTable(work.InitialPoses());
+  LoopStageSummary r = CloseLoops(capture, poses, sequential, options, progress.Loop("candidates"));
+  r.frames = capture.frames.size();
+  WritePairs(work.LoopPairs(), r.loops);
   return r;
 }
 

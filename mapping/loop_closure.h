@@ -101,6 +101,9 @@ PlaceVerdict JudgePlaces(const Capture& capture, const std::vector<const FramePa
                          double max_deviation_rad, double min_lead);
 
 struct LoopStageOptions {
+  // The capture folder and its work folder (features/ and graph/ read, graph/loops.pairs written).
+  std::string capture;
+  std::string work;
   LoopCandidateOptions candidates;
   // Candidates by appearance where the sequence fell apart (appearance.h).
   AppearanceOptions appearance;
@@ -152,7 +155,9 @@ BridgeCheck CheckBridges(const Capture& capture, const std::vector<const FramePa
                          const std::vector<const FramePair*>& joining, int width, int height,
                          double max_deviation_px, double max_deviation_rad);
 
-struct LoopStageResult {
+struct LoopStageSummary {
+  // Frames of the capture.
+  size_t frames = 0;
   PairsFile loops;
   size_t candidates = 0;
   // Of those, proposed by appearance; the pieces of the sequential graph; the frames outside
@@ -183,15 +188,14 @@ struct LoopStageResult {
   double seconds = 0.0;
 };
 
-// Finds and verifies candidates from the given poses (no files written).
-LoopStageResult CloseLoops(const Capture& capture, const std::string& work_dir,
-                           const std::vector<FramePose>& poses, const PairsFile& sequential,
-                           const LoopStageOptions& options,
-                           const ProgressCallback& progress = nullptr);
+// Finds and verifies candidates from the given poses of the capture (read from
+// options.capture's folder; features from options.work), writing no files.
+LoopStageSummary CloseLoops(const Capture& capture, const std::vector<FramePose>& poses,
+                            const PairsFile& sequential, const LoopStageOptions& options,
+                            const ProgressCallback& progress = nullptr);
 
-// Reads WORK/graph/sequential.pairs and initial_poses.csv, writes WORK/graph/loops.pairs.
-LoopStageResult RunLoopStage(const Capture& capture, const std::string& work_dir,
-                             const LoopStageOptions& options,
-                             const ProgressCallback& progress = nullptr);
+// Reads WORK/graph/sequential.pairs and initial_poses.csv, writes WORK/graph/loops.pairs
+// (progress: loop "candidates").
+LoopStageSummary RunLoopStage(const LoopStageOptions& options, const StageProgress& progress = {});
 
 }  // namespace mgps

@@ -23,6 +23,7 @@ namespace mgps {
 namespace fs = std::filesystem;
 
 bool MatchStageOptions::Check() const {
+  if (capture.empty() || work.empty()) return OptionError("match: the capture and work folders are required");
   if (window < 1) return OptionError("match: window must be >= 1");
   if (stop_after < 0) return OptionError("match: stop-after must be >= 0");
   if (threads < 0) return OptionError("match: threads must be >= 0");
@@ -109,11 +110,11 @@ std::vector<std::vector<FramePair>> FirstPass(const Capture& capture, const std:
 
 // The rest of the stage over the first pass's pairs of every frame (found[a], capture order):
 // the second pass, the unmatched frames and the chain.
-MatchStageResult FinishSequence(const Capture& capture, const std::string& work_dir,
+MatchStageSummary FinishSequence(const Capture& capture, const std::string& work_dir,
                                 const MatchStageOptions& options, std::vector<std::vector<FramePair>> found) {
   const int n = static_cast<int>(capture.frames.size());
   const int w = capture.info.camera.width, h = capture.info.camera.height;
-  MatchStageResult result;
+  MatchStageSummary result;
   result.pairs.kind = PairKind::kSequential;
   // Second pass: where no accepted pair spans the step between frames k and k+1 (stop_after
   // skipped pairs that would have), try every untried pair of the window across that step.
@@ -252,27 +253,29 @@ std::string MatchSettingsText(const MatchStageOptions& o) {
   return t.str();
 }
 
-MatchStageResult MatchSequence(const Capture& capture, const std::string& work_dir,
-                               const MatchStageOptions& options, const ProgressCallback& progress) {
+MatchStageSummary MatchSequence(const Capture& capture, const MatchStageOptions& options,
+                                const ProgressCallback& progress) {
   if (!options.Check()) throw UsageError("match: invalid options (see message above)");
+  const std::string& work_dir = options.work;
   const auto start = std::chrono::steady_clock::now();
   // OpenCV single-threaded over both passes: the frames are the parallel unit.
   const SingleThreadedOpenCv cv_threads;
-  MatchStageResult result =
+  MatchStageSummary result =
       FinishSequence(capture, work_dir, options,
                      FirstPass(capture, work_dir, options, FrameChunk{0, capture.frames.size()}, progress));
   result.seconds = SecondsSince(start);
   return result;
 }
 
-MatchStageResult MatchChunk(const Capture& capture, const std::string& work_dir, const MatchStageOptions& options,
-                            const ProgressCallback& progress) {
+MatchStageSummary MatchChunk(const Capture& capture, const MatchStageOptions& options,
+                             const ProgressCallback& progress) {
   if (!options.Check()) throw UsageError("match: invalid options (see message above)");
+  const std::string& work_dir = options.work;
   if (options.frames.whole() || options.frames.chunk < 0) throw UsageError("match: MatchChunk needs a chunk");
   const auto start = std::chrono::steady_clock::now();
   const SingleThreadedOpenCv cv_threads;
   const FrameChunk chunk = ChunkOfFrames(capture.frames.size(), options.frames.chunks, options.frames.chunk);
-  MatchStageResult result;
+  MatchStageSummary result;
   result.pairs.kind = PairKind::kSequential;
   const int n = static_cast<int>(capture.frames.size());
   std::vector<std::vector<FramePair>> found = FirstPass(capture, work_dir, options, chunk, progress);
@@ -291,12 +294,14 @@ MatchStageResult MatchChunk(const Capture& capture, const std::string& work_dir,
   return result;
 }
 
-MatchStageResult RunMatchStage(const Capture& capture, const std::string& work_dir,
-                               const MatchStageOptions& options, const ProgressCallback& progress) {
+MatchStageSummary RunMatchStage(const MatchStageOptions& options, const StageProgress& progress) {
   if (!options.Check()) throw UsageError("match: invalid options (see message above)");
+  const Capture capture = ReadCapture(options.capture);
+  const std::string& work_dir = options.work;
   const WorkDir work(work_dir);
   if (!options.frames.whole() && !options.merge) {
-    MatchStageResult r = MatchChunk(capture, work_dir, options, progress);
+    MatchStageSummary r = MatchChunk(capture, options, progress.Loop("frames"));
+    r.frames = ChunkOfFrames(capture.frames.size(), options.frames.chunks, options.frames.chunk).size();
     const std::string path = work.SequentialChunkPairs(options.frames.chunks, options.frames.chunk);
     std::error_code ec;
     fs::create_directories(fs::path(path).parent_path(), ec);
@@ -308,15 +313,16 @@ MatchStageResult RunMatchStage(const Capture& capture, const std::string& work_d
     WriteFileAtomic(SettingsPath(path), ChunkSettingsText(options, work_dir));
     return r;
   }
-  MatchStageResult r;
+  MatchStageSummary r;
   if (options.merge) {
     const auto start = std::chrono::steady_clock::now();
     const SingleThreadedOpenCv cv_threads;
     r = FinishSequence(capture, work_dir, options, ReadChunks(capture, work_dir, options));
     r.seconds = SecondsSince(start);
   } else {
-    r = MatchSequence(capture, work_dir, options, progress);
+    r = MatchSequence(capture, options, progress.Loop("frames"));
   }
+  r.frames = capture.frames.size();
   WritePairs(work.SequentialPairs(), r.pairs);
   WritePoseTable(work.InitialPoses(), r.initial_poses,
                  {"mgps match: poses chained through the sequential pairs (maximum spanning tree)",

@@ -29,6 +29,9 @@
 namespace mgps {
 
 struct MatchStageOptions {
+  // The capture folder and its work folder (features/ read, graph/ written).
+  std::string capture;
+  std::string work;
   // How each pair is matched and verified.
   FrameMatchOptions pair;
   // Each frame is matched with this many following frames in sequence.
@@ -55,7 +58,9 @@ struct MatchStageOptions {
 // merged only with the same text.
 std::string MatchSettingsText(const MatchStageOptions& options);
 
-struct MatchStageResult {
+struct MatchStageSummary {
+  // Frames of this run (the capture's, or the chunk's).
+  size_t frames = 0;
   PairsFile pairs;
   std::vector<FramePose> initial_poses;
   size_t tried = 0;
@@ -66,23 +71,21 @@ struct MatchStageResult {
 // Reads a frame's features; throws FileError naming the .feat file (missing: "run mgps features").
 FeatureSet LoadFrameFeatures(const std::string& work_dir, const FrameRecord& frame);
 
-// Matches and chains without writing anything (whole capture; options.frames is ignored).
-MatchStageResult MatchSequence(const Capture& capture, const std::string& work_dir,
-                               const MatchStageOptions& options,
-                               const ProgressCallback& progress = nullptr);
+// Matches and chains the capture (read from options.capture's folder: `capture`) without
+// writing anything (whole capture; options.frames is ignored).
+MatchStageSummary MatchSequence(const Capture& capture, const MatchStageOptions& options,
+                                const ProgressCallback& progress = nullptr);
 
 // The first pass over one chunk: its frames' accepted pairs (pairs.pairs; nothing unmatched,
 // no poses) and the pairs tried.
-MatchStageResult MatchChunk(const Capture& capture, const std::string& work_dir, const MatchStageOptions& options,
-                            const ProgressCallback& progress = nullptr);
+MatchStageSummary MatchChunk(const Capture& capture, const MatchStageOptions& options,
+                             const ProgressCallback& progress = nullptr);
 
 // The whole run (MatchSequence, then writes the pairs file and initial poses), a chunk run
-// (MatchChunk, then writes the chunk file) or the merge, as the options say. The merge throws
-// FileError naming a chunk file that is missing ("run mgps match --chunks K --chunk k"), damaged,
-// of other settings or of frames outside its chunk.
-MatchStageResult RunMatchStage(const Capture& capture, const std::string& work_dir,
-                               const MatchStageOptions& options,
-                               const ProgressCallback& progress = nullptr);
+// (MatchChunk, then writes the chunk file) or the merge, as the options say (progress: loop
+// "frames"). The merge throws FileError naming a chunk file that is missing ("run mgps match
+// --chunks K --chunk k"), damaged, of other settings or of frames outside its chunk.
+MatchStageSummary RunMatchStage(const MatchStageOptions& options, const StageProgress& progress = {});
 
 // Components and chained poses of a set of pairs over a capture's frames.
 // With bridge_gaps, a component that starts after an unmatched gap in the sequence is placed by

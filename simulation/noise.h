@@ -220,17 +220,40 @@ inline double Fbm(double x, double y, uint64_t seed, int octaves, double lacunar
   return sum / norm;
 }
 
-// The nearest Voronoi site of a query point and its distance to the cell border.
-struct VoronoiSample {
-  // Hash of the lattice cell owning the nearest site (identifies the Voronoi region).
+// The 3x3 block of lattice cells around a query (x, y) of a pattern with one site per cell,
+// jittered by up to `jitter` cells (clamped to max_jitter): the query's cell (ix, iy) and its
+// corner (fx, fy), and lo = (1 - jitter) / 2, the lowest site offset within a cell.
+struct SiteBlock {
+  SiteBlock(double x, double y, double requested_jitter, double max_jitter)
+      : jitter(requested_jitter > max_jitter ? max_jitter : requested_jitter),
+        fx(FastFloor(x)),
+        fy(FastFloor(y)),
+        ix(static_cast<int64_t>(fx)),
+        iy(static_cast<int64_t>(fy)),
+        lo(0.5 - 0.5 * jitter) {}
+  double jitter;
+  double fx;
+  double fy;
+  int64_t ix;
+  int64_t iy;
+  double lo;
+};
+
+// The nearest site of a cellular pattern to a query point.
+struct NearestSite {
+  // Hash of the lattice cell owning the nearest site (identifies its region).
   uint64_t cell_hash = 0;
-  // Hash of the cell of the neighbouring region across the closest border.
-  uint64_t neighbor_hash = 0;
   // Query minus nearest site, lattice units.
   double dx = 0.0;
   double dy = 0.0;
   // Distance to the nearest site.
   double f1 = 0.0;
+};
+
+// The nearest Voronoi site of a query point and its distance to the cell border.
+struct VoronoiSample : NearestSite {
+  // Hash of the cell of the neighbouring region across the closest border.
+  uint64_t neighbor_hash = 0;
   // Euclidean distance to the closest border of the region (the bisector of the two sites):
   // the exact quantity to inset stones and to anti-alias region edges with, unlike F2 - F1.
   double edge = 0.0;
@@ -244,26 +267,21 @@ struct VoronoiSample {
 // difference and jitter 0.75 two border distances, both at points more than 0.3 cells from the
 // border (where no stone inset or edge blur looks). Costs 9 hashes.
 inline VoronoiSample Voronoi(double x, double y, uint64_t seed, double jitter) {
-  jitter = jitter > 0.75 ? 0.75 : jitter;
-  const double fx = FastFloor(x);
-  const double fy = FastFloor(y);
-  const int64_t ix = static_cast<int64_t>(fx);
-  const int64_t iy = static_cast<int64_t>(fy);
-  const double lo = 0.5 - 0.5 * jitter;
-  const double ox = fx - x + lo - 1.0;
-  const double oy = fy - y + lo - 1.0;
+  const SiteBlock b(x, y, jitter, 0.75);
+  const double ox = b.fx - x + b.lo - 1.0;
+  const double oy = b.fy - y + b.lo - 1.0;
   double px[9];
   double py[9];
   double d2[9];
   uint64_t hs[9];
   for (int j = 0; j < 3; ++j) {
-    const uint64_t row = RowHash(iy + j - 1, seed);
+    const uint64_t row = RowHash(b.iy + j - 1, seed);
     for (int i = 0; i < 3; ++i) {
       const int k = j * 3 + i;
-      const uint64_t h = HashInRow(ix + i - 1, row);
+      const uint64_t h = HashInRow(b.ix + i - 1, row);
       hs[k] = h;
-      px[k] = ox + i + jitter * HighUnit(h);
-      py[k] = oy + j + jitter * LowUnit(h);
+      px[k] = ox + i + b.jitter * HighUnit(h);
+      py[k] = oy + j + b.jitter * LowUnit(h);
       d2[k] = px[k] * px[k] + py[k] * py[k];
     }
   }
@@ -309,15 +327,9 @@ inline VoronoiSample Voronoi(double x, double y, uint64_t seed, double jitter) {
 // The two nearest sites of a cellular (Worley) pattern, for regions whose borders only need
 // anti-aliasing, not an exact inset: (f2 - f1) / 2 is a stand-in for the border distance that is
 // exact on the bisector and grows about as fast near it.
-struct WorleySample {
-  // Hashes of the cells of the nearest and second-nearest site.
-  uint64_t cell_hash = 0;
+struct WorleySample : NearestSite {
+  // Hash of the cell of the second-nearest site, and the distance to it.
   uint64_t second_hash = 0;
-  // Query minus nearest site, lattice units.
-  double dx = 0.0;
-  double dy = 0.0;
-  // Distances to the nearest and second-nearest site.
-  double f1 = 0.0;
   double f2 = 0.0;
 };
 
@@ -327,12 +339,7 @@ struct WorleySample {
 // outside beyond 1.5 - j / 2); f2 can be slightly overestimated far from borders, where it does
 // not matter.
 inline WorleySample Worley(double x, double y, uint64_t seed, double jitter) {
-  jitter = jitter > 0.65 ? 0.65 : jitter;
-  const double fx = FastFloor(x);
-  const double fy = FastFloor(y);
-  const int64_t ix = static_cast<int64_t>(fx);
-  const int64_t iy = static_cast<int64_t>(fy);
-  const double lo = 0.5 - 0.5 * jitter;
+  const SiteBlock b(x, y, jitter, 0.65);
   double d1 = 1e30;
   double d2 = 1e30;
   uint64_t h1 = 0;
@@ -340,11 +347,11 @@ inline WorleySample Worley(double x, double y, uint64_t seed, double jitter) {
   double dx1 = 0.0;
   double dy1 = 0.0;
   for (int j = -1; j <= 1; ++j) {
-    const uint64_t row = RowHash(iy + j, seed);
+    const uint64_t row = RowHash(b.iy + j, seed);
     for (int i = -1; i <= 1; ++i) {
-      const uint64_t h = HashInRow(ix + i, row);
-      const double sx = (fx - x) + i + lo + jitter * HighUnit(h);
-      const double sy = (fy - y) + j + lo + jitter * LowUnit(h);
+      const uint64_t h = HashInRow(b.ix + i, row);
+      const double sx = (b.fx - x) + i + b.lo + b.jitter * HighUnit(h);
+      const double sy = (b.fy - y) + j + b.lo + b.jitter * LowUnit(h);
       const double d = sx * sx + sy * sy;
       if (d < d1) {
         d2 = d1;
@@ -382,25 +389,20 @@ inline WorleySample Worley(double x, double y, uint64_t seed, double jitter) {
 template <typename SiteValue>
 double BlendedCells(double x, double y, uint64_t seed, double jitter, double width,
                     SiteValue&& value) {
-  jitter = jitter > 0.6 ? 0.6 : jitter;
-  const double fx = FastFloor(x);
-  const double fy = FastFloor(y);
-  const int64_t ix = static_cast<int64_t>(fx);
-  const int64_t iy = static_cast<int64_t>(fy);
-  const double lo = 0.5 - 0.5 * jitter;
+  const SiteBlock b(x, y, jitter, 0.6);
   double sx[9];
   double sy[9];
   double d2[9];
   uint64_t hs[9];
   double best = 1e30;
   for (int j = 0; j < 3; ++j) {
-    const uint64_t row = RowHash(iy + j - 1, seed);
+    const uint64_t row = RowHash(b.iy + j - 1, seed);
     for (int i = 0; i < 3; ++i) {
       const int k = j * 3 + i;
-      const uint64_t h = HashInRow(ix + i - 1, row);
+      const uint64_t h = HashInRow(b.ix + i - 1, row);
       hs[k] = h;
-      sx[k] = fx + (i - 1) + lo + jitter * HighUnit(h);
-      sy[k] = fy + (j - 1) + lo + jitter * LowUnit(h);
+      sx[k] = b.fx + (i - 1) + b.lo + b.jitter * HighUnit(h);
+      sy[k] = b.fy + (j - 1) + b.lo + b.jitter * LowUnit(h);
       const double dx = sx[k] - x;
       const double dy = sy[k] - y;
       d2[k] = dx * dx + dy * dy;

@@ -340,7 +340,7 @@ cv::Mat PlotPaths(const PathSimOptions& options, const SynthOptions& ground_opti
 
 }  // namespace
 
-PathSimSummary RunPathSimStage(const PathSimOptions& options, const PathSimProgress& progress) {
+PathSimSummary RunPathSimStage(const PathSimOptions& options, const StageProgress& progress) {
   if (!options.Check()) throw UsageError("simulate-path: invalid options (see message above)");
   PathSimSummary summary;
   RobotPath path;
@@ -368,16 +368,18 @@ PathSimSummary RunPathSimStage(const PathSimOptions& options, const PathSimProgr
     SynthOptions map = ground;
     map.session = "database";
     if (fs::exists(map_dir + "/db/frames.csv")) fs::remove(map_dir + "/db/frames.csv");
-    GenerateCapture(map, map_dir + "/db", progress.map_frames);
+    GenerateCapture(map, map_dir + "/db", progress.Loop("map frames rendered"));
     FeatureStageOptions f;
+    f.capture = map_dir + "/db";
+    f.work = map_dir + "/work";
     f.threads = options.threads;
-    RunFeatureStage(ReadCapture(map_dir + "/db"), map_dir + "/work", f, progress.features);
+    RunFeatureStage(f, NestedProgress(progress, "map features: "));
     BuildDbStageOptions b;
     b.capture = map_dir + "/db";
     b.work = map_dir + "/work";
     b.poses = "truth";
     b.db.threads = options.threads;
-    RunBuildDbStage(b, progress.database, progress.repeats);
+    RunBuildDbStage(b, NestedProgress(progress, "map database: "));
     WriteFileAtomic(key_path, key);
   }
   summary.map_frames = ReadCapture(map_dir + "/db").frames.size();
@@ -389,7 +391,7 @@ PathSimSummary RunPathSimStage(const PathSimOptions& options, const PathSimProgr
 
   // The two runs: on fixes and odometry, and on odometry alone.
   const auto drive_start = std::chrono::steady_clock::now();
-  const std::vector<PathSample> fused = DrivePath(options, path, ground, &localizer, progress.drive);
+  const std::vector<PathSample> fused = DrivePath(options, path, ground, &localizer, progress.Loop("control steps"));
   const std::vector<PathSample> odometry_only = DrivePath(options, path, ground, nullptr);
   summary.drive_seconds = Seconds(drive_start);
   summary.fused = SummarizeCrossTrack(fused);

@@ -137,18 +137,10 @@ struct PathSimSummary {
   double drive_seconds = 0;
 };
 
-// Progress of the stage's long loops: the map's frames rendered, their features, the database's
-// images and its repeat check, and the fused run's control steps.
-struct PathSimProgress {
-  ProgressCallback map_frames;
-  ProgressCallback features;
-  ProgressCallback database;
-  ProgressCallback repeats;
-  ProgressCallback drive;
-};
-
 // Builds (or reuses) the map, drives both runs and writes the outputs (each file atomically).
-// Throws UsageError for bad options, FileError for a bad waypoint file or unwritable output.
-PathSimSummary RunPathSimStage(const PathSimOptions& options, const PathSimProgress& progress = {});
+// progress: loops "map frames rendered", the features stage's as "map features: ...", the
+// build-db stage's as "map database: ...", and the fused run's "control steps". Throws
+// UsageError for bad options, FileError for a bad waypoint file or unwritable output.
+PathSimSummary RunPathSimStage(const PathSimOptions& options, const StageProgress& progress = {});
 
 }  // namespace mgps

@@ -11,6 +11,7 @@
 #include "core/log.h"
 #include "core/options.h"
 #include "core/progress.h"
+#include "database/stages.h"
 #include "datasets/capture.h"
 #include "simulation/path_sim.h"
 #include "simulation/synth.h"
@@ -34,12 +35,25 @@ void ParseArea(const std::string& text, double* w, double* h) {
   if (b.empty() || *end) throw UsageError("--area: bad height '" + b + "'");
 }
 
+// The flags of the ground and camera that `mgps synth` and `mgps simulate-path` share.
+void AddGroundFlags(ArgParser* p, SynthOptions* o) {
+  p->Add("texture", &o->texture, "texture family of the ground");
+  p->Add("photo", &o->photo, "use this photograph as the ground instead of a texture");
+  p->Add("photo-mm-per-px", &o->photo_mm_per_px, "ground mm per photo pixel");
+  p->Add("seed", &o->seed, "seed of the ground (sessions of one seed share the ground)");
+  p->Add("width", &o->width, "frame width, px");
+  p->Add("height", &o->height, "frame height, px");
+  p->Add("mm-per-px", &o->mm_per_px, "ground mm per pixel at the nominal height");
+  p->Add("supersample", &o->supersample, "anti-aliasing samples per pixel side");
+}
+
 }  // namespace
 
 int SynthCommand(int argc, const char* const* argv) {
-  SynthOptions o;
-  std::string out, area = "1.0x1.0";
-  bool all_effects = true, force = false;
+  SynthStageOptions stage;
+  SynthOptions& o = stage.synth;
+  std::string area = "1.0x1.0";
+  bool all_effects = true;
   std::string families;
   for (TextureFamily f : AllTextureFamilies()) families += (families.empty() ? "" : ", ") + TextureFamilyName(f);
   ArgParser p("mgps synth --texture NAME --area WxH --seed N --out CAPTURE_DIR [options]",
@@ -50,17 +64,11 @@ int SynthCommand(int argc, const char* const* argv) {
               "sweeps with any heading, other exposure and gamma, wear and leaves. Each session\n"
               "goes to its own --out folder, e.g. data/asphalt/database and data/asphalt/test.\n"
               "Textures: " + families + ".");
-  p.AddRequired("out", &out, "output capture folder");
-  p.Add("force", &force, "write into an --out that already holds a capture (frames.csv), replacing it");
-  p.Add("texture", &o.texture, "texture family");
-  p.Add("photo", &o.photo, "use this photograph as the ground instead of a texture");
-  p.Add("photo-mm-per-px", &o.photo_mm_per_px, "ground mm per photo pixel");
+  p.AddRequired("out", &stage.out, "output capture folder");
+  p.Add("force", &stage.force, "write into an --out that already holds a capture (frames.csv), replacing it");
+  AddGroundFlags(&p, &o);
   p.Add("area", &area, "mapped area WIDTHxHEIGHT in metres");
-  p.Add("seed", &o.seed, "seed of the ground (sessions of one seed share the ground)");
   p.Add("session", &o.session, "database or test");
-  p.Add("width", &o.width, "frame width, px");
-  p.Add("height", &o.height, "frame height, px");
-  p.Add("mm-per-px", &o.mm_per_px, "ground mm per pixel at the nominal height");
   p.Add("camera-height-mm", &o.camera_height_mm, "nominal camera height, mm");
   p.Add("overlap-along", &o.overlap_along, "fraction of a frame shared with the next along a sweep");
   p.Add("overlap-across", &o.overlap_across, "fraction of a frame shared between sweeps");
@@ -77,7 +85,6 @@ int SynthCommand(int argc, const char* const* argv) {
   p.Add("smooth-patch-mm", &o.faults.smooth_patch_mm,
         "database session: diameter of a disc of smooth ground, mm (0 = none)");
   p.Add("smooth-contrast", &o.faults.smooth_contrast, "database session: texture contrast left in the smooth patch");
-  p.Add("supersample", &o.supersample, "anti-aliasing samples per pixel side");
   p.Add("image-format", &o.image_format, "png, pgm or tif");
   p.Add("threads", &o.threads, "rendering threads (0 = all)");
   p.Add("effects", &all_effects, "camera effects on (--no-effects switches all off)");
@@ -178,27 +185,15 @@ int SynthCommand(int argc, const char* const* argv) {
     o.effects.distortion = o.effects.vignetting = o.effects.exposure = false;
     o.effects.noise = o.effects.motion_blur = o.effects.defocus = false;
   }
-  if (!o.Check()) throw UsageError("synth: invalid options (see message above)");
-  RefuseOutputIsInput(out, {o.photo}, "synth");
-  if (HoldsCapture(out)) {
-    if (!force)
-      throw UsageError("synth: " + out + " already holds a capture (frames.csv); give --force to replace it, "
-                       "or another --out");
-    // The old index first: a synth killed halfway leaves no capture rather than old frames.csv
-    // rows over new images.
-    for (const std::string& f : CaptureIndexFiles(out))
-      if (fs::is_regular_file(f)) fs::remove(f);
-  }
+  if (!stage.Check()) throw UsageError("synth: invalid options (see message above)");
   LogHeading("synth " + (o.photo.empty() ? o.texture : "photo " + o.photo) + " " + o.session +
              " session, " + area + " m, seed " + std::to_string(o.seed));
-  const size_t n = PlanSession(o).size();
-  Progress progress("frames", n);
-  const Capture c = GenerateCapture(o, out, progress.Callback());
+  ConsoleProgress progress;
+  const SynthStageSummary s = RunSynthStage(stage, progress);
   progress.Finish();
-  const double s = progress.elapsed_seconds();
-  LogSummary("synth: wrote " + std::to_string(c.frames.size()) + " frames (" +
-             std::to_string(o.width) + "x" + std::to_string(o.height) + ") to " + out + " in " +
-             FormatDuration(s) + " (" + FormatFixed(c.frames.size() / std::max(s, 1e-9), 2) + " frames/s)");
+  LogSummary("synth: wrote " + std::to_string(s.frames) + " frames (" + std::to_string(s.width) + "x" +
+             std::to_string(s.height) + ") to " + stage.out + " in " + FormatDuration(s.seconds) + " (" +
+             FormatFixed(s.frames / std::max(s.seconds, 1e-9), 2) + " frames/s)");
   return 0;
 }
 
@@ -244,14 +239,7 @@ int SimulatePathCommand(int argc, const char* const* argv) {
   p.Add("row-length-mm", &o.row_length_mm, "lawn-mower: row length, mm");
   p.Add("row-spacing-mm", &o.row_spacing_mm, "lawn-mower: distance between rows (half-circle turns), mm");
   p.Add("margin-mm", &o.margin_mm, "mapped ground beyond half a frame diagonal around the path, mm");
-  p.Add("texture", &o.ground.texture, "texture family of the ground");
-  p.Add("photo", &o.ground.photo, "use this photograph as the ground instead of a texture");
-  p.Add("photo-mm-per-px", &o.ground.photo_mm_per_px, "ground mm per photo pixel");
-  p.Add("seed", &o.ground.seed, "seed of the ground (as mgps synth)");
-  p.Add("width", &o.ground.width, "camera frame width, px");
-  p.Add("height", &o.ground.height, "camera frame height, px");
-  p.Add("mm-per-px", &o.ground.mm_per_px, "ground mm per pixel at the nominal height");
-  p.Add("supersample", &o.ground.supersample, "anti-aliasing samples per pixel side when rendering");
+  AddGroundFlags(&p, &o.ground);
   p.Add("hard-day", &hard_day, "the robot's frames on a hard day (every condition of mgps synth --hard-day)");
   p.Add("hard-day-run-frames", &o.hard_day_run_frames, "hard day: the camera height changes every N frames");
   p.Add("camera-rate-hz", &o.camera_rate_hz, "camera frames per second");
@@ -266,10 +254,7 @@ int SimulatePathCommand(int argc, const char* const* argv) {
   p.Add("heading-bias", &o.odometry.heading_bias_rad_per_m, "odometry heading bias, rad per metre driven");
   p.Add("encoder-noise", &o.odometry.noise, "encoder noise per step, relative std");
   p.Add("noise-seed", &o.seed, "seed of the slip, encoder noise and camera noise");
-  p.Add("search-radius-px", &o.tracking.search_radius_px, "tracking: map features searched near the prediction, px (0 = auto)");
-  p.Add("gate-px", &o.tracking.gate_px, "tracking: largest distance of a tracked pose from the prediction, px (0 = auto)");
-  p.Add("max-coast-frames", &o.tracking.max_coast_frames, "tracking: lost frames still predicted before going global");
-  p.Add("global-fallback", &o.tracking.global_fallback, "tracking: localize globally when tracking fails");
+  AddTrackFlags(&p, &o.tracking);
   p.Add("map", &o.map_dir, "folder of the map (empty = DIR/map); runs on one ground can share it");
   p.Add("reuse-map", &o.reuse_map, "reuse the map when its map.txt matches the ground and camera (else rebuild)");
   p.Add("plot-mm-per-px", &o.plot_mm_per_px, "ground mm per pixel of paths.png");
@@ -279,23 +264,9 @@ int SimulatePathCommand(int argc, const char* const* argv) {
   if (!o.Check()) throw UsageError("simulate-path: invalid options (see message above)");
   LogHeading("simulate-path " + o.path + " over " + (o.ground.photo.empty() ? o.ground.texture : "photo " + o.ground.photo) +
              (hard_day ? " (hard day)" : ""));
-  std::unique_ptr<Progress> map_progress, feature_progress, db_progress, repeat_progress, drive_progress;
-  PathSimProgress progress;
-  auto callback = [](std::unique_ptr<Progress>* holder, const char* label) {
-    return [holder, label](size_t done, size_t total) {
-      if (!*holder) *holder = std::make_unique<Progress>(label, total);
-      (*holder)->Callback()(done, total);
-      if (done == total) (*holder)->Finish();
-    };
-  };
-  progress.map_frames = callback(&map_progress, "map frames");
-  progress.features = callback(&feature_progress, "map features");
-  progress.database = callback(&db_progress, "database images");
-  progress.repeats = callback(&repeat_progress, "repeat check");
-  progress.drive = callback(&drive_progress, "control steps");
+  ConsoleProgress progress;
   const PathSimSummary s = RunPathSimStage(o, progress);
-  for (auto* holder : {&map_progress, &feature_progress, &db_progress, &repeat_progress, &drive_progress})
-    if (*holder) (*holder)->Finish();
+  progress.Finish();
   LogInfo("map: " + std::to_string(s.map_frames) + " frames over " + FormatFixed(s.area_width_mm / 1000, 2) + " x " +
           FormatFixed(s.area_height_mm / 1000, 2) + " m, " + (s.map_reused ? "reused" : "built") + " in " +
           FormatDuration(s.map_seconds) + "; both runs in " + FormatDuration(s.drive_seconds));

@@ -1,6 +1,7 @@
 #include "simulation/synth.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <filesystem>
 #include <iostream>
@@ -12,10 +13,12 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "core/binary_io.h"
 #include "core/deblur.h"
 #include "core/error.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "core/options.h"
 #include "core/parallel.h"
 #include "simulation/noise.h"
 
@@ -1063,6 +1066,31 @@ Capture GenerateCapture(const SynthOptions& options, const std::string& out_dir,
   });
   WriteCapture(capture);
   return capture;
+}
+
+bool SynthStageOptions::Check() const {
+  if (out.empty()) return OptionError("synth: the output folder is required");
+  return synth.Check();
+}
+
+SynthStageSummary RunSynthStage(const SynthStageOptions& options, const StageProgress& progress) {
+  if (!options.Check()) throw UsageError("synth: invalid options (see message above)");
+  const auto start = std::chrono::steady_clock::now();
+  RefuseOutputIsInput(options.out, {options.synth.photo}, "synth");
+  if (HoldsCapture(options.out)) {
+    if (!options.force)
+      throw UsageError("synth: " + options.out + " already holds a capture (frames.csv); give --force to replace it, "
+                       "or another --out");
+    for (const std::string& f : CaptureIndexFiles(options.out))
+      if (fs::is_regular_file(f)) fs::remove(f);
+  }
+  const Capture c = GenerateCapture(options.synth, options.out, progress.Loop("frames"));
+  SynthStageSummary summary;
+  summary.frames = c.frames.size();
+  summary.width = c.info.camera.width;
+  summary.height = c.info.camera.height;
+  summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return summary;
 }
 
 }  // namespace mgps

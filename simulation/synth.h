@@ -340,4 +340,29 @@ cv::Mat RenderFrame(const SynthGround& ground, const CameraModel& camera,
 Capture GenerateCapture(const SynthOptions& options, const std::string& out_dir,
                         const ProgressCallback& progress = nullptr);
 
+// The `mgps synth` stage: one session of the generator into a capture folder.
+struct SynthStageOptions {
+  // The capture folder written.
+  std::string out;
+  // Replace a capture that `out` already holds (its frames.csv); without, it is refused.
+  bool force = false;
+  // What is generated.
+  SynthOptions synth;
+
+  bool Check() const;
+};
+
+struct SynthStageSummary {
+  size_t frames = 0;
+  int width = 0;
+  int height = 0;
+  double seconds = 0;
+};
+
+// Generates the capture (progress: loop "frames"). Throws UsageError, before any work, for an
+// `out` that is the photo, or that holds a capture and force is off; with force the old
+// capture.json and frames.csv go first, so a run killed halfway leaves no capture rather than
+// old rows over new images.
+SynthStageSummary RunSynthStage(const SynthStageOptions& options, const StageProgress& progress = {});
+
 }  // namespace mgps

@@ -14,6 +14,7 @@
 #include "core/binary_io.h"
 #include "core/csv.h"
 #include "core/error.h"
+#include "core/options.h"
 #include "datasets/work_dir.h"
 #include "stitching/link.h"
 
@@ -102,7 +103,17 @@ GeorefFit FitGeoAnchor(const std::vector<ControlPoint>& points, double mm_per_px
   return fit;
 }
 
-GeorefFit RunGeorefStage(const Capture& capture, const std::string& work_dir, const std::string& points_path) {
+bool GeorefStageOptions::Check() const {
+  if (capture.empty() || work.empty()) return OptionError("georef: the capture and work folders are required");
+  if (points.empty()) return OptionError("georef: the control points file is required");
+  return true;
+}
+
+GeorefStageSummary RunGeorefStage(const GeorefStageOptions& options, const StageProgress&) {
+  if (!options.Check()) throw UsageError("georef: invalid options (see message above)");
+  const Capture capture = ReadCapture(options.capture);
+  const std::string& work_dir = options.work;
+  const std::string& points_path = options.points;
   const std::string poses = WorkDir(work_dir).Poses();
   if (!fs::exists(poses)) throw FileError(poses, "no such file (run mgps link first: the control points are map pixels)");
   const std::vector<ControlPoint> points = ReadControlPoints(points_path);

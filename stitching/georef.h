@@ -14,6 +14,7 @@
 #include <string>
 #include <vector>
 
+#include "core/progress.h"
 #include "datasets/capture.h"
 #include "datasets/geo_anchor.h"
 
@@ -41,10 +42,24 @@ struct GeorefFit {
 // Needs >= 2 points at least 10 map pixels apart (throws UsageError otherwise).
 GeorefFit FitGeoAnchor(const std::vector<ControlPoint>& points, double mm_per_px);
 
+struct GeorefStageOptions {
+  // The capture folder (its camera's mm_per_px) and its work folder (poses.csv read,
+  // geo_anchor.txt written).
+  std::string capture;
+  std::string work;
+  // The control points CSV (ReadControlPoints).
+  std::string points;
+
+  bool Check() const;
+};
+
+// The stage's summary is the fit.
+using GeorefStageSummary = GeorefFit;
+
 // The stage: fits the points against map 0 of WORK/poses.csv's pixel frame, writes
-// WORK/geo_anchor.txt. Throws FileError naming the points file when a free fit's scale is more
-// than 5 % off the camera's mm_per_px (a typo in a coordinate).
-GeorefFit RunGeorefStage(const Capture& capture, const std::string& work_dir, const std::string& points_path);
+// WORK/geo_anchor.txt (it reports no progress). Throws FileError naming the points file when a
+// free fit's scale is more than 5 % off the camera's mm_per_px (a typo in a coordinate).
+GeorefStageSummary RunGeorefStage(const GeorefStageOptions& options, const StageProgress& progress = {});
 
 // Latitude / longitude (degrees) of map pixel (x, y) under an anchor, as `mgps locate` gives them.
 void MapPixelToLatLon(const GeoAnchor& anchor, double mm_per_px, double x, double y, double* latitude_deg,

@@ -20,6 +20,7 @@
 #include "core/binary_io.h"
 #include "core/image_io.h"
 #include "core/log.h"
+#include "core/options.h"
 #include "core/error.h"
 #include "core/rigid_fit.h"
 #include "datasets/trajectory.h"
@@ -32,6 +33,12 @@ namespace mgps {
 namespace fs = std::filesystem;
 
 bool LinkOptions::Check() const { return bundle.Check(); }
+
+bool LinkStageOptions::Check() const {
+  if (capture.empty() || work.empty()) return OptionError("link: the capture and work folders are required");
+  if (regions < 1) return OptionError("link: regions must be >= 1");
+  return link.Check();
+}
 
 void WritePosesTum(const std::string& path, const Capture& capture, const std::vector<FramePose>& poses, int map) {
   std::unordered_map<FrameId, const FrameRecord*> record;
@@ -315,9 +322,12 @@ std::vector<UnposedFrame> ReadUnposedFrames(const std::string& poses_path) {
   return out;
 }
 
-LinkResult RunLinkStage(const Capture& capture, const std::string& work_dir, int num_regions,
-                        bool use_loops, const LinkOptions& options) {
-  if (num_regions < 1) throw UsageError("link: regions must be >= 1");
+LinkStageSummary RunLinkStage(const LinkStageOptions& stage, const StageProgress&) {
+  if (!stage.Check()) throw UsageError("link: invalid options (see message above)");
+  const Capture capture = ReadCapture(stage.capture);
+  const std::string& work_dir = stage.work;
+  const int num_regions = stage.regions;
+  const LinkOptions& options = stage.link;
   std::vector<RegionPoses> regions;
   for (int r = 0; r < num_regions; ++r) {
     const std::string path = WorkDir(work_dir).RegionPoses(r);
@@ -328,8 +338,9 @@ LinkResult RunLinkStage(const Capture& capture, const std::string& work_dir, int
                                 std::to_string(r) + " of " + std::to_string(num_regions) +
                                 " (rerun mgps optimize with the same --regions)");
   }
-  const std::vector<FramePair> pairs = LoadAllPairs(work_dir, use_loops);
-  LinkResult r = LinkRegions(capture, regions, pairs, options);
+  const std::vector<FramePair> pairs = LoadAllPairs(work_dir, stage.use_loops);
+  LinkStageSummary r;
+  static_cast<LinkResult&>(r) = LinkRegions(capture, regions, pairs, options);
   std::vector<std::string> comment = {
       "mgps link: map_from_frame per frame, map pixels (" + std::to_string(capture.info.camera.mm_per_px) +
           " mm/px); component = map (0 = largest), region = owner region, residual = RMS px",
@@ -375,6 +386,9 @@ LinkResult RunLinkStage(const Capture& capture, const std::string& work_dir, int
   WritePoseTable(WorkDir(work_dir).Poses(), r.poses, comment);
   WriteMicroGpsDatabase(WorkDir(work_dir).MicroGpsDatabase(), capture, r.poses, 0);
   if (options.tum) WritePosesTum(WorkDir(work_dir).PosesTum(), capture, r.poses);
+  r.mm_per_px = capture.info.camera.mm_per_px;
+  r.has_truth = capture.HasTruth();
+  if (r.has_truth) r.ate = ComputeCaptureAte(capture, r.poses, 0);
   return r;
 }
 

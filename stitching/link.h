@@ -13,9 +13,11 @@
 #include <string>
 #include <vector>
 
+#include "core/progress.h"
 #include "datasets/capture.h"
 #include "mapping/pairs.h"
 #include "datasets/pose_table.h"
+#include "stitching/ate.h"
 #include "stitching/bundle.h"
 #include "stitching/regions.h"
 
@@ -80,10 +82,30 @@ LinkResult LinkRegions(const Capture& capture, const std::vector<RegionPoses>& r
 void WriteMicroGpsDatabase(const std::string& path, const Capture& capture,
                            const std::vector<FramePose>& poses, int map);
 
-// Reads WORK/regions/0..num_regions-1.poses and the pairs, writes WORK/poses.csv and
-// WORK/database.txt (map 0), and WORK/poses.tum with options.tum.
-LinkResult RunLinkStage(const Capture& capture, const std::string& work_dir, int num_regions,
-                        bool use_loops, const LinkOptions& options);
+struct LinkStageOptions {
+  // The capture folder and its work folder (regions/ and graph/ read, poses.csv written).
+  std::string capture;
+  std::string work;
+  // Regions given to `mgps optimize`.
+  int regions = 1;
+  // Use WORK/graph/loops.pairs for crossing links and residuals (off: sequential pairs only).
+  bool use_loops = true;
+  // How the regions are linked.
+  LinkOptions link;
+
+  bool Check() const;
+};
+
+// The linking's result and, where the capture has ground truth, map 0's ATE against it.
+struct LinkStageSummary : LinkResult {
+  bool has_truth = false;
+  AteResult ate;
+  double mm_per_px = 0;
+};
+
+// Reads WORK/regions/0..regions-1.poses and the pairs, writes WORK/poses.csv and
+// WORK/database.txt (map 0), and WORK/poses.tum with link.tum (it reports no progress).
+LinkStageSummary RunLinkStage(const LinkStageOptions& options, const StageProgress& progress = {});
 
 // Map `map` of the poses as a TUM trajectory (datasets/trajectory.h), times from the capture.
 void WritePosesTum(const std::string& path, const Capture& capture, const std::vector<FramePose>& poses, int map = 0);

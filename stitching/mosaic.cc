@@ -225,7 +225,7 @@ cv::Mat MosaicRenderer::Render(double scale, const cv::Rect& rect, cv::Mat* cove
 }
 
 void WriteMosaicTiff(const MosaicRenderer& renderer, const std::string& path,
-                     const MosaicOptions& options, MosaicSummary* summary,
+                     const MosaicOptions& options, MosaicStageSummary* summary,
                      const ProgressCallback& progress, const std::string& generation) {
   const int tile = options.tile;
   int levels = options.levels;
@@ -424,9 +424,17 @@ cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFr
   return bgr;
 }
 
-MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir,
-                             const MosaicOptions& options, const ProgressCallback& progress) {
-  if (!options.Check()) throw UsageError("mosaic: invalid options (see message above)");
+bool MosaicStageOptions::Check() const {
+  if (capture.empty() || work.empty()) return OptionError("mosaic: the capture and work folders are required");
+  return mosaic.Check();
+}
+
+MosaicStageSummary RunMosaicStage(const MosaicStageOptions& stage, const StageProgress& stage_progress) {
+  if (!stage.Check()) throw UsageError("mosaic: invalid options (see message above)");
+  const Capture capture = ReadCapture(stage.capture);
+  const std::string& work_dir = stage.work;
+  const MosaicOptions& options = stage.mosaic;
+  const ProgressCallback progress = stage_progress.Loop("tiles");
   const auto start = std::chrono::steady_clock::now();
   const WorkDir work(work_dir);
   const std::string poses_path = work.Poses();
@@ -436,7 +444,7 @@ MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir
   MosaicRenderer renderer(capture.info.camera, frames, options);
   // One writer of the set at a time: a second mosaic run into this folder fails at once.
   const FolderLock lock(work.MosaicDir(), FolderLock::Mode::kExclusive, "mosaic");
-  MosaicSummary summary;
+  MosaicStageSummary summary;
   PhotometryOptions photometry = options.photometry;
   photometry.threads = options.threads;
   renderer.SetPhotometry(EstimatePhotometry(capture.info.camera, frames, photometry));

@@ -131,7 +131,18 @@ class MosaicRenderer {
   std::unique_ptr<Cache> cache_;
 };
 
-struct MosaicSummary {
+struct MosaicStageOptions {
+  // The capture folder and its work folder (poses.csv, graph/loops.pairs and geo_anchor.txt
+  // read, mosaic/ written).
+  std::string capture;
+  std::string work;
+  // What is rendered and how.
+  MosaicOptions mosaic;
+
+  bool Check() const;
+};
+
+struct MosaicStageSummary {
   int width = 0;
   int height = 0;
   int levels = 0;
@@ -153,7 +164,7 @@ struct MosaicSummary {
 // ImageDescription reads "mgps mosaic generation G map_origin X Y": the run's generation id
 // (see RunMosaicStage; empty = none) and the map pixel of its pixel (0, 0).
 void WriteMosaicTiff(const MosaicRenderer& renderer, const std::string& path,
-                     const MosaicOptions& options, MosaicSummary* summary,
+                     const MosaicOptions& options, MosaicStageSummary* summary,
                      const ProgressCallback& progress = nullptr, const std::string& generation = "");
 
 // The generation id of a mosaic.tif (from its ImageDescription); empty if it has none. Throws
@@ -189,8 +200,8 @@ std::vector<MosaicFrame> MosaicFramesOf(const Capture& capture, const std::vecto
 // not written by this run (--no-tiff, --preview-scale 0) is removed, so none of an older run stays.
 // The stage holds WORK/mosaic locked (core/folder_lock.h, exclusive): a second mosaic run into
 // the same work folder fails at once with a FileError naming it.
-MosaicSummary RunMosaicStage(const Capture& capture, const std::string& work_dir,
-                             const MosaicOptions& options, const ProgressCallback& progress = nullptr);
+// (progress: loop "tiles").
+MosaicStageSummary RunMosaicStage(const MosaicStageOptions& options, const StageProgress& progress = {});
 
 // WORK/mosaic/mosaic.txt as read back.
 struct MosaicInfo {

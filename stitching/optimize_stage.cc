@@ -16,6 +16,7 @@ namespace mgps {
 namespace fs = std::filesystem;
 
 bool OptimizeStageOptions::Check() const {
+  if (capture.empty() || work.empty()) return OptionError("optimize: the capture and work folders are required");
   if (region < -1) return OptionError("optimize: region must be -1 (all) or a region number");
   if (region >= regions.regions) {
     std::cerr << "optimize: region " << region << " does not exist with --regions " << regions.regions << "\n";
@@ -74,13 +75,15 @@ RegionSolve OptimizeRegion(const Region& region, int num_regions, const std::vec
   return solve;
 }
 
-std::vector<RegionSolve> RunOptimizeStage(const Capture& capture, const std::string& work_dir,
-                                          const OptimizeStageOptions& options) {
+OptimizeStageSummary RunOptimizeStage(const OptimizeStageOptions& options, const StageProgress&) {
   if (!options.Check()) throw UsageError("optimize: invalid options (see message above)");
+  const Capture capture = ReadCapture(options.capture);
+  const std::string& work_dir = options.work;
   const std::vector<FramePair> pairs = LoadAllPairs(work_dir, options.use_loops);
   const std::vector<FramePose> initial = ReadPoseTable(WorkDir(work_dir).InitialPoses());
   const std::vector<Region> regions = PartitionRegions(capture, initial, options.regions);
-  std::vector<RegionSolve> out;
+  OptimizeStageSummary summary;
+  std::vector<RegionSolve>& out = summary.regions;
   for (const Region& r : regions) {
     if (options.region >= 0 && r.id != options.region) continue;
     out.push_back(OptimizeRegion(r, options.regions.regions, pairs, options.bundle));
@@ -98,7 +101,7 @@ std::vector<RegionSolve> RunOptimizeStage(const Capture& capture, const std::str
     s.poses = empty;
     out.push_back(s);
   }
-  return out;
+  return summary;
 }
 
 }  // namespace mgps

@@ -8,6 +8,7 @@
 #include <string>
 #include <vector>
 
+#include "core/progress.h"
 #include "datasets/capture.h"
 #include "mapping/pairs.h"
 #include "stitching/bundle.h"
@@ -16,6 +17,9 @@
 namespace mgps {
 
 struct OptimizeStageOptions {
+  // The capture folder and its work folder (graph/ read, regions/ written).
+  std::string capture;
+  std::string work;
   // How the capture is cut into regions (the same values must be given to every job and link).
   RegionOptions regions;
   // Region to optimize (-1 = all, one after another).
@@ -42,8 +46,12 @@ std::vector<FramePair> LoadAllPairs(const std::string& work_dir, bool use_loops)
 RegionSolve OptimizeRegion(const Region& region, int num_regions, const std::vector<FramePair>& pairs,
                            const BundleOptions& options);
 
-// Runs the stage: returns the solved regions (also written to WORK/regions/).
-std::vector<RegionSolve> RunOptimizeStage(const Capture& capture, const std::string& work_dir,
-                                          const OptimizeStageOptions& options);
+struct OptimizeStageSummary {
+  // The solved regions, in region order (each also written to WORK/regions/).
+  std::vector<RegionSolve> regions;
+};
+
+// Runs the stage (it reports no progress: a region's solve is one Ceres call).
+OptimizeStageSummary RunOptimizeStage(const OptimizeStageOptions& options, const StageProgress& progress = {});
 
 }  // namespace mgps

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -24,6 +25,22 @@ inline SynthOptions SceneOptions(const std::string& texture, int width, int heig
   o.seed = seed;
   o.threads = 2;
   return o;
+}
+
+// Writes `capture` (e.g. one with frames cut out) as a capture folder of its own at `dir` (the
+// stages read their capture from its folder): its index files, and its frames' images
+// hard-linked from the folder it was read from. Returns the capture of the new folder.
+inline Capture WriteCaptureCopy(Capture capture, const std::string& dir) {
+  namespace fs = std::filesystem;
+  fs::remove_all(dir);
+  for (const FrameRecord& f : capture.frames) {
+    const fs::path to = fs::path(dir) / f.file;
+    fs::create_directories(to.parent_path());
+    fs::create_hard_link(capture.ImagePath(f), to);
+  }
+  capture.dir = dir;
+  WriteCapture(capture);
+  return ReadCapture(dir);
 }
 
 // Every frame's truth as a pose table row (component 0).

@@ -4,21 +4,69 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <array>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <functional>
+#include <mutex>
 #include <string>
 #include <utility>
+#include <vector>
 
 #include <gtest/gtest.h>
 
 #include "core/error.h"
+#include "core/progress.h"
 
 namespace mgps::testing {
 
 // The mgps program under test: $MGPS_BIN (set by ctest), else the build folder's.
+// A stage's progress as the stage reported it: per loop label, the calls and the last
+// (done, total), in the order the loops first reported.
+class RecordingProgress : public StageProgress {
+ public:
+  struct Loop_ {
+    std::string label;
+    size_t calls = 0;
+    size_t done = 0;
+    size_t total = 0;
+  };
+  ProgressCallback Loop(const std::string& label) const override {
+    return [this, label](size_t done, size_t total) {
+      std::lock_guard<std::mutex> lock(mutex_);
+      auto it = std::find_if(loops_.begin(), loops_.end(), [&](const Loop_& l) { return l.label == label; });
+      if (it == loops_.end()) it = loops_.insert(loops_.end(), Loop_{label});
+      ++it->calls;
+      it->done = std::max(it->done, done);
+      it->total = total;
+    };
+  }
+  std::vector<std::string> labels() const {
+    std::vector<std::string> out;
+    for (const Loop_& l : loops_) out.push_back(l.label);
+    return out;
+  }
+  const Loop_* Find(const std::string& label) const {
+    for (const Loop_& l : loops_)
+      if (l.label == label) return &l;
+    return nullptr;
+  }
+
+ private:
+  mutable std::mutex mutex_;
+  mutable std::vector<Loop_> loops_;
+};
+
+// The options of a stage over one capture with its capture and work folders set.
+template <typename Options>
+Options InFolders(Options options, const std::string& capture, const std::string& work) {
+  options.capture = capture;
+  options.work = work;
+  return options;
+}
+
 inline std::string MgpsBinary() {
   if (const char* env = std::getenv("MGPS_BIN")) return env;
   return std::string(MGPS_BINARY_DIR) + "/mgps";

@@ -34,9 +34,8 @@ int PcaCommand(int argc, const char* const* argv) {
   o.captures = SplitCommaList(captures);
   if (!o.Check()) throw UsageError("pca: invalid options (see message above)");
   LogHeading("pca over " + std::to_string(o.captures.size()) + " captures");
-  PcaStageSummary s;
-  LazyProgress progress("frames");
-  RunPcaStage(o, &s, progress.Callback());
+  ConsoleProgress progress;
+  const PcaStageSummary s = RunPcaStage(o, progress);
   progress.Finish();
   LogSummary("pca: " + std::to_string(s.samples) + " descriptors from " + std::to_string(s.frames) +
              " frames, variance kept by 8 / 16 dims " + FormatFixed(100 * s.variance_8, 1) + "% / " +
@@ -58,11 +57,8 @@ int BuildDbCommand(int argc, const char* const* argv) {
               "one .mgpsdb each in OUT_STEM.tiles/, listed by a manifest (--out, default\n"
               "WORK_DIR/map.mgpsshards, with a readable copy OUT_STEM.txt); `mgps locate --db MANIFEST\n"
               "--prior ...` then searches only the tiles near a prior.");
-  p.Add("capture", &o.capture, "map capture folder");
-  p.Add("work", &o.work, "work folder (features/, poses.csv; writes map.mgpsdb)");
-  p.Add("microgps", &o.microgps, "Micro-GPS dataset root (database.txt)");
+  AddMapFlags(&p, &o);
   p.Add("out", &o.out, "output .mgpsdb (default WORK_DIR/map.mgpsdb), or with --shard-m the manifest (default WORK_DIR/map.mgpsshards)");
-  p.Add("poses", &o.poses, "'truth' or a poses.csv (default WORK_DIR/poses.csv)");
   p.Add("basis", &o.basis, "PCA basis .pca (default: the universal basis)");
   p.Add("mm-per-px", &o.mm_per_px, "Micro-GPS ground mm per pixel");
   p.Add("dims", &o.db.dims, "PCA dimensions, 1 to 128 and at most the basis's components (the paper: 8 or 16)");
@@ -80,16 +76,11 @@ int BuildDbCommand(int argc, const char* const* argv) {
   p.Add("shard-m", &o.shards.shard_m, "split the map into square ground tiles of this many metres (0 = one database)");
   p.Add("shard-overlap-frames", &o.shards.overlap_frames, "tiles overlap by this many frame diagonals (half on each side of a border)");
   AddSiftFlags(&p, &o.db.sift);
-  if (!p.Parse(argc, argv)) return 0;
-  if (!o.Check()) throw UsageError("build-db: invalid options (see message above)");
+  if (!ParseStageFlags(&p, argc, argv, o, "build-db")) return 0;
   LogHeading("build-db from " + (o.capture.empty() ? o.microgps : o.capture));
-  LazyProgress progress("images"), repeat_progress("repeat check");
-  const BuildDbStageSummary s = RunBuildDbStage(o, progress.Callback(), [&](size_t done, size_t total) {
-    progress.Finish();
-    repeat_progress.Callback()(done, total);
-  });
+  ConsoleProgress progress;
+  const BuildDbStageSummary s = RunBuildDbStage(o, progress);
   progress.Finish();
-  repeat_progress.Finish();
   const double kb = s.file_bytes / 1024.0;
   LogSummary("build-db: " + std::to_string(s.images) + " images, " + std::to_string(s.features) +
              " features (" + std::to_string(s.reused_feature_files) + " feature files reused), " +
@@ -190,18 +181,7 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
   p.Add("seed", &l.seed, "RANSAC seed");
   AddSiftFlags(&p, &l.sift);
   if (track) {
-    p.Add("search-radius-px", &o.tracking.search_radius_px,
-          "map features searched around the predicted centre, map px (0 = 3/4 of the frame diagonal)");
-    p.Add("max-query-features", &o.tracking.max_query_features,
-          "strongest query features the tracked search uses (0 = all)");
-    p.Add("gate-px", &o.tracking.gate_px, "a tracked pose within this of the prediction, map px (0 = half the diagonal)");
-    p.Add("gate-deg", &o.tracking.gate_deg, "... and within this many degrees");
-    p.Add("global-fallback", &o.tracking.global_fallback, "localize globally when tracking fails");
-    p.Add("max-coast-frames", &o.tracking.max_coast_frames, "lost frames in a row still predicted from the last pose");
-    p.Add("deblur-along-motion", &o.tracking.deblur_along_motion,
-          "a frame the tracked search fails is deconvolved along the predicted motion (--deblur-px) and tracked again");
-    p.Add("deblur-defocus-sigma-px", &o.tracking.deblur_defocus_sigma_px,
-          "... then for that motion blur with a defocus of this Gaussian sigma, px (0 = not)");
+    AddTrackFlags(&p, &o.tracking);
     p.Add("odometry", &o.odometry,
           "wheel odometry CSV: timestamp_us,dx_mm,dy_mm,dtheta_rad per frame (motion since the previous frame)");
   }
@@ -209,8 +189,8 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
   for (const std::string& flag : SiftFlagNames()) o.sift_given |= p.WasSet(flag);
   if (!o.Check()) throw UsageError("locate: invalid options (see message above)");
   LogHeading((track ? "track in " : "locate in ") + o.db);
-  LazyProgress progress("queries");
-  const LocateStageSummary s = RunLocateStage(o, progress.Callback());
+  ConsoleProgress progress;
+  const LocateStageSummary s = RunLocateStage(o, progress);
   progress.Finish();
   const LocateTimings& t = s.mean;
   std::string line = std::string(track ? "track: " : "locate: ") + std::to_string(s.localized) + " of " +

@@ -35,10 +35,7 @@ int EvalCommand(int argc, const char* const* argv) {
               "the true errors and a confusion matrix of the protocol against the truth.\n"
               "Writes DIR/eval.csv and DIR/eval.json.");
   p.AddRequired("results", &o.results, "locate results CSV");
-  p.Add("capture", &o.capture, "map capture folder");
-  p.Add("work", &o.work, "map work folder (features/, poses.csv)");
-  p.Add("poses", &o.poses, "map poses: 'truth' or a poses.csv (default WORK/poses.csv)");
-  p.Add("microgps", &o.microgps, "or a Micro-GPS dataset root as the map");
+  AddMapFlags(&p, &o);
   p.Add("test-capture", &o.test_capture, "query capture folder (truth when synthetic)");
   p.Add("test-work", &o.test_work, "query work folder with features/ (optional)");
   p.Add("list", &o.list, "or a .test list of the queries");
@@ -52,12 +49,10 @@ int EvalCommand(int argc, const char* const* argv) {
   p.Add("min-correspondences", &o.protocol.min_correspondences, "protocol: fewest inliers of the check");
   p.Add("jump-factor", &o.coherence.jump_factor, "coherence: jump = this many median steps");
   p.Add("min-jump-px", &o.coherence.min_jump_px, "coherence: smallest jump, px");
-  if (!p.Parse(argc, argv)) return 0;
-  if (!o.Check()) throw UsageError("eval: invalid options (see message above)");
+  if (!ParseStageFlags(&p, argc, argv, o, "eval")) return 0;
   LogHeading("eval " + o.results);
-  size_t n = 0;
-  Progress progress("queries", n);
-  const EvalResult r = RunEvalStage(o, progress.Callback());
+  ConsoleProgress progress;
+  const EvalResult r = RunEvalStage(o, progress);
   progress.Finish();
   const std::string json = EvalDir(o.out_dir).Json();
   const EvalSummary& s = r.summary;

@@ -32,6 +32,12 @@ void AddPairFlags(ArgParser* p, FrameMatchOptions* o) {
   p->Add("kdtree-checks", &o->kdtree_checks, "FLANN leaf checks");
 }
 
+// --chunks K --chunk k: the part of the capture a task of a job array does.
+void AddChunkFlags(ArgParser* p, ChunkSelection* frames, const std::string& chunk_help) {
+  p->Add("chunks", &frames->chunks, "cut the capture into this many chunks of frames (0 = no chunks)");
+  p->Add("chunk", &frames->chunk, chunk_help);
+}
+
 std::string FrameList(const std::vector<FrameId>& frames, size_t max_shown = 20) {
   std::string s;
   for (size_t k = 0; k < frames.size() && k < max_shown; ++k) s += (k ? " " : "") + std::to_string(frames[k]);
@@ -43,7 +49,6 @@ std::string FrameList(const std::vector<FrameId>& frames, size_t max_shown = 20)
 
 int FeaturesCommand(int argc, const char* const* argv) {
   FeatureStageOptions o;
-  CaptureWorkFlags io;
   ArgParser p("mgps features --capture CAPTURE_DIR --work WORK_DIR [options]",
               "Extracts SIFT features (paper settings: frame downscaled by --downscale, keypoints\n"
               "at full resolution and undistorted, unit-norm descriptors) of every frame into\n"
@@ -54,33 +59,28 @@ int FeaturesCommand(int argc, const char* const* argv) {
               "With --chunks K --chunk k it does only chunk k of K (frames k*n/K .. (k+1)*n/K - 1, a\n"
               "task of a job array: docs/scale.md); chunks run side by side, and settings.txt is\n"
               "written by the whole-capture run after them (which finds every frame up to date).");
-  io.AddTo(&p);
+  AddCaptureWorkFlags(&p, &o);
   AddSiftFlags(&p, &o.sift);
   p.Add("threads", &o.threads, "threads over frames (0 = all)");
   p.Add("force", &o.force, "recompute every frame");
-  p.Add("chunks", &o.frames.chunks, "cut the capture into this many chunks of frames (0 = no chunks)");
-  p.Add("chunk", &o.frames.chunk, "with --chunks: the chunk to do, 0 .. chunks - 1");
+  AddChunkFlags(&p, &o.frames, "with --chunks: the chunk to do, 0 .. chunks - 1");
   if (!ParseStageFlags(&p, argc, argv, o, "features")) return 0;
-  const Capture capture = io.Read();
-  const size_t frames = o.frames.whole() ? capture.frames.size()
-                                         : ChunkOfFrames(capture.frames.size(), o.frames.chunks, o.frames.chunk).size();
-  LogHeading("features of " + std::to_string(frames) + " frames of " + io.capture +
+  LogHeading("features of " + o.capture +
              (o.frames.whole() ? std::string() : " (chunk " + ChunkName(o.frames.chunks, o.frames.chunk) + ")"));
-  Progress progress("frames", frames);
-  const FeatureStageSummary s = RunFeatureStage(capture, io.work, o, progress.Callback());
+  ConsoleProgress progress;
+  const FeatureStageSummary s = RunFeatureStage(o, progress);
   progress.Finish();
-  LogSummary("features: " + std::to_string(s.extracted) + " extracted, " +
+  LogSummary("features: " + std::to_string(s.frames) + " frames, " + std::to_string(s.extracted) + " extracted, " +
              std::to_string(s.skipped) + " up to date, " +
              (s.repaired ? std::to_string(s.repaired) + " damaged or of other settings made again, " : std::string()) +
              (s.extracted ? FormatFixed(double(s.keypoints) / s.extracted, 0) : std::string("0")) +
              " keypoints per frame, " + FormatFixed(s.extracted / std::max(s.seconds, 1e-9), 2) +
-             " frames/s -> " + WorkDir(io.work).FeaturesDir());
+             " frames/s -> " + WorkDir(o.work).FeaturesDir());
   return 0;
 }
 
 int MatchCommand(int argc, const char* const* argv) {
   MatchStageOptions o;
-  CaptureWorkFlags io;
   ArgParser p("mgps match --capture CAPTURE_DIR --work WORK_DIR [options]",
               "Matches every frame with its next --window frames (SIFT ratio test, 2-point rigid\n"
               "RANSAC, refit on inliers) and chains initial poses. Writes\n"
@@ -90,31 +90,27 @@ int MatchCommand(int argc, const char* const* argv) {
               "k of K with their windows into WORK_DIR/graph/chunks/sequential-k-of-K.pairs; then\n"
               "--chunks K --merge combines the K chunk files (same settings) into the outputs above,\n"
               "byte for byte those of the whole run.");
-  io.AddTo(&p, "work folder (with features/)");
+  AddCaptureWorkFlags(&p, &o, "work folder (with features/)");
   p.Add("window", &o.window, "frames ahead each frame is matched with");
   p.Add("stop-after", &o.stop_after, "stop looking ahead after this many accepted pairs (0 = whole window)");
   p.Add("bridge-gaps", &o.bridge_gaps, "place components after a gap by extrapolating the motion");
   p.Add("threads", &o.threads, "threads (0 = all)");
-  p.Add("chunks", &o.frames.chunks, "cut the capture into this many chunks of frames (0 = no chunks)");
-  p.Add("chunk", &o.frames.chunk, "with --chunks: match the frames of this chunk, 0 .. chunks - 1");
+  AddChunkFlags(&p, &o.frames, "with --chunks: match the frames of this chunk, 0 .. chunks - 1");
   p.Add("merge", &o.merge, "with --chunks: merge the chunk files into the stage's outputs");
   AddPairFlags(&p, &o.pair);
   if (!ParseStageFlags(&p, argc, argv, o, "match")) return 0;
-  const Capture capture = io.Read();
   const bool one_chunk = !o.frames.whole() && !o.merge;
-  const size_t frames = one_chunk ? ChunkOfFrames(capture.frames.size(), o.frames.chunks, o.frames.chunk).size()
-                                  : capture.frames.size();
-  LogHeading("match " + std::to_string(frames) + " frames of " + io.capture +
+  LogHeading("match frames of " + o.capture +
              (one_chunk ? " (chunk " + ChunkName(o.frames.chunks, o.frames.chunk) + ")"
                         : o.merge ? " (merging " + std::to_string(o.frames.chunks) + " chunks)" : std::string()));
-  Progress progress("frames", o.merge ? 0 : frames);
-  const MatchStageResult r = RunMatchStage(capture, io.work, o, progress.Callback());
+  ConsoleProgress progress;
+  const MatchStageSummary r = RunMatchStage(o, progress);
   progress.Finish();
   if (one_chunk) {
-    LogSummary("match: chunk " + ChunkName(o.frames.chunks, o.frames.chunk) + ": " +
-               std::to_string(r.pairs.pairs.size()) + " of " + std::to_string(r.tried) + " pairs accepted, " +
-               FormatFixed(frames / std::max(r.seconds, 1e-9), 1) + " frames/s -> " +
-               WorkDir(io.work).SequentialChunkPairs(o.frames.chunks, o.frames.chunk));
+    LogSummary("match: chunk " + ChunkName(o.frames.chunks, o.frames.chunk) + " (" + std::to_string(r.frames) +
+               " frames): " + std::to_string(r.pairs.pairs.size()) + " of " + std::to_string(r.tried) +
+               " pairs accepted, " + FormatFixed(r.frames / std::max(r.seconds, 1e-9), 1) + " frames/s -> " +
+               WorkDir(o.work).SequentialChunkPairs(o.frames.chunks, o.frames.chunk));
     return 0;
   }
   if (!r.pairs.unmatched.empty())
@@ -123,18 +119,17 @@ int MatchCommand(int argc, const char* const* argv) {
   if (r.components > 1)
     LogWarning("match: the sequence falls apart into " + std::to_string(r.components) +
                " components (each becomes its own map unless loops join them)");
-  LogSummary("match: " + std::to_string(r.pairs.pairs.size()) + " of " + std::to_string(r.tried) +
+  LogSummary("match: " + std::to_string(r.frames) + " frames, " + std::to_string(r.pairs.pairs.size()) + " of " + std::to_string(r.tried) +
              " pairs accepted, " + std::to_string(r.pairs.unmatched.size()) + " unmatched frames, " +
              std::to_string(r.components) + " components, " +
-             FormatFixed(capture.frames.size() / std::max(r.seconds, 1e-9), 1) + " frames/s (" +
+             FormatFixed(r.frames / std::max(r.seconds, 1e-9), 1) + " frames/s (" +
              FormatFixed(r.tried / std::max(r.seconds, 1e-9), 1) + " pairs/s) -> " +
-             WorkDir(io.work).SequentialPairs());
+             WorkDir(o.work).SequentialPairs());
   return 0;
 }
 
 int LoopsCommand(int argc, const char* const* argv) {
   LoopStageOptions o;
-  CaptureWorkFlags io;
   ArgParser p("mgps loops --capture CAPTURE_DIR --work WORK_DIR [options]",
               "Zig-zag loop closure: frames whose footprints overlap under the initial poses but\n"
               "are far apart in sequence are matched and checked against the prediction. Where the\n"
@@ -144,7 +139,7 @@ int LoopsCommand(int argc, const char* const* argv) {
               "keep the place that explains their overlap best. Rounds relax the poses and repeat.\n"
               "Reads WORK_DIR/graph/{sequential.pairs,initial_poses.csv}, writes\n"
               "WORK_DIR/graph/loops.pairs (+ .txt).");
-  io.AddTo(&p);
+  AddCaptureWorkFlags(&p, &o);
   p.Add("min-sequence-gap", &o.candidates.min_sequence_gap, "smallest sequence distance of a candidate");
   p.Add("min-overlap", &o.candidates.min_overlap, "predicted footprint overlap of a candidate");
   p.Add("max-per-frame", &o.candidates.max_per_frame, "candidates per frame at most (0 = all)");
@@ -168,15 +163,14 @@ int LoopsCommand(int argc, const char* const* argv) {
   p.Add("threads", &o.threads, "threads (0 = all)");
   AddPairFlags(&p, &o.pair);
   if (!ParseStageFlags(&p, argc, argv, o, "loops")) return 0;
-  const Capture capture = io.Read();
-  LogHeading("loops of " + std::to_string(capture.frames.size()) + " frames of " + io.capture);
-  Progress progress("candidates", 0);
-  const LoopStageResult r = RunLoopStage(capture, io.work, o, progress.Callback());
+  LogHeading("loops of " + o.capture);
+  ConsoleProgress progress;
+  const LoopStageSummary r = RunLoopStage(o, progress);
   progress.Finish();
-  LogSummary("loops: " + std::to_string(r.loops.pairs.size()) + " of " + std::to_string(r.candidates) +
+  LogSummary("loops: " + std::to_string(r.frames) + " frames, " + std::to_string(r.loops.pairs.size()) + " of " + std::to_string(r.candidates) +
              " candidates verified in " + std::to_string(r.rounds) + " round(s), " +
              FormatFixed(r.candidates / std::max(r.seconds, 1e-9), 1) +
-             " candidates/s -> " + WorkDir(io.work).LoopPairs());
+             " candidates/s -> " + WorkDir(o.work).LoopPairs());
   if (r.rechecked > 0)
     LogSummary("loops: " + std::to_string(r.rechecked) +
                " candidate(s) that missed the chained prediction agree with the relaxed poses of a later round");
@@ -189,7 +183,7 @@ int LoopsCommand(int argc, const char* const* argv) {
   if (r.bridges_checked > 0)
     LogSummary("loops: " + std::to_string(r.bridges_checked) + " bridge(s) of the graph checked by those pairs, " +
                std::to_string(r.overruled) + " overruled" +
-               (r.overruled ? " (listed in " + WorkDir(io.work).LoopPairs() + ".txt)" : std::string()));
+               (r.overruled ? " (listed in " + WorkDir(o.work).LoopPairs() + ".txt)" : std::string()));
   if (r.place_tested > 0)
     LogSummary("loops: " + std::to_string(r.place_tested) + " frame(s) of weak pairs tested against all places, " +
                std::to_string(r.place_verified) + " of " + std::to_string(r.place_candidates) +

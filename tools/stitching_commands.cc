@@ -34,24 +34,21 @@ void AddBundleFlags(ArgParser* p, BundleOptions* o) {
 
 int OptimizeCommand(int argc, const char* const* argv) {
   OptimizeStageOptions o;
-  CaptureWorkFlags io;
   ArgParser p("mgps optimize --capture CAPTURE_DIR --work WORK_DIR [--regions N --region R] [options]",
               "Region-wise bundle optimization (Ceres, one residual per inlier correspondence,\n"
               "robust loss, SPARSE_NORMAL_CHOLESKY). The capture is cut into --regions regions by\n"
               "sweeps; --region R optimizes one of them (one job each, make -j), -1 all in turn.\n"
               "Writes WORK_DIR/regions/R.poses (+ .csv).");
-  io.AddTo(&p);
+  AddCaptureWorkFlags(&p, &o);
   p.Add("regions", &o.regions.regions, "number of regions");
   p.Add("overlap-sweeps", &o.regions.overlap_sweeps, "sweeps shared with each neighbouring region");
   p.Add("region", &o.region, "region to optimize (-1 = all)");
   p.Add("use-loops", &o.use_loops, "use the loop-closure pairs");
   AddBundleFlags(&p, &o.bundle);
   if (!ParseStageFlags(&p, argc, argv, o, "optimize")) return 0;
-  const Capture capture = io.Read();
   LogHeading("optimize " + (o.region < 0 ? std::string("all regions") : "region " + std::to_string(o.region)) +
-             " of " + std::to_string(o.regions.regions) + ", " + io.capture);
-  const std::vector<RegionSolve> solves = RunOptimizeStage(capture, io.work, o);
-  for (const RegionSolve& s : solves) {
+             " of " + std::to_string(o.regions.regions) + ", " + o.capture);
+  for (const RegionSolve& s : RunOptimizeStage(o).regions) {
     if (s.poses.poses.empty()) {
       LogWarning("optimize: region " + std::to_string(s.poses.region) + " is empty");
       continue;
@@ -66,30 +63,26 @@ int OptimizeCommand(int argc, const char* const* argv) {
                FormatFixed(s.bundle.initial_cost, 1) + " -> " + FormatFixed(s.bundle.final_cost, 1) + ", " +
                FormatDuration(s.bundle.solve_seconds) + " (" +
                FormatFixed(s.poses.poses.size() / std::max(s.bundle.solve_seconds, 1e-9), 1) + " frames/s) -> " +
-               WorkDir(io.work).RegionPoses(s.poses.region));
+               WorkDir(o.work).RegionPoses(s.poses.region));
   }
   return 0;
 }
 
 int LinkCommand(int argc, const char* const* argv) {
-  LinkOptions o;
-  int regions = 1;
-  bool use_loops = true;
-  CaptureWorkFlags io;
+  LinkStageOptions o;
   ArgParser p("mgps link --capture CAPTURE_DIR --work WORK_DIR --regions N [options]",
               "Links the optimized regions into global maps (map_from_region per region from\n"
               "shared frames and crossing matches) and writes WORK_DIR/poses.csv\n"
               "(index,x,y,theta,component,region,residual) and a Micro-GPS WORK_DIR/database.txt\n"
               "of the largest map. With ground truth in the capture, prints the ATE.");
-  io.AddTo(&p);
-  p.Add("regions", &regions, "number of regions given to mgps optimize");
-  p.Add("use-loops", &use_loops, "use the loop-closure pairs for crossing links and residuals");
-  p.Add("tum", &o.tum, "also write map 0 as a TUM trajectory (WORK_DIR/poses.tum, for evo)");
-  AddBundleFlags(&p, &o.bundle);
+  AddCaptureWorkFlags(&p, &o);
+  p.Add("regions", &o.regions, "number of regions given to mgps optimize");
+  p.Add("use-loops", &o.use_loops, "use the loop-closure pairs for crossing links and residuals");
+  p.Add("tum", &o.link.tum, "also write map 0 as a TUM trajectory (WORK_DIR/poses.tum, for evo)");
+  AddBundleFlags(&p, &o.link.bundle);
   if (!ParseStageFlags(&p, argc, argv, o, "link")) return 0;
-  const Capture capture = io.Read();
-  LogHeading("link " + std::to_string(regions) + " regions of " + io.capture);
-  const LinkResult r = RunLinkStage(capture, io.work, regions, use_loops, o);
+  LogHeading("link " + std::to_string(o.regions) + " regions of " + o.capture);
+  const LinkStageSummary r = RunLinkStage(o);
   if (r.map_sizes.size() > 1) {
     std::string sizes;
     for (size_t m = 0; m < r.map_sizes.size(); ++m) sizes += (m ? ", " : "") + std::to_string(r.map_sizes[m]);
@@ -102,21 +95,19 @@ int LinkCommand(int argc, const char* const* argv) {
                std::to_string(r.unposed_blurred) + " blurred, " +
                std::to_string(r.unposed.size() - r.unposed_few_keypoints - r.unposed_blurred) +
                " with no overlap found (the # lines of poses.csv name each; mgps mosaic draws them)");
-  std::string ate;
-  if (capture.HasTruth()) {
-    const AteResult a = ComputeCaptureAte(capture, r.poses, 0);
-    ate = ", map 0 ATE rmse " + FormatFixed(a.rmse_px, 3) + " px max " + FormatFixed(a.max_px, 3) + " px (" +
-          FormatFixed(a.rmse_px * capture.info.camera.mm_per_px, 3) + " mm rmse)";
-  }
+  const std::string ate = !r.has_truth ? std::string()
+                                        : ", map 0 ATE rmse " + FormatFixed(r.ate.rmse_px, 3) + " px max " +
+                                              FormatFixed(r.ate.max_px, 3) + " px (" +
+                                              FormatFixed(r.ate.rmse_px * r.mm_per_px, 3) + " mm rmse)";
   LogSummary("link: " + std::to_string(r.poses.size()) + " frames in " + std::to_string(r.map_sizes.size()) +
              " maps from " + std::to_string(r.pieces.size()) + " region pieces, " + std::to_string(r.links) +
-             " links, " + FormatDuration(r.seconds) + ate + " -> " + WorkDir(io.work).Poses());
+             " links, " + FormatDuration(r.seconds) + ate + " -> " + WorkDir(o.work).Poses());
   return 0;
 }
 
 int MosaicCommand(int argc, const char* const* argv) {
-  MosaicOptions o;
-  CaptureWorkFlags io;
+  MosaicStageOptions stage;
+  MosaicOptions& o = stage.mosaic;
   ArgParser p("mgps mosaic --capture CAPTURE_DIR --work WORK_DIR [options]",
               "Renders map --map of WORK_DIR/poses.csv as a tiled, multi-resolution BigTIFF\n"
               "(WORK_DIR/mosaic/mosaic.tif, reduced levels as TIFF reduced-image directories) and a\n"
@@ -126,7 +117,7 @@ int MosaicCommand(int argc, const char* const* argv) {
               "and a gain per frame (from the overlaps), so the mosaic shows no frame grid. With a\n"
               "WORK_DIR/geo_anchor.txt (mgps georef), map 0's TIFF gets a world file (mosaic.tfw, UTM\n"
               "metres) and mosaic.prj beside it.");
-  io.AddTo(&p);
+  AddCaptureWorkFlags(&p, &stage);
   p.Add("map", &o.map, "map (component) to render");
   p.Add("tile", &o.tile, "TIFF tile size, px");
   p.Add("levels", &o.levels, "pyramid levels (0 = until one tile)");
@@ -144,18 +135,17 @@ int MosaicCommand(int argc, const char* const* argv) {
   p.Add("flat-degree", &o.photometry.flat_degree, "degree of the flat field's 2-D polynomial (0-6)");
   p.Add("gains", &o.photometry.gains, "estimate a gain per frame from the overlaps");
   p.Add("threads", &o.threads, "threads (0 = all)");
-  if (!ParseStageFlags(&p, argc, argv, o, "mosaic")) return 0;
-  const Capture capture = io.Read();
-  LogHeading("mosaic of map " + std::to_string(o.map) + " of " + io.capture);
-  Progress progress("tiles", 0);
-  const MosaicSummary s = RunMosaicStage(capture, io.work, o, progress.Callback());
+  if (!ParseStageFlags(&p, argc, argv, stage, "mosaic")) return 0;
+  LogHeading("mosaic of map " + std::to_string(o.map) + " of " + stage.capture);
+  ConsoleProgress progress;
+  const MosaicStageSummary s = RunMosaicStage(stage, progress);
   progress.Finish();
   LogSummary("mosaic: " + std::to_string(s.frames) + " frames -> " + std::to_string(s.width) + "x" +
              std::to_string(s.height) + " px, " + std::to_string(s.levels) + " levels, " +
              std::to_string(s.tiles) + " tiles, preview " + std::to_string(s.preview_width) + "x" +
              std::to_string(s.preview_height) + ", " + FormatDuration(s.seconds) + " (" +
              FormatFixed(double(s.width) * s.height / 1e6 / std::max(s.seconds, 1e-9), 2) +
-             " Mpx/s), at most " + std::to_string(s.peak_cached_frames) + " frames in memory -> " + io.work +
+             " Mpx/s), at most " + std::to_string(s.peak_cached_frames) + " frames in memory -> " + stage.work +
              "/mosaic/");
   const Photometry& ph = s.photometry;
   if (!ph.flat.empty() || !ph.gain.empty()) {
@@ -168,31 +158,29 @@ int MosaicCommand(int argc, const char* const* argv) {
                " levels over " + std::to_string(ph.pairs) + " overlapping pairs");
   }
   if (!s.utm_zone.empty())
-    LogSummary("mosaic: georeferenced by " + io.work + "/geo_anchor.txt: mosaic.tfw and mosaic.prj (UTM zone " +
+    LogSummary("mosaic: georeferenced by " + WorkDir(stage.work).GeoAnchor() + ": mosaic.tfw and mosaic.prj (UTM zone " +
                s.utm_zone + ", WGS 84) beside mosaic.tif");
   return 0;
 }
 
 int GeorefCommand(int argc, const char* const* argv) {
-  std::string capture_dir, work, points;
+  GeorefStageOptions o;
   ArgParser p("mgps georef --capture CAPTURE_DIR --work WORK_DIR --points POINTS.csv",
               "Anchors map 0 of WORK_DIR/poses.csv on the globe from ground control points: a CSV\n"
               "with columns x_px, y_px (the mark's map pixel), latitude_deg, longitude_deg and\n"
               "optionally height_m, two or more marks. Fits the map's azimuth and origin (the scale\n"
               "is the camera's mm_per_px) and writes WORK_DIR/geo_anchor.txt; build-db then\n"
               "records it and locate reports latitude, longitude and heading.");
-  p.AddRequired("capture", &capture_dir, "capture folder");
-  p.AddRequired("work", &work, "work folder");
-  p.AddRequired("points", &points, "control points CSV");
-  if (!p.Parse(argc, argv)) return 0;
-  const Capture capture = ReadCapture(capture_dir);
-  LogHeading("georef of map 0 of " + work);
-  const GeorefFit fit = RunGeorefStage(capture, work, points);
+  AddCaptureWorkFlags(&p, &o);
+  p.AddRequired("points", &o.points, "control points CSV");
+  if (!ParseStageFlags(&p, argc, argv, o, "georef")) return 0;
+  LogHeading("georef of map 0 of " + o.work);
+  const GeorefStageSummary fit = RunGeorefStage(o);
   LogSummary("georef: " + std::to_string(fit.residual_m.size()) + " points, anchor " +
              FormatFixed(fit.anchor.latitude_deg, 8) + ", " + FormatFixed(fit.anchor.longitude_deg, 8) + ", azimuth " +
              FormatFixed(fit.anchor.azimuth_deg, 3) + " deg; residual RMS " + FormatFixed(fit.rms_m * 1000, 1) +
              " mm, max " + FormatFixed(fit.max_m * 1000, 1) + " mm; a free fit's scale is " +
-             FormatFixed(fit.free_scale_ratio, 4) + " of mm_per_px -> " + WorkDir(work).GeoAnchor());
+             FormatFixed(fit.free_scale_ratio, 4) + " of mm_per_px -> " + WorkDir(o.work).GeoAnchor());
   if (std::abs(fit.free_scale_ratio - 1) > 0.01)
     LogWarning("georef: the control points disagree with the camera's mm_per_px by " +
                FormatFixed(100 * (fit.free_scale_ratio - 1), 2) + " % (a wrong mark, or the wrong mm_per_px)");

@@ -183,7 +183,7 @@ TEST_F(Batch, BuildDbIsByteIdenticalInTwoFoldersWithOneAndTwoThreads) {
     const std::string cap = (root / "db").string(), work = (root / "work").string();
     FeatureStageOptions f;
     f.threads = threads;
-    RunFeatureStage(ReadCapture(cap), work, f);
+    RunFeatureStage(::mgps::testing::InFolders(f, cap, work));
     for (const auto& e : fs::directory_iterator(root / "work" / "features"))
       if (e.path().extension() == ".feat" || e.path().filename() == "settings.txt")
         bytes[k]["features/" + e.path().filename().string()] = ReadFileBytes(e.path().string());

@@ -218,8 +218,8 @@ TEST_F(EndToEnd, LocatesTheTestSessionWithoutWrongVerdicts) {
   p.frames_per_capture = 6;
   p.components = 16;
   p.threads = 2;
-  PcaStageSummary ps;
-  const PcaBasis basis = RunPcaStage(p, &ps);
+  const PcaStageSummary ps = RunPcaStage(p);
+  const PcaBasis& basis = ps.basis;
   EXPECT_EQ(basis.max_dims(), 16);
   EXPECT_GT(ps.variance_16, ps.variance_8);
   WritePcaBasis(D("own.pca"), basis);

@@ -20,6 +20,7 @@
 #include "database/pca.h"
 #include "datasets/pose_table.h"
 #include "database/sampling.h"
+#include "tests/database/random_features.h"
 #include "tests/test_util.h"
 
 namespace mgps {
@@ -32,16 +33,7 @@ class DatabaseFiles : public ::mgps::testing::TempDirTest {
   std::string D(const std::string& name) const { return Path(name); }
 };
 
-cv::Mat RandomDescriptors(int n, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  cv::Mat m(n, 128, CV_32F);
-  for (int r = 0; r < n; ++r) {
-    for (int c = 0; c < 128; ++c) m.at<float>(r, c) = u(rng) * (c % 7 == 0 ? 3.0f : 1.0f);
-    cv::normalize(m.row(r), m.row(r));
-  }
-  return m;
-}
+cv::Mat RandomDescriptors(int n, uint64_t seed) { return ::mgps::testing::RandomUnitDescriptors(n, seed, 7, 3.0f); }
 
 // A small database from three fake images of 80 features each.
 MapDatabase SmallDatabase(const std::string& encoding) {
@@ -55,9 +47,7 @@ MapDatabase SmallDatabase(const std::string& encoding) {
   MapDatabase db = BuildMapDatabase(sources, [&](size_t i) {
     FeatureSet f;
     f.descriptors = RandomDescriptors(80, 10 + i);
-    std::mt19937_64 rng(20 + i);
-    std::uniform_real_distribution<float> u(0.0f, 1.0f);
-    for (int k = 0; k < 80; ++k) f.keypoints.push_back({u(rng) * 640, u(rng) * 512, u(rng) * 6 - 3, 3 + u(rng) * 40, u(rng)});
+    f.keypoints = ::mgps::testing::RandomKeypoints(80, 20 + i, 640, 512, 40);
     return f;
   }, basis, o);
   db.frame_width = 640;

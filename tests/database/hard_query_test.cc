@@ -15,6 +15,7 @@
 #include "simulation/synth.h"
 #include "core/pose_error.h"
 #include "tests/synth_scene.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
@@ -30,7 +31,7 @@ class HardQuery : public ::testing::Test {
     GenerateCapture(MapOptions(), D("db"));
     FeatureStageOptions f;
     f.threads = 2;
-    RunFeatureStage(ReadCapture(D("db")), D("work"), f);
+    RunFeatureStage(::mgps::testing::InFolders(f, D("db"), D("work")));
     BuildDbStageOptions b;
     b.capture = D("db");
     b.work = D("work");
@@ -47,21 +48,34 @@ class HardQuery : public ::testing::Test {
   }
   static std::string D(const std::string& name) { return (*dir_ / name).string(); }
 
-  // Renders a test-day frame centred at centre_mm, turned by theta, at frame scale `scale`
-  // (camera height over the map's), tilted by tilt_deg towards tilt_dir_deg, and localizes it.
-  static void Check(double scale, double tilt_deg, double tilt_dir_deg, const Eigen::Vector2d& centre_mm,
-                    double theta) {
+  // The map's ground on a test day without wear or leaves (tilted frames with `tilt`).
+  static SynthOptions TestDay(bool tilt = false) {
     SynthOptions o = MapOptions();
     o.session = "test";
     o.test.wear = false;
     o.test.occluded_fraction = 0;
-    o.test.hard.tilt = tilt_deg > 0;
-    const CameraModel camera = SynthCamera(o);
-    const SynthGround ground(o, true);
+    o.test.hard.tilt = tilt;
+    return o;
+  }
+
+  // The frame of `camera` centred at centre_mm of the ground, turned by theta, at frame scale
+  // `scale` (camera height over the map's).
+  static PlannedFrame FrameAt(const SynthOptions& o, const CameraModel& camera, double scale, double theta,
+                              const Eigen::Vector2d& centre_mm) {
     PlannedFrame f;
     f.map_from_frame = Sim2(scale, theta, Eigen::Vector2d::Zero());
-    const Eigen::Vector2d centre(camera.cx, camera.cy);
-    f.map_from_frame.t = centre_mm / o.mm_per_px - f.map_from_frame * centre;
+    f.map_from_frame.t = centre_mm / o.mm_per_px - f.map_from_frame * Eigen::Vector2d(camera.cx, camera.cy);
+    return f;
+  }
+
+  // Renders a test-day frame centred at centre_mm, turned by theta, at frame scale `scale`
+  // (camera height over the map's), tilted by tilt_deg towards tilt_dir_deg, and localizes it.
+  static void Check(double scale, double tilt_deg, double tilt_dir_deg, const Eigen::Vector2d& centre_mm,
+                    double theta) {
+    const SynthOptions o = TestDay(tilt_deg > 0);
+    const CameraModel camera = SynthCamera(o);
+    const SynthGround ground(o, true);
+    PlannedFrame f = FrameAt(o, camera, scale, theta, centre_mm);
     f.has_hard_day = tilt_deg > 0;
     f.hard.tilt = tilt_deg * M_PI / 180.0;
     f.hard.tilt_dir = tilt_dir_deg * M_PI / 180.0;
@@ -97,15 +111,10 @@ TEST_F(HardQuery, TiltedCamera25Deg) {
 
 // The paper's rigid model (max_scale_change 0) loses a frame 8 % off the map's scale.
 TEST_F(HardQuery, RigidModelDoesNotCoverScale) {
-  SynthOptions o = MapOptions();
-  o.session = "test";
-  o.test.wear = false;
-  o.test.occluded_fraction = 0;
+  const SynthOptions o = TestDay();
   const CameraModel camera = SynthCamera(o);
   const SynthGround ground(o, true);
-  PlannedFrame f;
-  f.map_from_frame = Sim2(1.08, 0.5, Eigen::Vector2d::Zero());
-  f.map_from_frame.t = Eigen::Vector2d(120, 100) / o.mm_per_px - f.map_from_frame * Eigen::Vector2d(camera.cx, camera.cy);
+  const PlannedFrame f = FrameAt(o, camera, 1.08, 0.5, Eigen::Vector2d(120, 100));
   const std::string path = D("query_rigid.png");
   WriteImage(path, RenderFrame(ground, camera, o, true, f, 19));
   LocateOptions rigid;
@@ -123,15 +132,10 @@ TEST_F(HardQuery, RigidModelDoesNotCoverScale) {
 // as it is does not localize; the deblurring retry for that length does (within 1 px) and
 // says which direction it removed. A frame that localizes as it is gets no retry.
 TEST_F(HardQuery, MotionBlurredFrameLocalizes) {
-  SynthOptions o = MapOptions();
-  o.session = "test";
-  o.test.wear = false;
-  o.test.occluded_fraction = 0;
+  const SynthOptions o = TestDay();
   const CameraModel camera = SynthCamera(o);
   const SynthGround ground(o, true);
-  PlannedFrame f;
-  f.map_from_frame = Sim2(1.0, 2.2, Eigen::Vector2d::Zero());
-  f.map_from_frame.t = Eigen::Vector2d(115, 98) / o.mm_per_px - f.map_from_frame * Eigen::Vector2d(camera.cx, camera.cy);
+  PlannedFrame f = FrameAt(o, camera, 1.0, 2.2, Eigen::Vector2d(115, 98));
   f.has_hard_day = true;
   f.hard.motion_blur_px = 24;
   f.motion_in_map = Eigen::Vector2d(0.6, 0.8);

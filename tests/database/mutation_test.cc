@@ -31,6 +31,8 @@
 #include "datasets/capture.h"
 #include "datasets/microgps.h"
 #include "datasets/pose_table.h"
+#include "tests/database/random_features.h"
+#include "tests/numbered_capture.h"
 #include "tests/test_util.h"
 
 namespace mgps {
@@ -39,23 +41,12 @@ namespace fs = std::filesystem;
 
 constexpr int kCasesPerKind = 500;
 
-cv::Mat UnitDescriptors(int n, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  cv::Mat m(n, 128, CV_32F);
-  for (int r = 0; r < n; ++r) {
-    for (int c = 0; c < 128; ++c) m.at<float>(r, c) = u(rng) * (c % 5 == 0 ? 2.0f : 1.0f);
-    cv::normalize(m.row(r), m.row(r));
-  }
-  return m;
-}
+cv::Mat UnitDescriptors(int n, uint64_t seed) { return ::mgps::testing::RandomUnitDescriptors(n, seed, 5, 2.0f); }
 
 FeatureSet RandomFeatures(int n, uint64_t seed) {
   FeatureSet f;
   f.descriptors = UnitDescriptors(n, seed);
-  std::mt19937_64 rng(seed + 1);
-  std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  for (int k = 0; k < n; ++k) f.keypoints.push_back({u(rng) * 320, u(rng) * 256, u(rng) * 6 - 3, 3 + u(rng) * 30, u(rng)});
+  f.keypoints = ::mgps::testing::RandomKeypoints(n, seed + 1, 320, 256, 30);
   return f;
 }
 
@@ -329,24 +320,8 @@ TEST_F(Mutations, PcaFiles) {
 }
 
 TEST_F(Mutations, CaptureFiles) {
-  Capture c;
-  c.dir = D("capture");
-  c.info.name = "mutation";
-  c.info.texture = "asphalt";
-  c.info.truth_source = "synthetic";
-  c.info.camera = CameraModel::Nominal(64, 48, 0.16, 260);
-  c.info.geo_anchor = GeoAnchor{40.35, -74.65, 30.0, 12.5};
-  for (int i = 0; i < 6; ++i) {
-    FrameRecord f;
-    f.index = i;
-    f.file = "frames/f" + std::to_string(i) + ".png";
-    f.timestamp_us = 1000 * i;
-    f.has_truth = true;
-    f.truth_map_from_frame = Rigid2(0.1 * i, 10.0 * i, -3.5 * i);
-    f.truth_scale = 1.0 + 0.01 * i;
-    f.occluded = 0.1;
-    c.frames.push_back(f);
-  }
+  Capture c = ::mgps::testing::NumberedCapture(D("capture"), "mutation", 6, 0.01);
+  for (FrameRecord& f : c.frames) f.occluded = 0.1;
   WriteCapture(c);
   fs::create_directories(fs::path(c.dir) / "frames");
   for (const FrameRecord& f : c.frames) Write(c.ImagePath(f), "png");  // only their existence is read

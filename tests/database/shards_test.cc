@@ -22,6 +22,7 @@
 #include "database/results_file.h"
 #include "database/shards.h"
 #include "database/stages.h"
+#include "tests/database/random_features.h"
 #include "tests/database/small_map.h"
 #include "tests/test_util.h"
 
@@ -29,16 +30,7 @@ namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
-cv::Mat RandomDescriptors(int n, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  cv::Mat m(n, 128, CV_32F);
-  for (int r = 0; r < n; ++r) {
-    for (int c = 0; c < 128; ++c) m.at<float>(r, c) = u(rng) * (c % 5 == 0 ? 3.0f : 1.0f);
-    cv::normalize(m.row(r), m.row(r));
-  }
-  return m;
-}
+cv::Mat RandomDescriptors(int n, uint64_t seed) { return ::mgps::testing::RandomUnitDescriptors(n, seed, 5, 3.0f); }
 
 // A 5 x 4 grid of fake 640 x 512 map images, 400 px apart, 60 features each, georeferenced.
 MapDatabase GridDatabase() {
@@ -55,9 +47,7 @@ MapDatabase GridDatabase() {
   MapDatabase db = BuildMapDatabase(sources, [&](size_t i) {
     FeatureSet f;
     f.descriptors = RandomDescriptors(60, 10 + i);
-    std::mt19937_64 rng(20 + i);
-    std::uniform_real_distribution<float> u(0.0f, 1.0f);
-    for (int k = 0; k < 60; ++k) f.keypoints.push_back({u(rng) * 640, u(rng) * 512, u(rng) * 6 - 3, 3 + u(rng) * 40, u(rng)});
+    f.keypoints = ::mgps::testing::RandomKeypoints(60, 20 + i, 640, 512, 40);
     return f;
   }, basis, o);
   db.frame_width = 640;

@@ -13,6 +13,7 @@
 #include "mapping/feature_stage.h"
 #include "simulation/synth.h"
 #include "tests/synth_scene.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace testing {
@@ -28,7 +29,7 @@ inline void MakeSmallMap(const std::string& dir, SynthOptions o, bool check_repe
   // The features stage first, so build-db reuses WORK/features like the pipeline does.
   FeatureStageOptions f;
   f.threads = 2;
-  RunFeatureStage(ReadCapture(dir + "/db"), dir + "/work", f);
+  RunFeatureStage(::mgps::testing::InFolders(f, dir + "/db", dir + "/work"));
   BuildDbStageOptions b;
   b.capture = dir + "/db";
   b.work = dir + "/work";

@@ -12,6 +12,7 @@
 #include "core/features.h"
 #include "datasets/capture.h"
 #include "datasets/microgps.h"
+#include "tests/numbered_capture.h"
 #include "tests/test_util.h"
 
 namespace mgps {
@@ -24,27 +25,13 @@ class CaptureFiles : public ::mgps::testing::TempDirTest {
 
   // A small capture with `n` noise images and truth.
   Capture MakeCapture(const fs::path& dir, int n) {
-    Capture c;
-    c.dir = dir.string();
-    c.info.name = "unit";
-    c.info.texture = "asphalt";
-    c.info.truth_source = "synthetic";
-    c.info.camera = CameraModel::Nominal(64, 48, 0.16, 260);
+    Capture c = ::mgps::testing::NumberedCapture(dir.string(), "unit", n, 0.001);
     c.info.camera.k1 = -0.01;
-    c.info.geo_anchor = GeoAnchor{40.35, -74.65, 30.0, 12.5};
     fs::create_directories(dir / "frames");
-    for (int i = 0; i < n; ++i) {
-      FrameRecord f;
-      f.index = i;
-      f.file = "frames/f" + std::to_string(i) + ".png";
-      f.timestamp_us = 1000 * i;
-      f.has_truth = true;
-      f.truth_map_from_frame = Rigid2(0.1 * i, 10.0 * i, -3.5 * i);
-      f.truth_scale = 1.0 + 0.001 * i;
+    for (const FrameRecord& f : c.frames) {
       cv::Mat image(48, 64, CV_8U);
       cv::randu(image, 0, 255);
       cv::imwrite((dir / f.file).string(), image);
-      c.frames.push_back(f);
     }
     WriteCapture(c);
     return c;

@@ -22,6 +22,7 @@
 #include "database/results_file.h"
 #include "database/stages.h"
 #include "tests/synth_scene.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
@@ -41,7 +42,7 @@ class ProtocolTest : public ::testing::Test {
     test_ = new Capture(GenerateCapture(o, (root_ / "test").string()));
     FeatureStageOptions fo;
     fo.threads = 2;
-    RunFeatureStage(*map_, (root_ / "work").string(), fo);
+    RunFeatureStage(::mgps::testing::InFolders(fo, map_->dir, (root_ / "work").string()));
   }
   static void TearDownTestSuite() {
     delete map_;

@@ -29,6 +29,8 @@ class FeatureCache : public ::testing::Test {
     GenerateCapture(::mgps::testing::SceneOptions("asphalt", 160, 128, 0.05, 0.04, 7), D("cap"));
     capture_ = ReadCapture(D("cap"));
     ASSERT_GE(capture_.frames.size(), 3u);
+    options_.capture = D("cap");
+    options_.work = D("work");
     options_.threads = 2;
   }
   void TearDown() override { fs::remove_all(dir_); }
@@ -40,23 +42,42 @@ class FeatureCache : public ::testing::Test {
 };
 
 TEST_F(FeatureCache, ATruncatedCacheFileIsRepairedByARerun) {
-  const FeatureStageSummary first = RunFeatureStage(capture_, D("work"), options_);
+  const FeatureStageSummary first = RunFeatureStage(options_);
   EXPECT_EQ(first.extracted, capture_.frames.size());
   const std::string good = ReadFileBytes(Feat(1));
   // Cut short in place (as a full disk or a copy would leave it), still newer than its image.
   fs::resize_file(Feat(1), good.size() / 2);
   ASSERT_THROW(ReadFeatures(Feat(1)), FileError);
-  const FeatureStageSummary second = RunFeatureStage(capture_, D("work"), options_);
+  const FeatureStageSummary second = RunFeatureStage(options_);
   EXPECT_EQ(second.repaired, 1u);
   EXPECT_EQ(second.extracted, 1u);
   EXPECT_EQ(second.skipped, capture_.frames.size() - 1);
   EXPECT_EQ(ReadFileBytes(Feat(1)), good);
   // A third run has nothing to do.
-  EXPECT_EQ(RunFeatureStage(capture_, D("work"), options_).extracted, 0u);
+  EXPECT_EQ(RunFeatureStage(options_).extracted, 0u);
+}
+
+TEST_F(FeatureCache, TheStageReadsItsFoldersFromItsOptionsAndReportsItsFrames) {
+  const ::mgps::testing::RecordingProgress progress;
+  const FeatureStageSummary s = RunFeatureStage(options_, progress);
+  EXPECT_EQ(s.frames, capture_.frames.size());
+  EXPECT_EQ(progress.labels(), std::vector<std::string>{"frames"});
+  ASSERT_NE(progress.Find("frames"), nullptr);
+  EXPECT_EQ(progress.Find("frames")->done, capture_.frames.size());
+  EXPECT_EQ(progress.Find("frames")->total, capture_.frames.size());
+  EXPECT_TRUE(fs::exists(Feat(0)));
+  // Without its work folder (or capture) the options are refused before any work.
+  FeatureStageOptions no_work = options_;
+  no_work.work.clear();
+  EXPECT_FALSE(no_work.Check());
+  EXPECT_THROW(RunFeatureStage(no_work), UsageError);
+  FeatureStageOptions no_capture = options_;
+  no_capture.capture.clear();
+  EXPECT_THROW(RunFeatureStage(no_capture), UsageError);
 }
 
 TEST_F(FeatureCache, AMixedSetIsMadeRight) {
-  RunFeatureStage(capture_, D("work"), options_);
+  RunFeatureStage(options_);
   const std::string settings = ReadFileBytes(WorkDir(D("work")).FeatureSettings());
   const std::string good = ReadFileBytes(Feat(2));
   // An interrupted run with other settings rewrote frame 2 (and not settings.txt): its file is
@@ -66,19 +87,19 @@ TEST_F(FeatureCache, AMixedSetIsMadeRight) {
   const FeatureSet f = ExtractFrameFeatures(capture_.ImagePath(capture_.frames[2]), capture_.info.camera, other.sift);
   WriteFeatures(Feat(2), f, FeatureSettingsTag(FeatureSettingsText(other.sift, capture_.info.camera)));
   EXPECT_EQ(ReadFileBytes(WorkDir(D("work")).FeatureSettings()), settings);
-  const FeatureStageSummary s = RunFeatureStage(capture_, D("work"), options_);
+  const FeatureStageSummary s = RunFeatureStage(options_);
   EXPECT_EQ(s.repaired, 1u);
   EXPECT_EQ(ReadFileBytes(Feat(2)), good);
   // A file of an older mgps (no tag) is made again too, once.
   WriteFeatures(Feat(0), ReadFeatures(Feat(0)), 0);
-  EXPECT_EQ(RunFeatureStage(capture_, D("work"), options_).repaired, 1u);
-  EXPECT_EQ(RunFeatureStage(capture_, D("work"), options_).repaired, 0u);
+  EXPECT_EQ(RunFeatureStage(options_).repaired, 1u);
+  EXPECT_EQ(RunFeatureStage(options_).repaired, 0u);
 }
 
 TEST_F(FeatureCache, ASecondWriterIsRefusedAtOnce) {
   const FolderLock other((fs::path(D("work")) / "features").string(), FolderLock::Mode::kExclusive, "features");
   try {
-    RunFeatureStage(capture_, D("work"), options_);
+    RunFeatureStage(options_);
     FAIL() << "two writers in one work folder";
   } catch (const FileError& e) {
     EXPECT_NE(std::string(e.what()).find("in use by another mgps process"), std::string::npos) << e.what();

@@ -48,10 +48,14 @@ TEST(FrameChunks, ASelectionOutOfRangeIsRefused) {
   EXPECT_FALSE((ChunkSelection{4, 4}).Check("features"));
   EXPECT_FALSE((ChunkSelection{0, 0}).Check("features"));
   EXPECT_FALSE((ChunkSelection{-1, -1}).Check("features"));
-  FeatureStageOptions f;
-  f.frames = {4, -1};
-  EXPECT_FALSE(f.Check());  // features has no merge
-  MatchStageOptions m;
+  // The folders given, so that only the selection decides.
+  const FeatureStageOptions f = ::mgps::testing::InFolders(FeatureStageOptions(), "cap", "work");
+  EXPECT_TRUE(f.Check());
+  FeatureStageOptions chunked = f;
+  chunked.frames = {4, -1};
+  EXPECT_FALSE(chunked.Check());  // features has no merge
+  MatchStageOptions m = ::mgps::testing::InFolders(MatchStageOptions(), "cap", "work");
+  EXPECT_TRUE(m.Check());
   m.frames = {4, -1};
   EXPECT_FALSE(m.Check());  // neither a chunk nor the merge
   m.merge = true;
@@ -88,7 +92,7 @@ class ChunkedStages : public ::testing::Test {
   void WholeFeatures(const std::string& work, int threads = 2) {
     FeatureStageOptions o;
     o.threads = threads;
-    RunFeatureStage(capture_, D(work), o);
+    RunFeatureStage(::mgps::testing::InFolders(o, capture_.dir, D(work)));
   }
   fs::path dir_;
   Capture capture_;
@@ -102,7 +106,7 @@ TEST_F(ChunkedStages, FeaturesByChunkAreTheFilesOfTheWholeRun) {
     FeatureStageOptions o;
     o.threads = 1;
     o.frames = {k, c};
-    const FeatureStageSummary s = RunFeatureStage(capture_, D("chunks"), o);
+    const FeatureStageSummary s = RunFeatureStage(::mgps::testing::InFolders(o, capture_.dir, D("chunks")));
     EXPECT_EQ(s.extracted, ChunkOfFrames(capture_.frames.size(), k, c).size());
   }
   for (size_t i = 0; i < capture_.frames.size(); ++i)
@@ -111,13 +115,13 @@ TEST_F(ChunkedStages, FeaturesByChunkAreTheFilesOfTheWholeRun) {
   const std::string settings = WorkDir(D("chunks")).FeatureSettings();
   EXPECT_FALSE(fs::exists(settings));
   FeatureStageOptions o;
-  const FeatureStageSummary all = RunFeatureStage(capture_, D("chunks"), o);
+  const FeatureStageSummary all = RunFeatureStage(::mgps::testing::InFolders(o, capture_.dir, D("chunks")));
   EXPECT_EQ(all.extracted, 0u);
   EXPECT_EQ(all.skipped, capture_.frames.size());
   EXPECT_EQ(ReadFileBytes(settings), ReadFileBytes(WorkDir(D("whole")).FeatureSettings()));
   // A chunk rerun finds its frames up to date.
   o.frames = {k, 1};
-  EXPECT_EQ(RunFeatureStage(capture_, D("chunks"), o).extracted, 0u);
+  EXPECT_EQ(RunFeatureStage(::mgps::testing::InFolders(o, capture_.dir, D("chunks"))).extracted, 0u);
 }
 
 TEST_F(ChunkedStages, ChunksRunSideBySideButNotBesideAWholeRunOrTheSameChunk) {
@@ -128,19 +132,19 @@ TEST_F(ChunkedStages, ChunksRunSideBySideButNotBesideAWholeRunOrTheSameChunk) {
     // Chunk 0 running: chunk 1 runs beside it, chunk 0 again and a whole run are refused.
     const FolderLock folder_lock(folder, FolderLock::Mode::kShared, "features");
     const FolderLock chunk_lock(folder, FolderLock::Mode::kExclusive, "features", ".mgps.lock.0-of-2");
-    EXPECT_NO_THROW(RunFeatureStage(capture_, D("work"), chunk1));
+    EXPECT_NO_THROW(RunFeatureStage(::mgps::testing::InFolders(chunk1, capture_.dir, D("work"))));
     FeatureStageOptions chunk0;
     chunk0.frames = {2, 0};
-    EXPECT_NE(ErrorOf([&] { RunFeatureStage(capture_, D("work"), chunk0); }).find(".mgps.lock.0-of-2"),
+    EXPECT_NE(ErrorOf([&] { RunFeatureStage(::mgps::testing::InFolders(chunk0, capture_.dir, D("work"))); }).find(".mgps.lock.0-of-2"),
               std::string::npos);
-    EXPECT_NE(ErrorOf([&] { RunFeatureStage(capture_, D("work"), FeatureStageOptions()); })
+    EXPECT_NE(ErrorOf([&] { RunFeatureStage(::mgps::testing::InFolders(FeatureStageOptions(), capture_.dir, D("work"))); })
                   .find("in use by another mgps process"),
               std::string::npos);
   }
   {
     // A whole run going on: no chunk starts.
     const FolderLock whole(folder, FolderLock::Mode::kExclusive, "features");
-    EXPECT_NE(ErrorOf([&] { RunFeatureStage(capture_, D("work"), chunk1); }).find("in use by another mgps process"),
+    EXPECT_NE(ErrorOf([&] { RunFeatureStage(::mgps::testing::InFolders(chunk1, capture_.dir, D("work"))); }).find("in use by another mgps process"),
               std::string::npos);
   }
 }
@@ -149,7 +153,7 @@ TEST_F(ChunkedStages, MatchByChunksMergesToTheWholeRunsFiles) {
   WholeFeatures("work");
   MatchStageOptions o;
   o.threads = 2;
-  const MatchStageResult whole = RunMatchStage(capture_, D("work"), o);
+  const MatchStageSummary whole = RunMatchStage(::mgps::testing::InFolders(o, capture_.dir, D("work")));
   ASSERT_GT(whole.pairs.pairs.size(), 0u);
   const WorkDir work(D("work"));
   const std::string pairs = ReadFileBytes(work.SequentialPairs());
@@ -163,14 +167,14 @@ TEST_F(ChunkedStages, MatchByChunksMergesToTheWholeRunsFiles) {
       MatchStageOptions chunk = o;
       chunk.threads = 1 + c % 2;
       chunk.frames = {k, c};
-      tried += RunMatchStage(capture_, D("work"), chunk).tried;
+      tried += RunMatchStage(::mgps::testing::InFolders(chunk, capture_.dir, D("work"))).tried;
       EXPECT_TRUE(fs::exists(work.SequentialChunkPairs(k, c)));
     }
     EXPECT_FALSE(fs::exists(work.SequentialPairs())) << "a chunk writes only its chunk file";
     MatchStageOptions merge = o;
     merge.frames = {k, -1};
     merge.merge = true;
-    const MatchStageResult merged = RunMatchStage(capture_, D("work"), merge);
+    const MatchStageSummary merged = RunMatchStage(::mgps::testing::InFolders(merge, capture_.dir, D("work")));
     EXPECT_EQ(ReadFileBytes(work.SequentialPairs()), pairs) << k << " chunks";
     EXPECT_EQ(ReadFileBytes(work.SequentialPairs() + ".txt"), pairs_text) << k << " chunks";
     EXPECT_EQ(ReadFileBytes(work.InitialPoses()), poses) << k << " chunks";
@@ -186,39 +190,39 @@ TEST_F(ChunkedStages, TheMergeRefusesAMissingChunkOrOneOfOtherSettings) {
   for (int c = 0; c < 2; ++c) {
     MatchStageOptions chunk = o;
     chunk.frames = {2, c};
-    RunMatchStage(capture_, D("work"), chunk);
+    RunMatchStage(::mgps::testing::InFolders(chunk, capture_.dir, D("work")));
   }
   MatchStageOptions merge = o;
   merge.frames = {3, -1};
   merge.merge = true;
   // Three chunks asked, two made.
-  const std::string missing = ErrorOf([&] { RunMatchStage(capture_, D("work"), merge); });
+  const std::string missing = ErrorOf([&] { RunMatchStage(::mgps::testing::InFolders(merge, capture_.dir, D("work"))); });
   EXPECT_NE(missing.find(work.SequentialChunkPairs(3, 0)), std::string::npos) << missing;
   EXPECT_NE(missing.find("--chunks 3 --chunk 0"), std::string::npos) << missing;
   // Other settings than the chunks'.
   merge.frames = {2, -1};
   merge.window = 2;
-  const std::string other = ErrorOf([&] { RunMatchStage(capture_, D("work"), merge); });
+  const std::string other = ErrorOf([&] { RunMatchStage(::mgps::testing::InFolders(merge, capture_.dir, D("work"))); });
   EXPECT_NE(other.find(work.SequentialChunkPairs(2, 0) + ".settings"), std::string::npos) << other;
   EXPECT_NE(other.find("other match settings"), std::string::npos) << other;
   // Features made again with other settings after the chunks.
   merge.window = o.window;
   const std::string features_settings = ReadFileBytes(work.FeatureSettings());
   WriteFileAtomic(work.FeatureSettings(), features_settings + "# other\n");
-  EXPECT_NE(ErrorOf([&] { RunMatchStage(capture_, D("work"), merge); }).find("from other features"),
+  EXPECT_NE(ErrorOf([&] { RunMatchStage(::mgps::testing::InFolders(merge, capture_.dir, D("work"))); }).find("from other features"),
             std::string::npos);
   WriteFileAtomic(work.FeatureSettings(), features_settings);
   // A damaged chunk file is named.
   merge.window = o.window;
   fs::resize_file(work.SequentialChunkPairs(2, 1), 20);
-  EXPECT_NE(ErrorOf([&] { RunMatchStage(capture_, D("work"), merge); }).find(work.SequentialChunkPairs(2, 1)),
+  EXPECT_NE(ErrorOf([&] { RunMatchStage(::mgps::testing::InFolders(merge, capture_.dir, D("work"))); }).find(work.SequentialChunkPairs(2, 1)),
             std::string::npos);
   EXPECT_FALSE(fs::exists(work.SequentialPairs()));
   // Made again, the merge goes through.
   MatchStageOptions chunk = o;
   chunk.frames = {2, 1};
-  RunMatchStage(capture_, D("work"), chunk);
-  EXPECT_NO_THROW(RunMatchStage(capture_, D("work"), merge));
+  RunMatchStage(::mgps::testing::InFolders(chunk, capture_.dir, D("work")));
+  EXPECT_NO_THROW(RunMatchStage(::mgps::testing::InFolders(merge, capture_.dir, D("work"))));
   EXPECT_TRUE(fs::exists(work.SequentialPairs()));
 }
 

@@ -14,6 +14,7 @@
 #include "datasets/capture.h"
 #include "mapping/feature_stage.h"
 #include "simulation/synth.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
@@ -203,14 +204,14 @@ TEST(Synth, GenerateCaptureWritesAReadableCaptureWithTruth) {
   FeatureStageOptions fo;
   fo.threads = 2;
   const fs::path work = dir / "work";
-  const FeatureStageSummary first = RunFeatureStage(read, work.string(), fo);
+  const FeatureStageSummary first = RunFeatureStage(::mgps::testing::InFolders(fo, read.dir, work.string()));
   EXPECT_EQ(first.extracted, read.frames.size());
   EXPECT_GT(first.keypoints, 100 * read.frames.size());
-  const FeatureStageSummary second = RunFeatureStage(read, work.string(), fo);
+  const FeatureStageSummary second = RunFeatureStage(::mgps::testing::InFolders(fo, read.dir, work.string()));
   EXPECT_EQ(second.extracted, 0u);
   EXPECT_EQ(second.skipped, read.frames.size());
   fo.sift.contrast_threshold = 0.05;  // other settings: everything is redone
-  EXPECT_EQ(RunFeatureStage(read, work.string(), fo).extracted, read.frames.size());
+  EXPECT_EQ(RunFeatureStage(::mgps::testing::InFolders(fo, read.dir, work.string())).extracted, read.frames.size());
   fs::remove_all(dir);
 }
 
@@ -259,46 +260,32 @@ TEST(SynthHardDay, PresetRecordsEveryConditionAtTheRequestedRates) {
   ASSERT_EQ(c.frames.size(), 60u);
   int shadow = 0, blur = 0, defocus = 0, jpeg = 0, occluders = 0;
   double min_scale = 10, max_scale = 0;
+  // A condition's value within its range; a condition of some frames only (0 = absent) is
+  // also counted.
+  auto expect_in = [](double value, double lo, double hi, const char* what) {
+    EXPECT_GE(value, lo) << what;
+    EXPECT_LE(value, hi) << what;
+  };
+  auto count_in = [&](double value, double lo, double hi, int* count, const char* what) {
+    if (!(value > 0)) return;
+    ++*count;
+    expect_in(value, lo, hi, what);
+  };
   for (const FrameRecord& f : c.frames) {
     const FrameConditions& k = f.conditions;
     ASSERT_TRUE(k.Any());
     EXPECT_LE(k.tilt_deg, h.tilt_mount_deg + h.tilt_rock_deg + 1e-9);
-    EXPECT_GE(k.light, h.cart_light_min);
-    EXPECT_LE(k.light, h.cart_light_max);
-    EXPECT_GE(k.sun, h.sun_min);
-    EXPECT_LE(k.sun, h.sun_max);
-    EXPECT_GE(k.gain, h.frame_gain_min);
-    EXPECT_LE(k.gain, h.frame_gain_max);
-    EXPECT_GE(k.gamma, h.frame_gamma_min);
-    EXPECT_LE(k.gamma, h.frame_gamma_max);
-    EXPECT_GE(k.noise_sigma, h.frame_noise_min);
-    EXPECT_LE(k.noise_sigma, h.frame_noise_max);
-    if (k.shadow > 0) {
-      ++shadow;
-      EXPECT_GE(k.shadow, h.shadow_min);
-      EXPECT_LE(k.shadow, h.shadow_max);
-    }
-    if (k.motion_blur_px > 0) {
-      ++blur;
-      EXPECT_GE(k.motion_blur_px, h.frame_motion_blur_min_px);
-      EXPECT_LE(k.motion_blur_px, h.frame_motion_blur_max_px);
-    }
-    if (k.defocus_px > 0) {
-      ++defocus;
-      EXPECT_GE(k.defocus_px, h.frame_defocus_min_px);
-      EXPECT_LE(k.defocus_px, h.frame_defocus_max_px);
-    }
-    if (k.jpeg_quality > 0) {
-      ++jpeg;
-      EXPECT_GE(k.jpeg_quality, h.jpeg_quality_min);
-      EXPECT_LE(k.jpeg_quality, h.jpeg_quality_max);
-    }
-    if (k.occluder_fraction > 0) {
-      ++occluders;
-      // Drawn until they cover at least the smallest fraction; one shape may overshoot.
-      EXPECT_GE(k.occluder_fraction, h.occluder_min);
-      EXPECT_LE(k.occluder_fraction, h.occluder_max + 0.15);
-    }
+    expect_in(k.light, h.cart_light_min, h.cart_light_max, "light");
+    expect_in(k.sun, h.sun_min, h.sun_max, "sun");
+    expect_in(k.gain, h.frame_gain_min, h.frame_gain_max, "gain");
+    expect_in(k.gamma, h.frame_gamma_min, h.frame_gamma_max, "gamma");
+    expect_in(k.noise_sigma, h.frame_noise_min, h.frame_noise_max, "noise");
+    count_in(k.shadow, h.shadow_min, h.shadow_max, &shadow, "shadow");
+    count_in(k.motion_blur_px, h.frame_motion_blur_min_px, h.frame_motion_blur_max_px, &blur, "motion blur");
+    count_in(k.defocus_px, h.frame_defocus_min_px, h.frame_defocus_max_px, &defocus, "defocus");
+    count_in(k.jpeg_quality, h.jpeg_quality_min, h.jpeg_quality_max, &jpeg, "jpeg");
+    // Drawn until they cover at least the smallest fraction; one shape may overshoot.
+    count_in(k.occluder_fraction, h.occluder_min, h.occluder_max + 0.15, &occluders, "occluders");
     // With no leaves on the ground, the covered fraction is exactly the occluders'.
     EXPECT_NEAR(f.occluded, k.occluder_fraction, 1e-9) << f.file;
     min_scale = std::min(min_scale, f.truth_scale);

@@ -34,9 +34,11 @@ class MosaicFiles : public ::testing::Test {
     // The truth as the map's poses.
     work_ = (root_ / "work").string();
     WritePoseTable(WorkDir(work_).Poses(), ::mgps::testing::TruthPoseTable(capture_));
-    options_.threads = 2;
-    options_.tile = 64;
-    options_.preview_scale = 0.5;
+    options_.capture = capture_.dir;
+    options_.work = work_;
+    options_.mosaic.threads = 2;
+    options_.mosaic.tile = 64;
+    options_.mosaic.preview_scale = 0.5;
   }
   void TearDown() override { fs::remove_all(root_); }
   std::string M(const std::string& name) const { return (fs::path(work_) / "mosaic" / name).string(); }
@@ -53,11 +55,11 @@ class MosaicFiles : public ::testing::Test {
   fs::path root_;
   Capture capture_;
   std::string work_;
-  MosaicOptions options_;
+  MosaicStageOptions options_;
 };
 
 TEST_F(MosaicFiles, AMixedSetIsDetected) {
-  const MosaicSummary first = RunMosaicStage(capture_, work_, options_);
+  const MosaicStageSummary first = RunMosaicStage(options_);
   const MosaicInfo a = ReadMosaicInfo(WorkDir(work_));
   EXPECT_EQ(a.generation.size(), 16u);
   EXPECT_TRUE(a.has_tiff);
@@ -69,7 +71,7 @@ TEST_F(MosaicFiles, AMixedSetIsDetected) {
   const std::string old_png = ReadFileBytes(M("preview.png"));
 
   // The same map again: another generation, even though the pictures are the same.
-  RunMosaicStage(capture_, work_, options_);
+  RunMosaicStage(options_);
   const MosaicInfo b = ReadMosaicInfo(WorkDir(work_));
   EXPECT_NE(b.generation, a.generation);
   const std::string new_txt = ReadFileBytes(M("mosaic.txt"));
@@ -83,14 +85,14 @@ TEST_F(MosaicFiles, AMixedSetIsDetected) {
   ExpectMismatch("mosaic.tif");
   // The old preview beside the new txt of a run with another preview scale (a preview of the
   // same content would pass: it is checked by its bytes).
-  MosaicOptions smaller = options_;
-  smaller.preview_scale = 0.25;
-  RunMosaicStage(capture_, work_, smaller);
+  MosaicStageOptions smaller = options_;
+  smaller.mosaic.preview_scale = 0.25;
+  RunMosaicStage(smaller);
   EXPECT_NO_THROW(ReadMosaicInfo(WorkDir(work_)));
   WriteFileAtomic(M("preview.png"), old_png);
   ExpectMismatch("preview.png");
   // A tif of this run with other bytes after it: its generation matches, its size does not.
-  RunMosaicStage(capture_, work_, options_);
+  RunMosaicStage(options_);
   const std::string generation = ReadMosaicInfo(WorkDir(work_)).generation;
   WriteFileAtomic(M("mosaic.tif"), ReadFileBytes(M("mosaic.tif")) + std::string(8, '\0'));
   EXPECT_EQ(MosaicTiffGeneration(M("mosaic.tif")), generation);
@@ -98,12 +100,12 @@ TEST_F(MosaicFiles, AMixedSetIsDetected) {
 }
 
 TEST_F(MosaicFiles, OutputsNotWrittenByARunAreRemoved) {
-  RunMosaicStage(capture_, work_, options_);
+  RunMosaicStage(options_);
   ASSERT_TRUE(fs::exists(M("mosaic.tif")));
-  MosaicOptions no_tiff = options_;
-  no_tiff.tiff = false;
-  no_tiff.preview_scale = 0;
-  RunMosaicStage(capture_, work_, no_tiff);
+  MosaicStageOptions no_tiff = options_;
+  no_tiff.mosaic.tiff = false;
+  no_tiff.mosaic.preview_scale = 0;
+  RunMosaicStage(no_tiff);
   EXPECT_FALSE(fs::exists(M("mosaic.tif")));
   EXPECT_FALSE(fs::exists(M("preview.png")));
   const MosaicInfo info = ReadMosaicInfo(WorkDir(work_));
@@ -123,7 +125,7 @@ TEST_F(MosaicFiles, AGeoAnchorGivesAWorldFileThatReadsBack) {
   anchor.longitude_deg = 11.575;
   anchor.azimuth_deg = 90;  // map x east, map y south
   WriteGeoAnchor(WorkDir(work_).GeoAnchor(), anchor, {"test"});
-  const MosaicSummary s = RunMosaicStage(capture_, work_, options_);
+  const MosaicStageSummary s = RunMosaicStage(options_);
   EXPECT_EQ(s.utm_zone, "32N");
   const MosaicInfo info = ReadMosaicInfo(WorkDir(work_));
   ASSERT_TRUE(info.has_world_file);
@@ -153,7 +155,7 @@ TEST_F(MosaicFiles, AGeoAnchorGivesAWorldFileThatReadsBack) {
   ExpectMismatch("mosaic.tfw");
   // Without the anchor, neither file stays.
   fs::remove(WorkDir(work_).GeoAnchor());
-  EXPECT_TRUE(RunMosaicStage(capture_, work_, options_).utm_zone.empty());
+  EXPECT_TRUE(RunMosaicStage(options_).utm_zone.empty());
   EXPECT_FALSE(fs::exists(M("mosaic.tfw")));
   EXPECT_FALSE(fs::exists(M("mosaic.prj")));
   EXPECT_FALSE(ReadMosaicInfo(WorkDir(work_)).has_world_file);

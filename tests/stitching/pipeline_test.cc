@@ -34,6 +34,7 @@
 #include "stitching/optimize_stage.h"
 #include "stitching/regions.h"
 #include "tests/synth_scene.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
@@ -52,7 +53,7 @@ const std::string& SceneDir() {
     const Capture c = GenerateCapture(SceneOptions(), (tmp / "capture").string());
     FeatureStageOptions f;
     f.threads = 2;
-    RunFeatureStage(c, (tmp / "work").string(), f);
+    RunFeatureStage(::mgps::testing::InFolders(f, c.dir, (tmp / "work").string()));
     WriteFileAtomic((tmp / "ready").string(), "ok\n");
     std::error_code ec;
     fs::rename(tmp, root, ec);  // another test process may have won the race
@@ -83,17 +84,17 @@ struct MapResult {
 
 // match -> loops -> [corrupt] -> optimize (all regions) -> link, through the library.
 MapResult BuildMap(const Capture& capture, const std::string& work, int regions, double corrupt = 0.0,
-                   bool appearance = true, LoopStageResult* loop_result = nullptr,
+                   bool appearance = true, LoopStageSummary* loop_result = nullptr,
                    const std::function<void(const std::string&)>& after_match = nullptr, bool places = true) {
   MatchStageOptions match;
   match.threads = 2;
-  RunMatchStage(capture, work, match);
+  RunMatchStage(::mgps::testing::InFolders(match, capture.dir, work));
   if (after_match) after_match(work);
   LoopStageOptions loops;
   loops.threads = 2;
   loops.appearance.enabled = appearance;
   loops.places.enabled = places;
-  const LoopStageResult lr = RunLoopStage(capture, work, loops);
+  const LoopStageSummary lr = RunLoopStage(::mgps::testing::InFolders(loops, capture.dir, work));
   if (loop_result) *loop_result = lr;
   MapResult out;
   if (corrupt > 0) {
@@ -118,9 +119,18 @@ MapResult BuildMap(const Capture& capture, const std::string& work, int regions,
   OptimizeStageOptions opt;
   opt.regions.regions = regions;
   opt.bundle.threads = 2;
-  for (const RegionSolve& s : RunOptimizeStage(capture, work, opt)) out.rejected += s.bundle.num_rejected;
-  out.link = RunLinkStage(capture, work, regions, true, LinkOptions());
+  for (const RegionSolve& s : RunOptimizeStage(::mgps::testing::InFolders(opt, capture.dir, work)).regions)
+    out.rejected += s.bundle.num_rejected;
+  LinkStageOptions link;
+  link.regions = regions;
+  const LinkStageSummary linked = RunLinkStage(::mgps::testing::InFolders(link, capture.dir, work));
+  out.link = linked;
   out.ate = ComputeCaptureAte(capture, out.link.poses, 0);
+  // The stage's summary carries map 0's ATE against the capture's truth (as frames.csv stores it:
+  // `capture` may be the generator's, with its truth unrounded).
+  EXPECT_TRUE(linked.has_truth);
+  EXPECT_NEAR(linked.ate.rmse_px, out.ate.rmse_px, 1e-6);
+  EXPECT_EQ(linked.ate.frames, out.ate.frames);
   return out;
 }
 
@@ -172,17 +182,17 @@ TEST(EndToEnd, CorruptedLoopPairsAreRejected) {
 // every pair they add is right.
 TEST(EndToEnd, RoundsRelaxThePosesAndCheckTheMissedCandidatesAgain) {
   const Capture capture = ReadCapture(CaptureDir());
-  LoopStageResult r[2];
+  LoopStageSummary r[2];
   for (const bool relax : {false, true}) {
     const std::string work = NewWork(relax ? "relax-on" : "relax-off");
     MatchStageOptions match;
     match.threads = 2;
-    RunMatchStage(capture, work, match);
+    RunMatchStage(::mgps::testing::InFolders(match, capture.dir, work));
     LoopStageOptions loops;
     loops.threads = 2;
     loops.max_deviation_px = 2.0;
     loops.relax = relax;
-    r[relax] = RunLoopStage(capture, work, loops);
+    r[relax] = RunLoopStage(::mgps::testing::InFolders(loops, capture.dir, work));
   }
   EXPECT_EQ(r[0].rechecked, 0u);
   EXPECT_GE(r[1].rechecked, 3u);
@@ -276,7 +286,7 @@ TEST(BadInput, AGapSplitsTheMapIntoComponents) {
   ASSERT_GE(sweep_start.size(), 5u);
   capture.frames.erase(capture.frames.begin() + first_sweep, capture.frames.begin() + sweep_start[3]);
   const std::string work = NewWork("gap");
-  const MapResult r = BuildMap(capture, work, 1);
+  const MapResult r = BuildMap(::mgps::testing::WriteCaptureCopy(capture, work + "/capture"), work, 1);
   EXPECT_EQ(r.link.map_sizes.size(), 2u);
   std::set<int> components;
   for (const FramePose& p : ReadPoseTable(WorkDir(work).Poses())) components.insert(p.component);
@@ -298,13 +308,13 @@ Capture CaptureWithAGapInSweepTwo(size_t* middle) {
   *middle = (sweep_start[1] + sweep_start[2]) / 2;
   EXPECT_GE(sweep_start[2] - sweep_start[1], 6u);
   capture.frames.erase(capture.frames.begin() + *middle - 1, capture.frames.begin() + *middle + 2);
-  return capture;
+  return ::mgps::testing::WriteCaptureCopy(capture, NewWork("sweepgap") + "/capture");
 }
 
 TEST(BadInput, AGapInsideASweepIsJoinedByAppearance) {
   size_t middle = 0;
   const Capture capture = CaptureWithAGapInSweepTwo(&middle);
-  LoopStageResult without_loops, with_loops;
+  LoopStageSummary without_loops, with_loops;
   const MapResult without = BuildMap(capture, NewWork("sweepgap-off"), 1, 0.0, false, &without_loops);
   const MapResult with = BuildMap(capture, NewWork("sweepgap-on"), 1, 0.0, true, &with_loops);
   EXPECT_EQ(without_loops.appearance_candidates, 0u);
@@ -344,7 +354,7 @@ TEST(BadInput, AWrongPairAcrossAGapIsOverruledByAppearance) {
     f.pairs.push_back(wrong);
     WritePairs(WorkDir(work).SequentialPairs(), f);
   };
-  LoopStageResult without_loops, with_loops;
+  LoopStageSummary without_loops, with_loops;
   const MapResult without = BuildMap(capture, NewWork("wrongbridge-off"), 1, 0.0, false, &without_loops, inject);
   const MapResult with = BuildMap(capture, NewWork("wrongbridge-on"), 1, 0.0, true, &with_loops, inject);
   ASSERT_EQ(without.link.map_sizes.size(), 1u);
@@ -407,7 +417,7 @@ TEST(BadInput, AFrameOnACopyOfItsContentIsMovedToItsPlace) {
     for (const FramePair& p : s.pairs) all.push_back(&p);
     WritePoseTable(WorkDir(work).InitialPoses(), ChainCapture(capture, all, nullptr, /*bridge_gaps=*/true));
   };
-  LoopStageResult without_loops, with_loops;
+  LoopStageSummary without_loops, with_loops;
   const MapResult without = BuildMap(capture, NewWork("copy-off"), 1, 0.0, true, &without_loops, inject, false);
   const MapResult with = BuildMap(capture, NewWork("copy-on"), 1, 0.0, true, &with_loops, inject, true);
   EXPECT_GE(injected, 3u);
@@ -454,7 +464,7 @@ TEST(BadInput, ASweepDrivenBackwardsMapsLikeOneThatTurns) {
   const std::string work = (root / "work").string();
   FeatureStageOptions features;
   features.threads = 2;
-  RunFeatureStage(capture, work, features);
+  RunFeatureStage(::mgps::testing::InFolders(features, capture.dir, work));
   for (int regions : {1, 3}) {
     const MapResult r = BuildMap(capture, work, regions);
     ASSERT_EQ(r.link.map_sizes.size(), 1u) << regions << " regions";
@@ -491,8 +501,8 @@ TEST(BadInput, ASweepWithAGapABlankFrameAndASmoothPatchMapsAsOne) {
   const std::string work = (root / "work").string();
   FeatureStageOptions f;
   f.threads = 2;
-  RunFeatureStage(capture, work, f);
-  LoopStageResult loops;
+  RunFeatureStage(::mgps::testing::InFolders(f, capture.dir, work));
+  LoopStageSummary loops;
   const MapResult r = BuildMap(capture, work, 1, 0.0, true, &loops);
   ASSERT_EQ(r.link.map_sizes.size(), 1u);
   EXPECT_EQ(r.link.unposed, std::vector<FrameId>{blank});
@@ -519,7 +529,7 @@ TEST(BadInput, ANoiseFrameIsReportedAndBridged) {
   WriteFeatures(feat, ExtractSift(noise, SiftOptions()));
   MatchStageOptions o;
   o.threads = 2;
-  const MatchStageResult m = RunMatchStage(capture, work, o);
+  const MatchStageSummary m = RunMatchStage(::mgps::testing::InFolders(o, capture.dir, work));
   EXPECT_EQ(m.pairs.unmatched, std::vector<FrameId>{bad});
   // With 50% overlap along a sweep the frames either side of the noise do not overlap: the
   // chain falls apart, the second part is placed by extrapolation, and loops join it again.
@@ -538,7 +548,7 @@ TEST(BadInput, AnImageOfAnotherSizeIsAFileErrorNamingIt) {
   const std::string image = capture.ImagePath(capture.frames[2]);
   WriteImage(image, cv::Mat(100, 120, CV_8U, cv::Scalar(128)));
   try {
-    RunFeatureStage(capture, (copy / "work").string(), FeatureStageOptions());
+    RunFeatureStage(::mgps::testing::InFolders(FeatureStageOptions(), capture.dir, (copy / "work").string()));
     FAIL() << "no error for a wrong-size image";
   } catch (const FileError& e) {
     EXPECT_EQ(e.path(), image);
