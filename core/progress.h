@@ -69,7 +69,8 @@ class Progress {
 
 // The progress of a stage on stderr, as the program's commands print it: a Progress line per
 // loop, started at the loop's first report (so a stage that fails on its inputs prints only its
-// error) and finished when another loop reports, at Finish() or on destruction.
+// error) and finished when another loop reports, at Finish() or on destruction, so a temporary
+// (`RunXStage(options, ConsoleProgress())`) has finished its last line when the stage returns.
 class ConsoleProgress : public StageProgress {
  public:
   ConsoleProgress() = default;

@@ -231,6 +231,14 @@ struct SiteBlock {
         ix(static_cast<int64_t>(fx)),
         iy(static_cast<int64_t>(fy)),
         lo(0.5 - 0.5 * jitter) {}
+  // The hashes of the 9 cells' sites, row by row: hashes[3 * (j + 1) + (i + 1)] of cell
+  // (ix + i, iy + j), i and j in -1..1.
+  void CellHashes(uint64_t seed, uint64_t hashes[9]) const {
+    for (int j = 0; j < 3; ++j) {
+      const uint64_t row = RowHash(iy + j - 1, seed);
+      for (int i = 0; i < 3; ++i) hashes[j * 3 + i] = HashInRow(ix + i - 1, row);
+    }
+  }
   double jitter;
   double fx;
   double fy;
@@ -274,16 +282,11 @@ inline VoronoiSample Voronoi(double x, double y, uint64_t seed, double jitter) {
   double py[9];
   double d2[9];
   uint64_t hs[9];
-  for (int j = 0; j < 3; ++j) {
-    const uint64_t row = RowHash(b.iy + j - 1, seed);
-    for (int i = 0; i < 3; ++i) {
-      const int k = j * 3 + i;
-      const uint64_t h = HashInRow(b.ix + i - 1, row);
-      hs[k] = h;
-      px[k] = ox + i + b.jitter * HighUnit(h);
-      py[k] = oy + j + b.jitter * LowUnit(h);
-      d2[k] = px[k] * px[k] + py[k] * py[k];
-    }
+  b.CellHashes(seed, hs);
+  for (int k = 0; k < 9; ++k) {
+    px[k] = ox + k % 3 + b.jitter * HighUnit(hs[k]);
+    py[k] = oy + k / 3 + b.jitter * LowUnit(hs[k]);
+    d2[k] = px[k] * px[k] + py[k] * py[k];
   }
   // Minimum searches carry the value in a register: indexing d2[best] would chain a load
   // through every iteration.
@@ -346,24 +349,23 @@ inline WorleySample Worley(double x, double y, uint64_t seed, double jitter) {
   uint64_t h2 = 0;
   double dx1 = 0.0;
   double dy1 = 0.0;
-  for (int j = -1; j <= 1; ++j) {
-    const uint64_t row = RowHash(b.iy + j, seed);
-    for (int i = -1; i <= 1; ++i) {
-      const uint64_t h = HashInRow(b.ix + i, row);
-      const double sx = (b.fx - x) + i + b.lo + b.jitter * HighUnit(h);
-      const double sy = (b.fy - y) + j + b.lo + b.jitter * LowUnit(h);
-      const double d = sx * sx + sy * sy;
-      if (d < d1) {
-        d2 = d1;
-        h2 = h1;
-        d1 = d;
-        h1 = h;
-        dx1 = -sx;
-        dy1 = -sy;
-      } else if (d < d2) {
-        d2 = d;
-        h2 = h;
-      }
+  uint64_t hs[9];
+  b.CellHashes(seed, hs);
+  for (int k = 0; k < 9; ++k) {
+    const uint64_t h = hs[k];
+    const double sx = (b.fx - x) + (k % 3 - 1) + b.lo + b.jitter * HighUnit(h);
+    const double sy = (b.fy - y) + (k / 3 - 1) + b.lo + b.jitter * LowUnit(h);
+    const double d = sx * sx + sy * sy;
+    if (d < d1) {
+      d2 = d1;
+      h2 = h1;
+      d1 = d;
+      h1 = h;
+      dx1 = -sx;
+      dy1 = -sy;
+    } else if (d < d2) {
+      d2 = d;
+      h2 = h;
     }
   }
   WorleySample s;
@@ -395,19 +397,14 @@ double BlendedCells(double x, double y, uint64_t seed, double jitter, double wid
   double d2[9];
   uint64_t hs[9];
   double best = 1e30;
-  for (int j = 0; j < 3; ++j) {
-    const uint64_t row = RowHash(b.iy + j - 1, seed);
-    for (int i = 0; i < 3; ++i) {
-      const int k = j * 3 + i;
-      const uint64_t h = HashInRow(b.ix + i - 1, row);
-      hs[k] = h;
-      sx[k] = b.fx + (i - 1) + b.lo + b.jitter * HighUnit(h);
-      sy[k] = b.fy + (j - 1) + b.lo + b.jitter * LowUnit(h);
-      const double dx = sx[k] - x;
-      const double dy = sy[k] - y;
-      d2[k] = dx * dx + dy * dy;
-      best = std::min(best, d2[k]);
-    }
+  b.CellHashes(seed, hs);
+  for (int k = 0; k < 9; ++k) {
+    sx[k] = b.fx + (k % 3 - 1) + b.lo + b.jitter * HighUnit(hs[k]);
+    sy[k] = b.fy + (k / 3 - 1) + b.lo + b.jitter * LowUnit(hs[k]);
+    const double dx = sx[k] - x;
+    const double dy = sy[k] - y;
+    d2[k] = dx * dx + dy * dy;
+    best = std::min(best, d2[k]);
   }
   double sum = 0.0;
   double weight = 0.0;

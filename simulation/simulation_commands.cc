@@ -188,9 +188,7 @@ int SynthCommand(int argc, const char* const* argv) {
   if (!stage.Check()) throw UsageError("synth: invalid options (see message above)");
   LogHeading("synth " + (o.photo.empty() ? o.texture : "photo " + o.photo) + " " + o.session +
              " session, " + area + " m, seed " + std::to_string(o.seed));
-  ConsoleProgress progress;
-  const SynthStageSummary s = RunSynthStage(stage, progress);
-  progress.Finish();
+  const SynthStageSummary s = RunSynthStage(stage, ConsoleProgress());
   LogSummary("synth: wrote " + std::to_string(s.frames) + " frames (" + std::to_string(s.width) + "x" +
              std::to_string(s.height) + ") to " + stage.out + " in " + FormatDuration(s.seconds) + " (" +
              FormatFixed(s.frames / std::max(s.seconds, 1e-9), 2) + " frames/s)");
@@ -264,9 +262,7 @@ int SimulatePathCommand(int argc, const char* const* argv) {
   if (!o.Check()) throw UsageError("simulate-path: invalid options (see message above)");
   LogHeading("simulate-path " + o.path + " over " + (o.ground.photo.empty() ? o.ground.texture : "photo " + o.ground.photo) +
              (hard_day ? " (hard day)" : ""));
-  ConsoleProgress progress;
-  const PathSimSummary s = RunPathSimStage(o, progress);
-  progress.Finish();
+  const PathSimSummary s = RunPathSimStage(o, ConsoleProgress());
   LogInfo("map: " + std::to_string(s.map_frames) + " frames over " + FormatFixed(s.area_width_mm / 1000, 2) + " x " +
           FormatFixed(s.area_height_mm / 1000, 2) + " m, " + (s.map_reused ? "reused" : "built") + " in " +
           FormatDuration(s.map_seconds) + "; both runs in " + FormatDuration(s.drive_seconds));

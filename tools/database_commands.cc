@@ -34,9 +34,7 @@ int PcaCommand(int argc, const char* const* argv) {
   o.captures = SplitCommaList(captures);
   if (!o.Check()) throw UsageError("pca: invalid options (see message above)");
   LogHeading("pca over " + std::to_string(o.captures.size()) + " captures");
-  ConsoleProgress progress;
-  const PcaStageSummary s = RunPcaStage(o, progress);
-  progress.Finish();
+  const PcaStageSummary s = RunPcaStage(o, ConsoleProgress());
   LogSummary("pca: " + std::to_string(s.samples) + " descriptors from " + std::to_string(s.frames) +
              " frames, variance kept by 8 / 16 dims " + FormatFixed(100 * s.variance_8, 1) + "% / " +
              FormatFixed(100 * s.variance_16, 1) + "% -> " + o.out);
@@ -78,9 +76,7 @@ int BuildDbCommand(int argc, const char* const* argv) {
   AddSiftFlags(&p, &o.db.sift);
   if (!ParseStageFlags(&p, argc, argv, o, "build-db")) return 0;
   LogHeading("build-db from " + (o.capture.empty() ? o.microgps : o.capture));
-  ConsoleProgress progress;
-  const BuildDbStageSummary s = RunBuildDbStage(o, progress);
-  progress.Finish();
+  const BuildDbStageSummary s = RunBuildDbStage(o, ConsoleProgress());
   const double kb = s.file_bytes / 1024.0;
   LogSummary("build-db: " + std::to_string(s.images) + " images, " + std::to_string(s.features) +
              " features (" + std::to_string(s.reused_feature_files) + " feature files reused), " +
@@ -189,9 +185,7 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
   for (const std::string& flag : SiftFlagNames()) o.sift_given |= p.WasSet(flag);
   if (!o.Check()) throw UsageError("locate: invalid options (see message above)");
   LogHeading((track ? "track in " : "locate in ") + o.db);
-  ConsoleProgress progress;
-  const LocateStageSummary s = RunLocateStage(o, progress);
-  progress.Finish();
+  const LocateStageSummary s = RunLocateStage(o, ConsoleProgress());
   const LocateTimings& t = s.mean;
   std::string line = std::string(track ? "track: " : "locate: ") + std::to_string(s.localized) + " of " +
                      std::to_string(s.queries) + " localized (" +

@@ -51,9 +51,7 @@ int EvalCommand(int argc, const char* const* argv) {
   p.Add("min-jump-px", &o.coherence.min_jump_px, "coherence: smallest jump, px");
   if (!ParseStageFlags(&p, argc, argv, o, "eval")) return 0;
   LogHeading("eval " + o.results);
-  ConsoleProgress progress;
-  const EvalResult r = RunEvalStage(o, progress);
-  progress.Finish();
+  const EvalResult r = RunEvalStage(o, ConsoleProgress());
   const std::string json = EvalDir(o.out_dir).Json();
   const EvalSummary& s = r.summary;
   std::string line = "eval: " + s.label + ": " + std::to_string(s.protocol_pass) + "/" +

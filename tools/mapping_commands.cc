@@ -67,9 +67,7 @@ int FeaturesCommand(int argc, const char* const* argv) {
   if (!ParseStageFlags(&p, argc, argv, o, "features")) return 0;
   LogHeading("features of " + o.capture +
              (o.frames.whole() ? std::string() : " (chunk " + ChunkName(o.frames.chunks, o.frames.chunk) + ")"));
-  ConsoleProgress progress;
-  const FeatureStageSummary s = RunFeatureStage(o, progress);
-  progress.Finish();
+  const FeatureStageSummary s = RunFeatureStage(o, ConsoleProgress());
   LogSummary("features: " + std::to_string(s.frames) + " frames, " + std::to_string(s.extracted) + " extracted, " +
              std::to_string(s.skipped) + " up to date, " +
              (s.repaired ? std::to_string(s.repaired) + " damaged or of other settings made again, " : std::string()) +
@@ -103,9 +101,7 @@ int MatchCommand(int argc, const char* const* argv) {
   LogHeading("match frames of " + o.capture +
              (one_chunk ? " (chunk " + ChunkName(o.frames.chunks, o.frames.chunk) + ")"
                         : o.merge ? " (merging " + std::to_string(o.frames.chunks) + " chunks)" : std::string()));
-  ConsoleProgress progress;
-  const MatchStageSummary r = RunMatchStage(o, progress);
-  progress.Finish();
+  const MatchStageSummary r = RunMatchStage(o, ConsoleProgress());
   if (one_chunk) {
     LogSummary("match: chunk " + ChunkName(o.frames.chunks, o.frames.chunk) + " (" + std::to_string(r.frames) +
                " frames): " + std::to_string(r.pairs.pairs.size()) + " of " + std::to_string(r.tried) +
@@ -164,9 +160,7 @@ int LoopsCommand(int argc, const char* const* argv) {
   AddPairFlags(&p, &o.pair);
   if (!ParseStageFlags(&p, argc, argv, o, "loops")) return 0;
   LogHeading("loops of " + o.capture);
-  ConsoleProgress progress;
-  const LoopStageSummary r = RunLoopStage(o, progress);
-  progress.Finish();
+  const LoopStageSummary r = RunLoopStage(o, ConsoleProgress());
   LogSummary("loops: " + std::to_string(r.frames) + " frames, " + std::to_string(r.loops.pairs.size()) + " of " + std::to_string(r.candidates) +
              " candidates verified in " + std::to_string(r.rounds) + " round(s), " +
              FormatFixed(r.candidates / std::max(r.seconds, 1e-9), 1) +

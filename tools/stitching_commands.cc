@@ -137,9 +137,7 @@ int MosaicCommand(int argc, const char* const* argv) {
   p.Add("threads", &o.threads, "threads (0 = all)");
   if (!ParseStageFlags(&p, argc, argv, stage, "mosaic")) return 0;
   LogHeading("mosaic of map " + std::to_string(o.map) + " of " + stage.capture);
-  ConsoleProgress progress;
-  const MosaicStageSummary s = RunMosaicStage(stage, progress);
-  progress.Finish();
+  const MosaicStageSummary s = RunMosaicStage(stage, ConsoleProgress());
   LogSummary("mosaic: " + std::to_string(s.frames) + " frames -> " + std::to_string(s.width) + "x" +
              std::to_string(s.height) + " px, " + std::to_string(s.levels) + " levels, " +
              std::to_string(s.tiles) + " tiles, preview " + std::to_string(s.preview_width) + "x" +

@@ -49,6 +49,19 @@ class ProtocolTest : public ::testing::Test {
     delete test_;
     fs::remove_all(root_);
   }
+  // The evaluation of `results` (queries of the test capture at test_dir) against the shared map
+  // with its truth as the poses, into root_/out.
+  static EvalStageOptions EvalOf(const std::string& results, const std::string& test_dir, const std::string& out) {
+    EvalStageOptions o;
+    o.results = results;
+    o.capture = map_->dir;
+    o.work = (root_ / "work").string();
+    o.poses = "truth";
+    o.test_capture = test_dir;
+    o.out_dir = (root_ / out).string();
+    return o;
+  }
+
   static fs::path root_;
   static Capture* map_;
   static Capture* test_;
@@ -128,13 +141,7 @@ TEST_F(ProtocolTest, EvalStageAndReportOnHandWrittenResults) {
       }
     }
   }
-  EvalStageOptions o;
-  o.results = results;
-  o.capture = map_->dir;
-  o.work = (root_ / "work").string();
-  o.poses = "truth";
-  o.test_capture = test_->dir;
-  o.out_dir = (root_ / "eval").string();
+  const EvalStageOptions o = EvalOf(results, test_->dir, "eval");
   const EvalResult r = RunEvalStage(o);
   ASSERT_EQ(r.queries.size(), test_->frames.size());
   EXPECT_EQ(r.summary.localized, test_->frames.size() - 1);
@@ -219,13 +226,7 @@ TEST_F(ProtocolTest, EvalBreaksSuccessDownByCondition) {
       }
     }
   }
-  EvalStageOptions o;
-  o.results = results;
-  o.capture = map_->dir;
-  o.work = (root_ / "work").string();
-  o.poses = "truth";
-  o.test_capture = test.dir;
-  o.out_dir = (root_ / "eval-conditions").string();
+  EvalStageOptions o = EvalOf(results, test.dir, "eval-conditions");
   o.variant = "hard day";
   // The dims come from the database the results were located in (eval has no --dims).
   BuildDbStageOptions b;
