@@ -32,6 +32,19 @@ class Hostile : public ::mgps::testing::TempDirTest {
 
 constexpr char kMagic[8] = {'M', 'G', 'P', 'S', 'T', 'E', 'S', 'T'};
 
+// The 32-byte header of a version 1 file of kMagic that claims `payload` bytes (checksum 0),
+// then `tail`.
+std::string HeaderClaiming(uint64_t payload, const std::string& tail = "") {
+  ByteWriter w;
+  w.PutBytes(kMagic, 8);
+  w.Put<uint32_t>(1);
+  w.Put<uint32_t>(0);
+  w.Put<uint64_t>(payload);
+  w.Put<uint64_t>(0);
+  w.PutBytes(tail.data(), tail.size());
+  return w.bytes();
+}
+
 TEST_F(Hostile, DevZeroIsRefusedAfterItsHeader) {
   // /dev/zero never ends: the binary reader stops at its header (wrong magic), the text reader
   // at its bound.
@@ -55,32 +68,13 @@ TEST_F(Hostile, AFifoWithALyingHeaderEndsTruncated) {
   // reader fails on what arrived, without allocating what the header claims.
   const std::string fifo = Path("in.fifo");
   ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
-  std::thread writer([&] {
-    std::ofstream out(fifo, std::ios::binary);
-    ByteWriter w;
-    w.PutBytes(kMagic, 8);
-    w.Put<uint32_t>(1);
-    w.Put<uint32_t>(0);
-    w.Put<uint64_t>(uint64_t(1) << 35);
-    w.Put<uint64_t>(0);
-    w.PutBytes("0123456789", 10);
-    out << w.bytes();
-  });
+  std::thread writer([&] { std::ofstream(fifo, std::ios::binary) << HeaderClaiming(uint64_t(1) << 35, "0123456789"); });
   const std::string e = ErrorOf([&] { ReadBinaryFile(fifo, kMagic, 1, 1); });
   writer.join();
   EXPECT_NE(e.find("truncated"), std::string::npos) << e;
   EXPECT_NE(e.find("file has 10"), std::string::npos) << e;
   // A claim beyond any file is refused from the header alone.
-  std::thread writer2([&] {
-    std::ofstream out(fifo, std::ios::binary);
-    ByteWriter w;
-    w.PutBytes(kMagic, 8);
-    w.Put<uint32_t>(1);
-    w.Put<uint32_t>(0);
-    w.Put<uint64_t>(~uint64_t(0));
-    w.Put<uint64_t>(0);
-    out << w.bytes();
-  });
+  std::thread writer2([&] { std::ofstream(fifo, std::ios::binary) << HeaderClaiming(~uint64_t(0)); });
   const std::string e2 = ErrorOf([&] { ReadBinaryFile(fifo, kMagic, 1, 1); });
   writer2.join();
   EXPECT_NE(e2.find("more than the"), std::string::npos) << e2;

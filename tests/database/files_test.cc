@@ -44,12 +44,8 @@ MapDatabase SmallDatabase(const std::string& encoding) {
   o.encoding = encoding;
   o.features_per_image = 50;
   o.threads = 2;
-  MapDatabase db = BuildMapDatabase(sources, [&](size_t i) {
-    FeatureSet f;
-    f.descriptors = RandomDescriptors(80, 10 + i);
-    f.keypoints = ::mgps::testing::RandomKeypoints(80, 20 + i, 640, 512, 40);
-    return f;
-  }, basis, o);
+  MapDatabase db =
+      BuildMapDatabase(sources, [](size_t i) { return ::mgps::testing::FakeImageFeatures(i, 80, 7); }, basis, o);
   db.frame_width = 640;
   db.frame_height = 512;
   db.name = "small";

@@ -36,4 +36,14 @@ inline std::vector<Keypoint> RandomKeypoints(int n, uint64_t seed, float width, 
   return keypoints;
 }
 
+// The features of fake map image i of a 640 x 512 camera: n descriptors of seed 10 + i
+// (RandomUnitDescriptors with every `strong_every`-th dim 3 times as strong) and n keypoints of
+// seed 20 + i, scales up to 43 px.
+inline FeatureSet FakeImageFeatures(size_t i, int n, int strong_every) {
+  FeatureSet f;
+  f.descriptors = RandomUnitDescriptors(n, 10 + i, strong_every, 3.0f);
+  f.keypoints = RandomKeypoints(n, 20 + i, 640, 512, 40);
+  return f;
+}
+
 }  // namespace mgps::testing

@@ -44,12 +44,8 @@ MapDatabase GridDatabase() {
   o.features_per_image = 60;
   o.dims = 16;
   o.threads = 2;
-  MapDatabase db = BuildMapDatabase(sources, [&](size_t i) {
-    FeatureSet f;
-    f.descriptors = RandomDescriptors(60, 10 + i);
-    f.keypoints = ::mgps::testing::RandomKeypoints(60, 20 + i, 640, 512, 40);
-    return f;
-  }, basis, o);
+  MapDatabase db =
+      BuildMapDatabase(sources, [](size_t i) { return ::mgps::testing::FakeImageFeatures(i, 60, 5); }, basis, o);
   db.frame_width = 640;
   db.frame_height = 512;
   db.mm_per_px = 0.16;
@@ -316,15 +312,19 @@ class ShardedLocate : public ::mgps::testing::SmallMapSuite<ShardedLocate> {
  protected:
   static void SetUpTestSuite() {
     SmallMapSuite<ShardedLocate>::SetUpTestSuite();
+    summary_ = new BuildDbStageSummary(RunBuildDbStage(ShardedBuild(2, "shards/map.mgpsshards")));
+  }
+  // The small map from its truth in tiles of 6 cm, without the repeat check, into D(out).
+  static BuildDbStageOptions ShardedBuild(int threads, const std::string& out) {
     BuildDbStageOptions b;
     b.capture = D("db");
     b.work = D("work");
     b.poses = "truth";
-    b.db.threads = 2;
+    b.db.threads = threads;
     b.check_repeats = false;
     b.shards.shard_m = 0.06;
-    b.out = D("shards/map.mgpsshards");
-    summary_ = new BuildDbStageSummary(RunBuildDbStage(b));
+    b.out = D(out);
+    return b;
   }
   static void TearDownTestSuite() {
     delete summary_;
@@ -452,15 +452,7 @@ TEST_F(ShardedLocate, WithoutAPriorEveryTileIsSearched) {
 }
 
 TEST_F(ShardedLocate, TheTilesAreTheSameBytesWhateverTheThreadCount) {
-  BuildDbStageOptions b;
-  b.capture = D("db");
-  b.work = D("work");
-  b.poses = "truth";
-  b.db.threads = 1;
-  b.check_repeats = false;
-  b.shards.shard_m = 0.06;
-  b.out = D("shards1/map.mgpsshards");
-  RunBuildDbStage(b);
+  RunBuildDbStage(ShardedBuild(1, "shards1/map.mgpsshards"));
   EXPECT_EQ(ReadFileBytes(D("shards1/map.mgpsshards")), ReadFileBytes(D("shards/map.mgpsshards")));
   for (const ShardTile& t : ReadShardManifest(D("shards/map.mgpsshards")).tiles)
     EXPECT_EQ(ReadFileBytes(D("shards1/" + t.file)), ReadFileBytes(D("shards/" + t.file))) << t.file;
