@@ -115,7 +115,8 @@ int MatchCommand(int argc, const char* const* argv) {
   if (r.components > 1)
     LogWarning("match: the sequence falls apart into " + std::to_string(r.components) +
                " components (each becomes its own map unless loops join them)");
-  LogSummary("match: " + std::to_string(r.frames) + " frames, " + std::to_string(r.pairs.pairs.size()) + " of " + std::to_string(r.tried) +
+  LogSummary("match: " + std::to_string(r.frames) + " frames, " + std::to_string(r.pairs.pairs.size()) + " of " +
+             std::to_string(r.tried) +
              " pairs accepted, " + std::to_string(r.pairs.unmatched.size()) + " unmatched frames, " +
              std::to_string(r.components) + " components, " +
              FormatFixed(r.frames / std::max(r.seconds, 1e-9), 1) + " frames/s (" +
@@ -161,7 +162,8 @@ int LoopsCommand(int argc, const char* const* argv) {
   if (!ParseStageFlags(&p, argc, argv, o, "loops")) return 0;
   LogHeading("loops of " + o.capture);
   const LoopStageSummary r = RunLoopStage(o, ConsoleProgress());
-  LogSummary("loops: " + std::to_string(r.frames) + " frames, " + std::to_string(r.loops.pairs.size()) + " of " + std::to_string(r.candidates) +
+  LogSummary("loops: " + std::to_string(r.frames) + " frames, " + std::to_string(r.loops.pairs.size()) + " of " +
+             std::to_string(r.candidates) +
              " candidates verified in " + std::to_string(r.rounds) + " round(s), " +
              FormatFixed(r.candidates / std::max(r.seconds, 1e-9), 1) +
              " candidates/s -> " + WorkDir(o.work).LoopPairs());

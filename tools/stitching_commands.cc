@@ -156,8 +156,8 @@ int MosaicCommand(int argc, const char* const* argv) {
                " levels over " + std::to_string(ph.pairs) + " overlapping pairs");
   }
   if (!s.utm_zone.empty())
-    LogSummary("mosaic: georeferenced by " + WorkDir(stage.work).GeoAnchor() + ": mosaic.tfw and mosaic.prj (UTM zone " +
-               s.utm_zone + ", WGS 84) beside mosaic.tif");
+    LogSummary("mosaic: georeferenced by " + WorkDir(stage.work).GeoAnchor() +
+               ": mosaic.tfw and mosaic.prj (UTM zone " + s.utm_zone + ", WGS 84) beside mosaic.tif");
   return 0;
 }
 

@@ -87,12 +87,17 @@ class ChunkedStages : public ::testing::Test {
   }
   void TearDown() override { fs::remove_all(dir_); }
   std::string D(const std::string& name) const { return (dir_ / name).string(); }
+  // Options of a stage over the capture, into work folder D(work).
+  template <typename Options>
+  Options At(const std::string& work) const {
+    return ::mgps::testing::InFolders(Options(), capture_.dir, D(work));
+  }
   std::string Feat(const std::string& work, size_t i) const { return WorkDir(D(work)).Features(capture_.frames[i]); }
   // Features of the whole capture into `work`, on `threads` threads.
   void WholeFeatures(const std::string& work, int threads = 2) {
-    FeatureStageOptions o;
+    FeatureStageOptions o = At<FeatureStageOptions>(work);
     o.threads = threads;
-    RunFeatureStage(::mgps::testing::InFolders(o, capture_.dir, D(work)));
+    RunFeatureStage(o);
   }
   fs::path dir_;
   Capture capture_;
@@ -103,10 +108,10 @@ TEST_F(ChunkedStages, FeaturesByChunkAreTheFilesOfTheWholeRun) {
   // Chunks in reverse order, one thread each.
   const int k = 3;
   for (int c = k - 1; c >= 0; --c) {
-    FeatureStageOptions o;
+    FeatureStageOptions o = At<FeatureStageOptions>("chunks");
     o.threads = 1;
     o.frames = {k, c};
-    const FeatureStageSummary s = RunFeatureStage(::mgps::testing::InFolders(o, capture_.dir, D("chunks")));
+    const FeatureStageSummary s = RunFeatureStage(o);
     EXPECT_EQ(s.extracted, ChunkOfFrames(capture_.frames.size(), k, c).size());
   }
   for (size_t i = 0; i < capture_.frames.size(); ++i)
@@ -114,46 +119,46 @@ TEST_F(ChunkedStages, FeaturesByChunkAreTheFilesOfTheWholeRun) {
   // Chunks leave settings.txt to the whole run after them, which finds every frame done.
   const std::string settings = WorkDir(D("chunks")).FeatureSettings();
   EXPECT_FALSE(fs::exists(settings));
-  FeatureStageOptions o;
-  const FeatureStageSummary all = RunFeatureStage(::mgps::testing::InFolders(o, capture_.dir, D("chunks")));
+  FeatureStageOptions o = At<FeatureStageOptions>("chunks");
+  const FeatureStageSummary all = RunFeatureStage(o);
   EXPECT_EQ(all.extracted, 0u);
   EXPECT_EQ(all.skipped, capture_.frames.size());
   EXPECT_EQ(ReadFileBytes(settings), ReadFileBytes(WorkDir(D("whole")).FeatureSettings()));
   // A chunk rerun finds its frames up to date.
   o.frames = {k, 1};
-  EXPECT_EQ(RunFeatureStage(::mgps::testing::InFolders(o, capture_.dir, D("chunks"))).extracted, 0u);
+  EXPECT_EQ(RunFeatureStage(o).extracted, 0u);
 }
 
 TEST_F(ChunkedStages, ChunksRunSideBySideButNotBesideAWholeRunOrTheSameChunk) {
   const std::string folder = WorkDir(D("work")).FeaturesDir();
-  FeatureStageOptions chunk1;
+  FeatureStageOptions chunk1 = At<FeatureStageOptions>("work");
   chunk1.frames = {2, 1};
   {
     // Chunk 0 running: chunk 1 runs beside it, chunk 0 again and a whole run are refused.
     const FolderLock folder_lock(folder, FolderLock::Mode::kShared, "features");
     const FolderLock chunk_lock(folder, FolderLock::Mode::kExclusive, "features", ".mgps.lock.0-of-2");
-    EXPECT_NO_THROW(RunFeatureStage(::mgps::testing::InFolders(chunk1, capture_.dir, D("work"))));
-    FeatureStageOptions chunk0;
+    EXPECT_NO_THROW(RunFeatureStage(chunk1));
+    FeatureStageOptions chunk0 = At<FeatureStageOptions>("work");
     chunk0.frames = {2, 0};
-    EXPECT_NE(ErrorOf([&] { RunFeatureStage(::mgps::testing::InFolders(chunk0, capture_.dir, D("work"))); }).find(".mgps.lock.0-of-2"),
+    EXPECT_NE(ErrorOf([&] { RunFeatureStage(chunk0); }).find(".mgps.lock.0-of-2"),
               std::string::npos);
-    EXPECT_NE(ErrorOf([&] { RunFeatureStage(::mgps::testing::InFolders(FeatureStageOptions(), capture_.dir, D("work"))); })
+    EXPECT_NE(ErrorOf([&] { RunFeatureStage(At<FeatureStageOptions>("work")); })
                   .find("in use by another mgps process"),
               std::string::npos);
   }
   {
     // A whole run going on: no chunk starts.
     const FolderLock whole(folder, FolderLock::Mode::kExclusive, "features");
-    EXPECT_NE(ErrorOf([&] { RunFeatureStage(::mgps::testing::InFolders(chunk1, capture_.dir, D("work"))); }).find("in use by another mgps process"),
+    EXPECT_NE(ErrorOf([&] { RunFeatureStage(chunk1); }).find("in use by another mgps process"),
               std::string::npos);
   }
 }
 
 TEST_F(ChunkedStages, MatchByChunksMergesToTheWholeRunsFiles) {
   WholeFeatures("work");
-  MatchStageOptions o;
+  MatchStageOptions o = At<MatchStageOptions>("work");
   o.threads = 2;
-  const MatchStageSummary whole = RunMatchStage(::mgps::testing::InFolders(o, capture_.dir, D("work")));
+  const MatchStageSummary whole = RunMatchStage(o);
   ASSERT_GT(whole.pairs.pairs.size(), 0u);
   const WorkDir work(D("work"));
   const std::string pairs = ReadFileBytes(work.SequentialPairs());
@@ -167,14 +172,14 @@ TEST_F(ChunkedStages, MatchByChunksMergesToTheWholeRunsFiles) {
       MatchStageOptions chunk = o;
       chunk.threads = 1 + c % 2;
       chunk.frames = {k, c};
-      tried += RunMatchStage(::mgps::testing::InFolders(chunk, capture_.dir, D("work"))).tried;
+      tried += RunMatchStage(chunk).tried;
       EXPECT_TRUE(fs::exists(work.SequentialChunkPairs(k, c)));
     }
     EXPECT_FALSE(fs::exists(work.SequentialPairs())) << "a chunk writes only its chunk file";
     MatchStageOptions merge = o;
     merge.frames = {k, -1};
     merge.merge = true;
-    const MatchStageSummary merged = RunMatchStage(::mgps::testing::InFolders(merge, capture_.dir, D("work")));
+    const MatchStageSummary merged = RunMatchStage(merge);
     EXPECT_EQ(ReadFileBytes(work.SequentialPairs()), pairs) << k << " chunks";
     EXPECT_EQ(ReadFileBytes(work.SequentialPairs() + ".txt"), pairs_text) << k << " chunks";
     EXPECT_EQ(ReadFileBytes(work.InitialPoses()), poses) << k << " chunks";
@@ -186,43 +191,43 @@ TEST_F(ChunkedStages, MatchByChunksMergesToTheWholeRunsFiles) {
 TEST_F(ChunkedStages, TheMergeRefusesAMissingChunkOrOneOfOtherSettings) {
   WholeFeatures("work");
   const WorkDir work(D("work"));
-  MatchStageOptions o;
+  MatchStageOptions o = At<MatchStageOptions>("work");
   for (int c = 0; c < 2; ++c) {
     MatchStageOptions chunk = o;
     chunk.frames = {2, c};
-    RunMatchStage(::mgps::testing::InFolders(chunk, capture_.dir, D("work")));
+    RunMatchStage(chunk);
   }
   MatchStageOptions merge = o;
   merge.frames = {3, -1};
   merge.merge = true;
   // Three chunks asked, two made.
-  const std::string missing = ErrorOf([&] { RunMatchStage(::mgps::testing::InFolders(merge, capture_.dir, D("work"))); });
+  const std::string missing = ErrorOf([&] { RunMatchStage(merge); });
   EXPECT_NE(missing.find(work.SequentialChunkPairs(3, 0)), std::string::npos) << missing;
   EXPECT_NE(missing.find("--chunks 3 --chunk 0"), std::string::npos) << missing;
   // Other settings than the chunks'.
   merge.frames = {2, -1};
   merge.window = 2;
-  const std::string other = ErrorOf([&] { RunMatchStage(::mgps::testing::InFolders(merge, capture_.dir, D("work"))); });
+  const std::string other = ErrorOf([&] { RunMatchStage(merge); });
   EXPECT_NE(other.find(work.SequentialChunkPairs(2, 0) + ".settings"), std::string::npos) << other;
   EXPECT_NE(other.find("other match settings"), std::string::npos) << other;
   // Features made again with other settings after the chunks.
   merge.window = o.window;
   const std::string features_settings = ReadFileBytes(work.FeatureSettings());
   WriteFileAtomic(work.FeatureSettings(), features_settings + "# other\n");
-  EXPECT_NE(ErrorOf([&] { RunMatchStage(::mgps::testing::InFolders(merge, capture_.dir, D("work"))); }).find("from other features"),
+  EXPECT_NE(ErrorOf([&] { RunMatchStage(merge); }).find("from other features"),
             std::string::npos);
   WriteFileAtomic(work.FeatureSettings(), features_settings);
   // A damaged chunk file is named.
   merge.window = o.window;
   fs::resize_file(work.SequentialChunkPairs(2, 1), 20);
-  EXPECT_NE(ErrorOf([&] { RunMatchStage(::mgps::testing::InFolders(merge, capture_.dir, D("work"))); }).find(work.SequentialChunkPairs(2, 1)),
+  EXPECT_NE(ErrorOf([&] { RunMatchStage(merge); }).find(work.SequentialChunkPairs(2, 1)),
             std::string::npos);
   EXPECT_FALSE(fs::exists(work.SequentialPairs()));
   // Made again, the merge goes through.
   MatchStageOptions chunk = o;
   chunk.frames = {2, 1};
-  RunMatchStage(::mgps::testing::InFolders(chunk, capture_.dir, D("work")));
-  EXPECT_NO_THROW(RunMatchStage(::mgps::testing::InFolders(merge, capture_.dir, D("work"))));
+  RunMatchStage(chunk);
+  EXPECT_NO_THROW(RunMatchStage(merge));
   EXPECT_TRUE(fs::exists(work.SequentialPairs()));
 }
 
