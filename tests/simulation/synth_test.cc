@@ -14,6 +14,7 @@
 #include "datasets/capture.h"
 #include "mapping/feature_stage.h"
 #include "simulation/synth.h"
+#include "tests/synth_scene.h"
 #include "tests/test_util.h"
 
 namespace mgps {
@@ -21,14 +22,10 @@ namespace {
 namespace fs = std::filesystem;
 
 // Small frames keep the suite fast; the geometry is the paper's (0.16 mm per pixel).
+// The generator's default texture and seed.
 SynthOptions SmallOptions() {
-  SynthOptions o;
-  o.width = 480;
-  o.height = 384;
-  o.area_width_m = 0.25;
-  o.area_height_m = 0.2;
-  o.threads = 2;
-  return o;
+  const SynthOptions defaults;
+  return ::mgps::testing::SceneOptions(defaults.texture, 480, 384, 0.25, 0.2, defaults.seed);
 }
 
 // Relative pose b_from_a of two planned frames (ideal pixels of a into ideal pixels of b).
