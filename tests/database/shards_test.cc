@@ -22,6 +22,7 @@
 #include "database/results_file.h"
 #include "database/shards.h"
 #include "database/stages.h"
+#include "tests/database/random_features.h"
 #include "tests/database/small_map.h"
 #include "tests/test_util.h"
 
@@ -29,16 +30,7 @@ namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
-cv::Mat RandomDescriptors(int n, uint64_t seed) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<float> u(0.0f, 1.0f);
-  cv::Mat m(n, 128, CV_32F);
-  for (int r = 0; r < n; ++r) {
-    for (int c = 0; c < 128; ++c) m.at<float>(r, c) = u(rng) * (c % 5 == 0 ? 3.0f : 1.0f);
-    cv::normalize(m.row(r), m.row(r));
-  }
-  return m;
-}
+cv::Mat RandomDescriptors(int n, uint64_t seed) { return ::mgps::testing::RandomUnitDescriptors(n, seed, 5, 3.0f); }
 
 // A 5 x 4 grid of fake 640 x 512 map images, 400 px apart, 60 features each, georeferenced.
 MapDatabase GridDatabase() {
@@ -52,14 +44,8 @@ MapDatabase GridDatabase() {
   o.features_per_image = 60;
   o.dims = 16;
   o.threads = 2;
-  MapDatabase db = BuildMapDatabase(sources, [&](size_t i) {
-    FeatureSet f;
-    f.descriptors = RandomDescriptors(60, 10 + i);
-    std::mt19937_64 rng(20 + i);
-    std::uniform_real_distribution<float> u(0.0f, 1.0f);
-    for (int k = 0; k < 60; ++k) f.keypoints.push_back({u(rng) * 640, u(rng) * 512, u(rng) * 6 - 3, 3 + u(rng) * 40, u(rng)});
-    return f;
-  }, basis, o);
+  MapDatabase db =
+      BuildMapDatabase(sources, [](size_t i) { return ::mgps::testing::FakeImageFeatures(i, 60, 5); }, basis, o);
   db.frame_width = 640;
   db.frame_height = 512;
   db.mm_per_px = 0.16;
@@ -326,15 +312,19 @@ class ShardedLocate : public ::mgps::testing::SmallMapSuite<ShardedLocate> {
  protected:
   static void SetUpTestSuite() {
     SmallMapSuite<ShardedLocate>::SetUpTestSuite();
+    summary_ = new BuildDbStageSummary(RunBuildDbStage(ShardedBuild(2, "shards/map.mgpsshards")));
+  }
+  // The small map from its truth in tiles of 6 cm, without the repeat check, into D(out).
+  static BuildDbStageOptions ShardedBuild(int threads, const std::string& out) {
     BuildDbStageOptions b;
     b.capture = D("db");
     b.work = D("work");
     b.poses = "truth";
-    b.db.threads = 2;
+    b.db.threads = threads;
     b.check_repeats = false;
     b.shards.shard_m = 0.06;
-    b.out = D("shards/map.mgpsshards");
-    summary_ = new BuildDbStageSummary(RunBuildDbStage(b));
+    b.out = D(out);
+    return b;
   }
   static void TearDownTestSuite() {
     delete summary_;
@@ -462,15 +452,7 @@ TEST_F(ShardedLocate, WithoutAPriorEveryTileIsSearched) {
 }
 
 TEST_F(ShardedLocate, TheTilesAreTheSameBytesWhateverTheThreadCount) {
-  BuildDbStageOptions b;
-  b.capture = D("db");
-  b.work = D("work");
-  b.poses = "truth";
-  b.db.threads = 1;
-  b.check_repeats = false;
-  b.shards.shard_m = 0.06;
-  b.out = D("shards1/map.mgpsshards");
-  RunBuildDbStage(b);
+  RunBuildDbStage(ShardedBuild(1, "shards1/map.mgpsshards"));
   EXPECT_EQ(ReadFileBytes(D("shards1/map.mgpsshards")), ReadFileBytes(D("shards/map.mgpsshards")));
   for (const ShardTile& t : ReadShardManifest(D("shards/map.mgpsshards")).tiles)
     EXPECT_EQ(ReadFileBytes(D("shards1/" + t.file)), ReadFileBytes(D("shards/" + t.file))) << t.file;
