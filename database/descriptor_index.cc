@@ -13,6 +13,15 @@
 namespace mgps {
 namespace {
 
+#if defined(__SSE2__)
+// The sum of acc's four lanes, in a fixed order (the same result in every run).
+inline float SumOfLanes(__m128 acc) {
+  alignas(16) float lanes[4];
+  _mm_store_ps(lanes, acc);
+  return (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+}
+#endif
+
 // Fixed trip counts for the usual 8 and 16 dimensions, so that the compiler vectorizes them.
 template <int kDims>
 float Distance2Fixed(const float* a, const float* b) {
@@ -24,9 +33,7 @@ float Distance2Fixed(const float* a, const float* b) {
     const __m128 t = _mm_sub_ps(_mm_loadu_ps(a + d), _mm_loadu_ps(b + d));
     acc = _mm_add_ps(acc, _mm_mul_ps(t, t));
   }
-  alignas(16) float lanes[4];
-  _mm_store_ps(lanes, acc);
-  return (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+  return SumOfLanes(acc);
 #else
   float s = 0;
   for (int d = 0; d < kDims; ++d) {
@@ -63,9 +70,7 @@ float CodeDistance2Fixed(const float* u, const float* w, const uint8_t* c) {
     acc = _mm_add_ps(acc, _mm_mul_ps(_mm_mul_ps(tl, tl), _mm_loadu_ps(w + d)));
     acc = _mm_add_ps(acc, _mm_mul_ps(_mm_mul_ps(th, th), _mm_loadu_ps(w + d + 4)));
   }
-  alignas(16) float lanes[4];
-  _mm_store_ps(lanes, acc);
-  return (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+  return SumOfLanes(acc);
 #else
   float s = 0;
   for (int d = 0; d < kDims; ++d) {

@@ -7,23 +7,13 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/features.h"
+#include "tests/core/blobs.h"
 #include "core/matching.h"
 
 namespace mgps {
 namespace {
 
-// Blobby random texture: smoothed noise with sharp-ish structure for SIFT.
-cv::Mat Blobs(int w, int h, uint64_t seed) {
-  cv::RNG rng(seed);
-  cv::Mat noise(h / 4, w / 4, CV_32F);
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
-  cv::Mat up;
-  cv::resize(noise, up, cv::Size(w, h), 0, 0, cv::INTER_CUBIC);
-  cv::GaussianBlur(up, up, cv::Size(0, 0), 1.5);
-  cv::Mat out;
-  up.convertTo(out, CV_8U);
-  return out;
-}
+using ::mgps::testing::Blobs;
 
 double MedianOf(std::vector<double> v) {
   std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
@@ -187,14 +177,7 @@ TEST(Sift, KeypointGridKeepsTheStrongestSpreadOverTheFrame) {
   EXPECT_GE(right_share(b), 40);  // 8 of the 16 cells, 6 keypoints each, where they exist
   EXPECT_GT(right_share(b), right_share(a));
   // Every kept keypoint and its descriptor is one of the full extraction's.
-  for (size_t i = 0; i < b.size(); ++i) {
-    bool found = false;
-    for (size_t j = 0; j < every.size() && !found; ++j)
-      found = every.keypoints[j].x == b.keypoints[i].x && every.keypoints[j].y == b.keypoints[i].y &&
-              every.keypoints[j].scale == b.keypoints[i].scale &&
-              cv::norm(every.descriptors.row(static_cast<int>(j)), b.descriptors.row(static_cast<int>(i))) < 1e-5;
-    EXPECT_TRUE(found) << "keypoint " << i;
-  }
+  for (size_t i = 0; i < b.size(); ++i) EXPECT_TRUE(::mgps::testing::IsOneOf(every, b, i, 1e-5)) << "keypoint " << i;
   // Deterministic.
   const FeatureSet c = ExtractSift(image, spread);
   ASSERT_EQ(c.size(), b.size());

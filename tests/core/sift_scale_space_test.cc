@@ -9,23 +9,14 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/features.h"
+#include "tests/core/blobs.h"
 #include "core/matching.h"
 #include "core/sift_scale_space.h"
 
 namespace mgps {
 namespace {
 
-cv::Mat Blobs(int w, int h, uint64_t seed) {
-  cv::RNG rng(seed);
-  cv::Mat noise(h / 4, w / 4, CV_32F);
-  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
-  cv::Mat up;
-  cv::resize(noise, up, cv::Size(w, h), 0, 0, cv::INTER_CUBIC);
-  cv::GaussianBlur(up, up, cv::Size(0, 0), 1.5);
-  cv::Mat out;
-  up.convertTo(out, CV_8U);
-  return out;
-}
+using ::mgps::testing::Blobs;
 
 SiftOptions Own() {
   SiftOptions o;
@@ -144,14 +135,7 @@ TEST(SiftScaleSpace, BudgetGridOctavesAndDeterminism) {
   EXPECT_EQ(kept.size(), 100u);
   EXPECT_EQ(kept.descriptors.rows, 100);
   // Every kept keypoint and descriptor is one of the full extraction's.
-  for (size_t i = 0; i < kept.size(); ++i) {
-    bool found = false;
-    for (size_t j = 0; j < every.size() && !found; ++j)
-      found = every.keypoints[j].x == kept.keypoints[i].x && every.keypoints[j].y == kept.keypoints[i].y &&
-              every.keypoints[j].angle == kept.keypoints[i].angle &&
-              cv::norm(every.descriptors.row(static_cast<int>(j)), kept.descriptors.row(static_cast<int>(i))) < 1e-6;
-    EXPECT_TRUE(found) << "keypoint " << i;
-  }
+  for (size_t i = 0; i < kept.size(); ++i) EXPECT_TRUE(::mgps::testing::IsOneOf(every, kept, i, 1e-6)) << "keypoint " << i;
   const FeatureSet again = ExtractSift(image, o);
   ASSERT_EQ(again.size(), kept.size());
   EXPECT_EQ(cv::norm(again.descriptors - kept.descriptors), 0.0);

@@ -176,15 +176,10 @@ TEST_F(HardQuery, MotionBlurredFrameLocalizes) {
 // directions alone leaves it unlocalized; the second round, for a longer blur along the same
 // directions, localizes it within 1 px.
 TEST_F(HardQuery, ALongBlurIsUndoneByTheSecondRound) {
-  SynthOptions o = MapOptions();
-  o.session = "test";
-  o.test.wear = false;
-  o.test.occluded_fraction = 0;
+  const SynthOptions o = TestDay();
   const CameraModel camera = SynthCamera(o);
   const SynthGround ground(o, true);
-  PlannedFrame f;
-  f.map_from_frame = Sim2(1.0, -0.7, Eigen::Vector2d::Zero());
-  f.map_from_frame.t = Eigen::Vector2d(120, 100) / o.mm_per_px - f.map_from_frame * Eigen::Vector2d(camera.cx, camera.cy);
+  PlannedFrame f = FrameAt(o, camera, 1.0, -0.7, Eigen::Vector2d(120, 100));
   f.has_hard_day = true;
   f.hard.motion_blur_px = 24;
   f.motion_in_map = Eigen::Vector2d(1.0, 0.0);
@@ -208,15 +203,10 @@ TEST_F(HardQuery, ALongBlurIsUndoneByTheSecondRound) {
 // Queries keep more keypoints than map images on faint ground (the adaptive rule fills a query
 // further and lower), and exactly a map image's keypoints on ground above the rule's trigger.
 TEST_F(HardQuery, AFaintQueryKeepsMoreKeypointsThanAMapImage) {
-  SynthOptions o = MapOptions();
-  o.session = "test";
-  o.test.wear = false;
-  o.test.occluded_fraction = 0;
+  const SynthOptions o = TestDay();
   const CameraModel camera = SynthCamera(o);
   const SynthGround ground(o, true);
-  PlannedFrame f;
-  f.map_from_frame = Sim2(1.0, 0.4, Eigen::Vector2d::Zero());
-  f.map_from_frame.t = Eigen::Vector2d(110, 100) / o.mm_per_px - f.map_from_frame * Eigen::Vector2d(camera.cx, camera.cy);
+  const PlannedFrame f = FrameAt(o, camera, 1.0, 0.4, Eigen::Vector2d(110, 100));
   const cv::Mat rich = RenderFrame(ground, camera, o, true, f, 31);
   cv::Mat faint;
   rich.convertTo(faint, CV_8U, 0.15, 128.0 * 0.85);
