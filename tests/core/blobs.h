@@ -1,6 +1,8 @@
 // SIFT test helpers. Blobby random texture: smoothed uniform noise with sharp-ish structure,
 // deterministic in its seed.
 #pragma once
+#include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 
@@ -21,6 +23,21 @@ inline cv::Mat Blobs(int w, int h, uint64_t seed) {
   cv::Mat out;
   up.convertTo(out, CV_8U);
   return out;
+}
+
+// The distance from a Gaussian blob's centre (100, 90) in a 200x200 image to the nearest
+// keypoint SIFT finds with `options`, full-resolution px (1e9 if none).
+inline double NearestKeypointToABlob(const SiftOptions& options) {
+  cv::Mat im(200, 200, CV_8U);
+  const double cx = 100.0, cy = 90.0;
+  for (int y = 0; y < im.rows; ++y)
+    for (int x = 0; x < im.cols; ++x) {
+      const double r2 = (x - cx) * (x - cx) + (y - cy) * (y - cy);
+      im.at<uchar>(y, x) = static_cast<uchar>(40 + 180 * std::exp(-r2 / (2 * 36.0)));
+    }
+  double best = 1e9;
+  for (const Keypoint& k : ExtractSift(im, options).keypoints) best = std::min(best, std::hypot(k.x - cx, k.y - cy));
+  return best;
 }
 
 // True if keypoint i of `kept` (position, scale, angle) and its descriptor (within tol) are

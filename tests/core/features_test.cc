@@ -74,20 +74,10 @@ TEST(Sift, FullResolutionCoordinatesDoNotDependOnDownscale) {
 // A Gaussian blob at a known position: its keypoint lands on it at full resolution, whatever
 // the downscale (no half-pixel convention error).
 TEST(Sift, KeypointOfABlobIsAtTheBlob) {
-  cv::Mat im(200, 200, CV_8U);
-  const double cx = 100.0, cy = 90.0;
-  for (int y = 0; y < im.rows; ++y)
-    for (int x = 0; x < im.cols; ++x) {
-      const double r2 = (x - cx) * (x - cx) + (y - cy) * (y - cy);
-      im.at<uchar>(y, x) = static_cast<uchar>(40 + 180 * std::exp(-r2 / (2 * 36.0)));
-    }
   for (double downscale : {1.0, 0.5}) {
     SiftOptions o;
     o.downscale = downscale;
-    const FeatureSet f = ExtractSift(im, o);
-    double best = 1e9;
-    for (const Keypoint& k : f.keypoints) best = std::min(best, std::hypot(k.x - cx, k.y - cy));
-    EXPECT_LT(best, 0.05) << "downscale " << downscale;
+    EXPECT_LT(::mgps::testing::NearestKeypointToABlob(o), 0.05) << "downscale " << downscale;
   }
 }
 
