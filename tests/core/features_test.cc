@@ -7,7 +7,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/features.h"
-#include "tests/core/blobs.h"
+#include "tests/core/sift_test_util.h"
 #include "core/matching.h"
 
 namespace mgps {
@@ -15,29 +15,8 @@ namespace {
 
 using ::mgps::testing::Blobs;
 
-double MedianOf(std::vector<double> v) {
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
-}
-
 TEST(Sift, AngleAndPositionFollowTheRigidConvention) {
-  const cv::Mat image = Blobs(640, 512, 1);
-  const double a = 0.5;  // rotate the content by +a: p' = R(a) (p - c) + c
-  const Rigid2 rot_from_orig = [&] {
-    Rigid2 r(a, 0, 0);
-    const Eigen::Vector2d c(319.5, 255.5);
-    r.t = c - r.R() * c;
-    return r;
-  }();
-  const Eigen::Matrix3d m = rot_from_orig.ToMatrix();
-  cv::Mat affine = (cv::Mat_<double>(2, 3) << m(0, 0), m(0, 1), m(0, 2), m(1, 0), m(1, 1), m(1, 2));
-  cv::Mat rotated;
-  cv::warpAffine(image, rotated, affine, image.size(), cv::INTER_CUBIC, cv::BORDER_REFLECT);
-
-  SiftOptions o;
-  const FeatureSet f0 = ExtractSift(image, o);
-  const FeatureSet f1 = ExtractSift(rotated, o);
-  ASSERT_GT(f0.size(), 100u);
+  const FeatureSet f0 = ::mgps::testing::ExpectRotationFollowsTheRigidConvention(SiftOptions());
   for (const Keypoint& k : f0.keypoints) {
     EXPECT_GE(k.x, -1.0f);
     EXPECT_LE(k.x, 640.0f);
@@ -45,18 +24,6 @@ TEST(Sift, AngleAndPositionFollowTheRigidConvention) {
   }
   for (int r = 0; r < f0.descriptors.rows; r += 50)
     EXPECT_NEAR(cv::norm(f0.descriptors.row(r)), 1.0, 1e-5);
-
-  RansacOptions ro;
-  const PairFit fit = FitFramePair(f0, f1, MatchOptions(), ro);
-  ASSERT_TRUE(fit.ransac.success);
-  EXPECT_NEAR(fit.ransac.model.theta, a, 0.01);
-  EXPECT_NEAR((fit.ransac.model.t - rot_from_orig.t).norm(), 0.0, 1.0);
-  std::vector<double> angle_diffs;
-  for (int i : fit.ransac.inliers) {
-    const FeatureMatch& mt = fit.matches[i];
-    angle_diffs.push_back(WrapAngle(f1.keypoints[mt.train].angle - f0.keypoints[mt.query].angle));
-  }
-  EXPECT_NEAR(MedianOf(angle_diffs), a, 0.05);
 }
 
 TEST(Sift, FullResolutionCoordinatesDoNotDependOnDownscale) {

@@ -9,7 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/features.h"
-#include "tests/core/blobs.h"
+#include "tests/core/sift_test_util.h"
 #include "core/matching.h"
 #include "core/sift_scale_space.h"
 
@@ -61,29 +61,7 @@ TEST(SiftScaleSpace, DescriptorsAgreeWithOpenCvsOnTheSameKeypoints) {
 }
 
 TEST(SiftScaleSpace, AngleAndPositionFollowTheRigidConvention) {
-  const cv::Mat image = Blobs(640, 512, 1);
-  const double a = 0.5;
-  Rigid2 rot(a, 0, 0);
-  const Eigen::Vector2d c(319.5, 255.5);
-  rot.t = c - rot.R() * c;
-  const Eigen::Matrix3d m = rot.ToMatrix();
-  cv::Mat affine = (cv::Mat_<double>(2, 3) << m(0, 0), m(0, 1), m(0, 2), m(1, 0), m(1, 1), m(1, 2));
-  cv::Mat rotated;
-  cv::warpAffine(image, rotated, affine, image.size(), cv::INTER_CUBIC, cv::BORDER_REFLECT);
-  const FeatureSet f0 = ExtractSift(image, Own()), f1 = ExtractSift(rotated, Own());
-  ASSERT_GT(f0.size(), 100u);
-  const PairFit fit = FitFramePair(f0, f1, MatchOptions(), RansacOptions());
-  ASSERT_TRUE(fit.ransac.success);
-  EXPECT_GT(fit.ransac.inliers.size(), 50u);
-  EXPECT_NEAR(fit.ransac.model.theta, a, 0.01);
-  EXPECT_NEAR((fit.ransac.model.t - rot.t).norm(), 0.0, 1.0);
-  std::vector<double> diffs;
-  for (int i : fit.ransac.inliers) {
-    const FeatureMatch& mt = fit.matches[i];
-    diffs.push_back(WrapAngle(f1.keypoints[mt.train].angle - f0.keypoints[mt.query].angle));
-  }
-  std::nth_element(diffs.begin(), diffs.begin() + diffs.size() / 2, diffs.end());
-  EXPECT_NEAR(diffs[diffs.size() / 2], a, 0.05);
+  ::mgps::testing::ExpectRotationFollowsTheRigidConvention(Own());
 }
 
 // The same frame through OpenCV's SIFT and ours matches as the identity.

@@ -1,4 +1,4 @@
-// SIFT test helpers. Blobby random texture: smoothed uniform noise with sharp-ish structure,
+// SIFT test helpers. Blobs: blobby random texture, smoothed uniform noise with sharp-ish structure,
 // deterministic in its seed.
 #pragma once
 #include <algorithm>
@@ -6,10 +6,15 @@
 #include <cstddef>
 #include <cstdint>
 
+#include <vector>
+
+#include <gtest/gtest.h>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "core/features.h"
+#include "core/matching.h"
+#include "core/rigid2.h"
 
 namespace mgps::testing {
 
@@ -51,6 +56,37 @@ inline bool IsOneOf(const FeatureSet& every, const FeatureSet& kept, size_t i, d
       return true;
   }
   return false;
+}
+
+// Extracts `options` from a Blobs image and from the image turned by 0.5 rad about its centre
+// (p' = R(a) (p - c) + c), and checks the rigid convention: the pair's fitted pose is that turn
+// and matched keypoints' angles differ by it. Returns the first image's features.
+inline FeatureSet ExpectRotationFollowsTheRigidConvention(const SiftOptions& options) {
+  const cv::Mat image = Blobs(640, 512, 1);
+  const double a = 0.5;
+  Rigid2 rot(a, 0, 0);
+  const Eigen::Vector2d c(319.5, 255.5);
+  rot.t = c - rot.R() * c;
+  const Eigen::Matrix3d m = rot.ToMatrix();
+  cv::Mat affine = (cv::Mat_<double>(2, 3) << m(0, 0), m(0, 1), m(0, 2), m(1, 0), m(1, 1), m(1, 2));
+  cv::Mat rotated;
+  cv::warpAffine(image, rotated, affine, image.size(), cv::INTER_CUBIC, cv::BORDER_REFLECT);
+  const FeatureSet f0 = ExtractSift(image, options), f1 = ExtractSift(rotated, options);
+  EXPECT_GT(f0.size(), 100u);
+  const PairFit fit = FitFramePair(f0, f1, MatchOptions(), RansacOptions());
+  EXPECT_TRUE(fit.ransac.success);
+  if (!fit.ransac.success) return f0;
+  EXPECT_GT(fit.ransac.inliers.size(), 50u);
+  EXPECT_NEAR(fit.ransac.model.theta, a, 0.01);
+  EXPECT_NEAR((fit.ransac.model.t - rot.t).norm(), 0.0, 1.0);
+  std::vector<double> diffs;
+  for (int i : fit.ransac.inliers) {
+    const FeatureMatch& mt = fit.matches[i];
+    diffs.push_back(WrapAngle(f1.keypoints[mt.train].angle - f0.keypoints[mt.query].angle));
+  }
+  std::nth_element(diffs.begin(), diffs.begin() + diffs.size() / 2, diffs.end());
+  EXPECT_NEAR(diffs[diffs.size() / 2], a, 0.05);
+  return f0;
 }
 
 }  // namespace mgps::testing
