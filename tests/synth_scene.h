@@ -5,10 +5,14 @@
 #include <cstdint>
 #include <filesystem>
 #include <string>
+#include <utility>
 #include <vector>
+
+#include <gtest/gtest.h>
 
 #include "datasets/pose_table.h"
 #include "simulation/synth.h"
+#include "tests/test_util.h"
 
 namespace mgps::testing {
 
@@ -26,6 +30,25 @@ inline SynthOptions SceneOptions(const std::string& texture, int width, int heig
   o.threads = 2;
   return o;
 }
+
+// A TempDirTest whose folder holds a capture of `scene` at DIR/cap, generated before each test
+// and read back into capture_; a capture of fewer than min_frames frames fails the test.
+class SceneCaptureTest : public TempDirTest {
+ protected:
+  SceneCaptureTest(SynthOptions scene, size_t min_frames) : scene_(std::move(scene)), min_frames_(min_frames) {}
+  void SetUp() override {
+    TempDirTest::SetUp();
+    GenerateCapture(scene_, Path("cap"));
+    capture_ = ReadCapture(Path("cap"));
+    ASSERT_GE(capture_.frames.size(), min_frames_);
+  }
+
+  Capture capture_;
+
+ private:
+  SynthOptions scene_;
+  size_t min_frames_;
+};
 
 // Writes `capture` (e.g. one with frames cut out) as a capture folder of its own at `dir` (the
 // stages read their capture from its folder): its index files, and its frames' images

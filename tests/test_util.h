@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <functional>
 #include <mutex>
 #include <string>
@@ -107,22 +108,46 @@ inline std::string ErrorOf(const std::function<void()>& f) {
   return "";
 }
 
-// A test with an empty folder of its own: made before each test (mgps_PREFIX_TEST_PID in the
-// temporary folder) and removed after it.
+// Expects read() to throw a FileError whose message names `path` and contains `what`; a read
+// that throws none fails the test.
+inline void ExpectRejected(const std::function<void()>& read, const std::string& path, const std::string& what) {
+  try {
+    read();
+    ADD_FAILURE() << "accepted " << path;
+  } catch (const FileError& e) {
+    const std::string message = e.what();
+    EXPECT_NE(message.find(path), std::string::npos) << message;
+    EXPECT_NE(message.find(what), std::string::npos) << message;
+  }
+}
+
+// A bad file's text and a part of the message that rejects it.
+using RejectedTexts = std::vector<std::pair<std::string, std::string>>;
+
+// For each case: writes its text to `path` and expects read() to reject it (ExpectRejected).
+inline void ExpectEachRejected(const RejectedTexts& cases, const std::string& path,
+                               const std::function<void()>& read) {
+  for (const auto& [text, what] : cases) {
+    SCOPED_TRACE(text);
+    { std::ofstream(path, std::ios::binary) << text; }
+    ExpectRejected(read, path, what);
+  }
+}
+
+// A test with an empty folder of its own: made before each test (mgps_SUITE_TEST_PID in the
+// temporary folder) and removed after it. A suite that needs nothing more names it as its
+// fixture (`using MySuite = ::mgps::testing::TempDirTest;`).
 class TempDirTest : public ::testing::Test {
  protected:
-  explicit TempDirTest(std::string prefix) : prefix_(std::move(prefix)) {}
   void SetUp() override {
-    dir_ = FreshTempDir(prefix_ + "_" + ::testing::UnitTest::GetInstance()->current_test_info()->name());
+    const ::testing::TestInfo* test = ::testing::UnitTest::GetInstance()->current_test_info();
+    dir_ = FreshTempDir(std::string(test->test_suite_name()) + "_" + test->name());
   }
   void TearDown() override { std::filesystem::remove_all(dir_); }
   // DIR/name.
   std::string Path(const std::string& name) const { return (dir_ / name).string(); }
 
   std::filesystem::path dir_;
-
- private:
-  std::string prefix_;
 };
 
 }  // namespace mgps::testing

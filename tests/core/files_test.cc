@@ -16,10 +16,7 @@ namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
-class TempDir : public ::mgps::testing::TempDirTest {
- protected:
-  TempDir() : TempDirTest("core") {}
-};
+using TempDir = ::mgps::testing::TempDirTest;
 
 FeatureSet RandomSift(int n, uint64_t seed) {
   std::mt19937_64 rng(seed);

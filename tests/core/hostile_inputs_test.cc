@@ -25,10 +25,7 @@ namespace {
 using ::mgps::testing::ErrorOf;
 namespace fs = std::filesystem;
 
-class Hostile : public ::mgps::testing::TempDirTest {
- protected:
-  Hostile() : TempDirTest("hostile") {}
-};
+using Hostile = ::mgps::testing::TempDirTest;
 
 constexpr char kMagic[8] = {'M', 'G', 'P', 'S', 'T', 'E', 'S', 'T'};
 

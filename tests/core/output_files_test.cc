@@ -23,7 +23,6 @@ namespace fs = std::filesystem;
 
 class Outputs : public ::mgps::testing::TempDirTest {
  protected:
-  Outputs() : TempDirTest("outputs") {}
   // Names in the folder (no temporaries left behind).
   std::vector<std::string> Names() const {
     std::vector<std::string> names;

@@ -26,10 +26,10 @@
 namespace mgps {
 namespace {
 namespace fs = std::filesystem;
+using ::mgps::testing::ExpectRejected;
 
 class DatabaseFiles : public ::mgps::testing::TempDirTest {
  protected:
-  DatabaseFiles() : TempDirTest("dbfiles") {}
   std::string D(const std::string& name) const { return Path(name); }
 };
 
@@ -44,10 +44,7 @@ MapDatabase SmallDatabase(const std::string& encoding) {
   o.encoding = encoding;
   o.features_per_image = 50;
   o.threads = 2;
-  MapDatabase db =
-      BuildMapDatabase(sources, [](size_t i) { return ::mgps::testing::FakeImageFeatures(i, 80, 7); }, basis, o);
-  db.frame_width = 640;
-  db.frame_height = 512;
+  MapDatabase db = ::mgps::testing::FakeMapDatabase(sources, 80, 7, basis, o);
   db.name = "small";
   db.texture = "asphalt";
   db.geo_anchor = GeoAnchor{40.35, -74.65, 30.0, 12.5};
@@ -82,17 +79,6 @@ void ExpectSame(const MapDatabase& a, const MapDatabase& b) {
   ASSERT_EQ(a.sift.has_value(), b.sift.has_value());
   if (a.sift) {
     EXPECT_TRUE(SameSiftSettings(*a.sift, *b.sift)) << DescribeSift(*a.sift) << " vs " << DescribeSift(*b.sift);
-  }
-}
-
-void ExpectRejected(const std::function<void()>& read, const std::string& path, const std::string& what) {
-  try {
-    read();
-    ADD_FAILURE() << "accepted " << path;
-  } catch (const FileError& e) {
-    const std::string m = e.what();
-    EXPECT_NE(m.find(path), std::string::npos) << m;
-    EXPECT_NE(m.find(what), std::string::npos) << m;
   }
 }
 
@@ -562,7 +548,7 @@ TEST_F(DatabaseFiles, PosesCsvByNameAndHostileValues) {
   EXPECT_EQ(p[0].region, -1);
   const std::string header = "index,x,y,theta,component,region,residual,scale\n";
   const std::string good = "0,1,2,0.1,0,-1,0.5,1\n";
-  const std::vector<std::pair<std::string, std::string>> cases = {
+  ::mgps::testing::ExpectEachRejected({
       {"index,x,theta\n0,1,2\n", "no column 'y'"},
       {header + good + "1,nan,2,0.1,0,-1,0.5,1\n", ":3"},
       {header + good + "1,1,2,inf,0,-1,0.5,1\n", "non-finite"},
@@ -573,12 +559,7 @@ TEST_F(DatabaseFiles, PosesCsvByNameAndHostileValues) {
       {header + good + "1.5,5,6,0.1,0,-1,0.5,1\n", "whole number"},
       {header + good + "-4,5,6,0.1,0,-1,0.5,1\n", "outside"},
       {header + good + "1,5,6,0.1,0,-1,0.5\n", "expected 8 fields"},
-  };
-  for (const auto& [text, message] : cases) {
-    SCOPED_TRACE(text);
-    WriteFileAtomic(D("bad.csv"), text);
-    ExpectRejected([&] { ReadPoseTable(D("bad.csv")); }, D("bad.csv"), message);
-  }
+  }, D("bad.csv"), [&] { ReadPoseTable(D("bad.csv")); });
   // Every bad value above is on line 3, and the message says so.
   WriteFileAtomic(D("bad.csv"), header + good + "1,1e8,2,0.1,0,-1,0.5,1\n");
   ExpectRejected([&] { ReadPoseTable(D("bad.csv")); }, D("bad.csv") + ":3", "x");

@@ -58,7 +58,6 @@ struct Outcome {
 
 class Mutations : public ::mgps::testing::TempDirTest {
  protected:
-  Mutations() : TempDirTest("mutation") {}
   std::string D(const std::string& name) const { return Path(name); }
 
   static void Write(const std::string& path, const std::string& bytes) {

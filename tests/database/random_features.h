@@ -4,10 +4,13 @@
 
 #include <cstdint>
 #include <random>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
 #include "core/features.h"
+#include "database/map_database.h"
+#include "database/pca.h"
 
 namespace mgps::testing {
 
@@ -44,6 +47,17 @@ inline FeatureSet FakeImageFeatures(size_t i, int n, int strong_every) {
   f.descriptors = RandomUnitDescriptors(n, 10 + i, strong_every, 3.0f);
   f.keypoints = RandomKeypoints(n, 20 + i, 640, 512, 40);
   return f;
+}
+
+// The database of fake 640 x 512 map images at `sources`: image i has FakeImageFeatures(i, n,
+// strong_every).
+inline MapDatabase FakeMapDatabase(const std::vector<DatabaseSource>& sources, int n, int strong_every,
+                                   const PcaBasis& basis, const BuildDbOptions& options) {
+  MapDatabase db = BuildMapDatabase(
+      sources, [n, strong_every](size_t i) { return FakeImageFeatures(i, n, strong_every); }, basis, options);
+  db.frame_width = 640;
+  db.frame_height = 512;
+  return db;
 }
 
 }  // namespace mgps::testing

@@ -29,6 +29,7 @@
 namespace mgps {
 namespace {
 namespace fs = std::filesystem;
+using ::mgps::testing::ExpectRejected;
 
 cv::Mat RandomDescriptors(int n, uint64_t seed) { return ::mgps::testing::RandomUnitDescriptors(n, seed, 5, 3.0f); }
 
@@ -44,10 +45,7 @@ MapDatabase GridDatabase() {
   o.features_per_image = 60;
   o.dims = 16;
   o.threads = 2;
-  MapDatabase db =
-      BuildMapDatabase(sources, [](size_t i) { return ::mgps::testing::FakeImageFeatures(i, 60, 5); }, basis, o);
-  db.frame_width = 640;
-  db.frame_height = 512;
+  MapDatabase db = ::mgps::testing::FakeMapDatabase(sources, 60, 5, basis, o);
   db.mm_per_px = 0.16;
   db.name = "grid";
   db.geo_anchor = GeoAnchor{40.35, -74.65, 30.0, 12.5};
@@ -141,21 +139,7 @@ TEST(ShardSplit, TilesOnTheGlobeAndTilesNearAPrior) {
   EXPECT_EQ(m.TilesNear(Eigen::Vector2d(1e6, 1e6), 10.0).size(), 0u);
 }
 
-class ShardFiles : public ::mgps::testing::TempDirTest {
- protected:
-  ShardFiles() : TempDirTest("shardfiles") {}
-};
-
-void ExpectRejected(const std::function<void()>& read, const std::string& path, const std::string& what) {
-  try {
-    read();
-    ADD_FAILURE() << "accepted " << path;
-  } catch (const FileError& e) {
-    const std::string message = e.what();
-    EXPECT_NE(message.find(path), std::string::npos) << message;
-    EXPECT_NE(message.find(what), std::string::npos) << message;
-  }
-}
+using ShardFiles = ::mgps::testing::TempDirTest;
 
 TEST_F(ShardFiles, ManifestRoundTripAndTilesReadBack) {
   const MapDatabase db = GridDatabase();

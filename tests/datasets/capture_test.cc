@@ -21,8 +21,6 @@ namespace fs = std::filesystem;
 
 class CaptureFiles : public ::mgps::testing::TempDirTest {
  protected:
-  CaptureFiles() : TempDirTest("cap") {}
-
   // A small capture with `n` noise images and truth.
   Capture MakeCapture(const fs::path& dir, int n) {
     Capture c = ::mgps::testing::NumberedCapture(dir.string(), "unit", n, 0.001);
@@ -221,7 +219,7 @@ TEST_F(CaptureFiles, FramesCsvColumnsByNameAndHostileValues) {
 
   const std::string header = "index,file,timestamp_us,gt_x,gt_y,gt_theta,gt_scale,occluded\n";
   const std::string good = "0,frames/f0.png,0,1,2,0.1,1,\n";
-  const std::vector<std::pair<std::string, std::string>> cases = {
+  ::mgps::testing::ExpectEachRejected({
       {"index,timestamp_us,gt_x,gt_y,gt_theta\n0,0,1,2,0.1\n", "no column 'file'"},
       {"index,file,gt_x,gt_y,gt_theta\n0,frames/f0.png,1,2,0.1\n", "no column 'timestamp_us'"},
       {"index,file,timestamp_us,gt_x,gt_theta\n0,frames/f0.png,0,1,0.1\n", "no column 'gt_y'"},
@@ -238,12 +236,7 @@ TEST_F(CaptureFiles, FramesCsvColumnsByNameAndHostileValues) {
       {header + good + "1e12,frames/f1.png,5,1,2,0.1,1,\n", "outside"},
       {header + good + "1,frames/f1.png,5,1,2,0.1,1\n", "expected 8 fields"},
       {header + good + "1,frames/f1.png,5,1,2,0.1,1,2\n", "occluded"},
-  };
-  for (const auto& [text, message] : cases) {
-    SCOPED_TRACE(text);
-    std::ofstream(csv) << text;
-    ExpectFileError(c.dir, message);
-  }
+  }, csv.string(), [&] { ReadCapture(c.dir); });
 }
 
 TEST_F(CaptureFiles, MicroGpsDatabaseRejectsHostileValuesWithTheLine) {

@@ -382,7 +382,7 @@ TEST(Results, RefusesMissingColumnsAndHostileValuesWithTheLine) {
   EXPECT_EQ(r[0].locate.inliers, 12);
   const std::string header = "image,localized,x_px,y_px,theta,t_total_ms\n";
   const std::string good = "a.png,1,1,2,0.1,5\n";
-  const std::vector<std::pair<std::string, std::string>> cases = {
+  ::mgps::testing::ExpectEachRejected({
       {"image,localized,x_px,theta\na.png,1,1,0.1\n", "no column 'y_px'"},
       {header + good + "b.png,1,nan,2,0.1,5\n", ":3"},
       {header + good + "b.png,1,1,2,inf,5\n", "non-finite"},
@@ -390,18 +390,7 @@ TEST(Results, RefusesMissingColumnsAndHostileValuesWithTheLine) {
       {header + good + "b.png,2,1,2,0.1,5\n", "localized"},
       {header + good + "b.png,1,1,2,0.1,-5\n", "negative time"},
       {header + good + "b.png,1,1,2,0.1\n", "expected 6 fields"},
-  };
-  for (const auto& [text, message] : cases) {
-    SCOPED_TRACE(text);
-    { std::ofstream(path) << text; }
-    try {
-      ReadResultsCsv(path);
-      ADD_FAILURE() << "accepted";
-    } catch (const FileError& e) {
-      EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
-      EXPECT_NE(std::string(e.what()).find(message), std::string::npos) << e.what();
-    }
-  }
+  }, path, [&] { ReadResultsCsv(path); });
   // A query that was not localized may leave its pose empty.
   { std::ofstream(path) << header << "b.png,0,,,,5\n"; }
   EXPECT_FALSE(ReadResultsCsv(path)[0].locate.localized);

@@ -21,23 +21,17 @@ namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
-class FeatureCache : public ::testing::Test {
+class FeatureCache : public ::mgps::testing::SceneCaptureTest {
  protected:
+  FeatureCache() : SceneCaptureTest(::mgps::testing::SceneOptions("asphalt", 160, 128, 0.05, 0.04, 7), 3) {}
   void SetUp() override {
-    dir_ = ::mgps::testing::FreshTempDir(std::string("featcache_") +
-                                         ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    GenerateCapture(::mgps::testing::SceneOptions("asphalt", 160, 128, 0.05, 0.04, 7), D("cap"));
-    capture_ = ReadCapture(D("cap"));
-    ASSERT_GE(capture_.frames.size(), 3u);
+    SceneCaptureTest::SetUp();
     options_.capture = D("cap");
     options_.work = D("work");
     options_.threads = 2;
   }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string D(const std::string& name) const { return (dir_ / name).string(); }
+  std::string D(const std::string& name) const { return Path(name); }
   std::string Feat(size_t i) const { return WorkDir(D("work")).Features(capture_.frames[i]); }
-  fs::path dir_;
-  Capture capture_;
   FeatureStageOptions options_;
 };
 

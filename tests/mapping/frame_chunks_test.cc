@@ -76,17 +76,10 @@ TEST(FrameChunks, TheProgramRefusesAChunkOutOfRangeOrNoChunkAtAll) {
   EXPECT_NE(help.output.find("--merge"), std::string::npos);
 }
 
-class ChunkedStages : public ::testing::Test {
+class ChunkedStages : public ::mgps::testing::SceneCaptureTest {
  protected:
-  void SetUp() override {
-    dir_ = ::mgps::testing::FreshTempDir(std::string("chunks_") +
-                                         ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    GenerateCapture(::mgps::testing::SceneOptions("asphalt", 160, 128, 0.07, 0.05, 5), D("cap"));
-    capture_ = ReadCapture(D("cap"));
-    ASSERT_GE(capture_.frames.size(), 8u);
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string D(const std::string& name) const { return (dir_ / name).string(); }
+  ChunkedStages() : SceneCaptureTest(::mgps::testing::SceneOptions("asphalt", 160, 128, 0.07, 0.05, 5), 8) {}
+  std::string D(const std::string& name) const { return Path(name); }
   // Options of a stage over the capture, into work folder D(work).
   template <typename Options>
   Options At(const std::string& work) const {
@@ -99,8 +92,6 @@ class ChunkedStages : public ::testing::Test {
     o.threads = threads;
     RunFeatureStage(o);
   }
-  fs::path dir_;
-  Capture capture_;
 };
 
 TEST_F(ChunkedStages, FeaturesByChunkAreTheFilesOfTheWholeRun) {

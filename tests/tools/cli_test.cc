@@ -22,20 +22,14 @@ std::string ReadFile(const std::string& path) {
   return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
 }
 
-class Cli : public ::testing::Test {
+class Cli : public ::mgps::testing::TempDirTest {
  protected:
-  void SetUp() override {
-    dir_ = ::mgps::testing::FreshTempDir(
-        std::string("cli_") + ::testing::UnitTest::GetInstance()->current_test_info()->name());
-  }
-  void TearDown() override { fs::remove_all(dir_); }
-  std::string D(const std::string& name) const { return (dir_ / name).string(); }
+  std::string D(const std::string& name) const { return Path(name); }
   // A tiny synthetic capture through the CLI itself.
   void Synth(const std::string& out) {
     const RunResult r = RunMgps("synth --quiet --width 160 --height 128 --area 0.06x0.05 --out " + out);
     ASSERT_EQ(r.exit_code, 0) << r.output;
   }
-  fs::path dir_;
 };
 
 TEST_F(Cli, HelpListsStagesAndFlags) {
@@ -156,12 +150,15 @@ TEST_F(Cli, ShardedMapIsLocatedNearAPriorOrInAllTilesAndEvaluated) {
   EXPECT_NE(b.output.find("split into"), std::string::npos) << b.output;
   EXPECT_TRUE(fs::exists(dir_ / "work" / "map.mgpsshards"));
   EXPECT_TRUE(fs::exists(dir_ / "work" / "map.txt"));
-  const RunResult all = RunMgps("locate --db " + D("work/map.mgpsshards") + " --capture " + D("test") + " --out " + D("all.csv"));
+  // Locates the test capture in the sharded map.
+  auto locate = [&](const std::string& flags) {
+    return RunMgps("locate --db " + D("work/map.mgpsshards") + " --capture " + D("test") + flags);
+  };
+  const RunResult all = locate(" --out " + D("all.csv"));
   ASSERT_EQ(all.exit_code, 0) << all.output;
   EXPECT_NE(all.output.find("12 queries searched all tiles (no prior)"), std::string::npos) << all.output;
   // The centre of the map, 1 m around it: every tile again, but near a prior.
-  const RunResult near = RunMgps("locate --db " + D("work/map.mgpsshards") + " --capture " + D("test") +
-                                 " --prior-map 400,200 --prior-radius-m 1 --out " + D("near.csv"));
+  const RunResult near = locate(" --prior-map 400,200 --prior-radius-m 1 --out " + D("near.csv"));
   ASSERT_EQ(near.exit_code, 0) << near.output;
   EXPECT_NE(near.output.find("12 queries searched within 1.0 m of their prior"), std::string::npos) << near.output;
   // Both searched every tile (1 m covers the map), so they give the same verdicts.
@@ -176,12 +173,10 @@ TEST_F(Cli, ShardedMapIsLocatedNearAPriorOrInAllTilesAndEvaluated) {
                               " --poses truth --db " + D("work/map.mgpsshards") + " --test-capture " + D("test") +
                               " --out " + D("eval"));
   EXPECT_EQ(e.exit_code, 0) << e.output;
-  const RunResult bad = RunMgps("locate --db " + D("work/map.mgpsshards") + " --capture " + D("test") +
-                                " --prior-map 400 --out " + D("bad.csv"));
+  const RunResult bad = locate(" --prior-map 400 --out " + D("bad.csv"));
   EXPECT_EQ(bad.exit_code, 2) << bad.output;
   EXPECT_NE(bad.output.find("--prior-map expects two numbers"), std::string::npos) << bad.output;
-  const RunResult geo = RunMgps("locate --db " + D("work/map.mgpsshards") + " --capture " + D("test") +
-                                " --prior 40.1,-74.2 --out " + D("geo.csv"));
+  const RunResult geo = locate(" --prior 40.1,-74.2 --out " + D("geo.csv"));
   EXPECT_EQ(geo.exit_code, 2) << geo.output;
   EXPECT_NE(geo.output.find("no geo anchor"), std::string::npos) << geo.output;
 }
