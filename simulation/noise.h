@@ -110,8 +110,10 @@ class CellRng {
 
 // Poisson-distributed count with mean `mean` from one uniform u (inverse CDF), capped at
 // max_count. Cells use it to decide how many sparse objects (scratches, stains) they hold.
-inline int PoissonFromUniform(double mean, double u, int max_count) {
-  double p = std::exp(-mean);
+// p0 = exp(-mean): a caller drawing many counts of one mean precomputes it (std::exp per cell
+// costs more than a whole wear layer).
+inline int PoissonFromUniform(double mean, double u, int max_count, double p0) {
+  double p = p0;
   double cdf = p;
   int k = 0;
   while (u > cdf && k < max_count) {
@@ -120,6 +122,9 @@ inline int PoissonFromUniform(double mean, double u, int max_count) {
     cdf += p;
   }
   return k;
+}
+inline int PoissonFromUniform(double mean, double u, int max_count) {
+  return PoissonFromUniform(mean, u, max_count, std::exp(-mean));
 }
 
 // Cubic smoothstep of t clamped to [0, 1].

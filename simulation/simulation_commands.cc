@@ -161,24 +161,8 @@ int SynthCommand(int argc, const char* const* argv) {
   if (!p.Parse(argc, argv)) return 0;
   if (hard_day) {
     // The preset: every condition on, unless its own flag was given.
-    HardDayOptions all = h;
-    all.EnableAll();
-    using Switch = bool HardDayOptions::*;
-    const std::pair<const char*, Switch> switches[] = {
-        {"run-height", &HardDayOptions::run_height},
-        {"tilt", &HardDayOptions::tilt},
-        {"cart-light", &HardDayOptions::cart_light},
-        {"sun", &HardDayOptions::sun},
-        {"shadows", &HardDayOptions::shadows},
-        {"frame-gain", &HardDayOptions::frame_gain},
-        {"frame-gamma", &HardDayOptions::frame_gamma},
-        {"frame-noise", &HardDayOptions::frame_noise},
-        {"frame-motion-blur", &HardDayOptions::frame_motion_blur},
-        {"frame-defocus", &HardDayOptions::frame_defocus},
-        {"jpeg", &HardDayOptions::jpeg},
-        {"occluders", &HardDayOptions::occluders}};
-    for (const auto& [name, field] : switches)
-      if (!p.WasSet(name)) h.*field = all.*field;
+    for (const HardDayOptions::Switch& s : HardDayOptions::Switches())
+      if (!p.WasSet(s.flag)) h.*s.on = true;
   }
   ParseArea(area, &o.area_width_m, &o.area_height_m);
   if (!all_effects) {

@@ -78,14 +78,28 @@ bool CameraEffectsOptions::Check() const {
   return true;
 }
 
+const std::vector<HardDayOptions::Switch>& HardDayOptions::Switches() {
+  static const std::vector<Switch> switches = {{"run-height", &HardDayOptions::run_height},
+                                               {"tilt", &HardDayOptions::tilt},
+                                               {"cart-light", &HardDayOptions::cart_light},
+                                               {"sun", &HardDayOptions::sun},
+                                               {"shadows", &HardDayOptions::shadows},
+                                               {"frame-gain", &HardDayOptions::frame_gain},
+                                               {"frame-gamma", &HardDayOptions::frame_gamma},
+                                               {"frame-noise", &HardDayOptions::frame_noise},
+                                               {"frame-motion-blur", &HardDayOptions::frame_motion_blur},
+                                               {"frame-defocus", &HardDayOptions::frame_defocus},
+                                               {"jpeg", &HardDayOptions::jpeg},
+                                               {"occluders", &HardDayOptions::occluders}};
+  return switches;
+}
+
 void HardDayOptions::EnableAll() {
-  run_height = tilt = cart_light = sun = shadows = true;
-  frame_gain = frame_gamma = frame_noise = frame_motion_blur = frame_defocus = jpeg = occluders = true;
+  for (const Switch& s : Switches()) this->*s.on = true;
 }
 
 bool HardDayOptions::Any() const {
-  return run_height || tilt || cart_light || sun || shadows || frame_gain || frame_gamma ||
-         frame_noise || frame_motion_blur || frame_defocus || jpeg || occluders;
+  return std::any_of(Switches().begin(), Switches().end(), [this](const Switch& s) { return this->*s.on; });
 }
 
 bool HardDayOptions::Check() const {

@@ -120,6 +120,12 @@ struct HardDayOptions {
   double occluder_min = 0.05;
   double occluder_max = 0.3;
 
+  // The switch of each condition above and its flag (`mgps synth --FLAG`), in that order.
+  struct Switch {
+    const char* flag;
+    bool HardDayOptions::*on;
+  };
+  static const std::vector<Switch>& Switches();
   // Switches every condition on (the --hard-day preset with the ranges above).
   void EnableAll();
   // True when any condition is on.

@@ -34,6 +34,25 @@ inline double BandCoverage(double distance_mm, double half_width_mm) {
   return 1.0 - Smoothstep(half_width_mm - 0.5 * kEdgeBlurMm, half_width_mm + 0.5 * kEdgeBlurMm, d);
 }
 
+// A point on a floor of square tiles of side `tile_mm` whose seams run along the tile borders:
+// its tile (integer-valued tx, ty), its position inside the tile (lx, ly) and its distance to the
+// nearest seam, mm. Granite and ceramic tiles lay their grout of half-width h over the seams:
+// BandCoverage(seam, h).
+struct TilePoint {
+  double tx, ty;
+  double lx, ly;
+  double seam;
+};
+inline TilePoint LocateOnTiles(double x_mm, double y_mm, double tile_mm) {
+  TilePoint p;
+  p.tx = FastFloor(x_mm * (1.0 / tile_mm));
+  p.ty = FastFloor(y_mm * (1.0 / tile_mm));
+  p.lx = x_mm - p.tx * tile_mm;
+  p.ly = y_mm - p.ty * tile_mm;
+  p.seam = std::min(std::min(p.lx, tile_mm - p.lx), std::min(p.ly, tile_mm - p.ly));
+  return p;
+}
+
 // ---------------------------------------------------------------------------------------------
 // Asphalt (fine and coarse): crushed aggregate stones in bitumen binder.
 //
@@ -307,22 +326,16 @@ class GraniteTexture : public GroundTexture {
   float Albedo(double x_mm, double y_mm) const override {
     constexpr double kTile = 300.0;
     constexpr double kHalfGrout = 1.25;
-    const double tx = FastFloor(x_mm * (1.0 / kTile));
-    const double ty = FastFloor(y_mm * (1.0 / kTile));
-    const double lx = x_mm - tx * kTile;
-    const double ly = y_mm - ty * kTile;
-    // Distance to the nearest seam (seams on the tile borders).
-    const double seam = std::min(std::min(lx, kTile - lx), std::min(ly, kTile - ly));
-    const double grout_cov =
-        1.0 - Smoothstep(kHalfGrout - 0.5 * kEdgeBlurMm, kHalfGrout + 0.5 * kEdgeBlurMm, seam);
+    const TilePoint tile = LocateOnTiles(x_mm, y_mm, kTile);
+    const double grout_cov = BandCoverage(tile.seam, kHalfGrout);
     const double grout =
         grout_cov > 0.0 ? 0.3 + 0.04 * ValueNoise(x_mm * 2.0, y_mm * 2.0, gloss_seed_) : 0.0;
     if (grout_cov >= 1.0) return static_cast<float>(grout);
     const uint64_t crystal_seed =
-        HashCell(static_cast<int64_t>(tx), static_cast<int64_t>(ty), tile_seed_);
+        HashCell(static_cast<int64_t>(tile.tx), static_cast<int64_t>(tile.ty), tile_seed_);
 
     constexpr double kCell = 1.5;
-    double tone = BlendedCells(lx * (1.0 / kCell), ly * (1.0 / kCell), crystal_seed, 0.6,
+    double tone = BlendedCells(tile.lx * (1.0 / kCell), tile.ly * (1.0 / kCell), crystal_seed, 0.6,
                                2.0 * kEdgeBlurMm / kCell,
                                [crystal_seed](uint64_t cell, double sx, double sy) {
                                  return CrystalTone(cell, sx, sy, crystal_seed);
@@ -455,24 +468,19 @@ class TilesTexture : public GroundTexture {
   }
 
   float Albedo(double x_mm, double y_mm) const override {
-    const double tx = FastFloor(x_mm / tile_mm_);
-    const double ty = FastFloor(y_mm / tile_mm_);
-    const double lx = x_mm - tx * tile_mm_;
-    const double ly = y_mm - ty * tile_mm_;
-    const double seam = std::min(std::min(lx, tile_mm_ - lx), std::min(ly, tile_mm_ - ly));
-    const double grout_cov = 1.0 - Smoothstep(half_grout_mm_ - 0.5 * kEdgeBlurMm,
-                                              half_grout_mm_ + 0.5 * kEdgeBlurMm, seam);
+    const TilePoint tile = LocateOnTiles(x_mm, y_mm, tile_mm_);
+    const double grout_cov = BandCoverage(tile.seam, half_grout_mm_);
     const double grout =
         grout_cov > 0.0
             ? 0.2 + 0.04 * ValueNoise(x_mm * (1.0 / 0.6), y_mm * (1.0 / 0.6), speckle_seed_ ^ 1)
             : 0.0;
     if (grout_cov >= 1.0) return static_cast<float>(grout);
-    CellRng tile_rng(HashCell(static_cast<int64_t>(tx), static_cast<int64_t>(ty), tile_seed_));
+    CellRng tile_rng(HashCell(static_cast<int64_t>(tile.tx), static_cast<int64_t>(tile.ty), tile_seed_));
     double tone = 0.43 + tile_rng.Uniform(-0.025, 0.025);
     tone += 0.012 * GradientNoise(x_mm * (1.0 / 1.5), y_mm * (1.0 / 1.5), speckle_seed_);
     tone += Specks(x_mm, y_mm);
     // Rounded tile edge: darker over the last 1.5 mm before the grout.
-    tone *= 0.9 + 0.1 * Smoothstep(half_grout_mm_, half_grout_mm_ + 1.5, seam);
+    tone *= 0.9 + 0.1 * Smoothstep(half_grout_mm_, half_grout_mm_ + 1.5, tile.seam);
     return static_cast<float>(Clamp01(Lerp(tone, grout, grout_cov)));
   }
 
@@ -580,8 +588,7 @@ class WoodTexture : public GroundTexture {
     double tone =
         base * (1.0 - strength * ring + 0.025 * streaks + 0.05 * figure) - Pore(u, g, plank_hash);
     tone *= 1.0 - knot_dark;
-    const double seam_cov =
-        1.0 - Smoothstep(kHalfSeam - 0.5 * kEdgeBlurMm, kHalfSeam + 0.5 * kEdgeBlurMm, seam);
+    const double seam_cov = BandCoverage(seam, kHalfSeam);
     tone = Lerp(tone, 0.12, seam_cov);
     return static_cast<float>(Clamp01(tone));
   }

@@ -44,8 +44,8 @@ class WornTexture : public GroundTexture {
         const double u_dirt = HighUnit(h);
         const double u_scratch = LowUnit(h);
         if (u_dirt <= no_dirt_ && u_scratch <= no_scratch_) continue;
-        const int dirt = PoissonCount(dirt_mean_, no_dirt_, u_dirt);
-        const int scratches = PoissonCount(scratch_mean_, no_scratch_, u_scratch);
+        const int dirt = PoissonFromUniform(dirt_mean_, u_dirt, kMaxObjectsPerCell, no_dirt_);
+        const int scratches = PoissonFromUniform(scratch_mean_, u_scratch, kMaxObjectsPerCell, no_scratch_);
         CellRng rng(h);
         for (int k = 0; k < dirt; ++k) albedo = Dirt(i, j, x_mm, y_mm, albedo, &rng);
         for (int k = 0; k < scratches; ++k) albedo = Scratch(i, j, x_mm, y_mm, albedo, &rng);
@@ -59,20 +59,6 @@ class WornTexture : public GroundTexture {
   }
 
  private:
-  // Inverse-CDF Poisson draw; p0 = exp(-mean) is precomputed (std::exp per cell would cost
-  // more than the rest of the wear layer).
-  static int PoissonCount(double mean, double p0, double u) {
-    double p = p0;
-    double cdf = p0;
-    int k = 0;
-    while (u > cdf && k < kMaxObjectsPerCell) {
-      ++k;
-      p *= mean / k;
-      cdf += p;
-    }
-    return k;
-  }
-
   // A soft dark blotch, 2-30 mm across, with a ragged outline and mottled inside. Every
   // object draws all its attributes before any early exit, so the stream stays in step.
   static double Dirt(int64_t i, int64_t j, double x_mm, double y_mm, double albedo, CellRng* rng) {
