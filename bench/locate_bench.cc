@@ -32,12 +32,15 @@
 //     over the floats instead of the uint8 codes (LocateOptions::search_codes false).
 #include <sys/resource.h>
 
+#include <algorithm>
 #include <filesystem>
+#include <functional>
 #include <iostream>
 #include <map>
 #include <memory>
 #include <random>
 #include <string>
+#include <utility>
 
 #include <benchmark/benchmark.h>
 #include <opencv2/core.hpp>
@@ -339,23 +342,22 @@ void BM_Search(benchmark::State& state, const std::string& map, const Profile& p
 
 int main(int argc, char** argv) {
   std::string data;
+  // The benchmark's own --NAME=VALUE flags; every other argument goes to Google Benchmark.
+  const std::pair<std::string, std::function<void(const std::string&)>> flags[] = {
+      {"--data=", [&data](const std::string& v) { data = v; }},
+      {"--max-features=", [](const std::string& v) { mgps::g_fast_max_features = std::stoi(v); }},
+      {"--keypoint-grid=", [](const std::string& v) { mgps::g_fast_grid = std::stoi(v); }},
+      {"--leaf-size=", [](const std::string& v) { mgps::g_leaf_size = std::stoi(v); }},
+      {"--own-downscale=", [](const std::string& v) { mgps::g_own_downscale = std::stod(v); }},
+      {"--octaves=", [](const std::string& v) { mgps::g_own_octaves = std::stoi(v); }},
+      {"--leaves=", [](const std::string& v) { mgps::g_fast_leaves = std::stoi(v); }}};
   std::vector<char*> rest;
   for (int i = 0; i < argc; ++i) {
     const std::string a = argv[i];
-    if (a.rfind("--data=", 0) == 0) {
-      data = a.substr(7);
-    } else if (a.rfind("--max-features=", 0) == 0) {
-      mgps::g_fast_max_features = std::stoi(a.substr(15));
-    } else if (a.rfind("--keypoint-grid=", 0) == 0) {
-      mgps::g_fast_grid = std::stoi(a.substr(16));
-    } else if (a.rfind("--leaf-size=", 0) == 0) {
-      mgps::g_leaf_size = std::stoi(a.substr(12));
-    } else if (a.rfind("--own-downscale=", 0) == 0) {
-      mgps::g_own_downscale = std::stod(a.substr(16));
-    } else if (a.rfind("--octaves=", 0) == 0) {
-      mgps::g_own_octaves = std::stoi(a.substr(10));
-    } else if (a.rfind("--leaves=", 0) == 0) {
-      mgps::g_fast_leaves = std::stoi(a.substr(9));
+    const auto flag = std::find_if(std::begin(flags), std::end(flags),
+                                   [&a](const auto& f) { return a.rfind(f.first, 0) == 0; });
+    if (flag != std::end(flags)) {
+      flag->second(a.substr(flag->first.size()));
     } else {
       rest.push_back(argv[i]);
     }
