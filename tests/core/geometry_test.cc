@@ -1,5 +1,7 @@
 #include <cmath>
+#include <cstdint>
 #include <random>
+#include <vector>
 
 #include <Eigen/Geometry>
 #include <gtest/gtest.h>
@@ -14,6 +16,21 @@ namespace {
 void ExpectNear(const Rigid2& a, const Rigid2& b, double tol = 1e-9) {
   EXPECT_NEAR(AngleDistance(a.theta, b.theta), 0.0, tol);
   EXPECT_NEAR((a.t - b.t).norm(), 0.0, tol);
+}
+
+// n correspondences src -> dst over a 1000 x 1000 px field, drawn from `seed`: every
+// inlier_every-th is `truth` of its source plus 0.3 px noise, the others random points.
+template <typename Transform>
+void InliersAmongOutliers(const Transform& truth, int n, int inlier_every, uint64_t seed,
+                          std::vector<Eigen::Vector2d>* src, std::vector<Eigen::Vector2d>* dst) {
+  std::mt19937_64 rng(seed);
+  std::uniform_real_distribution<double> u(0, 1000);
+  std::normal_distribution<double> noise(0, 0.3);
+  for (int i = 0; i < n; ++i) {
+    src->emplace_back(u(rng), u(rng));
+    dst->push_back(i % inlier_every == 0 ? truth * src->back() + Eigen::Vector2d(noise(rng), noise(rng))
+                                         : Eigen::Vector2d(u(rng), u(rng)));
+  }
 }
 
 TEST(Rigid2, ComposeWithInverseIsIdentity) {
@@ -115,19 +132,9 @@ TEST(RigidFit, LeastSquaresRecoversExactTransform) {
 }
 
 TEST(RigidFit, RansacFindsInliersAmongManyOutliers) {
-  std::mt19937_64 rng(3);
-  std::uniform_real_distribution<double> u(0, 1000);
-  std::normal_distribution<double> noise(0, 0.3);
   const Rigid2 truth(-2.1, 300, 40);
   std::vector<Eigen::Vector2d> src, dst;
-  for (int i = 0; i < 300; ++i) {
-    src.emplace_back(u(rng), u(rng));
-    if (i % 5 == 0) {  // 20% inliers
-      dst.push_back(truth * src.back() + Eigen::Vector2d(noise(rng), noise(rng)));
-    } else {
-      dst.emplace_back(u(rng), u(rng));
-    }
-  }
+  InliersAmongOutliers(truth, 300, 5, 3, &src, &dst);  // 20% inliers
   RansacOptions o;
   o.threshold = 3;
   o.seed = 11;
@@ -175,16 +182,9 @@ TEST(SimFit, LeastSquaresRecoversExactSimilarity) {
 }
 
 TEST(SimFit, RansacFindsTheScaleWithinItsBoundsOnly) {
-  std::mt19937_64 rng(4);
-  std::uniform_real_distribution<double> u(0, 1000);
-  std::normal_distribution<double> noise(0, 0.3);
   const Sim2 truth(0.93, 1.2, Eigen::Vector2d(-50, 400));
   std::vector<Eigen::Vector2d> src, dst;
-  for (int i = 0; i < 300; ++i) {
-    src.emplace_back(u(rng), u(rng));
-    dst.push_back(i % 4 == 0 ? truth * src.back() + Eigen::Vector2d(noise(rng), noise(rng))
-                             : Eigen::Vector2d(u(rng), u(rng)));
-  }
+  InliersAmongOutliers(truth, 300, 4, 4, &src, &dst);
   RansacOptions o;
   o.threshold = 3;
   o.seed = 2;
