@@ -89,11 +89,18 @@ inline RunResult RunMgps(const std::string& args) {
   return {WIFEXITED(status) ? WEXITSTATUS(status) : -1, out};
 }
 
-// A fresh temporary folder named after `name` and this process (ctest runs tests in parallel).
-inline std::filesystem::path FreshTempDir(const std::string& name) {
-  const std::filesystem::path dir =
+// A path in the temporary folder named after `name` and this process (mgps_NAME_PID: ctest runs
+// tests in parallel), with nothing there (what an earlier run left is removed).
+inline std::filesystem::path FreshTempPath(const std::string& name) {
+  const std::filesystem::path path =
       std::filesystem::temp_directory_path() / ("mgps_" + name + "_" + std::to_string(::getpid()));
-  std::filesystem::remove_all(dir);
+  std::filesystem::remove_all(path);
+  return path;
+}
+
+// A fresh empty temporary folder at FreshTempPath(name).
+inline std::filesystem::path FreshTempDir(const std::string& name) {
+  const std::filesystem::path dir = FreshTempPath(name);
   std::filesystem::create_directories(dir);
   return dir;
 }

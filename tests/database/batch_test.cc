@@ -34,7 +34,7 @@ class Batch : public ::mgps::testing::SmallMapSuite<Batch> {
  public:
   static SynthOptions MapOptions() { return ::mgps::testing::SmallMapOptions("granite", 0.12, 5, 6); }
   static constexpr bool kCheckRepeats = false;
-  static constexpr const char* kName = "mgps_database_batch";
+  static constexpr const char* kName = "database_batch";
 
  protected:
   static std::string Db() { return D("work/map.mgpsdb"); }

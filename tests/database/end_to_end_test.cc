@@ -42,7 +42,7 @@ class EndToEnd : public ::mgps::testing::SmallMapSuite<EndToEnd> {
  public:
   static SynthOptions MapOptions() { return SmallOptions(); }
   static constexpr bool kCheckRepeats = true;
-  static constexpr const char* kName = "mgps_database_e2e";
+  static constexpr const char* kName = "database_e2e";
 };
 
 TEST_F(EndToEnd, SiftSettingsComeFromTheDatabase) {

@@ -291,7 +291,7 @@ class ShardedLocate : public ::mgps::testing::SmallMapSuite<ShardedLocate> {
  public:
   static SynthOptions MapOptions() { return ::mgps::testing::SmallMapOptions("asphalt", 0.16, 3, 16); }
   static constexpr bool kCheckRepeats = false;
-  static constexpr const char* kName = "mgps_database_shards";
+  static constexpr const char* kName = "database_shards";
 
  protected:
   static void SetUpTestSuite() {

@@ -54,9 +54,7 @@ template <typename Suite>
 class SmallMapSuite : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    dir_ = new std::filesystem::path(std::filesystem::temp_directory_path() /
-                                     (std::string(Suite::kName) + "_" + std::to_string(::getpid())));
-    std::filesystem::remove_all(*dir_);
+    dir_ = new std::filesystem::path(FreshTempPath(Suite::kName));
     MakeSmallMap(dir_->string(), Suite::MapOptions(), Suite::kCheckRepeats);
   }
   static void TearDownTestSuite() {

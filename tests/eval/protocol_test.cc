@@ -32,8 +32,7 @@ namespace fs = std::filesystem;
 class ProtocolTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
-    root_ = fs::temp_directory_path() / ("mgps_eval_protocol_" + std::to_string(::getpid()));
-    fs::remove_all(root_);
+    root_ = ::mgps::testing::FreshTempPath("eval_protocol");
     SynthOptions o = ::mgps::testing::SceneOptions("asphalt", 480, 384, 0.2, 0.16, 7);
     map_ = new Capture(GenerateCapture(o, (root_ / "db").string()));
     o.session = "test";
@@ -398,9 +397,7 @@ TEST(Results, RefusesMissingColumnsAndHostileValuesWithTheLine) {
 }
 
 TEST(Outputs, EvalAndReportRefuseToWriteOverAnInput) {
-  const fs::path dir = fs::temp_directory_path() / ("mgps_eval_outputs_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = ::mgps::testing::FreshTempDir("eval_outputs");
   // eval --results DIR/eval.csv --out DIR: eval.csv would replace the results it reads.
   const std::string results = (dir / "eval.csv").string();
   WriteFileAtomic(results, "image,localized,x_px,y_px,theta\nq.png,0,,,\n");
@@ -441,8 +438,7 @@ TEST(Results, EvalCsvQuotesNamesAndReasons) {
   v.map_image = 3;
   q.protocol = v;
   result.queries.push_back(q);
-  const fs::path dir = fs::temp_directory_path() / ("mgps_evalcsv_" + std::to_string(::getpid()));
-  fs::create_directories(dir);
+  const fs::path dir = ::mgps::testing::FreshTempDir("evalcsv");
   const std::string path = (dir / "eval.csv").string();
   WriteEvalCsv(path, result);
   const CsvTable table = CsvTable::Read(path);

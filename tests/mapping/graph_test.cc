@@ -17,16 +17,14 @@
 #include "mapping/match_graph.h"
 #include "mapping/pairs.h"
 #include "datasets/pose_table.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
 std::string TempDir(const std::string& name) {
-  const fs::path p = fs::temp_directory_path() / ("mgps_mapping_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(p);
-  fs::create_directories(p);
-  return p.string();
+  return ::mgps::testing::FreshTempDir("mapping_" + name).string();
 }
 
 FramePair MakePair(FrameId i, FrameId j, const Rigid2& j_from_i, int n) {

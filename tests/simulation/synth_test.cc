@@ -187,8 +187,7 @@ TEST(Synth, TestDayHasLeavesAndOtherExposure) {
 }
 
 TEST(Synth, GenerateCaptureWritesAReadableCaptureWithTruth) {
-  const fs::path dir = fs::temp_directory_path() / ("mgps_synth_capture_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const fs::path dir = ::mgps::testing::FreshTempPath("synth_capture");
   SynthOptions o = SmallOptions();
   const Capture written = GenerateCapture(o, dir.string());
   const Capture read = ReadCapture(dir.string());
@@ -231,9 +230,7 @@ SynthOptions HardDayOptionsForTest(int frames) {
 std::string FileBytes(const fs::path& path) { return ReadFileBytes(path.string()); }
 
 fs::path TempDir(const std::string& name) {
-  const fs::path dir = fs::temp_directory_path() / ("mgps_synth_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  return dir;
+  return ::mgps::testing::FreshTempPath("synth_" + name);
 }
 
 TEST(SynthHardDay, PresetRecordsEveryConditionAtTheRequestedRates) {

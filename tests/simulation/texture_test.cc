@@ -21,6 +21,7 @@
 
 #include "simulation/texture.h"
 #include "simulation/texture_sheet.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
@@ -306,12 +307,10 @@ TEST(RenderContactSheet, HasOneTilePerFamily) {
 
 // ---------------------------------------------------------------------------------------------
 
-class PhotoTextureTest : public ::testing::Test {
+class PhotoTextureTest : public ::mgps::testing::TempDirTest {
  protected:
   void SetUp() override {
-    dir_ = std::filesystem::temp_directory_path() /
-           ("mgps_texture_test_" + std::to_string(::getpid()));
-    std::filesystem::create_directories(dir_);
+    TempDirTest::SetUp();
     // 8 x 6 photo: value = 10 * col + 30 * row.
     photo_ = cv::Mat(6, 8, CV_8UC1);
     for (int r = 0; r < photo_.rows; ++r) {
@@ -320,9 +319,7 @@ class PhotoTextureTest : public ::testing::Test {
     path_ = (dir_ / "ground.png").string();
     ASSERT_TRUE(cv::imwrite(path_, photo_));
   }
-  void TearDown() override { std::filesystem::remove_all(dir_); }
 
-  std::filesystem::path dir_;
   std::string path_;
   cv::Mat photo_;
 };

@@ -14,6 +14,7 @@
 #include "datasets/geo_anchor.h"
 #include "datasets/work_dir.h"
 #include "stitching/georef.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
@@ -68,8 +69,7 @@ TEST(FitGeoAnchor, RefusesTooFewOrCoincidentMarks) {
 }
 
 TEST(GeorefFiles, BadControlPointsAndAnchorsAreRefusedNamingTheLine) {
-  const fs::path dir = fs::temp_directory_path() / ("mgps_georef_" + std::to_string(::getpid()));
-  fs::create_directories(dir);
+  const fs::path dir = ::mgps::testing::FreshTempDir("georef");
   const std::string points = (dir / "points.csv").string();
   std::ofstream(points) << "latitude_deg,longitude_deg,x_px,y_px\n48.1,11.5,10,20\n48.2,11.6,3000,20\n";
   const std::vector<ControlPoint> read = ReadControlPoints(points);
@@ -139,9 +139,7 @@ TEST(WorldFile, PutsEveryRasterPixelWhereTheAnchorDoes) {
 }
 
 TEST(WorldFile, ReadsBackAndRefusesAFileThatIsNotOne) {
-  const fs::path dir = fs::temp_directory_path() / ("mgps_worldfile_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
-  fs::create_directories(dir);
+  const fs::path dir = ::mgps::testing::FreshTempDir("worldfile");
   GeoAnchor anchor;
   anchor.latitude_deg = 48.137;
   anchor.longitude_deg = 11.575;

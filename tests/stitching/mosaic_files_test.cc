@@ -19,20 +19,20 @@
 #include "stitching/link.h"
 #include "stitching/mosaic.h"
 #include "tests/synth_scene.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
-class MosaicFiles : public ::testing::Test {
+class MosaicFiles : public ::mgps::testing::TempDirTest {
  protected:
   void SetUp() override {
-    root_ = fs::temp_directory_path() / ("mgps_mosaic_files_" + std::to_string(::getpid()));
-    fs::remove_all(root_);
+    TempDirTest::SetUp();
     capture_ = GenerateCapture(::mgps::testing::SceneOptions("asphalt", 160, 128, 0.06, 0.05, 7),
-                               (root_ / "capture").string());
+                               (dir_ / "capture").string());
     // The truth as the map's poses.
-    work_ = (root_ / "work").string();
+    work_ = (dir_ / "work").string();
     WritePoseTable(WorkDir(work_).Poses(), ::mgps::testing::TruthPoseTable(capture_));
     options_.capture = capture_.dir;
     options_.work = work_;
@@ -40,7 +40,6 @@ class MosaicFiles : public ::testing::Test {
     options_.mosaic.tile = 64;
     options_.mosaic.preview_scale = 0.5;
   }
-  void TearDown() override { fs::remove_all(root_); }
   std::string M(const std::string& name) const { return (fs::path(work_) / "mosaic" / name).string(); }
   // Expects ReadMosaicInfo to refuse the folder with a message naming `file`.
   void ExpectMismatch(const std::string& file) const {
@@ -52,7 +51,6 @@ class MosaicFiles : public ::testing::Test {
       EXPECT_NE(std::string(e.what()).find(file), std::string::npos) << e.what();
     }
   }
-  fs::path root_;
   Capture capture_;
   std::string work_;
   MosaicStageOptions options_;

@@ -11,6 +11,7 @@
 #include "stitching/mosaic.h"
 #include "stitching/photometry.h"
 #include "tests/synth_scene.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
@@ -26,8 +27,7 @@ Scene MakeScene(const std::string& name, bool effects) {
   o.effects.vignetting = effects;
   o.effects.exposure = effects;
   if (effects) o.effects.exposure_jitter = 0.08;
-  const fs::path dir = fs::temp_directory_path() / ("mgps_photometry_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const fs::path dir = ::mgps::testing::FreshTempPath("photometry_" + name);
   Scene s;
   s.capture = GenerateCapture(o, dir.string());
   for (const FrameRecord& f : s.capture.frames)

@@ -67,8 +67,7 @@ std::string CaptureDir() { return SceneDir() + "/capture"; }
 
 // A fresh work folder whose features/ links to the shared features, file by file.
 std::string NewWork(const std::string& name) {
-  const fs::path w = fs::temp_directory_path() / ("mgps_stitch_" + name + "_" + std::to_string(::getpid()));
-  fs::remove_all(w);
+  const fs::path w = ::mgps::testing::FreshTempPath("stitch_" + name);
   fs::create_directories(w / "features");
   for (const auto& e : fs::directory_iterator(fs::path(SceneDir()) / "work" / "features"))
     fs::create_symlink(e.path(), w / "features" / e.path().filename());
@@ -441,8 +440,7 @@ TEST(BadInput, AFrameOnACopyOfItsContentIsMovedToItsPlace) {
 TEST(BadInput, ASweepDrivenBackwardsMapsLikeOneThatTurns) {
   SynthOptions o = SceneOptions();
   o.faults.backwards_sweeps = 1;
-  const fs::path root = fs::temp_directory_path() / ("mgps_stitch_backwards_" + std::to_string(::getpid()));
-  fs::remove_all(root);
+  const fs::path root = ::mgps::testing::FreshTempPath("stitch_backwards");
   const Capture capture = GenerateCapture(o, (root / "capture").string());
   const Capture turned = ReadCapture(CaptureDir());
   ASSERT_EQ(capture.frames.size(), turned.frames.size());
@@ -483,8 +481,7 @@ TEST(BadInput, ASweepWithAGapABlankFrameAndASmoothPatchMapsAsOne) {
   o.faults.gap_frames = 3;
   o.faults.blank_frames = 1;
   o.faults.smooth_patch_mm = 40;
-  const fs::path root = fs::temp_directory_path() / ("mgps_stitch_faults_" + std::to_string(::getpid()));
-  fs::remove_all(root);
+  const fs::path root = ::mgps::testing::FreshTempPath("stitch_faults");
   const Capture capture = GenerateCapture(o, (root / "capture").string());
   EXPECT_EQ(capture.frames.size() + 3, ReadCapture(CaptureDir()).frames.size()) << "the gap drops 3 frames";
   // The blank frame: flat grey and noise.
@@ -541,8 +538,7 @@ TEST(BadInput, ANoiseFrameIsReportedAndBridged) {
 }
 
 TEST(BadInput, AnImageOfAnotherSizeIsAFileErrorNamingIt) {
-  const fs::path copy = fs::temp_directory_path() / ("mgps_stitch_size_" + std::to_string(::getpid()));
-  fs::remove_all(copy);
+  const fs::path copy = ::mgps::testing::FreshTempPath("stitch_size");
   fs::copy(CaptureDir(), copy, fs::copy_options::recursive);
   const Capture capture = ReadCapture(copy.string());
   const std::string image = capture.ImagePath(capture.frames[2]);

@@ -11,6 +11,7 @@
 #include "core/error.h"
 #include "datasets/work_dir.h"
 #include "stitching/regions.h"
+#include "tests/test_util.h"
 
 namespace mgps {
 namespace {
@@ -74,8 +75,7 @@ TEST(Regions, FewSweepsFallBackToRunsOfFrames) {
 }
 
 TEST(RegionPoses, RoundTripAndBadFiles) {
-  const fs::path dir = fs::temp_directory_path() / ("mgps_regions_" + std::to_string(::getpid()));
-  fs::remove_all(dir);
+  const fs::path dir = ::mgps::testing::FreshTempPath("regions");
   RegionPoses r;
   r.region = 2;
   r.num_regions = 4;
