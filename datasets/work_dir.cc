@@ -26,6 +26,9 @@ std::string WorkDir::SequentialChunkPairs(int chunks, int chunk) const {
   return Join("graph", "chunks/sequential-" + std::to_string(chunk) + "-of-" + std::to_string(chunks) + ".pairs");
 }
 std::string WorkDir::LoopPairs() const { return Join("graph", "loops.pairs"); }
+std::string WorkDir::LoopChunkPairs(int chunks, int chunk) const {
+  return Join("graph", "chunks/loops-" + std::to_string(chunk) + "-of-" + std::to_string(chunks) + ".pairs");
+}
 std::string WorkDir::RegionPoses(int region) const { return Join("regions", std::to_string(region) + ".poses"); }
 std::string WorkDir::Poses() const { return Join("poses.csv"); }
 std::string WorkDir::PosesTum() const { return Join("poses.tum"); }
@@ -36,6 +39,11 @@ std::string WorkDir::MosaicPreview() const { return Join("mosaic", "preview.png"
 std::string WorkDir::MosaicInfo() const { return Join("mosaic", "mosaic.txt"); }
 std::string WorkDir::MosaicWorldFile() const { return Join("mosaic", "mosaic.tfw"); }
 std::string WorkDir::MosaicProjection() const { return Join("mosaic", "mosaic.prj"); }
+std::string WorkDir::MosaicPartsDir() const { return Join("mosaic", "parts"); }
+std::string WorkDir::MosaicPart(int chunks, int chunk) const {
+  return Join("mosaic", "parts/tiles-" + std::to_string(chunk) + "-of-" + std::to_string(chunks) + ".tiles");
+}
+std::string WorkDir::MosaicPhotometry() const { return Join("mosaic", "parts/photometry.bin"); }
 std::string WorkDir::GeoAnchor() const { return Join("geo_anchor.txt"); }
 std::string WorkDir::Database() const { return Join("map.mgpsdb"); }
 std::string WorkDir::ShardManifest() const { return Join("map.mgpsshards"); }

@@ -5,12 +5,13 @@
 //   WORK/features/settings.txt         mgps features (the SIFT settings and camera of the .feat)
 //   WORK/graph/sequential.pairs (.txt) mgps match (verified pairs of consecutive frames)
 //   WORK/graph/initial_poses.csv       mgps match (poses chained over those pairs)
-//   WORK/graph/chunks/                 mgps match --chunks K --chunk k (one chunk's pairs)
+//   WORK/graph/chunks/                 mgps match|loops --chunks K --chunk k (one chunk's pairs)
 //   WORK/graph/loops.pairs (.txt)      mgps loops (verified loop-closure pairs)
 //   WORK/regions/<R>.poses (.csv)      mgps optimize (one region's bundle)
 //   WORK/poses.csv, WORK/database.txt  mgps link (the map: pose table, Micro-GPS list of map 0)
 //   WORK/poses.tum                     mgps link --tum (map 0 as a TUM trajectory)
 //   WORK/mosaic/                       mgps mosaic (mosaic.tif, preview.png, mosaic.txt)
+//   WORK/mosaic/parts/                 mgps mosaic --chunks K --chunk k (one part's tiles)
 //   WORK/geo_anchor.txt                mgps georef (the map on the globe)
 //   WORK/map.mgpsdb                    mgps build-db (the default output)
 // The folders of a run (one database's results and evaluation) are EvalDir's.
@@ -41,6 +42,8 @@ class WorkDir {
   // graph/chunks/sequential-<chunk>-of-<chunks>.pairs (and .settings beside it)
   std::string SequentialChunkPairs(int chunks, int chunk) const;
   std::string LoopPairs() const;
+  // graph/chunks/loops-<chunk>-of-<chunks>.pairs (and .settings beside it)
+  std::string LoopChunkPairs(int chunks, int chunk) const;
 
   // regions/<region>.poses
   std::string RegionPoses(int region) const;
@@ -56,6 +59,11 @@ class WorkDir {
   // The georeference of mosaic.tif when WORK/geo_anchor.txt exists: world file and .prj.
   std::string MosaicWorldFile() const;
   std::string MosaicProjection() const;
+  // mosaic/parts/: the parts of a mosaic rendered as a job array, tiles-<chunk>-of-<chunks>.tiles,
+  // and the photometric compensation they share, photometry.bin.
+  std::string MosaicPartsDir() const;
+  std::string MosaicPart(int chunks, int chunk) const;
+  std::string MosaicPhotometry() const;
 
   std::string GeoAnchor() const;
 

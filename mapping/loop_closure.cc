@@ -4,12 +4,16 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <filesystem>
+#include <iomanip>
 #include <iostream>
 #include <map>
 #include <set>
+#include <sstream>
 
 #include <opencv2/core/utility.hpp>
 
+#include "core/binary_io.h"
 #include "core/error.h"
 #include "core/options.h"
 #include "core/parallel.h"
@@ -34,6 +38,11 @@ bool LoopStageOptions::Check() const {
     return OptionError("loops: max-deviation-px and max-deviation-deg must be positive");
   if (threads < 0) return OptionError("loops: threads must be >= 0");
   if (max_rounds < 1) return OptionError("loops: max-rounds must be >= 1");
+  if (!frames.Check("loops")) return false;
+  if (merge && (frames.whole() || frames.chunk >= 0))
+    return OptionError("loops: --merge takes --chunks K (the chunks to merge) and no --chunk");
+  if (!merge && !frames.whole() && frames.chunk < 0)
+    return OptionError("loops: --chunks needs --chunk k (match one chunk's candidates) or --merge (merge them)");
   return candidates.Check() && appearance.Check() && places.Check() && pair.Check();
 }
 
@@ -371,22 +380,43 @@ PlaceVerdict JudgePlaces(const Capture& capture, const std::vector<const FramePa
   return out;
 }
 
-LoopStageSummary CloseLoops(const Capture& capture, const std::vector<FramePose>& poses,
-                            const PairsFile& sequential, const LoopStageOptions& options,
-                            const ProgressCallback& progress) {
-  if (!options.Check()) throw UsageError("loops: invalid options (see message above)");
-  const std::string& work_dir = options.work;
-  const auto start = std::chrono::steady_clock::now();
-  const int w = capture.info.camera.width, h = capture.info.camera.height;
+namespace {
+
+std::unordered_map<FrameId, int> CapturePositions(const Capture& capture) {
   std::unordered_map<FrameId, int> position;
   for (size_t k = 0; k < capture.frames.size(); ++k) position[capture.frames[k].index] = static_cast<int>(k);
+  return position;
+}
+
+double SecondsSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+}  // namespace
+
+std::vector<LoopCandidate> FirstRoundCandidates(const Capture& capture, const std::vector<FramePose>& poses,
+                                                const PairsFile& sequential, const LoopCandidateOptions& options) {
+  const std::unordered_map<FrameId, int> position = CapturePositions(capture);
   for (const FramePose& p : poses)
     if (!position.count(p.index)) throw UsageError("loops: pose of frame " + std::to_string(p.index) + " not in the capture");
   std::vector<std::pair<FrameId, FrameId>> existing;
   for (const FramePair& p : sequential.pairs) existing.emplace_back(p.i, p.j);
-  std::vector<LoopCandidate> candidates =
-      FindLoopCandidates(poses, w, h, position, existing, options.candidates);
+  return FindLoopCandidates(poses, capture.info.camera.width, capture.info.camera.height, position, existing, options);
+}
+
+LoopStageSummary CloseLoops(const Capture& capture, const std::vector<FramePose>& poses,
+                            const PairsFile& sequential, const LoopStageOptions& options,
+                            const ProgressCallback& progress, const CandidateMatches* known) {
+  if (!options.Check()) throw UsageError("loops: invalid options (see message above)");
+  const std::string& work_dir = options.work;
+  const auto start = std::chrono::steady_clock::now();
+  const int w = capture.info.camera.width, h = capture.info.camera.height;
+  std::unordered_map<FrameId, int> position = CapturePositions(capture);
+  std::vector<LoopCandidate> candidates = FirstRoundCandidates(capture, poses, sequential, options.candidates);
+  std::vector<std::pair<FrameId, FrameId>> existing;
+  for (const FramePair& p : sequential.pairs) existing.emplace_back(p.i, p.j);
   for (const LoopCandidate& c : candidates) existing.emplace_back(c.i, c.j);
+  std::atomic<size_t> reused{0};
 
   LoopStageSummary result;
   result.loops.kind = PairKind::kLoop;
@@ -401,9 +431,16 @@ LoopStageSummary CloseLoops(const Capture& capture, const std::vector<FramePose>
       const SingleThreadedOpenCv cv_threads;
       ParallelForWithProgress(cands.size(), options.threads, progress, [&](size_t k) {
         const LoopCandidate& cand = cands[k];
-        const FeatureSet fi = LoadFrameFeatures(work_dir, capture.frames[position[cand.i]]);
-        const FeatureSet fj = LoadFrameFeatures(work_dir, capture.frames[position[cand.j]]);
-        auto pair = MatchFramePair(cand.i, cand.j, fi, fj, w, h, PairKind::kLoop, options.pair);
+        std::optional<FramePair> pair;
+        const auto made = known ? known->find({cand.i, cand.j}) : CandidateMatches::const_iterator();
+        if (known && made != known->end()) {
+          pair = made->second;
+          ++reused;
+        } else {
+          const FeatureSet fi = LoadFrameFeatures(work_dir, capture.frames[position.at(cand.i)]);
+          const FeatureSet fj = LoadFrameFeatures(work_dir, capture.frames[position.at(cand.j)]);
+          pair = MatchFramePair(cand.i, cand.j, fi, fj, w, h, PairKind::kLoop, options.pair);
+        }
         if (pair) {
           const double dev = (pair->j_from_i * c - cand.predicted_j_from_i * c).norm();
           const double turn = AngleDistance(pair->j_from_i.theta, cand.predicted_j_from_i.theta);
@@ -609,17 +646,152 @@ LoopStageSummary CloseLoops(const Capture& capture, const std::vector<FramePose>
       more_rounds(result.rounds + options.max_rounds);
     }
   }
-  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  result.reused = reused;
+  result.seconds = SecondsSince(start);
   return result;
 }
 
-LoopStageSummary RunLoopStage(const LoopStageOptions& options, const StageProgress& progress) {
+std::string LoopChunkSettingsText(const LoopStageOptions& o) {
+  const WorkDir work(o.work);
+  // The inputs by checksum: a chunk of other initial poses or pairs has other candidates.
+  auto checksum = [](const std::string& path) {
+    if (!std::filesystem::exists(path)) return std::string("none");
+    const std::string bytes = ReadFileBytes(path, kMaxBinaryPayload);
+    std::ostringstream s;
+    s << std::hex << std::setw(16) << std::setfill('0') << Fnv1a64(bytes.data(), bytes.size());
+    return s.str();
+  };
+  std::ostringstream t;
+  t.precision(17);
+  t << "# mgps loops: the settings of the first round's matches\n"
+    << "min_sequence_gap " << o.candidates.min_sequence_gap << "\nmin_overlap " << o.candidates.min_overlap
+    << "\nmax_per_frame " << o.candidates.max_per_frame << "\n";
+  return t.str() + PairSettingsText(o.pair) + FeatureSettingsTagLine(o.work) + "sequential_pairs_fnv1a64 " +
+         checksum(work.SequentialPairs()) + "\ninitial_poses_fnv1a64 " + checksum(work.InitialPoses()) + "\n";
+}
+
+namespace {
+
+// The first round's candidates whose first frame lies in chunk `chunk` of `chunks`.
+std::vector<LoopCandidate> CandidatesOfChunk(const Capture& capture, const std::vector<LoopCandidate>& all,
+                                             int chunks, int chunk) {
+  const std::unordered_map<FrameId, int> position = CapturePositions(capture);
+  const FrameChunk frames = ChunkOfFrames(capture.frames.size(), chunks, chunk);
+  std::vector<LoopCandidate> mine;
+  for (const LoopCandidate& c : all)
+    if (frames.Contains(static_cast<size_t>(position.at(c.i)))) mine.push_back(c);
+  return mine;
+}
+
+std::string ChunkSettingsPath(const std::string& chunk_pairs) { return chunk_pairs + ".settings"; }
+
+// The K chunk files, checked, as the matches of the first round's candidates.
+CandidateMatches ReadLoopChunks(const Capture& capture, const std::vector<LoopCandidate>& all,
+                                const LoopStageOptions& options) {
+  const int chunks = options.frames.chunks;
+  const WorkDir work(options.work);
+  const std::string settings = LoopChunkSettingsText(options);
+  CandidateMatches known;
+  for (int c = 0; c < chunks; ++c) {
+    const std::string path = work.LoopChunkPairs(chunks, c);
+    const std::string again =
+        " (run mgps loops --chunks " + std::to_string(chunks) + " --chunk " + std::to_string(c) + ")";
+    if (!std::filesystem::exists(path)) throw FileError(path, "no such file" + again);
+    const std::string settings_path = ChunkSettingsPath(path);
+    if (!std::filesystem::exists(settings_path)) throw FileError(settings_path, "no such file" + again);
+    if (ReadFileBytes(settings_path) != settings)
+      throw FileError(settings_path,
+                      "made with other loops settings, or from other features, sequential pairs or initial poses, "
+                      "than this merge's" + again);
+    PairsFile file = ReadPairs(path);
+    if (file.kind != PairKind::kLoop) throw FileError(path, "not a loop pairs file");
+    // Exactly the chunk's candidates, each once.
+    std::set<std::pair<FrameId, FrameId>> expected;
+    for (const LoopCandidate& cand : CandidatesOfChunk(capture, all, chunks, c)) expected.insert({cand.i, cand.j});
+    auto take = [&](const std::pair<FrameId, FrameId>& e, std::optional<FramePair> match) {
+      if (!expected.erase(e))
+        throw FileError(path, "pair " + std::to_string(e.first) + "-" + std::to_string(e.second) +
+                                  " is not a first-round candidate of this chunk (or listed twice)" + again);
+      known[e] = std::move(match);
+    };
+    for (FramePair& p : file.pairs) {
+      const std::pair<FrameId, FrameId> e(p.i, p.j);
+      take(e, std::move(p));
+    }
+    for (const auto& e : file.failed_candidates) take(e, std::nullopt);
+    if (!expected.empty())
+      throw FileError(path, "lacks candidate " + std::to_string(expected.begin()->first) + "-" +
+                                std::to_string(expected.begin()->second) + " of this chunk (" +
+                                std::to_string(expected.size()) + " missing)" + again);
+  }
+  return known;
+}
+
+}  // namespace
+
+LoopChunkSummary MatchLoopChunk(const Capture& capture, const std::vector<FramePose>& poses,
+                                const PairsFile& sequential, const LoopStageOptions& options,
+                                const ProgressCallback& progress) {
+  if (!options.Check()) throw UsageError("loops: invalid options (see message above)");
+  if (options.frames.whole() || options.frames.chunk < 0) throw UsageError("loops: MatchLoopChunk needs a chunk");
+  const auto start = std::chrono::steady_clock::now();
+  const int w = capture.info.camera.width, h = capture.info.camera.height;
+  const std::vector<LoopCandidate> all = FirstRoundCandidates(capture, poses, sequential, options.candidates);
+  const std::vector<LoopCandidate> mine = CandidatesOfChunk(capture, all, options.frames.chunks, options.frames.chunk);
+  const std::unordered_map<FrameId, int> position = CapturePositions(capture);
+  std::vector<std::optional<FramePair>> found(mine.size());
+  {
+    const SingleThreadedOpenCv cv_threads;
+    ParallelForWithProgress(mine.size(), options.threads, progress, [&](size_t k) {
+      const LoopCandidate& cand = mine[k];
+      found[k] = MatchFramePair(cand.i, cand.j, LoadFrameFeatures(options.work, capture.frames[position.at(cand.i)]),
+                                LoadFrameFeatures(options.work, capture.frames[position.at(cand.j)]), w, h,
+                                PairKind::kLoop, options.pair);
+    });
+  }
+  LoopChunkSummary r;
+  r.frames = ChunkOfFrames(capture.frames.size(), options.frames.chunks, options.frames.chunk).size();
+  r.all_candidates = all.size();
+  r.matches.kind = PairKind::kLoop;
+  for (size_t k = 0; k < mine.size(); ++k) {
+    if (found[k]) r.matches.pairs.push_back(std::move(*found[k]));
+    else r.matches.failed_candidates.emplace_back(mine[k].i, mine[k].j);
+  }
+  r.seconds = SecondsSince(start);
+  return r;
+}
+
+LoopStageSummary RunLoopStage(const LoopStageOptions& options, const StageProgress& progress,
+                              LoopChunkSummary* chunk) {
   if (!options.Check()) throw UsageError("loops: invalid options (see message above)");
   const Capture capture = ReadCapture(options.capture);
   const WorkDir work(options.work);
   const PairsFile sequential = ReadPairs(work.SequentialPairs());
   const std::vector<FramePose> poses = ReadPoseTable(work.InitialPoses());
-  LoopStageSummary r = CloseLoops(capture, poses, sequential, options, progress.Loop("candidates"));
+  if (!options.frames.whole() && !options.merge) {
+    LoopChunkSummary c = MatchLoopChunk(capture, poses, sequential, options, progress.Loop("candidates"));
+    const std::string path = work.LoopChunkPairs(options.frames.chunks, options.frames.chunk);
+    // The settings last, so that they stand beside matches made with them only (the merge refuses
+    // a chunk without them: an interrupted rerun with other settings).
+    std::error_code ec;
+    std::filesystem::remove(ChunkSettingsPath(path), ec);
+    WritePairs(path, c.matches);
+    WriteFileAtomic(ChunkSettingsPath(path), LoopChunkSettingsText(options));
+    LoopStageSummary r;
+    r.frames = c.frames;
+    r.candidates = c.matches.pairs.size() + c.matches.failed_candidates.size();
+    r.seconds = c.seconds;
+    if (chunk) *chunk = std::move(c);
+    return r;
+  }
+  LoopStageSummary r;
+  if (options.merge) {
+    const CandidateMatches known =
+        ReadLoopChunks(capture, FirstRoundCandidates(capture, poses, sequential, options.candidates), options);
+    r = CloseLoops(capture, poses, sequential, options, progress.Loop("candidates"), &known);
+  } else {
+    r = CloseLoops(capture, poses, sequential, options, progress.Loop("candidates"));
+  }
   r.frames = capture.frames.size();
   WritePairs(work.LoopPairs(), r.loops);
   return r;

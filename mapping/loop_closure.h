@@ -4,8 +4,22 @@
 //
 // Candidates come from a uniform grid over footprint centres (cell = frame diagonal), so their
 // generation costs O(frames * frames per neighbourhood), near-linear in the capture size.
+//
+// Chunks (options.frames, frame_chunks.h), for a job array: matching the candidates is the
+// stage's cost, and the first round's candidates follow from its inputs alone (initial_poses.csv
+// and sequential.pairs). A chunk run matches the first round's candidates whose first frame lies
+// in chunk k of K and writes WORK/graph/chunks/loops-<k>-of-<K>.pairs (+ .txt): each candidate's
+// match as MatchFramePair returns it (pairs), or none (failed_candidates), before the check
+// against the prediction, with its settings beside it (.settings: LoopChunkSettingsText). The
+// merge (options.merge) reads the K files, checks them (settings, and that each holds exactly
+// its chunk's candidates) and runs the whole stage with their matches as CandidateMatches, so
+// it matches only what later rounds, appearance and the place test propose. A pair's match
+// depends only on its two frames and the settings (seeded RANSAC and kd-trees), so the merged
+// loops.pairs is byte for byte the whole run's whatever K and the thread count.
 #pragma once
 
+#include <map>
+#include <optional>
 #include <string>
 #include <unordered_map>
 #include <utility>
@@ -14,6 +28,7 @@
 #include "core/progress.h"
 #include "datasets/capture.h"
 #include "mapping/appearance.h"
+#include "mapping/frame_chunks.h"
 #include "mapping/frame_matcher.h"
 #include "mapping/pairs.h"
 #include "datasets/pose_table.h"
@@ -124,9 +139,28 @@ struct LoopStageOptions {
   bool relax = true;
   // Threads over candidates (0 = all).
   int threads = 0;
+  // The candidates to match: the whole stage, or the first round's candidates of one chunk
+  // (those whose first frame lies in it), to a chunk file.
+  ChunkSelection frames;
+  // With frames.chunks = K and no chunk: the whole stage, reusing the K chunk files' matches.
+  bool merge = false;
 
   bool Check() const;
 };
+
+// Matches of candidates made before (the chunk files), keyed by (i, j): what MatchFramePair
+// returned for the pair (nullopt: no match), before the check against the prediction.
+using CandidateMatches = std::map<std::pair<FrameId, FrameId>, std::optional<FramePair>>;
+
+// The candidates of the first round: from `poses` (initial_poses.csv), skipping the pairs of
+// `sequential` (as CloseLoops finds them).
+std::vector<LoopCandidate> FirstRoundCandidates(const Capture& capture, const std::vector<FramePose>& poses,
+                                                const PairsFile& sequential, const LoopCandidateOptions& options);
+
+// What a loops chunk file is made from, one `name value` line each: the candidate and pair
+// settings, the features' tag and the checksums of the two inputs. The merge reuses a chunk file
+// only with the same text.
+std::string LoopChunkSettingsText(const LoopStageOptions& options);
 
 // The verdict on the bridges of a match graph (FindBridges) from pairs verified later.
 struct BridgeCheck {
@@ -185,17 +219,38 @@ struct LoopStageSummary {
   size_t rechecked = 0;
   // Rounds run.
   int rounds = 0;
+  // Candidates whose match came from CandidateMatches (the chunk files) rather than matching.
+  size_t reused = 0;
   double seconds = 0.0;
 };
 
 // Finds and verifies candidates from the given poses of the capture (read from
-// options.capture's folder; features from options.work), writing no files.
+// options.capture's folder; features from options.work), writing no files (whole stage;
+// options.frames is ignored). A candidate in `known` takes its match from there.
 LoopStageSummary CloseLoops(const Capture& capture, const std::vector<FramePose>& poses,
                             const PairsFile& sequential, const LoopStageOptions& options,
-                            const ProgressCallback& progress = nullptr);
+                            const ProgressCallback& progress = nullptr, const CandidateMatches* known = nullptr);
 
-// Reads WORK/graph/sequential.pairs and initial_poses.csv, writes WORK/graph/loops.pairs
-// (progress: loop "candidates").
-LoopStageSummary RunLoopStage(const LoopStageOptions& options, const StageProgress& progress = {});
+struct LoopChunkSummary {
+  // Frames of the chunk, and the first round's candidates of the whole capture.
+  size_t frames = 0;
+  size_t all_candidates = 0;
+  // The chunk's candidates: matched (pairs) or not (failed_candidates).
+  PairsFile matches;
+  double seconds = 0.0;
+};
+
+// The first round's candidates whose first frame lies in chunk options.frames, matched.
+LoopChunkSummary MatchLoopChunk(const Capture& capture, const std::vector<FramePose>& poses,
+                                const PairsFile& sequential, const LoopStageOptions& options,
+                                const ProgressCallback& progress = nullptr);
+
+// Reads WORK/graph/sequential.pairs and initial_poses.csv; the whole run and the merge write
+// WORK/graph/loops.pairs, a chunk run its chunk file (then `chunk`, if given, gets its summary).
+// The merge throws FileError naming a chunk file that is missing ("run mgps loops --chunks K
+// --chunk k"), damaged, of other settings or inputs, or not holding exactly its chunk's
+// candidates. (progress: loop "candidates").
+LoopStageSummary RunLoopStage(const LoopStageOptions& options, const StageProgress& progress = {},
+                              LoopChunkSummary* chunk = nullptr);
 
 }  // namespace mgps

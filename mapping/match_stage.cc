@@ -192,10 +192,7 @@ std::string SettingsPath(const std::string& chunk_pairs) { return chunk_pairs + 
 // What a chunk file was made from: the match settings and the features' (the tag of
 // WORK/features/settings.txt, "none" before the whole features run has written it).
 std::string ChunkSettingsText(const MatchStageOptions& options, const std::string& work_dir) {
-  const std::string features = WorkDir(work_dir).FeatureSettings();
-  return MatchSettingsText(options) + "features_settings_tag " +
-         (fs::exists(features) ? std::to_string(FeatureSettingsTag(ReadFileBytes(features))) : std::string("none")) +
-         "\n";
+  return MatchSettingsText(options) + FeatureSettingsTagLine(work_dir);
 }
 
 // The K chunk files, checked, as the first pass's pairs of every frame (capture order).
@@ -239,18 +236,30 @@ std::vector<std::vector<FramePair>> ReadChunks(const Capture& capture, const std
 
 std::string MatchSettingsText(const MatchStageOptions& o) {
   std::ostringstream t;
-  t.precision(17);
-  const FrameMatchOptions& p = o.pair;
   t << "# mgps match: the settings of the first pass\n"
-    << "window " << o.window << "\nstop_after " << o.stop_after << "\nratio " << p.match.ratio
-    << "\ncross_check " << p.match.cross_check << "\nkdtree_min_features " << p.kdtree_min_features
-    << "\nkdtree_trees " << p.kdtree_trees << "\nkdtree_checks " << p.kdtree_checks << "\nmax_features "
-    << p.max_features << "\nransac_threshold " << p.ransac.threshold << "\nransac_max_iterations "
-    << p.ransac.max_iterations << "\nransac_confidence " << p.ransac.confidence << "\nransac_min_inliers "
-    << p.ransac.min_inliers << "\nransac_seed " << p.ransac.seed << "\nransac_min_scale " << p.ransac.min_scale
-    << "\nransac_max_scale " << p.ransac.max_scale << "\nmin_inliers " << p.min_inliers << "\nmax_rms "
-    << p.max_rms << "\nmin_inlier_ratio " << p.min_inlier_ratio << "\nmin_overlap " << p.min_overlap << "\n";
+    << "window " << o.window << "\nstop_after " << o.stop_after << "\n";
+  return t.str() + PairSettingsText(o.pair);
+}
+
+std::string PairSettingsText(const FrameMatchOptions& p) {
+  std::ostringstream t;
+  t.precision(17);
+  t << "ratio " << p.match.ratio << "\ncross_check " << p.match.cross_check << "\nkdtree_min_features "
+    << p.kdtree_min_features << "\nkdtree_trees " << p.kdtree_trees << "\nkdtree_checks " << p.kdtree_checks
+    << "\nmax_features " << p.max_features << "\nransac_threshold " << p.ransac.threshold
+    << "\nransac_max_iterations " << p.ransac.max_iterations << "\nransac_confidence " << p.ransac.confidence
+    << "\nransac_min_inliers " << p.ransac.min_inliers << "\nransac_seed " << p.ransac.seed
+    << "\nransac_min_scale " << p.ransac.min_scale << "\nransac_max_scale " << p.ransac.max_scale
+    << "\nmin_inliers " << p.min_inliers << "\nmax_rms " << p.max_rms << "\nmin_inlier_ratio "
+    << p.min_inlier_ratio << "\nmin_overlap " << p.min_overlap << "\n";
   return t.str();
+}
+
+std::string FeatureSettingsTagLine(const std::string& work_dir) {
+  const std::string features = WorkDir(work_dir).FeatureSettings();
+  return "features_settings_tag " +
+         (fs::exists(features) ? std::to_string(FeatureSettingsTag(ReadFileBytes(features))) : std::string("none")) +
+         "\n";
 }
 
 MatchStageSummary MatchSequence(const Capture& capture, const MatchStageOptions& options,

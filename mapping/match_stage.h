@@ -58,6 +58,15 @@ struct MatchStageOptions {
 // merged only with the same text.
 std::string MatchSettingsText(const MatchStageOptions& options);
 
+// The options of one pair's match and verification, one `name value` line each (part of
+// MatchSettingsText, and of the loops stage's chunk settings).
+std::string PairSettingsText(const FrameMatchOptions& pair);
+
+// "features_settings_tag T\n": the tag of WORK/features/settings.txt (FeatureSettingsTag), or
+// "none" before the whole features run has written it. Chunk files record it, so that a merge
+// refuses chunks made from other features.
+std::string FeatureSettingsTagLine(const std::string& work_dir);
+
 struct MatchStageSummary {
   // Frames of this run (the capture's, or the chunk's).
   size_t frames = 0;

@@ -8,6 +8,8 @@
 # `map` (or `link`) and `mosaic` submit the stages, features included, as job arrays with
 # dependencies (scripts/slurm/map.sh) and wait for them:
 #   make -f scripts/mapping.mk SCHEDULER=slurm MGPS=build/mgps CAPTURE=... WORK=... CHUNKS=64 REGIONS=16 map
+# (features, match and loops as arrays of CHUNKS tasks, optimize of REGIONS, the mosaic of
+# MOSAIC_CHUNKS, each followed by its merge task).
 MAPPING_MK_DIR := $(dir $(lastword $(MAKEFILE_LIST)))
 MGPS ?= build/mgps
 CAPTURE ?= data/capture
@@ -23,9 +25,11 @@ LINK_FLAGS ?=
 MOSAIC_FLAGS ?= --outlines --path --loop-edges
 # Empty: run the stages here. slurm: submit them to Slurm (scripts/slurm/map.sh).
 SCHEDULER ?=
-# Slurm only: chunks of frames of features and match, CPUs per task, more sbatch flags
-# (partition, account, time), the features stage's flags, and where job scripts and logs go.
+# Slurm only: chunks of frames of features, match and loops, parts of the mosaic (bands of its
+# rows of tiles), CPUs per task, more sbatch flags (partition, account, time), the features
+# stage's flags, and where job scripts and logs go.
 CHUNKS ?= 1
+MOSAIC_CHUNKS ?= $(CHUNKS)
 SLURM_CPUS ?= 1
 SLURM_FLAGS ?=
 FEATURES_FLAGS ?=
@@ -42,7 +46,7 @@ link: $(WORK)/poses.csv
 
 ifeq ($(SCHEDULER),slurm)
 SLURM_MAP = bash $(MAPPING_MK_DIR)slurm/map.sh --mgps $(MGPS) --capture $(CAPTURE) \
-  --work $(WORK) --chunks $(CHUNKS) --regions $(REGIONS) --cpus $(SLURM_CPUS) --logs $(SLURM_LOGS) \
+  --work $(WORK) --chunks $(CHUNKS) --mosaic-chunks $(MOSAIC_CHUNKS) --regions $(REGIONS) --cpus $(SLURM_CPUS) --logs $(SLURM_LOGS) \
   --sbatch "$(SLURM_FLAGS)" --features-flags "$(FEATURES_FLAGS)" --match-flags "$(MATCH_FLAGS)" \
   --loops-flags "$(LOOPS_FLAGS)" --optimize-flags "$(OPTIMIZE_FLAGS)" --link-flags "$(LINK_FLAGS)" \
   --mosaic-flags "$(MOSAIC_FLAGS)" --wait

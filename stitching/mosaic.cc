@@ -15,6 +15,7 @@
 #include <mutex>
 #include <random>
 #include <sstream>
+#include <tuple>
 #include <unordered_map>
 
 #include <OpenImageIO/imageio.h>
@@ -30,6 +31,7 @@
 #include "stitching/bundle.h"
 #include "stitching/georef.h"
 #include "stitching/link.h"
+#include "stitching/mosaic_parts.h"
 
 namespace mgps {
 namespace fs = std::filesystem;
@@ -224,18 +226,40 @@ cv::Mat MosaicRenderer::Render(double scale, const cv::Rect& rect, cv::Mat* cove
   return out;
 }
 
-void WriteMosaicTiff(const MosaicRenderer& renderer, const std::string& path,
-                     const MosaicOptions& options, MosaicStageSummary* summary,
-                     const ProgressCallback& progress, const std::string& generation) {
-  const int tile = options.tile;
+int MosaicLevels(int width, int height, const MosaicOptions& options) {
   int levels = options.levels;
   if (levels == 0) {
     levels = 1;
-    while (std::max(renderer.width(), renderer.height()) > (tile << (levels - 1)) && levels < 20) ++levels;
+    while (std::max(width, height) > (options.tile << (levels - 1)) && levels < 20) ++levels;
   }
+  return levels;
+}
+
+cv::Mat RenderMosaicTile(const MosaicRenderer& renderer, const MosaicOptions& options, int level, int col, int row) {
+  const int tile = options.tile;
+  const int lw = (renderer.width() + (1 << level) - 1) >> level, lh = (renderer.height() + (1 << level) - 1) >> level;
+  const cv::Rect r(col * tile, row * tile, std::min(tile, lw - col * tile), std::min(tile, lh - row * tile));
+  cv::Mat full(tile, tile, CV_8U, cv::Scalar(0));
+  renderer.Render(std::ldexp(1.0, -level), r).copyTo(full(cv::Rect(0, 0, r.width, r.height)));
+  return full;
+}
+
+void WriteMosaicTiff(const MosaicRenderer& renderer, const std::string& path,
+                     const MosaicOptions& options, MosaicStageSummary* summary,
+                     const ProgressCallback& progress, const std::string& generation) {
+  WriteMosaicTiff([&](int level, int col, int row) { return RenderMosaicTile(renderer, options, level, col, row); },
+                  renderer.width(), renderer.height(), renderer.x0(), renderer.y0(), path, options, summary, progress,
+                  generation);
+}
+
+void WriteMosaicTiff(const MosaicTileSource& tiles, int width, int height, int x0, int y0, const std::string& path,
+                     const MosaicOptions& options, MosaicStageSummary* summary, const ProgressCallback& progress,
+                     const std::string& generation) {
+  const int tile = options.tile;
+  const int levels = MosaicLevels(width, height, options);
   size_t total_tiles = 0;
   for (int l = 0; l < levels; ++l) {
-    const int lw = (renderer.width() + (1 << l) - 1) >> l, lh = (renderer.height() + (1 << l) - 1) >> l;
+    const int lw = (width + (1 << l) - 1) >> l, lh = (height + (1 << l) - 1) >> l;
     total_tiles += size_t((lw + tile - 1) / tile) * ((lh + tile - 1) / tile);
   }
   AtomicFile file(path);
@@ -245,39 +269,34 @@ void WriteMosaicTiff(const MosaicRenderer& renderer, const std::string& path,
   std::atomic<size_t> done{0};
   for (int l = 0; l < levels; ++l) {
     const double scale = std::ldexp(1.0, -l);
-    const int lw = (renderer.width() + (1 << l) - 1) >> l, lh = (renderer.height() + (1 << l) - 1) >> l;
+    const int lw = (width + (1 << l) - 1) >> l, lh = (height + (1 << l) - 1) >> l;
     OIIO::ImageSpec spec(lw, lh, 1, OIIO::TypeDesc::UINT8);
     spec.tile_width = tile;
     spec.tile_height = tile;
     spec.attribute("tiff:bigtiff", 1);
     spec.attribute("compression", "zip");
     spec.attribute("Software", "mgps mosaic");
-    spec.attribute("mgps:map_origin", OIIO::string_view(std::to_string(renderer.x0()) + " " + std::to_string(renderer.y0())));
+    spec.attribute("mgps:map_origin", OIIO::string_view(std::to_string(x0) + " " + std::to_string(y0)));
     spec.attribute("mgps:scale", static_cast<float>(scale));
     // OpenImageIO's TIFF writer drops attributes it does not know; ImageDescription stays.
     spec.attribute("ImageDescription", "mgps mosaic generation " + (generation.empty() ? "none" : generation) +
-                                           " map_origin " + std::to_string(renderer.x0()) + " " +
-                                           std::to_string(renderer.y0()));
+                                           " map_origin " + std::to_string(x0) + " " + std::to_string(y0));
     // Each level is its own TIFF directory; reduced ones carry NewSubfileType = REDUCEDIMAGE.
     if (l > 0) spec.attribute("tiff:subfiletype", 1);
     const auto mode = l == 0 ? OIIO::ImageOutput::Create : OIIO::ImageOutput::AppendSubimage;
     if (!out->open(file.temp_path(), spec, mode))
       throw FileError(path, "cannot open for writing: " + out->geterror());
     const int tx = (lw + tile - 1) / tile, ty = (lh + tile - 1) / tile;
-    // A row of tiles at a time: rendered in parallel, written in order (memory: one row).
+    // A row of tiles at a time: made in parallel, written in order (memory: one row).
     for (int row = 0; row < ty; ++row) {
-      std::vector<cv::Mat> tiles(tx);
+      std::vector<cv::Mat> made(tx);
       ParallelFor(tx, options.threads, [&](size_t col) {
-        const cv::Rect r(static_cast<int>(col) * tile, row * tile, std::min(tile, lw - static_cast<int>(col) * tile),
-                         std::min(tile, lh - row * tile));
-        cv::Mat full(tile, tile, CV_8U, cv::Scalar(0));
-        renderer.Render(scale, r).copyTo(full(cv::Rect(0, 0, r.width, r.height)));
-        tiles[col] = full;
+        made[col] = tiles(l, static_cast<int>(col), row);
         const size_t d = ++done;
         if (progress) progress(d, total_tiles);
       });
       for (int col = 0; col < tx; ++col)
-        if (!out->write_tile(col * tile, row * tile, 0, OIIO::TypeDesc::UINT8, tiles[col].data))
+        if (!out->write_tile(col * tile, row * tile, 0, OIIO::TypeDesc::UINT8, made[col].data))
           throw FileError(path, "cannot write a tile: " + out->geterror());
     }
   }
@@ -426,7 +445,73 @@ cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFr
 
 bool MosaicStageOptions::Check() const {
   if (capture.empty() || work.empty()) return OptionError("mosaic: the capture and work folders are required");
+  if (!parts.Check("mosaic")) return false;
+  if (merge && (parts.whole() || parts.chunk >= 0))
+    return OptionError("mosaic: --merge takes --chunks K (the parts to merge) and no --chunk");
+  if (!merge && !parts.whole() && parts.chunk < 0)
+    return OptionError("mosaic: --chunks needs --chunk k (render one part) or --merge (merge them)");
+  if (!parts.whole() && !mosaic.tiff) return OptionError("mosaic: --chunks renders parts of the TIFF: it needs --tiff");
   return mosaic.Check();
+}
+
+namespace {
+
+std::string FileChecksum(const std::string& path) {
+  if (!fs::exists(path)) return "none";
+  const std::string bytes = ReadFileBytes(path);
+  return Hex64(Fnv1a64(bytes.data(), bytes.size()));
+}
+
+// The compensation: from WORK/mosaic/parts/photometry.bin when it holds that of these settings,
+// else estimated and written there (by the first task that needs it; the others then read it).
+Photometry SharedPhotometry(const MosaicStageOptions& stage, const CameraModel& camera,
+                            const std::vector<MosaicFrame>& frames, bool* reused) {
+  const WorkDir work(stage.work);
+  const std::string path = work.MosaicPhotometry();
+  const std::string settings = MosaicPhotometrySettingsText(stage);
+  *reused = false;
+  if (fs::exists(path)) {
+    try {
+      std::string made_with;
+      Photometry p = ReadPhotometryFile(path, &made_with);
+      if (made_with == settings && (p.gain.empty() || p.gain.size() == frames.size())) {
+        *reused = true;
+        return p;
+      }
+    } catch (const FileError&) {
+      // Damaged (a killed writer leaves none: it is written atomically): estimated again below.
+    }
+  }
+  PhotometryOptions options = stage.mosaic.photometry;
+  options.threads = stage.mosaic.threads;
+  Photometry p = EstimatePhotometry(camera, frames, options);
+  WritePhotometryFile(path, p, settings);
+  return p;
+}
+
+}  // namespace
+
+std::string MosaicPhotometrySettingsText(const MosaicStageOptions& stage) {
+  const PhotometryOptions& p = stage.mosaic.photometry;
+  const WorkDir work(stage.work);
+  std::ostringstream t;
+  t.precision(17);
+  t << "# mgps mosaic: the settings of the photometric compensation\n"
+    << "map " << stage.mosaic.map << "\nflat_field " << p.flat_field << "\nflat_degree " << p.flat_degree
+    << "\ngains " << p.gains << "\ngrid " << p.grid << "\nmin_shared " << p.min_shared << "\nprior " << p.prior
+    << "\nposes_fnv1a64 " << FileChecksum(work.Poses()) << "\nframes_fnv1a64 "
+    << FileChecksum((fs::path(stage.capture) / "frames.csv").string()) << "\n";
+  return t.str();
+}
+
+std::string MosaicPartSettingsText(const MosaicStageOptions& stage) {
+  const MosaicOptions& o = stage.mosaic;
+  std::ostringstream t;
+  t.precision(17);
+  t << "# mgps mosaic: the settings of the tiles\n"
+    << "tile " << o.tile << "\nlevels " << o.levels << "\nfeather_px " << o.feather_px << "\nmargin_px "
+    << o.margin_px << "\n";
+  return t.str() + MosaicPhotometrySettingsText(stage);
 }
 
 MosaicStageSummary RunMosaicStage(const MosaicStageOptions& stage, const StageProgress& stage_progress) {
@@ -442,23 +527,118 @@ MosaicStageSummary RunMosaicStage(const MosaicStageOptions& stage, const StagePr
   const std::vector<MosaicFrame> frames = MosaicFramesOf(capture, ReadPoseTable(poses_path), options.map);
   if (frames.empty()) throw FileError(poses_path, "no frames in map " + std::to_string(options.map));
   MosaicRenderer renderer(capture.info.camera, frames, options);
-  // One writer of the set at a time: a second mosaic run into this folder fails at once.
-  const FolderLock lock(work.MosaicDir(), FolderLock::Mode::kExclusive, "mosaic");
+  const bool one_part = !stage.parts.whole() && !stage.merge;
+  // One writer of the set at a time: a second mosaic run into this folder fails at once. Parts
+  // hold the folder shared (side by side, never beside a whole run or the merge) and their own
+  // part exclusive.
+  const FolderLock lock(work.MosaicDir(), one_part ? FolderLock::Mode::kShared : FolderLock::Mode::kExclusive,
+                        "mosaic");
+  std::unique_ptr<FolderLock> part_lock;
+  if (one_part)
+    part_lock = std::make_unique<FolderLock>(
+        work.MosaicDir(), FolderLock::Mode::kExclusive, "mosaic",
+        std::string(FolderLock::kDefaultName) + "." + ChunkName(stage.parts.chunks, stage.parts.chunk));
+  const int levels = MosaicLevels(renderer.width(), renderer.height(), options);
+  const int chunks = stage.parts.chunks;
+  const std::string part_settings = stage.parts.whole() ? std::string() : MosaicPartSettingsText(stage);
+
+  // The merge: every part checked before anything is written.
+  std::vector<std::unique_ptr<MosaicPartReader>> parts;
+  for (int c = 0; c < (stage.merge ? chunks : 0); ++c) {
+    const std::string path = work.MosaicPart(chunks, c);
+    const std::string again =
+        " (run mgps mosaic --chunks " + std::to_string(chunks) + " --chunk " + std::to_string(c) + ")";
+    if (!fs::exists(path)) throw FileError(path, "no such file" + again);
+    auto reader = std::make_unique<MosaicPartReader>(path);
+    const MosaicPartHeader& h = reader->header();
+    if (h.settings != part_settings)
+      throw FileError(path, "made with other mosaic settings, poses or frames than this merge's" + again);
+    if (h.chunks != chunks || h.chunk != c || h.width != renderer.width() || h.height != renderer.height() ||
+        h.tile != options.tile || h.levels != levels)
+      throw FileError(path, "is part " + ChunkName(h.chunks, h.chunk) + " of a " + std::to_string(h.width) + "x" +
+                                std::to_string(h.height) + " mosaic, not part " + ChunkName(chunks, c) + " of this " +
+                                std::to_string(renderer.width()) + "x" + std::to_string(renderer.height()) + " one" +
+                                again);
+    size_t expected = 0;
+    for (int l = 0; l < levels; ++l) {
+      const int lw = (renderer.width() + (1 << l) - 1) >> l, lh = (renderer.height() + (1 << l) - 1) >> l;
+      const auto rows = TileRowsOfPart((lh + options.tile - 1) / options.tile, chunks, c);
+      const int tx = (lw + options.tile - 1) / options.tile;
+      expected += size_t(rows.second - rows.first) * tx;
+      for (int row = rows.first; row < rows.second; ++row)
+        for (int col = 0; col < tx; ++col)
+          if (!reader->Has(l, col, row))
+            throw FileError(path, "lacks tile " + std::to_string(col) + "," + std::to_string(row) + " of level " +
+                                      std::to_string(l) + again);
+    }
+    if (reader->size() != expected)
+      throw FileError(path, "holds " + std::to_string(reader->size()) + " tiles, its part has " +
+                                std::to_string(expected) + again);
+    parts.push_back(std::move(reader));
+  }
   MosaicStageSummary summary;
-  PhotometryOptions photometry = options.photometry;
-  photometry.threads = options.threads;
-  renderer.SetPhotometry(EstimatePhotometry(capture.info.camera, frames, photometry));
+  if (stage.parts.whole()) {
+    PhotometryOptions photometry = options.photometry;
+    photometry.threads = options.threads;
+    renderer.SetPhotometry(EstimatePhotometry(capture.info.camera, frames, photometry));
+  } else {
+    renderer.SetPhotometry(SharedPhotometry(stage, capture.info.camera, frames, &summary.photometry_reused));
+  }
   summary.photometry = renderer.photometry();
   summary.width = renderer.width();
   summary.height = renderer.height();
   summary.frames = frames.size();
+  if (one_part) {
+    // Band k of K of every level's rows of tiles.
+    const int k = stage.parts.chunk, tile = options.tile;
+    std::vector<std::tuple<int, int, int>> mine;  // level, row, columns
+    for (int l = 0; l < levels; ++l) {
+      const int lw = (renderer.width() + (1 << l) - 1) >> l, lh = (renderer.height() + (1 << l) - 1) >> l;
+      const auto rows = TileRowsOfPart((lh + tile - 1) / tile, chunks, k);
+      for (int row = rows.first; row < rows.second; ++row) mine.emplace_back(l, row, (lw + tile - 1) / tile);
+    }
+    size_t total = 0, done = 0;
+    for (const auto& m : mine) total += std::get<2>(m);
+    MosaicPartWriter writer(work.MosaicPart(chunks, k),
+                            {part_settings, chunks, k, renderer.width(), renderer.height(), tile, levels});
+    for (const auto& [l, row, tx] : mine) {
+      std::vector<cv::Mat> made(tx);
+      ParallelFor(tx, options.threads, [&, l = l, row = row](size_t col) {
+        made[col] = RenderMosaicTile(renderer, options, l, static_cast<int>(col), row);
+      });
+      for (int col = 0; col < tx; ++col) writer.Add(l, col, row, made[col]);
+      done += tx;
+      if (progress) progress(done, total);
+    }
+    writer.Commit();
+    summary.levels = levels;
+    summary.tiles = static_cast<int>(total);
+    summary.peak_cached_frames = renderer.peak_cached();
+    summary.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return summary;
+  }
+
+  auto from_parts = [&](int level, int col, int row) {
+    const int lh = (renderer.height() + (1 << level) - 1) >> level;
+    const int rows = (lh + options.tile - 1) / options.tile;
+    for (int c = 0; c < chunks; ++c) {
+      const auto band = TileRowsOfPart(rows, chunks, c);
+      if (row >= band.first && row < band.second) return parts[c]->Tile(level, col, row);
+    }
+    throw FileError(work.MosaicPartsDir(), "no part holds row " + std::to_string(row) + " of level " +
+                                               std::to_string(level));
+  };
   const std::string tif = work.MosaicTiff(), png = work.MosaicPreview();
   const std::string generation = NewGeneration();
   // An output this run does not write goes, so that the folder holds one run only.
   std::error_code ec;
   if (!options.tiff) fs::remove(tif, ec);
   if (!(options.preview_scale > 0)) fs::remove(png, ec);
-  if (options.tiff) WriteMosaicTiff(renderer, tif, options, &summary, progress, generation);
+  if (options.tiff && stage.merge)
+    WriteMosaicTiff(from_parts, renderer.width(), renderer.height(), renderer.x0(), renderer.y0(), tif, options,
+                    &summary, progress, generation);
+  else if (options.tiff)
+    WriteMosaicTiff(renderer, tif, options, &summary, progress, generation);
   // The georeference of map 0 (geo_anchor.txt is of map 0 of poses.csv) beside the TIFF: a
   // world file and its coordinate system (OpenImageIO's TIFF writer keeps no GeoTIFF tags).
   const std::optional<GeoAnchor> anchor = options.map == 0 ? ReadGeoAnchor(work.GeoAnchor()) : std::nullopt;

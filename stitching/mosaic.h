@@ -13,6 +13,7 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -22,6 +23,7 @@
 #include "core/progress.h"
 #include "core/rigid2.h"
 #include "datasets/capture.h"
+#include "mapping/frame_chunks.h"
 #include "mapping/pairs.h"
 #include "datasets/pose_table.h"
 #include "stitching/photometry.h"
@@ -138,6 +140,11 @@ struct MosaicStageOptions {
   std::string work;
   // What is rendered and how.
   MosaicOptions mosaic;
+  // The TIFF's tiles to render: all (the whole stage), or part k of K, band k of K of every
+  // level's rows of tiles (TileRowsOfPart), into WORK/mosaic/parts/ only (mosaic_parts.h).
+  ChunkSelection parts;
+  // With parts.chunks = K and no chunk: assemble the K parts into the stage's outputs.
+  bool merge = false;
 
   bool Check() const;
 };
@@ -158,12 +165,30 @@ struct MosaicStageSummary {
   Photometry photometry;
   // UTM zone of the world file written beside the TIFF ("32N"; empty: none, no geo anchor).
   std::string utm_zone;
+  // Parts: the compensation was read from WORK/mosaic/parts/photometry.bin (else estimated).
+  bool photometry_reused = false;
 };
+
+// Pyramid levels of a width x height mosaic (options.levels, or halved until it fits one tile).
+int MosaicLevels(int width, int height, const MosaicOptions& options);
+
+// Tile (col, row) of level `level` of the TIFF: tile x tile CV_8U, the part past the level's
+// edge 0.
+cv::Mat RenderMosaicTile(const MosaicRenderer& renderer, const MosaicOptions& options, int level, int col, int row);
+
+// Where WriteMosaicTiff gets a tile (level, col, row) from: rendered, or read from the parts.
+// Called from several threads at once.
+using MosaicTileSource = std::function<cv::Mat(int level, int col, int row)>;
 
 // Writes the tiled pyramidal BigTIFF at `path` through OpenImageIO (atomically). Its
 // ImageDescription reads "mgps mosaic generation G map_origin X Y": the run's generation id
 // (see RunMosaicStage; empty = none) and the map pixel of its pixel (0, 0).
 void WriteMosaicTiff(const MosaicRenderer& renderer, const std::string& path,
+                     const MosaicOptions& options, MosaicStageSummary* summary,
+                     const ProgressCallback& progress = nullptr, const std::string& generation = "");
+// The same for a width x height mosaic whose pixel (0, 0) is map pixel (x0, y0), its tiles from
+// `tiles` (RenderMosaicTile's layout).
+void WriteMosaicTiff(const MosaicTileSource& tiles, int width, int height, int x0, int y0, const std::string& path,
                      const MosaicOptions& options, MosaicStageSummary* summary,
                      const ProgressCallback& progress = nullptr, const std::string& generation = "");
 
@@ -200,8 +225,24 @@ std::vector<MosaicFrame> MosaicFramesOf(const Capture& capture, const std::vecto
 // not written by this run (--no-tiff, --preview-scale 0) is removed, so none of an older run stays.
 // The stage holds WORK/mosaic locked (core/folder_lock.h, exclusive): a second mosaic run into
 // the same work folder fails at once with a FileError naming it.
+// As a job array (stage.parts): a part run renders its band of tiles of every level into
+// WORK/mosaic/parts/tiles-k-of-K.tiles, holding WORK/mosaic shared and its part's lock
+// exclusive (parts run side by side, never beside a whole run or the merge); the merge
+// assembles the K parts into mosaic.tif and writes the rest as the whole run does (the preview is
+// rendered: it is small). Both take the photometric compensation from
+// WORK/mosaic/parts/photometry.bin when it holds that of these settings and poses, else estimate
+// it (the estimate does not depend on the threads) and write it there for the tasks after them,
+// so the merged mosaic.tif has the whole run's pixels (and bytes, but for the generation id) and
+// preview.png is the whole run's file. The merge throws FileError naming a part file that is
+// missing ("run mgps mosaic --chunks K --chunk k"), damaged, or of other settings or poses.
 // (progress: loop "tiles").
 MosaicStageSummary RunMosaicStage(const MosaicStageOptions& options, const StageProgress& progress = {});
+
+// What the parts' tiles are made from, one `name value` line each: the rendering options, the
+// compensation's and the checksums of poses.csv and frames.csv. A part is merged only with the
+// same text; MosaicPhotometrySettingsText is its compensation's part.
+std::string MosaicPartSettingsText(const MosaicStageOptions& options);
+std::string MosaicPhotometrySettingsText(const MosaicStageOptions& options);
 
 // WORK/mosaic/mosaic.txt as read back.
 struct MosaicInfo {

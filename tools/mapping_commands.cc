@@ -135,7 +135,12 @@ int LoopsCommand(int argc, const char* const* argv) {
               "Frames of weak pairs (few inliers for their overlap) are localized against all places and\n"
               "keep the place that explains their overlap best. Rounds relax the poses and repeat.\n"
               "Reads WORK_DIR/graph/{sequential.pairs,initial_poses.csv}, writes\n"
-              "WORK_DIR/graph/loops.pairs (+ .txt).");
+              "WORK_DIR/graph/loops.pairs (+ .txt).\n"
+              "As a job array (docs/scale.md): --chunks K --chunk k matches only the first round's\n"
+              "candidates whose first frame is in chunk k of K into\n"
+              "WORK_DIR/graph/chunks/loops-k-of-K.pairs; then --chunks K --merge reuses the K chunk\n"
+              "files' matches (same settings and inputs) and does the rest, its loops.pairs byte for\n"
+              "byte the whole run's.");
   AddCaptureWorkFlags(&p, &o);
   p.Add("min-sequence-gap", &o.candidates.min_sequence_gap, "smallest sequence distance of a candidate");
   p.Add("min-overlap", &o.candidates.min_overlap, "predicted footprint overlap of a candidate");
@@ -158,10 +163,27 @@ int LoopsCommand(int argc, const char* const* argv) {
   p.Add("max-rounds", &o.max_rounds,
         "rounds at most; after the first, candidates come from the poses chained over what was verified");
   p.Add("threads", &o.threads, "threads (0 = all)");
+  AddChunkFlags(&p, &o.frames, "with --chunks: match the first round's candidates of this chunk, 0 .. chunks - 1");
+  p.Add("merge", &o.merge, "with --chunks: reuse the chunk files' matches and write loops.pairs");
   AddPairFlags(&p, &o.pair);
   if (!ParseStageFlags(&p, argc, argv, o, "loops")) return 0;
-  LogHeading("loops of " + o.capture);
-  const LoopStageSummary r = RunLoopStage(o, ConsoleProgress());
+  const bool one_chunk = !o.frames.whole() && !o.merge;
+  LogHeading("loops of " + o.capture +
+             (one_chunk ? " (chunk " + ChunkName(o.frames.chunks, o.frames.chunk) + ")"
+                        : o.merge ? " (merging " + std::to_string(o.frames.chunks) + " chunks)" : std::string()));
+  LoopChunkSummary chunk;
+  const LoopStageSummary r = RunLoopStage(o, ConsoleProgress(), &chunk);
+  if (one_chunk) {
+    LogSummary("loops: chunk " + ChunkName(o.frames.chunks, o.frames.chunk) + " (" + std::to_string(chunk.frames) +
+               " frames): " + std::to_string(chunk.matches.pairs.size()) + " of " + std::to_string(r.candidates) +
+               " first-round candidates matched (of " + std::to_string(chunk.all_candidates) + " in all), " +
+               FormatFixed(r.candidates / std::max(r.seconds, 1e-9), 1) + " candidates/s -> " +
+               WorkDir(o.work).LoopChunkPairs(o.frames.chunks, o.frames.chunk));
+    return 0;
+  }
+  if (o.merge)
+    LogSummary("loops: " + std::to_string(r.reused) + " of " + std::to_string(r.candidates) +
+               " candidates' matches taken from the " + std::to_string(o.frames.chunks) + " chunk files");
   LogSummary("loops: " + std::to_string(r.frames) + " frames, " + std::to_string(r.loops.pairs.size()) + " of " +
              std::to_string(r.candidates) +
              " candidates verified in " + std::to_string(r.rounds) + " round(s), " +

@@ -116,7 +116,11 @@ int MosaicCommand(int argc, const char* const* argv) {
               "frame's values are corrected by a flat field (vignetting, estimated from the frames)\n"
               "and a gain per frame (from the overlaps), so the mosaic shows no frame grid. With a\n"
               "WORK_DIR/geo_anchor.txt (mgps georef), map 0's TIFF gets a world file (mosaic.tfw, UTM\n"
-              "metres) and mosaic.prj beside it.");
+              "metres) and mosaic.prj beside it.\n"
+              "As a job array (docs/scale.md): --chunks K --chunk k renders band k of K of every\n"
+              "level's rows of tiles into WORK_DIR/mosaic/parts/tiles-k-of-K.tiles (the compensation\n"
+              "estimated once, in mosaic/parts/photometry.bin); then --chunks K --merge assembles the\n"
+              "K parts into the files above, with the whole run's pixels.");
   AddCaptureWorkFlags(&p, &stage);
   p.Add("map", &o.map, "map (component) to render");
   p.Add("tile", &o.tile, "TIFF tile size, px");
@@ -135,9 +139,28 @@ int MosaicCommand(int argc, const char* const* argv) {
   p.Add("flat-degree", &o.photometry.flat_degree, "degree of the flat field's 2-D polynomial (0-6)");
   p.Add("gains", &o.photometry.gains, "estimate a gain per frame from the overlaps");
   p.Add("threads", &o.threads, "threads (0 = all)");
+  p.Add("chunks", &stage.parts.chunks, "cut the TIFF's rows of tiles into this many parts (0 = no parts)");
+  p.Add("chunk", &stage.parts.chunk, "with --chunks: the part to render, 0 .. chunks - 1");
+  p.Add("merge", &stage.merge, "with --chunks: assemble the parts into the mosaic's files");
   if (!ParseStageFlags(&p, argc, argv, stage, "mosaic")) return 0;
-  LogHeading("mosaic of map " + std::to_string(o.map) + " of " + stage.capture);
+  const bool one_part = !stage.parts.whole() && !stage.merge;
+  LogHeading("mosaic of map " + std::to_string(o.map) + " of " + stage.capture +
+             (one_part ? " (part " + ChunkName(stage.parts.chunks, stage.parts.chunk) + ")"
+                       : stage.merge ? " (merging " + std::to_string(stage.parts.chunks) + " parts)" : std::string()));
   const MosaicStageSummary s = RunMosaicStage(stage, ConsoleProgress());
+  const std::string compensation =
+      stage.parts.whole() ? std::string()
+                          : std::string(s.photometry_reused ? "; compensation read from "
+                                                            : "; compensation estimated, written to ") +
+                                WorkDir(stage.work).MosaicPhotometry();
+  if (one_part) {
+    LogSummary("mosaic: part " + ChunkName(stage.parts.chunks, stage.parts.chunk) + ": " + std::to_string(s.tiles) +
+               " tiles of " + std::to_string(s.levels) + " levels of the " + std::to_string(s.width) + "x" +
+               std::to_string(s.height) + " px mosaic, " + FormatDuration(s.seconds) + compensation + " -> " +
+               WorkDir(stage.work).MosaicPart(stage.parts.chunks, stage.parts.chunk));
+    return 0;
+  }
+  if (stage.merge) LogSummary("mosaic: tiles from " + std::to_string(stage.parts.chunks) + " parts" + compensation);
   LogSummary("mosaic: " + std::to_string(s.frames) + " frames -> " + std::to_string(s.width) + "x" +
              std::to_string(s.height) + " px, " + std::to_string(s.levels) + " levels, " +
              std::to_string(s.tiles) + " tiles, preview " + std::to_string(s.preview_width) + "x" +

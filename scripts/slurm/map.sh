@@ -7,18 +7,21 @@
 #   features-all  1 task           mgps features                             (checks all, settings.txt)
 #   match         array of CHUNKS  mgps match --chunks CHUNKS --chunk k      (first pass of chunk k)
 #   match-merge   1 task           mgps match --chunks CHUNKS --merge        (sequential.pairs)
-#   loops         1 task           mgps loops
+#   loops         array of CHUNKS  mgps loops --chunks CHUNKS --chunk k      (first round of chunk k)
+#   loops-merge   1 task           mgps loops --chunks CHUNKS --merge        (loops.pairs)
 #   optimize      array of REGIONS mgps optimize --regions REGIONS --region r
 #   link          1 task           mgps link --regions REGIONS               (poses.csv)
-#   mosaic        1 task           mgps mosaic
+#   mosaic        array of MOSAIC_CHUNKS  mgps mosaic --chunks M --chunk k   (tile rows of part k)
+#   mosaic-merge  1 task           mgps mosaic --chunks M --merge            (mosaic/)
 #
 # usage: scripts/slurm/map.sh --capture DIR --work DIR [options]
 #   --mgps PATH          the mgps program (default build/mgps), reachable from every node
-#   --chunks K           chunks of frames of features and match (default 1)
+#   --chunks K           chunks of frames of features, match and loops (default 1)
+#   --mosaic-chunks M    parts of the mosaic, bands of its rows of tiles (default: --chunks)
 #   --regions R          regions of optimize and link (default 1; as mgps optimize --regions)
 #   --cpus C             CPUs per task, passed to each stage as --threads (default 1)
 #   --from STAGE         first stage to submit (default features)
-#   --until STAGE        last stage to submit (default mosaic)
+#   --until STAGE        last stage to submit (default mosaic-merge)
 #   --after JOBID        the first submitted job waits for this job too (afterok)
 #   --logs DIR           job scripts, per-task logs and jobs.txt (default WORK/slurm)
 #   --sbatch "FLAGS"     more sbatch flags for every job (partition, account, time limit)
@@ -32,15 +35,16 @@
 # failed one are cancelled (--kill-on-invalid-dep=yes), so nothing waits forever.
 set -euo pipefail
 
-STAGES=(features features-all match match-merge loops optimize link mosaic)
+STAGES=(features features-all match match-merge loops loops-merge optimize link mosaic mosaic-merge)
 MGPS=build/mgps
 CAPTURE=""
 WORK=""
 CHUNKS=1
+MOSAIC_CHUNKS=""
 REGIONS=1
 CPUS=1
 FROM=features
-UNTIL=mosaic
+UNTIL=mosaic-merge
 AFTER=""
 LOGS=""
 SBATCH_FLAGS=""
@@ -58,6 +62,7 @@ while [ $# -gt 0 ]; do
     --capture) CAPTURE=$2; shift 2 ;;
     --work) WORK=$2; shift 2 ;;
     --chunks) CHUNKS=$2; shift 2 ;;
+    --mosaic-chunks) MOSAIC_CHUNKS=$2; shift 2 ;;
     --regions) REGIONS=$2; shift 2 ;;
     --cpus) CPUS=$2; shift 2 ;;
     --from) FROM=$2; shift 2 ;;
@@ -77,8 +82,10 @@ done
 
 [ -n "$CAPTURE" ] || die "--capture is required"
 [ -n "$WORK" ] || die "--work is required"
-for n in CHUNKS REGIONS CPUS; do
-  [[ ${!n} =~ ^[1-9][0-9]*$ ]] || die "--${n,,} must be a positive integer, got '${!n}'"
+MOSAIC_CHUNKS=${MOSAIC_CHUNKS:-$CHUNKS}
+for n in CHUNKS MOSAIC_CHUNKS REGIONS CPUS; do
+  opt=${n,,}
+  [[ ${!n} =~ ^[1-9][0-9]*$ ]] || die "--${opt//_/-} must be a positive integer, got '${!n}'"
 done
 stage_index() {
   local k
@@ -109,15 +116,18 @@ command_of() {
     features-all) echo "'$MGPS' features $IO ${FLAGS[features]}" ;;
     match) echo "'$MGPS' match $IO --chunks $CHUNKS --chunk $k ${FLAGS[match]}" ;;
     match-merge) echo "'$MGPS' match $IO --chunks $CHUNKS --merge ${FLAGS[match]}" ;;
-    loops) echo "'$MGPS' loops $IO ${FLAGS[loops]}" ;;
+    loops) echo "'$MGPS' loops $IO --chunks $CHUNKS --chunk $k ${FLAGS[loops]}" ;;
+    loops-merge) echo "'$MGPS' loops $IO --chunks $CHUNKS --merge ${FLAGS[loops]}" ;;
     optimize) echo "'$MGPS' optimize $IO --regions $REGIONS --region $k ${FLAGS[optimize]}" ;;
     link) echo "'$MGPS' link $IO --regions $REGIONS ${FLAGS[link]}" ;;
-    mosaic) echo "'$MGPS' mosaic $IO ${FLAGS[mosaic]}" ;;
+    mosaic) echo "'$MGPS' mosaic $IO --chunks $MOSAIC_CHUNKS --chunk $k ${FLAGS[mosaic]}" ;;
+    mosaic-merge) echo "'$MGPS' mosaic $IO --chunks $MOSAIC_CHUNKS --merge ${FLAGS[mosaic]}" ;;
   esac
 }
 tasks_of() {
   case "$1" in
-    features|match) echo "$CHUNKS" ;;
+    features|match|loops) echo "$CHUNKS" ;;
+    mosaic) echo "$MOSAIC_CHUNKS" ;;
     optimize) echo "$REGIONS" ;;
     *) echo 1 ;;
   esac
@@ -126,7 +136,7 @@ tasks_of() {
 # The log of a task: STAGE-K.log for the stages that split, STAGE.log for the others.
 log_of() {
   case "$1" in
-    features|match|optimize) echo "$LOGS/$1-$2.log" ;;
+    features|match|loops|optimize|mosaic) echo "$LOGS/$1-$2.log" ;;
     *) echo "$LOGS/$1.log" ;;
   esac
 }
