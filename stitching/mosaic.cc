@@ -562,7 +562,7 @@ MosaicStageSummary RunMosaicStage(const MosaicStageOptions& stage, const StagePr
     size_t expected = 0;
     for (int l = 0; l < levels; ++l) {
       const int lw = (renderer.width() + (1 << l) - 1) >> l, lh = (renderer.height() + (1 << l) - 1) >> l;
-      const auto rows = TileRowsOfPart((lh + options.tile - 1) / options.tile, chunks, c);
+      const auto rows = TileRowsOfPart((lh + options.tile - 1) / options.tile, chunks, c, l);
       const int tx = (lw + options.tile - 1) / options.tile;
       expected += size_t(rows.second - rows.first) * tx;
       for (int row = rows.first; row < rows.second; ++row)
@@ -589,12 +589,12 @@ MosaicStageSummary RunMosaicStage(const MosaicStageOptions& stage, const StagePr
   summary.height = renderer.height();
   summary.frames = frames.size();
   if (one_part) {
-    // Band k of K of every level's rows of tiles.
+    // A band of every level's rows of tiles (TileRowsOfPart).
     const int k = stage.parts.chunk, tile = options.tile;
     std::vector<std::tuple<int, int, int>> mine;  // level, row, columns
     for (int l = 0; l < levels; ++l) {
       const int lw = (renderer.width() + (1 << l) - 1) >> l, lh = (renderer.height() + (1 << l) - 1) >> l;
-      const auto rows = TileRowsOfPart((lh + tile - 1) / tile, chunks, k);
+      const auto rows = TileRowsOfPart((lh + tile - 1) / tile, chunks, k, l);
       for (int row = rows.first; row < rows.second; ++row) mine.emplace_back(l, row, (lw + tile - 1) / tile);
     }
     size_t total = 0, done = 0;
@@ -622,7 +622,7 @@ MosaicStageSummary RunMosaicStage(const MosaicStageOptions& stage, const StagePr
     const int lh = (renderer.height() + (1 << level) - 1) >> level;
     const int rows = (lh + options.tile - 1) / options.tile;
     for (int c = 0; c < chunks; ++c) {
-      const auto band = TileRowsOfPart(rows, chunks, c);
+      const auto band = TileRowsOfPart(rows, chunks, c, level);
       if (row >= band.first && row < band.second) return parts[c]->Tile(level, col, row);
     }
     throw FileError(work.MosaicPartsDir(), "no part holds row " + std::to_string(row) + " of level " +

@@ -140,8 +140,8 @@ struct MosaicStageOptions {
   std::string work;
   // What is rendered and how.
   MosaicOptions mosaic;
-  // The TIFF's tiles to render: all (the whole stage), or part k of K, band k of K of every
-  // level's rows of tiles (TileRowsOfPart), into WORK/mosaic/parts/ only (mosaic_parts.h).
+  // The TIFF's tiles to render: all (the whole stage), or part k of K, a band of every level's
+  // rows of tiles (TileRowsOfPart), into WORK/mosaic/parts/ only (mosaic_parts.h).
   ChunkSelection parts;
   // With parts.chunks = K and no chunk: assemble the K parts into the stage's outputs.
   bool merge = false;
@@ -225,7 +225,7 @@ std::vector<MosaicFrame> MosaicFramesOf(const Capture& capture, const std::vecto
 // not written by this run (--no-tiff, --preview-scale 0) is removed, so none of an older run stays.
 // The stage holds WORK/mosaic locked (core/folder_lock.h, exclusive): a second mosaic run into
 // the same work folder fails at once with a FileError naming it.
-// As a job array (stage.parts): a part run renders its band of tiles of every level into
+// As a job array (stage.parts): a part run renders its band of rows of tiles of every level into
 // WORK/mosaic/parts/tiles-k-of-K.tiles, holding WORK/mosaic shared and its part's lock
 // exclusive (parts run side by side, never beside a whole run or the merge); the merge
 // assembles the K parts into mosaic.tif and writes the rest as the whole run does (the preview is

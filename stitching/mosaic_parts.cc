@@ -80,8 +80,8 @@ Photometry ReadPhotometryFile(const std::string& path, std::string* settings) {
   return p;
 }
 
-std::pair<int, int> TileRowsOfPart(int rows, int chunks, int chunk) {
-  const FrameChunk c = ChunkOfFrames(static_cast<size_t>(rows), chunks, chunk);
+std::pair<int, int> TileRowsOfPart(int rows, int chunks, int chunk, int level) {
+  const FrameChunk c = ChunkOfFrames(static_cast<size_t>(rows), chunks, (chunk + level) % chunks);
   return {static_cast<int>(c.begin), static_cast<int>(c.end)};
 }
 

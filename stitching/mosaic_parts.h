@@ -1,5 +1,6 @@
 // The files of a mosaic rendered as a job array (`mgps mosaic --chunks K --chunk k`, then
-// `--merge`; docs/scale.md): part k of K holds band k of K of every level's rows of TIFF tiles,
+// `--merge`; docs/scale.md): part k of K holds a band of every level's rows of TIFF tiles
+// (TileRowsOfPart),
 // and the parts share one photometric compensation (photometry.h), estimated once.
 //
 // Part file WORK/mosaic/parts/tiles-<k>-of-<K>.tiles (little endian), written as it is rendered
@@ -52,9 +53,11 @@ struct MosaicPartHeader {
   int levels = 0;
 };
 
-// Rows [begin, end) of a level's `rows` rows of tiles that part `chunk` of `chunks` renders: the
-// same split as frames into chunks (ChunkOfFrames).
-std::pair<int, int> TileRowsOfPart(int rows, int chunks, int chunk);
+// Rows [begin, end) of level `level`'s `rows` rows of tiles that part `chunk` of `chunks`
+// renders: band (chunk + level) mod chunks of the split of frames into chunks (ChunkOfFrames).
+// The rotation by level spreads the reduced levels, which have fewer rows than there are parts,
+// over the parts (unrotated, the last part would hold a row of every one of them).
+std::pair<int, int> TileRowsOfPart(int rows, int chunks, int chunk, int level);
 
 // Streams the tiles of a part into its file (a temporary, renamed into place by Commit).
 class MosaicPartWriter {

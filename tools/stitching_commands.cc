@@ -117,10 +117,11 @@ int MosaicCommand(int argc, const char* const* argv) {
               "and a gain per frame (from the overlaps), so the mosaic shows no frame grid. With a\n"
               "WORK_DIR/geo_anchor.txt (mgps georef), map 0's TIFF gets a world file (mosaic.tfw, UTM\n"
               "metres) and mosaic.prj beside it.\n"
-              "As a job array (docs/scale.md): --chunks K --chunk k renders band k of K of every\n"
-              "level's rows of tiles into WORK_DIR/mosaic/parts/tiles-k-of-K.tiles (the compensation\n"
-              "estimated once, in mosaic/parts/photometry.bin); then --chunks K --merge assembles the\n"
-              "K parts into the files above, with the whole run's pixels.");
+              "As a job array (docs/scale.md): --chunks K --chunk k renders a band of every level's\n"
+              "rows of tiles (level l: band (k + l) mod K of K) into\n"
+              "WORK_DIR/mosaic/parts/tiles-k-of-K.tiles (the compensation estimated once, in\n"
+              "mosaic/parts/photometry.bin); then --chunks K --merge assembles the K parts into the\n"
+              "files above, with the whole run's pixels.");
   AddCaptureWorkFlags(&p, &stage);
   p.Add("map", &o.map, "map (component) to render");
   p.Add("tile", &o.tile, "TIFF tile size, px");
