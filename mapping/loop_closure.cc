@@ -672,10 +672,10 @@ std::string LoopChunkSettingsText(const LoopStageOptions& o) {
 
 namespace {
 
-// The first round's candidates whose first frame lies in chunk `chunk` of `chunks`.
-std::vector<LoopCandidate> CandidatesOfChunk(const Capture& capture, const std::vector<LoopCandidate>& all,
-                                             int chunks, int chunk) {
-  const std::unordered_map<FrameId, int> position = CapturePositions(capture);
+// The first round's candidates whose first frame lies in chunk `chunk` of `chunks` (position:
+// CapturePositions).
+std::vector<LoopCandidate> CandidatesOfChunk(const Capture& capture, const std::unordered_map<FrameId, int>& position,
+                                             const std::vector<LoopCandidate>& all, int chunks, int chunk) {
   const FrameChunk frames = ChunkOfFrames(capture.frames.size(), chunks, chunk);
   std::vector<LoopCandidate> mine;
   for (const LoopCandidate& c : all)
@@ -691,6 +691,7 @@ CandidateMatches ReadLoopChunks(const Capture& capture, const std::vector<LoopCa
   const int chunks = options.frames.chunks;
   const WorkDir work(options.work);
   const std::string settings = LoopChunkSettingsText(options);
+  const std::unordered_map<FrameId, int> position = CapturePositions(capture);
   CandidateMatches known;
   for (int c = 0; c < chunks; ++c) {
     const std::string path = work.LoopChunkPairs(chunks, c);
@@ -707,7 +708,8 @@ CandidateMatches ReadLoopChunks(const Capture& capture, const std::vector<LoopCa
     if (file.kind != PairKind::kLoop) throw FileError(path, "not a loop pairs file");
     // Exactly the chunk's candidates, each once.
     std::set<std::pair<FrameId, FrameId>> expected;
-    for (const LoopCandidate& cand : CandidatesOfChunk(capture, all, chunks, c)) expected.insert({cand.i, cand.j});
+    for (const LoopCandidate& cand : CandidatesOfChunk(capture, position, all, chunks, c))
+      expected.insert({cand.i, cand.j});
     auto take = [&](const std::pair<FrameId, FrameId>& e, std::optional<FramePair> match) {
       if (!expected.erase(e))
         throw FileError(path, "pair " + std::to_string(e.first) + "-" + std::to_string(e.second) +
@@ -737,8 +739,9 @@ LoopChunkSummary MatchLoopChunk(const Capture& capture, const std::vector<FrameP
   const auto start = std::chrono::steady_clock::now();
   const int w = capture.info.camera.width, h = capture.info.camera.height;
   const std::vector<LoopCandidate> all = FirstRoundCandidates(capture, poses, sequential, options.candidates);
-  const std::vector<LoopCandidate> mine = CandidatesOfChunk(capture, all, options.frames.chunks, options.frames.chunk);
   const std::unordered_map<FrameId, int> position = CapturePositions(capture);
+  const std::vector<LoopCandidate> mine =
+      CandidatesOfChunk(capture, position, all, options.frames.chunks, options.frames.chunk);
   std::vector<std::optional<FramePair>> found(mine.size());
   {
     const SingleThreadedOpenCv cv_threads;
