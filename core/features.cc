@@ -99,19 +99,25 @@ FeatureSet ToFeatureSet(const std::vector<cv::KeyPoint>& kps, const cv::Mat& des
 // (sift_scale_space_test).
 constexpr int kOwnSampleStep = 2;
 
-// SIFT on mgps's own scale space (first_octave 0): the same contrast rule and keypoint choice as
-// OpenCV's path, but the candidates are chosen before orientation and description, and the
-// adaptive pass reuses the pyramid. full_cols x full_rows: the frame before downscaling.
+// SIFT on mgps's own scale space: the same contrast rule and keypoint choice as OpenCV's path,
+// with the adaptive pass on the same pyramid. Without a budget (max_features 0) it counts and
+// keeps oriented keypoints, as OpenCV's SIFT does; with one, the candidates are chosen before
+// they are oriented and described. full_cols x full_rows: the frame before downscaling.
 FeatureSet OwnSift(const cv::Mat& small, int full_cols, int full_rows, const SiftOptions& options) {
+  const bool budget = options.max_features > 0;
   const SiftScaleSpace space(small, options.octave_layers, options.sigma, options.octaves);
-  std::vector<cv::KeyPoint> kps = space.Detect(options.contrast_threshold, options.edge_threshold);
+  auto detect = [&](double contrast) {
+    std::vector<cv::KeyPoint> found = space.Detect(contrast, options.edge_threshold);
+    return budget ? found : space.Orient(found);
+  };
+  std::vector<cv::KeyPoint> kps = detect(options.contrast_threshold);
   const double mpx = 1e-6 * full_cols * full_rows;
   const size_t trigger = static_cast<size_t>(std::ceil(options.min_features_per_mpx * mpx));
   size_t wanted = static_cast<size_t>(std::ceil(options.min_features_per_mpx * options.adaptive_fill * mpx));
-  if (options.max_features > 0) wanted = std::min<size_t>(wanted, options.max_features);
+  if (budget) wanted = std::min<size_t>(wanted, options.max_features);
   if (kps.size() < trigger && kps.size() < wanted && options.min_contrast_threshold < options.contrast_threshold) {
-    std::vector<cv::KeyPoint> all = space.Detect(options.min_contrast_threshold, options.edge_threshold);
-    if (options.max_features > 0 && options.keypoint_grid > 0) {
+    std::vector<cv::KeyPoint> all = detect(options.min_contrast_threshold);
+    if (budget && options.keypoint_grid > 0) {
       all = SpreadStrongest(std::move(all), wanted, options.keypoint_grid, small.cols, small.rows);
     } else {
       std::stable_sort(all.begin(), all.end(), Stronger);
@@ -119,18 +125,20 @@ FeatureSet OwnSift(const cv::Mat& small, int full_cols, int full_rows, const Sif
     }
     if (all.size() > kps.size()) kps = std::move(all);
   }
-  const size_t keep = options.max_features > 0 ? static_cast<size_t>(options.max_features) : kps.size();
-  if (options.keypoint_grid > 0) {
-    kps = SpreadStrongest(std::move(kps), keep, options.keypoint_grid, small.cols, small.rows);
-  } else {
+  if (budget) {
+    const size_t keep = static_cast<size_t>(options.max_features);
+    if (options.keypoint_grid > 0) {
+      kps = SpreadStrongest(std::move(kps), keep, options.keypoint_grid, small.cols, small.rows);
+    } else {
+      std::stable_sort(kps.begin(), kps.end(), Stronger);
+      if (kps.size() > keep) kps.resize(keep);
+    }
+    // A keypoint with several dominant orientations becomes several (as in OpenCV); the budget
+    // keeps the strongest (a stable sort: the orientations of one point stay in bin order).
+    kps = space.Orient(kps);
     std::stable_sort(kps.begin(), kps.end(), Stronger);
     if (kps.size() > keep) kps.resize(keep);
   }
-  // A keypoint with several dominant orientations becomes several (as in OpenCV); the budget
-  // keeps the strongest (a stable sort: the orientations of one point stay in bin order).
-  kps = space.Orient(kps);
-  std::stable_sort(kps.begin(), kps.end(), Stronger);
-  if (kps.size() > keep) kps.resize(keep);
   return ToFeatureSet(kps, space.Describe(kps, kOwnSampleStep), static_cast<float>(options.downscale), 0.0f);
 }
 

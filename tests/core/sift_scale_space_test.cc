@@ -90,6 +90,25 @@ TEST(SiftScaleSpace, KeypointOfABlobIsAtTheBlob) {
   }
 }
 
+// Without a budget every orientation of every keypoint is kept, as OpenCV's SIFT keeps them (a
+// keypoint with two dominant orientations is two features), and the adaptive rule counts them.
+TEST(SiftScaleSpace, WithoutABudgetEveryOrientationIsKept) {
+  const cv::Mat image = Blobs(640, 512, 5);
+  SiftOptions o = Own();
+  o.downscale = 1.0;
+  o.min_features_per_mpx = 0;
+  const SiftScaleSpace space(image, o.octave_layers, o.sigma, 0);
+  const std::vector<cv::KeyPoint> points = space.Detect(o.contrast_threshold, o.edge_threshold);
+  const size_t oriented = space.Orient(points).size();
+  ASSERT_GT(oriented, points.size() + 20);  // the texture has keypoints of two orientations
+  EXPECT_EQ(ExtractSift(image, o).size(), oriented);
+  // The adaptive rule counts oriented keypoints: a trigger between the two counts leaves the
+  // frame alone.
+  o.min_features_per_mpx = (points.size() + oriented) / 2 / (1e-6 * image.total());
+  o.min_contrast_threshold = 0.005;
+  EXPECT_EQ(ExtractSift(image, o).size(), oriented);
+}
+
 TEST(SiftScaleSpace, BudgetGridOctavesAndDeterminism) {
   const cv::Mat image = Blobs(640, 512, 7);
   SiftOptions o = Own();
