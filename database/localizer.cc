@@ -182,8 +182,16 @@ cv::Mat Localizer::ReadQueryImage(const std::string& path, const CameraModel* ca
   return image;
 }
 
-FeatureSet QueryFeatures(const cv::Mat& image, const SiftOptions& sift, const CameraModel* camera) {
-  FeatureSet f = ExtractSift(image, sift);
+FeatureSet QueryFeatures(const cv::Mat& image, const SiftOptions& sift, const CameraModel* camera,
+                         const cv::Rect& region) {
+  const bool part = region.area() > 0;
+  FeatureSet f = ExtractSift(part ? image(region) : image, sift);
+  if (part) {
+    for (Keypoint& k : f.keypoints) {
+      k.x += static_cast<float>(region.x);
+      k.y += static_cast<float>(region.y);
+    }
+  }
   if (camera && camera->HasDistortion()) {
     for (Keypoint& k : f.keypoints) {
       const Eigen::Vector2d p = camera->Undistort(Eigen::Vector2d(k.x, k.y));

@@ -323,8 +323,10 @@ class Localizer {
   double index_seconds_ = 0.0;
 };
 
-// The SIFT features of a query image, in ideal pixels when a camera with distortion is given.
-FeatureSet QueryFeatures(const cv::Mat& image, const SiftOptions& sift, const CameraModel* camera);
+// The SIFT features of a query image, in ideal pixels when a camera with distortion is given;
+// with a region, of that part of the image only (keypoints still in the image's pixels).
+FeatureSet QueryFeatures(const cv::Mat& image, const SiftOptions& sift, const CameraModel* camera,
+                         const cv::Rect& region = cv::Rect());
 
 // A voting heat map over the map's extent (log-scaled counts, JET colours, the peak circled),
 // CV_8UC3, at least min_side px on its longer side.

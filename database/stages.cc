@@ -67,6 +67,10 @@ void AddTrackFlags(ArgParser* p, TrackOptions* o) {
          "a frame the tracked search fails is deconvolved along the predicted motion (--deblur-px) and tracked again");
   p->Add("deblur-defocus-sigma-px", &o->deblur_defocus_sigma_px,
          "... then for that motion blur with a defocus of this Gaussian sigma, px (0 = not)");
+  p->Add("window-target-inliers", &o->window_target_inliers,
+         "search first a centred window of the frame sized for this many inliers by the last frame's (0 = whole frames)");
+  p->Add("min-window-share", &o->min_window_share, "... the window's share of the frame area at least");
+  p->Add("min-window-side-px", &o->min_window_side_px, "... and its shorter side at least, px");
 }
 
 BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const StageProgress& stage_progress) {
@@ -401,6 +405,7 @@ void TrackSequence(const LocateStageOptions& o, const std::function<Tracker&(siz
       r.locate.timings.features += t_image;
       r.locate.timings.total += t_image;
       summary->tracked += r.mode == TrackMode::kTracked;
+      summary->tracked_on_window += r.mode == TrackMode::kTracked && r.window_share < 1.0;
       (*rows)[i].mode = TrackModeName(r.mode);
       (*rows)[i].locate = std::move(r.locate);
     });

@@ -119,8 +119,9 @@ struct LocateStageOptions {
 struct LocateStageSummary {
   size_t queries = 0;
   size_t localized = 0;
-  // Of those, tracked (track mode).
+  // Of those, tracked (track mode), and of those tracked on a window of the frame.
   size_t tracked = 0;
+  size_t tracked_on_window = 0;
   // Frames that could not be tried: unreadable images (missing, corrupt) and images refused as
   // queries (another size than the frames, too large, too small). Their rows say "not
   // localized" with the reason ("unreadable image: ...", "refused image: ..."); `mgps locate`

@@ -44,6 +44,9 @@ bool TrackOptions::Check() const {
   if (!(gate_deg > 0 && gate_deg <= 180)) return OptionError("track: gate-deg must be in (0, 180]");
   if (!(deblur_defocus_sigma_px >= 0 && deblur_defocus_sigma_px <= 20))
     return OptionError("track: deblur-defocus-sigma-px must be in [0, 20] (0 = off)");
+  if (window_target_inliers < 0) return OptionError("track: window-target-inliers must be >= 0 (0 = off)");
+  if (!(min_window_share > 0 && min_window_share <= 1)) return OptionError("track: min-window-share must be in (0, 1]");
+  if (min_window_side_px < 32) return OptionError("track: min-window-side-px must be >= 32");
   return true;
 }
 
@@ -76,12 +79,29 @@ void Tracker::TakeStateFrom(const Tracker& other) {
   last_ = other.last_;
   previous_ = other.previous_;
   coasted_ = other.coasted_;
+  evidence_ = other.evidence_;
 }
 
 void Tracker::Reset() {
   last_.reset();
   previous_.reset();
   coasted_ = 0;
+  evidence_ = 0;
+}
+
+cv::Rect Tracker::Window(cv::Size size) const {
+  const cv::Rect whole(0, 0, size.width, size.height);
+  if (options_.window_target_inliers <= 0 || !(evidence_ > 0)) return whole;
+  const double share = std::max(options_.min_window_share, options_.window_target_inliers / evidence_);
+  // Most of the frame: the whole of it (a window saves little, and a failed one costs a search).
+  if (share >= 0.75) return whole;
+  double side = std::sqrt(share);
+  side = std::max(side, static_cast<double>(options_.min_window_side_px) / std::min(size.width, size.height));
+  if (side >= 0.85) return whole;
+  // Sides rounded up: the window's share is at least the one asked for.
+  const int w = std::min(size.width, static_cast<int>(std::ceil(size.width * side))),
+            h = std::min(size.height, static_cast<int>(std::ceil(size.height * side)));
+  return cv::Rect((size.width - w) / 2, (size.height - h) / 2, w, h);
 }
 
 std::optional<Rigid2> Tracker::Prediction(const Rigid2* last_from_this) const {
@@ -224,6 +244,7 @@ TrackResult Tracker::Track(const FeatureSet& query, cv::Size frame_size, const R
   if (out.mode != TrackMode::kTracked)
     FallBack(out.locate.timings, [&] { return localizer_.Locate(query, nullptr, frame_size); }, &out);
   Advance(out);
+  evidence_ = out.mode == TrackMode::kTracked ? out.locate.inliers : 0.0;
   out.locate.timings.total = Since(t_start);
   return out;
 }
@@ -232,35 +253,64 @@ TrackResult Tracker::TrackFrame(const cv::Mat& gray, const CameraModel* camera, 
   TrackResult out;
   const auto t_start = Clock::now();
   const LocateOptions& lo = localizer_.options();
-  auto t0 = Clock::now();
-  const FeatureSet query = QueryFeatures(gray, lo.sift, camera);
-  double t_features = Since(t0);
   const std::optional<Rigid2> predicted = Prediction(last_from_this);
   LocateTimings spent;
-  if (!predicted) {
+  double t_features = 0;
+  // Each tracked attempt near the prediction adds to the chance count (as the localizer's
+  // retries count theirs): the n-th passes with log10 NFA + log10 n within the verdict's bound.
+  int attempts = 0;
+  auto attempt = [&](const FeatureSet& features) {
+    LocateResult r = TrackNear(features, gray.size(), *predicted);
+    spent += r.timings;
+    ++attempts;
+    if (r.localized && r.log10_nfa + std::log10(static_cast<double>(attempts)) > lo.max_log10_nfa) {
+      r.localized = false;
+      r.reason = "not significant after " + std::to_string(attempts) + " tracked attempts";
+    }
+    return r;
+  };
+  // The window first, when the last frame's evidence says a part of this one suffices.
+  const cv::Rect window = predicted ? Window(gray.size()) : cv::Rect();
+  if (predicted && window.area() < static_cast<int>(gray.total())) {
+    auto t0 = Clock::now();
+    const FeatureSet part = QueryFeatures(gray, lo.sift, camera, window);
+    t_features += Since(t0);
+    LocateResult r = attempt(part);
+    if (r.localized) {
+      out.locate = r;
+      out.mode = TrackMode::kTracked;
+      out.window_share = static_cast<double>(window.area()) / gray.total();
+    }
+  }
+  FeatureSet query;
+  if (out.mode != TrackMode::kTracked) {
+    auto t0 = Clock::now();
+    query = QueryFeatures(gray, lo.sift, camera);
+    t_features += Since(t0);
+  }
+  if (out.mode == TrackMode::kTracked) {
+    // Tracked on the window.
+  } else if (!predicted) {
     out.fallback_reason = "no prediction";
   } else {
-    out.locate = TrackNear(query, gray.size(), *predicted);
-    spent += out.locate.timings;
+    out.locate = attempt(query);
     if (out.locate.localized) out.mode = TrackMode::kTracked;
     else out.fallback_reason = out.locate.reason;
     const std::optional<Eigen::Vector2d> motion =
         PredictedMotion(last_from_this, localizer_.FrameCentre(query, gray.size()));
     if (out.mode != TrackMode::kTracked && options_.deblur_along_motion && lo.deblur_px > 0 && motion &&
         motion->norm() >= 1.0) {
-      // The motion blur alone, then with a defocus; each attempt adds to the chance count (as
-      // the localizer's retries count theirs).
+      // The motion blur alone, then with a defocus.
       const cv::Mat line = LineBlurKernel(motion->normalized(), lo.deblur_px);
       std::vector<cv::Mat> kernels = {line};
       if (options_.deblur_defocus_sigma_px > 0) kernels.push_back(DefocusKernel(line, options_.deblur_defocus_sigma_px));
       for (size_t k = 0; k < kernels.size() && out.mode != TrackMode::kTracked; ++k) {
-        t0 = Clock::now();
+        auto t0 = Clock::now();
         const cv::Mat sharp = RemoveBlur(gray, kernels[k], lo.deblur_nsr);
         const FeatureSet sharp_query = QueryFeatures(sharp, lo.sift, camera);
         t_features += Since(t0);
-        LocateResult retry = TrackNear(sharp_query, gray.size(), *predicted);
-        spent += retry.timings;
-        if (retry.localized && retry.log10_nfa + std::log10(2.0 + k) <= lo.max_log10_nfa) {
+        LocateResult retry = attempt(sharp_query);
+        if (retry.localized) {
           const double deg = std::atan2(motion->y(), motion->x()) * 180.0 / M_PI;
           retry.deblur_deg = deg < 0 ? deg + 180.0 : (deg >= 180.0 ? deg - 180.0 : deg);
           out.locate = retry;
@@ -282,6 +332,7 @@ TrackResult Tracker::TrackFrame(const cv::Mat& gray, const CameraModel* camera, 
     out.locate.timings = spent;
   }
   Advance(out);
+  evidence_ = out.mode == TrackMode::kTracked ? out.locate.inliers / out.window_share : 0.0;
   out.locate.timings.features += t_features;
   out.locate.timings.total = Since(t_start);
   return out;

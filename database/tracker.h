@@ -58,6 +58,16 @@ struct TrackOptions {
   // of this Gaussian sigma, px (0 = not). Hard-day frames often have both (tiles: 97.0 -> 99.0 %
   // tracked with 2 px, the same with 3; 1 px gave 97.5 %; docs/tracking.md).
   double deblur_defocus_sigma_px = 2.0;
+  // TrackFrame first searches with the features of a window of the frame (centred, the frame's
+  // aspect), just large enough for about window_target_inliers inliers as the last tracked frame
+  // gave them (its inliers over the share of the frame it used): SIFT costs about the window's
+  // share of the whole frame's. When the window does not localize the frame, the whole frame
+  // follows as without it. 0 = always the whole frame.
+  int window_target_inliers = 20;
+  // The window's share of the frame's area at least (a smaller one gives too few inliers when
+  // part of the frame is covered or blurred), and its shorter side at least this many px.
+  double min_window_share = 0.2;
+  int min_window_side_px = 160;
 
   bool Check() const;
 };
@@ -71,6 +81,8 @@ struct TrackResult {
   LocateResult locate;
   // Why tracking did not give the pose (empty when tracked).
   std::string fallback_reason;
+  // The share of the frame's area whose features gave the pose (TrackFrame's window, else 1).
+  double window_share = 1.0;
 };
 
 class Tracker {
@@ -82,9 +94,9 @@ class Tracker {
   // frame (frame px of the previous frame from frame px of this one), when known.
   TrackResult Track(const FeatureSet& query, cv::Size frame_size, const Rigid2* last_from_this = nullptr);
   // The same for the frame's image (8- or 16-bit gray, as Localizer::ReadQueryImage gives it):
-  // its features, the tracked search, the search again on the image deblurred along the
-  // predicted motion (then for that motion blur with a defocus), then Localizer::LocateFrame
-  // with its blurred-frame retries.
+  // the tracked search on the features of a window of it (window_target_inliers), then on the
+  // whole frame's, again on the image deblurred along the predicted motion (then for that
+  // motion blur with a defocus), then Localizer::LocateFrame with its blurred-frame retries.
   // timings.features includes SIFT and the deconvolutions.
   TrackResult TrackFrame(const cv::Mat& gray, const CameraModel* camera, const Rigid2* last_from_this = nullptr);
   // Forget the past (the next frame localizes globally).
@@ -100,6 +112,9 @@ class Tracker {
 
  private:
   std::vector<MapMatch> SearchNear(const cv::Mat& projected, const Eigen::Vector2d& centre_map) const;
+  // The window TrackFrame searches first in a frame of `size` (the whole frame when the evidence
+  // asks for most of it).
+  cv::Rect Window(cv::Size size) const;
   // The tracked search near `predicted`: localized only when the verdict passes and the pose
   // lies within the gate (else the reason says why).
   LocateResult TrackNear(const FeatureSet& query, cv::Size frame_size, const Rigid2& predicted) const;
@@ -120,6 +135,9 @@ class Tracker {
   std::optional<Rigid2> last_, previous_;
   // Frames lost since the last pose.
   int coasted_ = 0;
+  // The last tracked frame's inliers over the share of the frame they came from (0 = none: the
+  // next frame is searched whole).
+  double evidence_ = 0;
 };
 
 }  // namespace mgps

@@ -197,8 +197,8 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
                      std::to_string(s.queries) + " localized (" +
                      FormatFixed(100.0 * s.localized / std::max<size_t>(s.queries, 1), 1) + "%)";
   if (track)
-    line += ": " + std::to_string(s.tracked) + " tracked, " + std::to_string(s.localized - s.tracked) + " global, " +
-            std::to_string(s.queries - s.localized) + " lost";
+    line += ": " + std::to_string(s.tracked) + " tracked (" + std::to_string(s.tracked_on_window) + " on a window), " +
+            std::to_string(s.localized - s.tracked) + " global, " + std::to_string(s.queries - s.localized) + " lost";
   if (s.has_truth)
     line += ", correct " + std::to_string(s.correct) + " (" +
             FormatFixed(100.0 * s.correct / std::max<size_t>(s.queries, 1), 1) + "%), wrong localized " +

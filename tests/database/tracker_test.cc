@@ -179,6 +179,51 @@ TEST_F(Tracking, WheelOdometryFromTheTruthTracksThroughTheTurns) {
   EXPECT_THROW(ReadOdometry(path, cam.mm_per_px, cam.width, cam.height), FileError);
 }
 
+// Frames are searched first on a window of the frame sized by the last frame's inliers; where the
+// window does not localize the frame (here its centre is covered), the whole frame does.
+TEST_F(Tracking, AWindowOfTheFrameIsSearchedFirstAndTheWholeFrameWhenItFails) {
+  const CameraModel& cam = test_->info.camera;
+  std::vector<cv::Mat> images;
+  for (const FrameRecord& f : test_->frames) images.push_back(ReadGrayImage(test_->ImagePath(f)));
+  // Frame 20 with its centre covered by a flat patch of half the frame's sides: a window there
+  // sees little ground.
+  const size_t covered = 20;
+  cv::Mat patch = images[covered].clone();
+  patch(cv::Rect(cam.width / 4, cam.height / 4, cam.width / 2, cam.height / 2)).setTo(cv::Scalar(128));
+  images[covered] = patch;
+  auto run = [&](int target, std::vector<TrackResult>* out) {
+    TrackOptions o;
+    o.window_target_inliers = target;
+    o.min_window_side_px = 100;
+    Tracker tracker(*localizer_, o);
+    for (size_t k = 0; k < images.size(); ++k) out->push_back(tracker.TrackFrame(images[k], &cam));
+  };
+  std::vector<TrackResult> windowed, whole;
+  run(12, &windowed);
+  run(0, &whole);
+  int on_window = 0, tracked = 0, tracked_whole = 0;
+  for (size_t k = 0; k < images.size(); ++k) {
+    const TrackResult& r = windowed[k];
+    tracked += r.mode == TrackMode::kTracked;
+    tracked_whole += whole[k].mode == TrackMode::kTracked;
+    EXPECT_EQ(whole[k].window_share, 1.0);
+    if (r.mode == TrackMode::kLost) continue;
+    EXPECT_LE(Error(r.locate.map_from_frame, k), 30.0) << "frame " << k << " (" << TrackModeName(r.mode) << ")";
+    if (r.mode != TrackMode::kTracked) continue;
+    if (r.window_share < 1.0) {
+      ++on_window;
+      EXPECT_GE(r.window_share, TrackOptions().min_window_share - 1e-9) << k;
+    }
+  }
+  std::cout << "tracked " << tracked << " (" << on_window << " on a window), " << tracked_whole << " on whole frames, of "
+            << images.size() << "\n";
+  EXPECT_GT(on_window, static_cast<int>(images.size()) / 2);
+  EXPECT_GE(tracked, tracked_whole - 1);
+  // The covered frame: the window failed, the whole frame gave the tracked pose.
+  EXPECT_EQ(windowed[covered].mode, TrackMode::kTracked);
+  EXPECT_EQ(windowed[covered].window_share, 1.0);
+}
+
 TEST_F(Tracking, AFrameBlurredAlongTheMotionIsTrackedAfterDeblurringAlongThePrediction) {
   // Each frame blurred by a long streak along its true image motion since the previous frame
   // (what a camera moving during its exposure sees): the tracked search loses most of them to
