@@ -18,6 +18,7 @@
 #include "stitching/georef.h"
 #include "stitching/link.h"
 #include "stitching/mosaic.h"
+#include "tests/stitching/mosaic_scene.h"
 #include "tests/synth_scene.h"
 #include "tests/test_util.h"
 
@@ -25,22 +26,8 @@ namespace mgps {
 namespace {
 namespace fs = std::filesystem;
 
-class MosaicFiles : public ::mgps::testing::TempDirTest {
+class MosaicFiles : public ::mgps::testing::MosaicScene {
  protected:
-  void SetUp() override {
-    TempDirTest::SetUp();
-    capture_ = GenerateCapture(::mgps::testing::SceneOptions("asphalt", 160, 128, 0.06, 0.05, 7),
-                               (dir_ / "capture").string());
-    // The truth as the map's poses.
-    work_ = (dir_ / "work").string();
-    WritePoseTable(WorkDir(work_).Poses(), ::mgps::testing::TruthPoseTable(capture_));
-    options_.capture = capture_.dir;
-    options_.work = work_;
-    options_.mosaic.threads = 2;
-    options_.mosaic.tile = 64;
-    options_.mosaic.preview_scale = 0.5;
-  }
-  std::string M(const std::string& name) const { return (fs::path(work_) / "mosaic" / name).string(); }
   // Expects ReadMosaicInfo to refuse the folder with a message naming `file`.
   void ExpectMismatch(const std::string& file) const {
     SCOPED_TRACE(file);
@@ -51,9 +38,6 @@ class MosaicFiles : public ::mgps::testing::TempDirTest {
       EXPECT_NE(std::string(e.what()).find(file), std::string::npos) << e.what();
     }
   }
-  Capture capture_;
-  std::string work_;
-  MosaicStageOptions options_;
 };
 
 TEST_F(MosaicFiles, AMixedSetIsDetected) {

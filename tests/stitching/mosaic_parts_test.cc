@@ -21,6 +21,7 @@
 #include "simulation/synth.h"
 #include "stitching/mosaic.h"
 #include "stitching/mosaic_parts.h"
+#include "tests/stitching/mosaic_scene.h"
 #include "tests/synth_scene.h"
 #include "tests/test_util.h"
 
@@ -54,24 +55,12 @@ std::string WithoutGeneration(std::string bytes, const std::string& generation) 
   return std::regex_replace(bytes, kDateTime, "0000:00:00 00:00:00");
 }
 
-class MosaicParts : public ::testing::Test {
+class MosaicParts : public ::mgps::testing::MosaicScene {
  protected:
   void SetUp() override {
-    root_ = ::mgps::testing::FreshTempDir(std::string("mosaic_parts_") +
-                                          ::testing::UnitTest::GetInstance()->current_test_info()->name());
-    capture_ = GenerateCapture(::mgps::testing::SceneOptions("asphalt", 160, 128, 0.06, 0.05, 7),
-                               (root_ / "capture").string());
-    work_ = (root_ / "work").string();
-    WritePoseTable(WorkDir(work_).Poses(), ::mgps::testing::TruthPoseTable(capture_));
-    options_.capture = capture_.dir;
-    options_.work = work_;
-    options_.mosaic.threads = 2;
-    options_.mosaic.tile = 64;
-    options_.mosaic.preview_scale = 0.5;
+    MosaicScene::SetUp();
     options_.mosaic.outlines = true;
   }
-  void TearDown() override { fs::remove_all(root_); }
-  std::string M(const std::string& name) const { return (fs::path(work_) / "mosaic" / name).string(); }
   MosaicStageOptions Part(int k, int c) const {
     MosaicStageOptions o = options_;
     o.parts = {k, c};
@@ -84,10 +73,6 @@ class MosaicParts : public ::testing::Test {
     o.merge = true;
     return o;
   }
-  fs::path root_;
-  Capture capture_;
-  std::string work_;
-  MosaicStageOptions options_;
 };
 
 TEST_F(MosaicParts, TheOptionsSayPartOrMerge) {
