@@ -434,6 +434,83 @@ std::string WriteReport(const ReportOptions& o) {
   return (out / "report.html").string();
 }
 
+bool SimulationReportOptions::Check() const {
+  if (sim_dir.empty()) return OptionError("report: --simulation needs the folder of mgps simulate-path --out");
+  if (out_dir.empty()) return OptionError("report: --out is required");
+  return true;
+}
+
+std::string WriteSimulationReport(const SimulationReportOptions& o) {
+  if (!o.Check()) throw UsageError("report: invalid options (see message above)");
+  const fs::path sim(o.sim_dir), out(o.out_dir);
+  const std::string summary_path = (sim / "summary.json").string(), figure = (sim / "paths.png").string();
+  for (const char* name : {"report.md", "report.html", "report.json", "paths.png"})
+    RefuseOutputIsInput((out / name).string(), {summary_path, figure}, "report");
+  const json summary = ReadJson(summary_path);
+  const std::string png = ReadFileBytes(figure);
+  if (png.compare(0, 8, std::string("\x89PNG\r\n\x1a\n", 8)) != 0) throw FileError(figure, "not a PNG image");
+  double fix_rms = 0, fix_max = 0;
+  size_t frames = 0, tracked = 0, global = 0, lost = 0;
+  json fused, alone;
+  std::string path_name, texture;
+  double length_m = 0;
+  bool hard_day = false;
+  try {
+    path_name = summary.at("path").get<std::string>();
+    length_m = summary.at("path_length_mm").get<double>() / 1000.0;
+    texture = summary.at("ground").at("texture").get<std::string>();
+    hard_day = summary.at("ground").value("hard_day", false);
+    frames = summary.at("frames").get<size_t>();
+    tracked = summary.at("modes").at("tracked").get<size_t>();
+    global = summary.at("modes").at("global").get<size_t>();
+    lost = summary.at("modes").at("lost").get<size_t>();
+    fix_rms = summary.at("fix_error_rms_mm").get<double>();
+    fix_max = summary.at("fix_error_max_mm").get<double>();
+    fused = summary.at("cross_track").at("fused");
+    alone = summary.at("cross_track").at("odometry_only");
+  } catch (const json::exception& e) {
+    throw FileError(summary_path, std::string("not a simulate-path summary: ") + e.what());
+  }
+  const std::string title = !o.title.empty() ? o.title
+                                             : "mgps simulate-path: " + path_name + ", " + FormatFixed(length_m, 2) +
+                                                   " m on " + texture + (hard_day ? " (hard day)" : "");
+  auto run_row = [&](const char* name, const json& r) -> std::vector<std::string> {
+    try {
+      return {name, FormatFixed(r.at("rms_mm").get<double>(), 3), FormatFixed(r.at("max_mm").get<double>(), 2),
+              FormatFixed(r.at("final_mm").get<double>(), 2), FormatFixed(r.at("duration_s").get<double>(), 2)};
+    } catch (const json::exception& e) {
+      throw FileError(summary_path, std::string("not a simulate-path summary: ") + e.what());
+    }
+  };
+  const std::vector<std::vector<std::string>> runs = {
+      {"run", "cross-track RMS mm", "max mm", "final mm", "duration s"},
+      run_row("on fixes + odometry", fused),
+      run_row("on odometry alone", alone)};
+  const std::vector<std::vector<std::string>> fixes = {
+      {"camera frames", "tracked", "global", "lost", "fix error RMS mm", "max mm"},
+      {std::to_string(frames), std::to_string(tracked), std::to_string(global), std::to_string(lost),
+       FormatFixed(fix_rms, 3), FormatFixed(fix_max, 3)}};
+  const std::string caption =
+      "The path (white) and the true trajectories on fixes + odometry (green) and on odometry alone (red) over "
+      "the ground, global fixes and lost frames circled; below, the cross-track error of both over time (log "
+      "scale).";
+  fs::create_directories(out);
+  WriteFileAtomic((out / "paths.png").string(), png);
+  std::string md = "# " + title + "\n\n" + MarkdownTable(runs) + "\n" + MarkdownTable(fixes) + "\n![" + caption +
+                   "](paths.png)\n\n" + caption + "\n";
+  std::string html = "<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>" + HtmlEscape(title) + "</title>\n" +
+                     kHtmlStyle + "</head><body>\n<h1>" + HtmlEscape(title) + "</h1>\n" + HtmlTable(runs) +
+                     HtmlTable(fixes) + "<figure><img alt='paths.png' src='data:image/png;base64," + Base64(png) +
+                     "'><figcaption>paths.png: " + HtmlEscape(caption) + "</figcaption></figure>\n</body></html>\n";
+  json report = summary;
+  report["title"] = title;
+  report["figures"] = json::array({{{"file", "paths.png"}, {"caption", caption}}});
+  WriteFileAtomic((out / "report.md").string(), md);
+  WriteFileAtomic((out / "report.html").string(), html);
+  WriteFileAtomic((out / "report.json").string(), report.dump(2) + "\n");
+  return (out / "report.html").string();
+}
+
 namespace {
 
 // Rows = labels, columns = variants, cells = protocol success (truth success in brackets).

@@ -7,6 +7,9 @@
 //   heatmap.png    the voting heat map of one query (from `mgps locate --debug-dir`)
 // Charts are drawn by gnuplot (Debian's gnuplot-nox); the mosaic by stitching's renderer.
 //
+// A path-following run of `mgps simulate-path` (`mgps report --simulation`) gets its own report:
+// its figure and a table of both runs.
+//
 // A summary across runs (`mgps report --summary`) lays them out as the paper's Table 1: texture,
 // frames, success with 8 and 16 dims, plus median error and time per query. Runs whose eval.json
 // has a per-condition breakdown (hard-day test sessions, eval/conditions.h) add a second table,
@@ -58,6 +61,24 @@ struct SummaryOptions {
 
   bool Check() const;
 };
+
+struct SimulationReportOptions {
+  // Output folder of `mgps simulate-path` (summary.json, paths.png).
+  std::string sim_dir;
+  // Output folder (report.md, report.html, report.json, paths.png).
+  std::string out_dir;
+  // Title (default: "mgps simulate-path: " + the path, its length and ground).
+  std::string title;
+
+  bool Check() const;
+};
+
+// The report of a path-following run: the trajectories over the ground and the cross-track
+// error over time (simulate-path's paths.png), and a table of both runs (on fixes and
+// odometry, on odometry alone) with the frames by mode and the fix error. Returns the path of
+// report.html. Throws FileError for a missing or malformed input, UsageError when one of its
+// outputs is one of its inputs.
+std::string WriteSimulationReport(const SimulationReportOptions& options);
 
 // Writes the cross-run summary (summary.md/.html/.json, and summary_conditions.json when a run
 // has conditions); returns the path of summary.md. Throws UsageError when one of those outputs

@@ -149,9 +149,11 @@ $(HD)/summary.md: $(HARD_EVALS)
 SIM_FLAGS ?=
 $(EXP)/simulate-path/summary.json:
 	$(MGPS) simulate-path --out $(EXP)/simulate-path --threads $(THREADS) $(SIM_FLAGS)
+	$(MGPS) report --simulation $(EXP)/simulate-path --out $(EXP)/simulate-path/report
 $(EXP)/simulate-path-hard/summary.json: $(EXP)/simulate-path/summary.json
 	$(MGPS) simulate-path --out $(EXP)/simulate-path-hard --map $(EXP)/simulate-path/map --hard-day \
 	  --threads $(THREADS) $(SIM_FLAGS)
+	$(MGPS) report --simulation $(EXP)/simulate-path-hard --out $(EXP)/simulate-path-hard/report
 
 # Maps in shards, searched near a prior (docs/scale.md): sparse synthetic sites of 1, 4, 16 and
 # 64 square tiles of SCALE_SHARD_M metres, one mapped patch each (scripts/scale_shards.sh), each

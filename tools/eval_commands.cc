@@ -75,11 +75,14 @@ int ReportCommand(int argc, const char* const* argv) {
   ReportOptions o;
   std::string summary;
   ArgParser p("mgps report --eval EVAL_DIR --out REPORT_DIR [options]\n"
-              "       mgps report --summary EVAL1.json,EVAL2.json,... --out DIR",
+              "       mgps report --summary EVAL1.json,EVAL2.json,... --out DIR\n"
+              "       mgps report --simulation SIM_DIR --out DIR",
               "Writes report.md, a self-contained report.html and report.json with figures: the\n"
               "query poses over the map mosaic, the error distribution, success along the\n"
               "sequence, time per step, and a voting heat map (--heatmap). With --summary, one table\n"
-              "across runs in the layout of the paper's Table 1 (summary.md/.html/.json).");
+              "across runs in the layout of the paper's Table 1 (summary.md/.html/.json). With\n"
+              "--simulation, the report of a mgps simulate-path run: its trajectories over the\n"
+              "ground, the cross-track error over time, and a table of both runs.");
   p.Add("eval", &o.eval_dir, "folder of eval.csv and eval.json (mgps eval --out)");
   p.AddRequired("out", &o.out_dir, "output folder");
   p.Add("capture", &o.capture, "map capture (default: as recorded by eval)");
@@ -92,7 +95,17 @@ int ReportCommand(int argc, const char* const* argv) {
   p.Add("summary", &summary, "comma-separated eval.json files: write the cross-run table instead");
   bool matrix = false;
   p.Add("matrix", &matrix, "with --summary: rows = labels, columns = variants (success rate)");
+  std::string simulation;
+  p.Add("simulation", &simulation, "the output folder of mgps simulate-path: write its report instead");
   if (!p.Parse(argc, argv)) return 0;
+  if (!simulation.empty()) {
+    SimulationReportOptions s;
+    s.sim_dir = simulation;
+    s.out_dir = o.out_dir;
+    s.title = o.title;
+    LogSummary("report: open " + WriteSimulationReport(s));
+    return 0;
+  }
   if (!summary.empty()) {
     SummaryOptions s;
     s.evals = SplitCommaList(summary);
@@ -102,7 +115,7 @@ int ReportCommand(int argc, const char* const* argv) {
     LogSummary("report: " + WriteSummary(s));
     return 0;
   }
-  if (o.eval_dir.empty()) throw UsageError("report: --eval (or --summary) is required");
+  if (o.eval_dir.empty()) throw UsageError("report: --eval (or --summary, or --simulation) is required");
   LogHeading("report " + o.eval_dir);
   const std::string html = WriteReport(o);
   LogSummary("report: open " + html);
