@@ -226,6 +226,13 @@ cv::Mat MosaicRenderer::Render(double scale, const cv::Rect& rect, cv::Mat* cove
   return out;
 }
 
+namespace {
+
+// A side of the mosaic at pyramid level `level` (each level halves it, rounding up).
+int LevelSide(int side, int level) { return (side + (1 << level) - 1) >> level; }
+
+}  // namespace
+
 int MosaicLevels(int width, int height, const MosaicOptions& options) {
   int levels = options.levels;
   if (levels == 0) {
@@ -237,7 +244,7 @@ int MosaicLevels(int width, int height, const MosaicOptions& options) {
 
 cv::Mat RenderMosaicTile(const MosaicRenderer& renderer, const MosaicOptions& options, int level, int col, int row) {
   const int tile = options.tile;
-  const int lw = (renderer.width() + (1 << level) - 1) >> level, lh = (renderer.height() + (1 << level) - 1) >> level;
+  const int lw = LevelSide(renderer.width(), level), lh = LevelSide(renderer.height(), level);
   const cv::Rect r(col * tile, row * tile, std::min(tile, lw - col * tile), std::min(tile, lh - row * tile));
   cv::Mat full(tile, tile, CV_8U, cv::Scalar(0));
   renderer.Render(std::ldexp(1.0, -level), r).copyTo(full(cv::Rect(0, 0, r.width, r.height)));
@@ -259,7 +266,7 @@ void WriteMosaicTiff(const MosaicTileSource& tiles, int width, int height, int x
   const int levels = MosaicLevels(width, height, options);
   size_t total_tiles = 0;
   for (int l = 0; l < levels; ++l) {
-    const int lw = (width + (1 << l) - 1) >> l, lh = (height + (1 << l) - 1) >> l;
+    const int lw = LevelSide(width, l), lh = LevelSide(height, l);
     total_tiles += size_t((lw + tile - 1) / tile) * ((lh + tile - 1) / tile);
   }
   AtomicFile file(path);
@@ -269,7 +276,7 @@ void WriteMosaicTiff(const MosaicTileSource& tiles, int width, int height, int x
   std::atomic<size_t> done{0};
   for (int l = 0; l < levels; ++l) {
     const double scale = std::ldexp(1.0, -l);
-    const int lw = (width + (1 << l) - 1) >> l, lh = (height + (1 << l) - 1) >> l;
+    const int lw = LevelSide(width, l), lh = LevelSide(height, l);
     OIIO::ImageSpec spec(lw, lh, 1, OIIO::TypeDesc::UINT8);
     spec.tile_width = tile;
     spec.tile_height = tile;
@@ -561,7 +568,7 @@ MosaicStageSummary RunMosaicStage(const MosaicStageOptions& stage, const StagePr
                                 again);
     size_t expected = 0;
     for (int l = 0; l < levels; ++l) {
-      const int lw = (renderer.width() + (1 << l) - 1) >> l, lh = (renderer.height() + (1 << l) - 1) >> l;
+      const int lw = LevelSide(renderer.width(), l), lh = LevelSide(renderer.height(), l);
       const auto rows = TileRowsOfPart((lh + options.tile - 1) / options.tile, chunks, c, l);
       const int tx = (lw + options.tile - 1) / options.tile;
       expected += size_t(rows.second - rows.first) * tx;
@@ -593,7 +600,7 @@ MosaicStageSummary RunMosaicStage(const MosaicStageOptions& stage, const StagePr
     const int k = stage.parts.chunk, tile = options.tile;
     std::vector<std::tuple<int, int, int>> mine;  // level, row, columns
     for (int l = 0; l < levels; ++l) {
-      const int lw = (renderer.width() + (1 << l) - 1) >> l, lh = (renderer.height() + (1 << l) - 1) >> l;
+      const int lw = LevelSide(renderer.width(), l), lh = LevelSide(renderer.height(), l);
       const auto rows = TileRowsOfPart((lh + tile - 1) / tile, chunks, k, l);
       for (int row = rows.first; row < rows.second; ++row) mine.emplace_back(l, row, (lw + tile - 1) / tile);
     }
@@ -619,7 +626,7 @@ MosaicStageSummary RunMosaicStage(const MosaicStageOptions& stage, const StagePr
   }
 
   auto from_parts = [&](int level, int col, int row) {
-    const int lh = (renderer.height() + (1 << level) - 1) >> level;
+    const int lh = LevelSide(renderer.height(), level);
     const int rows = (lh + options.tile - 1) / options.tile;
     for (int c = 0; c < chunks; ++c) {
       const auto band = TileRowsOfPart(rows, chunks, c, level);
