@@ -94,6 +94,31 @@ FeatureSet ToFeatureSet(const std::vector<cv::KeyPoint>& kps, const cv::Mat& des
   return out;
 }
 
+// What ExtractSift remembers per thread: how many frames in a row with `options` needed the
+// adaptive pass. Only the work depends on it (the low pass first), never the features.
+struct LowFirstMemo {
+  SiftOptions options;
+  int replaced_in_a_row = 0;
+};
+thread_local SiftPasses thread_passes;
+// The low pass goes first after this many frames in a row needed it (on ground where only a
+// few frames do, a blurred one say, the next frame seldom does).
+constexpr int kLowFirstAfter = 2;
+LowFirstMemo& ThreadMemo() {
+  thread_local LowFirstMemo memo;
+  return memo;
+}
+
+// How many of the keypoints OpenCV's SIFT found at the lowest threshold pass the first one
+// (its test: |contrast| * layers >= threshold, the contrast kept as the response), with a
+// little slack so that float rounding can only count more.
+size_t CountAboveContrast(const std::vector<cv::KeyPoint>& kps, const SiftOptions& options) {
+  const double bound = options.contrast_threshold * (1.0 - 1e-5);
+  return static_cast<size_t>(std::count_if(kps.begin(), kps.end(), [&](const cv::KeyPoint& k) {
+    return static_cast<double>(k.response) * options.octave_layers >= bound;
+  }));
+}
+
 // The own scale space's descriptors sample every second pixel of their windows (the layers are
 // blurred by 2 px and more): a third of the time of every pixel, within 0.999 in cosine of it
 // (sift_scale_space_test).
@@ -222,6 +247,8 @@ std::string SiftImageProblem(int width, int height, const SiftOptions& options) 
   return t.str();
 }
 
+SiftPasses ThreadSiftPasses() { return thread_passes; }
+
 FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {
   CV_Assert(gray.channels() == 1);
   const std::string problem = SiftImageProblem(gray.cols, gray.rows, options);
@@ -243,37 +270,69 @@ FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options) {
   const bool spread = options.max_features > 0 && options.keypoint_grid > 0;
   auto sift = cv::SIFT::create(spread ? 0 : options.max_features, options.octave_layers,
                                options.contrast_threshold, options.edge_threshold, options.sigma);
-  std::vector<cv::KeyPoint> kps;
-  cv::Mat desc;
-  if (spread) {
-    // Detect all, keep the spread strongest, describe only those.
-    sift->detect(small, kps);
-  } else {
-    sift->detectAndCompute(small, cv::noArray(), kps, desc);
-  }
   // Adaptive contrast: a frame short of keypoints is detected again at the lowest threshold
   // and keeps its strongest keypoints up to the target (a second pass only on smooth ground).
   const double mpx = 1e-6 * image8.cols * image8.rows;
   const size_t trigger = static_cast<size_t>(std::ceil(options.min_features_per_mpx * mpx));
   size_t wanted = static_cast<size_t>(std::ceil(options.min_features_per_mpx * options.adaptive_fill * mpx));
   if (options.max_features > 0) wanted = std::min<size_t>(wanted, options.max_features);
-  if (kps.size() < trigger && kps.size() < wanted && options.min_contrast_threshold < options.contrast_threshold) {
+  const bool adaptive = options.min_contrast_threshold < options.contrast_threshold;
+  // The low pass: every keypoint at the lowest threshold, then the strongest up to the target
+  // (spread over the grid with one). `found` gets how many of them pass the first threshold.
+  auto low_pass = [&](size_t* found) {
     auto low = cv::SIFT::create(0, options.octave_layers, options.min_contrast_threshold,
                                 options.edge_threshold, options.sigma);
     std::vector<cv::KeyPoint> all;
     low->detect(small, all);
+    ++thread_passes.low;
+    *found = CountAboveContrast(all, options);
     if (spread) {
       all = SpreadStrongest(std::move(all), wanted, options.keypoint_grid, small.cols, small.rows);
     } else {
       std::stable_sort(all.begin(), all.end(), Stronger);
       if (all.size() > wanted) all.resize(wanted);
     }
-    if (all.size() > kps.size()) {
-      kps = std::move(all);
-      desc.release();
-      if (!spread) low->compute(small, kps, desc);
+    return all;
+  };
+  std::vector<cv::KeyPoint> kps, all;
+  cv::Mat desc;
+  bool have_low = false, replaced = false;
+  LowFirstMemo& memo = ThreadMemo();
+  if (!SameSiftSettings(memo.options, options)) memo = LowFirstMemo{options, 0};
+  if (adaptive && memo.replaced_in_a_row >= kLowFirstAfter) {
+    // The last frames with these settings needed the low pass: run it first. OpenCV's keypoints
+    // at the first threshold are those of the low pass whose contrast passes it, or fewer (the
+    // same extrema, refined alike, with a stricter pixel test first), so when even that count
+    // triggers the rule and the low pass keeps more, the first pass would change nothing.
+    size_t above = 0;
+    all = low_pass(&above);
+    have_low = true;
+    replaced = above < trigger && above < wanted && all.size() > above;
+  }
+  if (!replaced) {
+    if (spread) {
+      // Detect all, keep the spread strongest, describe only those.
+      sift->detect(small, kps);
+    } else {
+      sift->detectAndCompute(small, cv::noArray(), kps, desc);
+    }
+    ++thread_passes.first;
+    if (kps.size() < trigger && kps.size() < wanted && adaptive) {
+      size_t above = 0;
+      if (!have_low) all = low_pass(&above);
+      replaced = all.size() > kps.size();
     }
   }
+  if (replaced) {
+    kps = std::move(all);
+    desc.release();
+    if (!spread) {
+      auto low = cv::SIFT::create(0, options.octave_layers, options.min_contrast_threshold,
+                                  options.edge_threshold, options.sigma);
+      low->compute(small, kps, desc);
+    }
+  }
+  memo.replaced_in_a_row = replaced ? memo.replaced_in_a_row + 1 : 0;
   if (spread && desc.empty() && !kps.empty()) {
     kps = SpreadStrongest(std::move(kps), static_cast<size_t>(options.max_features), options.keypoint_grid,
                           small.cols, small.rows);

@@ -110,7 +110,21 @@ std::string SiftImageProblem(int width, int height, const SiftOptions& options);
 // parallel detection, and the adaptive pass sorts by response with those as tie-breaks
 // (features_test checks 1 against 4 OpenCV threads). Throws std::invalid_argument for an image SiftImageProblem refuses (callers that
 // know the file check first and name it).
+// On smooth ground OpenCV's path would detect twice (at contrast_threshold, then at
+// min_contrast_threshold) and build its pyramid a third time to describe the kept keypoints.
+// After two frames in a row on one thread that needed the low pass, ExtractSift runs
+// it first and skips the first detection when the low one proves its outcome (the keypoints at
+// contrast_threshold are those of the low pass above it, or fewer): the same features for a
+// third less work.
 FeatureSet ExtractSift(const cv::Mat& gray, const SiftOptions& options);
+
+// The detections OpenCV's SIFT path of ExtractSift ran on this thread so far: at the first
+// contrast threshold, and at the lowest (for tests and benchmarks).
+struct SiftPasses {
+  int64_t first = 0;
+  int64_t low = 0;
+};
+SiftPasses ThreadSiftPasses();
 
 // The features of one image file as every stage makes them: read, SIFT, keypoints undistorted
 // to the camera's ideal pixels. Throws FileError naming the image when it cannot be read, is

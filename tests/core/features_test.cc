@@ -1,6 +1,8 @@
 #include <algorithm>
 #include <cmath>
 #include <stdexcept>
+#include <thread>
+#include <vector>
 
 #include <gtest/gtest.h>
 #include <opencv2/core/utility.hpp>
@@ -177,6 +179,57 @@ TEST(Sift, SameFeaturesWhateverOpenCvsThreadCount) {
   EXPECT_TRUE(SameFeatures(one, four));
   EXPECT_TRUE(SameFeatures(smooth_one, smooth_four));
   EXPECT_GT(smooth_one.size(), 0u);
+}
+
+// ExtractSift of image on a thread of its own: what it gives with nothing remembered.
+FeatureSet ExtractOnAFreshThread(const cv::Mat& image, const SiftOptions& o) {
+  FeatureSet out;
+  std::thread([&] { out = ExtractSift(image, o); }).join();
+  return out;
+}
+
+TEST(Sift, AfterSmoothFramesTheLowPassGoesFirstAndTheFeaturesStayTheSame) {
+  // Faint frames need the adaptive pass; a rich one in between does not (the order the thread
+  // sees them in decides only which pass runs first).
+  std::vector<cv::Mat> frames;
+  for (int seed : {5, 6, 7}) frames.push_back(Faint(Blobs(640, 480, seed), 0.06));
+  frames.push_back(Blobs(640, 480, 6));
+  frames.push_back(Faint(Blobs(640, 480, 8), 0.06));
+  frames.push_back(Faint(Blobs(640, 480, 9), 0.06));
+  SiftOptions budget, spread;
+  budget.max_features = 150;
+  spread.max_features = 150;
+  spread.keypoint_grid = 4;
+  for (const SiftOptions& o : {SiftOptions(), budget, spread}) {
+    std::vector<SiftPasses> before, after;
+    std::vector<FeatureSet> warm;
+    std::thread([&] {
+      for (const cv::Mat& f : frames) {
+        before.push_back(ThreadSiftPasses());
+        warm.push_back(ExtractSift(f, o));
+        after.push_back(ThreadSiftPasses());
+      }
+    }).join();
+    for (size_t k = 0; k < frames.size(); ++k) {
+      const FeatureSet cold = ExtractOnAFreshThread(frames[k], o);
+      EXPECT_TRUE(SameFeatures(warm[k], cold)) << "frame " << k << ", max_features " << o.max_features;
+      EXPECT_GT(cold.size(), 50u) << "frame " << k;
+    }
+    auto firsts = [&](size_t k) { return after[k].first - before[k].first; };
+    auto lows = [&](size_t k) { return after[k].low - before[k].low; };
+    // The first two faint frames: both detections; the third: the low one alone.
+    EXPECT_EQ(firsts(0), 1);
+    EXPECT_EQ(lows(0), 1);
+    EXPECT_EQ(firsts(1), 1);
+    EXPECT_EQ(firsts(2), 0) << "the low pass did not go first after two smooth frames";
+    EXPECT_EQ(lows(2), 1);
+    // The rich frame after them: the low pass first, then the first one, which it needed.
+    EXPECT_EQ(firsts(3), 1);
+    EXPECT_EQ(lows(3), 1);
+    // ... and it resets the count: the next faint frame runs both again.
+    EXPECT_EQ(firsts(4), 1);
+    EXPECT_EQ(firsts(5), 1);
+  }
 }
 
 TEST(Sift, ATinyImageIsAClearError) {
