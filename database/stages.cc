@@ -68,7 +68,7 @@ void AddTrackFlags(ArgParser* p, TrackOptions* o) {
   p->Add("deblur-defocus-sigma-px", &o->deblur_defocus_sigma_px,
          "... then for that motion blur with a defocus of this Gaussian sigma, px (0 = not)");
   p->Add("window-target-inliers", &o->window_target_inliers,
-         "search first a centred window of the frame sized for this many inliers by the last frame's (0 = whole frames)");
+         "search first a window of the frame sized for this many inliers by the last frame's (0 = whole frames)");
   p->Add("min-window-share", &o->min_window_share, "... the window's share of the frame area at least");
   p->Add("min-window-side-px", &o->min_window_side_px, "... and its shorter side at least, px");
 }

@@ -89,7 +89,7 @@ void Tracker::Reset() {
   evidence_ = 0;
 }
 
-cv::Rect Tracker::Window(cv::Size size) const {
+cv::Rect Tracker::Window(cv::Size size, const Rigid2& predicted) const {
   const cv::Rect whole(0, 0, size.width, size.height);
   if (options_.window_target_inliers <= 0 || !(evidence_ > 0)) return whole;
   const double share = std::max(options_.min_window_share, options_.window_target_inliers / evidence_);
@@ -101,7 +101,36 @@ cv::Rect Tracker::Window(cv::Size size) const {
   // Sides rounded up: the window's share is at least the one asked for.
   const int w = std::min(size.width, static_cast<int>(std::ceil(size.width * side))),
             h = std::min(size.height, static_cast<int>(std::ceil(size.height * side)));
-  return cv::Rect((size.width - w) / 2, (size.height - h) / 2, w, h);
+  // Where in the frame: of kPlaces x kPlaces positions, the one that the prediction puts over
+  // the most map features that are evidence (not on a pattern the map holds twice); the
+  // centre wins ties, then the positions nearest it.
+  const MapDatabase& db = localizer_.database();
+  const Rigid2 frame_from_map = predicted.Inverse();
+  const Eigen::Vector2d centre(0.5 * (size.width - 1), 0.5 * (size.height - 1));
+  std::vector<Eigen::Vector2d> seen;
+  for (int k : NearFeatures(predicted * centre)) {
+    if (!db.repeated.empty() && db.repeated[k]) continue;
+    seen.push_back(frame_from_map * Eigen::Vector2d(db.features[k].x, db.features[k].y));
+  }
+  constexpr int kPlaces = 5;
+  cv::Rect best((size.width - w) / 2, (size.height - h) / 2, w, h);
+  int best_count = -1;
+  double best_offset = 0;
+  for (int j = 0; j < kPlaces; ++j) {
+    for (int i = 0; i < kPlaces; ++i) {
+      const cv::Rect place((size.width - w) * i / (kPlaces - 1), (size.height - h) * j / (kPlaces - 1), w, h);
+      int count = 0;
+      for (const Eigen::Vector2d& p : seen)
+        count += p.x() >= place.x && p.x() < place.x + w && p.y() >= place.y && p.y() < place.y + h;
+      const double offset = std::hypot(i - (kPlaces - 1) / 2.0, j - (kPlaces - 1) / 2.0);
+      if (count > best_count || (count == best_count && offset < best_offset)) {
+        best = place;
+        best_count = count;
+        best_offset = offset;
+      }
+    }
+  }
+  return best;
 }
 
 std::optional<Rigid2> Tracker::Prediction(const Rigid2* last_from_this) const {
@@ -115,7 +144,7 @@ std::optional<Rigid2> Tracker::Prediction(const Rigid2* last_from_this) const {
   return p;
 }
 
-std::vector<MapMatch> Tracker::SearchNear(const cv::Mat& projected, const Eigen::Vector2d& centre_map) const {
+std::vector<int> Tracker::NearFeatures(const Eigen::Vector2d& centre_map) const {
   const MapDatabase& db = localizer_.database();
   std::vector<int> near;
   const int64_t gx = static_cast<int64_t>(std::floor(centre_map.x() / cell_));
@@ -131,25 +160,49 @@ std::vector<MapMatch> Tracker::SearchNear(const cv::Mat& projected, const Eigen:
     }
   }
   std::sort(near.begin(), near.end());
+  return near;
+}
+
+std::vector<MapMatch> Tracker::SearchNear(const cv::Mat& projected, const Eigen::Vector2d& centre_map) const {
+  const MapDatabase& db = localizer_.database();
+  const std::vector<int> near = NearFeatures(centre_map);
   std::vector<MapMatch> matches;
   if (near.empty()) return matches;
   const int k_best = std::max(1, std::min<int>(localizer_.options().neighbours, static_cast<int>(near.size())));
   const int dims = projected.cols;
+  const size_t n = near.size();
+  // The near descriptors one dimension after another, so that the distances to all of them
+  // are summed in one pass per dimension (the same sums, in the same order, as one by one).
+  std::vector<float> columns(n * dims);
+  for (size_t i = 0; i < n; ++i) {
+    const float* b = db.descriptors.ptr<float>(near[i]);
+    for (int d = 0; d < dims; ++d) columns[d * n + i] = b[d];
+  }
+  std::vector<float> d2(n);
+  // The k_best nearest so far, by distance and then position (as a sort of all would give).
   std::vector<std::pair<float, int>> best;
+  best.reserve(k_best + 1);
   for (int q = 0; q < projected.rows; ++q) {
     const float* a = projected.ptr<float>(q);
-    best.clear();
-    for (int k : near) {
-      const float* b = db.descriptors.ptr<float>(k);
-      float d2 = 0;
-      for (int d = 0; d < dims; ++d) {
-        const float e = a[d] - b[d];
-        d2 += e * e;
+    std::fill(d2.begin(), d2.end(), 0.0f);
+    for (int d = 0; d < dims; ++d) {
+      const float ad = a[d];
+      const float* c = columns.data() + d * n;
+      float* out = d2.data();
+      for (size_t i = 0; i < n; ++i) {
+        const float e = ad - c[i];
+        out[i] += e * e;
       }
-      best.emplace_back(d2, k);
     }
-    std::partial_sort(best.begin(), best.begin() + k_best, best.end());
-    for (int n = 0; n < k_best; ++n) matches.push_back({q, best[n].second, std::sqrt(best[n].first)});
+    best.clear();
+    for (size_t i = 0; i < n; ++i) {
+      // Later positions lose ties: only a strictly smaller distance displaces the k-th.
+      if (static_cast<int>(best.size()) == k_best && !(d2[i] < best.back().first)) continue;
+      const std::pair<float, int> entry(d2[i], near[i]);
+      best.insert(std::upper_bound(best.begin(), best.end(), entry), entry);
+      if (static_cast<int>(best.size()) > k_best) best.pop_back();
+    }
+    for (const auto& [distance2, k] : best) matches.push_back({q, k, std::sqrt(distance2)});
   }
   return matches;
 }
@@ -270,7 +323,7 @@ TrackResult Tracker::TrackFrame(const cv::Mat& gray, const CameraModel* camera, 
     return r;
   };
   // The window first, when the last frame's evidence says a part of this one suffices.
-  const cv::Rect window = predicted ? Window(gray.size()) : cv::Rect();
+  const cv::Rect window = predicted ? Window(gray.size(), *predicted) : cv::Rect();
   if (predicted && window.area() < static_cast<int>(gray.total())) {
     auto t0 = Clock::now();
     const FeatureSet part = QueryFeatures(gray, lo.sift, camera, window);
@@ -280,6 +333,7 @@ TrackResult Tracker::TrackFrame(const cv::Mat& gray, const CameraModel* camera, 
       out.locate = r;
       out.mode = TrackMode::kTracked;
       out.window_share = static_cast<double>(window.area()) / gray.total();
+      out.window = window;
     }
   }
   FeatureSet query;
@@ -331,6 +385,7 @@ TrackResult Tracker::TrackFrame(const cv::Mat& gray, const CameraModel* camera, 
   } else {
     out.locate.timings = spent;
   }
+  if (out.mode == TrackMode::kTracked && out.window.empty()) out.window = cv::Rect(0, 0, gray.cols, gray.rows);
   Advance(out);
   evidence_ = out.mode == TrackMode::kTracked ? out.locate.inliers / out.window_share : 0.0;
   out.locate.timings.features += t_features;

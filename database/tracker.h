@@ -58,12 +58,15 @@ struct TrackOptions {
   // of this Gaussian sigma, px (0 = not). Hard-day frames often have both (tiles: 97.0 -> 99.0 %
   // tracked with 2 px, the same with 3; 1 px gave 97.5 %; docs/tracking.md).
   double deblur_defocus_sigma_px = 2.0;
-  // TrackFrame first searches with the features of a window of the frame (centred, the frame's
-  // aspect), just large enough for about window_target_inliers inliers as the last tracked frame
-  // gave them (its inliers over the share of the frame it used): SIFT costs about the window's
-  // share of the whole frame's. When the window does not localize the frame, the whole frame
-  // follows as without it. 0 = always the whole frame.
-  int window_target_inliers = 20;
+  // TrackFrame first searches with the features of a window of the frame (the frame's aspect),
+  // just large enough for about window_target_inliers inliers as the last tracked frame gave
+  // them (its inliers over the share of the frame it used), placed where the prediction puts
+  // the most map features that are evidence: SIFT costs about the window's share of the whole
+  // frame's. When the window does not localize the frame, the whole frame follows as without
+  // it. 0 = always the whole frame. 10 against 20: the same success on the hard days of all
+  // nine grounds (99.5-100 %, none wrong; wood 99.0 -> 99.5 %), 5-35 % less time per frame
+  // (docs/tracking.md).
+  int window_target_inliers = 10;
   // The window's share of the frame's area at least (a smaller one gives too few inliers when
   // part of the frame is covered or blurred), and its shorter side at least this many px.
   double min_window_share = 0.2;
@@ -81,8 +84,10 @@ struct TrackResult {
   LocateResult locate;
   // Why tracking did not give the pose (empty when tracked).
   std::string fallback_reason;
-  // The share of the frame's area whose features gave the pose (TrackFrame's window, else 1).
+  // The share of the frame's area whose features gave the pose (TrackFrame's window, else 1),
+  // and that part of the frame (empty when the frame was not tracked).
   double window_share = 1.0;
+  cv::Rect window;
 };
 
 class Tracker {
@@ -111,10 +116,13 @@ class Tracker {
   std::optional<Rigid2> Prediction(const Rigid2* last_from_this = nullptr) const;
 
  private:
+  // The map features within radius_ of centre_map, in database order.
+  std::vector<int> NearFeatures(const Eigen::Vector2d& centre_map) const;
   std::vector<MapMatch> SearchNear(const cv::Mat& projected, const Eigen::Vector2d& centre_map) const;
-  // The window TrackFrame searches first in a frame of `size` (the whole frame when the evidence
-  // asks for most of it).
-  cv::Rect Window(cv::Size size) const;
+  // The window TrackFrame searches first in a frame of `size` predicted at `predicted` (the
+  // whole frame when the evidence asks for most of it), placed where the prediction puts the
+  // most map features that are evidence (not on a pattern the map holds twice).
+  cv::Rect Window(cv::Size size, const Rigid2& predicted) const;
   // The tracked search near `predicted`: localized only when the verdict passes and the pose
   // lies within the gate (else the reason says why).
   LocateResult TrackNear(const FeatureSet& query, cv::Size frame_size, const Rigid2& predicted) const;

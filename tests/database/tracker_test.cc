@@ -224,6 +224,43 @@ TEST_F(Tracking, AWindowOfTheFrameIsSearchedFirstAndTheWholeFrameWhenItFails) {
   EXPECT_EQ(windowed[covered].window_share, 1.0);
 }
 
+TEST_F(Tracking, TheWindowGoesWhereTheMapFeaturesAreEvidence) {
+  // The map's features left of the middle frame's centre flagged as a pattern the map holds
+  // twice (no evidence): a frame over the border is searched on a window right of its centre.
+  const size_t middle = test_->frames.size() / 2;
+  const Eigen::Vector2d c(0.5 * (test_->info.camera.width - 1), 0.5 * (test_->info.camera.height - 1));
+  const double border = (test_->frames[middle].truth_map_from_frame * c).x();
+  MapDatabase db = *db_;
+  db.repeated.assign(db.features.size(), 0);
+  for (size_t k = 0; k < db.features.size(); ++k) db.repeated[k] = db.features[k].x < border;
+  LocateOptions lo;
+  lo.sift = *db.sift;
+  const Localizer localizer(db, lo);
+  TrackOptions o;
+  o.window_target_inliers = 12;
+  o.min_window_side_px = 100;
+  Tracker tracker(localizer, o);
+  int over_border = 0, right_of_centre = 0;
+  for (size_t k = 0; k < test_->frames.size(); ++k) {
+    const TrackResult r = tracker.TrackFrame(ReadGrayImage(test_->ImagePath(test_->frames[k])), &test_->info.camera);
+    if (r.mode == TrackMode::kLost) continue;
+    EXPECT_LE(Error(r.locate.map_from_frame, k), 30.0) << "frame " << k << " (" << TrackModeName(r.mode) << ")";
+    if (r.mode != TrackMode::kTracked || r.window_share >= 1.0) continue;
+    const Rigid2& truth = test_->frames[k].truth_map_from_frame;
+    const cv::Rect& w = r.window;
+    const Eigen::Vector2d window_centre(w.x + 0.5 * (w.width - 1), w.y + 0.5 * (w.height - 1));
+    const double frame_x = (truth * c).x(), window_x = (truth * window_centre).x();
+    // Over the border: the frame's half-width from it.
+    if (std::abs(frame_x - border) > 0.25 * test_->info.camera.width) continue;
+    ++over_border;
+    right_of_centre += window_x > frame_x + 1.0;
+  }
+  std::cout << over_border << " frames over the border tracked on a window, " << right_of_centre
+            << " of them right of their centre\n";
+  ASSERT_GE(over_border, 3);
+  EXPECT_GE(right_of_centre, over_border * 3 / 4);
+}
+
 TEST_F(Tracking, AFrameBlurredAlongTheMotionIsTrackedAfterDeblurringAlongThePrediction) {
   // Each frame blurred by a long streak along its true image motion since the previous frame
   // (what a camera moving during its exposure sees): the tracked search loses most of them to
