@@ -21,6 +21,7 @@ void ConsoleProgress::Report(const std::string& label, size_t done, size_t total
   if (!line_ || label != label_) {
     if (line_) line_->Finish();
     line_ = std::make_unique<Progress>(label, total);
+    line_->StartFrom(done);
     label_ = label;
   }
   line_->Callback()(done, total);
@@ -42,6 +43,11 @@ Progress::~Progress() { Finish(); }
 
 double Progress::elapsed_seconds() const {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start_).count();
+}
+
+void Progress::StartFrom(size_t done) {
+  std::lock_guard<std::mutex> lock(mutex_);
+  base_ = done;
 }
 
 void Progress::Add(size_t n) {
@@ -77,9 +83,12 @@ void Progress::Print(bool final_line) {
   last_print_ = now;
   last_decile_ = decile;
   const double elapsed = std::chrono::duration<double>(now - start_).count();
-  const double rate = elapsed > 0 ? done_ / elapsed : 0.0;
+  const double rate = elapsed > 0 && done_ > base_ ? (done_ - base_) / elapsed : 0.0;
   char line[256];
-  if (final_line) {
+  if (!final_line && !(rate > 0)) {
+    std::snprintf(line, sizeof(line), "  %zu/%zu %s (%3.0f%%)", done_, total_, label_.c_str(),
+                  total_ ? 100.0 * done_ / total_ : 100.0);
+  } else if (final_line) {
     std::snprintf(line, sizeof(line), "  %zu/%zu %s in %s (%.2f/s)", done_, total_,
                   label_.c_str(), FormatDuration(elapsed).c_str(), rate);
   } else {

@@ -52,6 +52,9 @@ class Progress {
   // A callback that sets the count to `done`.
   ProgressCallback Callback();
   double elapsed_seconds() const;
+  // The loop was `done` items in when this line began (a line started at the loop's first
+  // report): rates count the items since, and a line with none since shows no rate.
+  void StartFrom(size_t done);
 
  private:
   void Print(bool final_line);
@@ -59,6 +62,7 @@ class Progress {
   std::string label_;
   size_t total_;
   size_t done_ = 0;
+  size_t base_ = 0;
   bool finished_ = false;
   bool tty_;
   int last_decile_ = -1;

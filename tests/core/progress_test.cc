@@ -1,3 +1,4 @@
+#include <chrono>
 #include <string>
 #include <thread>
 #include <vector>
@@ -45,6 +46,30 @@ TEST(StageProgress, TheConsoleTakesReportsOfSeveralLoopsFromSeveralThreads) {
     console.Finish();  // once is enough; again does nothing
   }
   SetQuiet(false);
+}
+
+TEST(StageProgress, ALineStartedAtTheLoopsFirstReportCountsItsRateFromThere) {
+  // The console starts a loop's line when the first item is done: that item took no time on
+  // the line's clock, so its first line gives no rate (once it gave 1039501.04/s).
+  ::testing::internal::CaptureStderr();
+  {
+    ConsoleProgress console;
+    console.Loop("queries")(1, 200);
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    console.Loop("queries")(200, 200);
+  }
+  const std::string text = ::testing::internal::GetCapturedStderr();
+  const size_t first_end = text.find('\n');
+  ASSERT_NE(first_end, std::string::npos) << text;
+  const std::string first = text.substr(0, first_end);
+  EXPECT_NE(first.find("1/200 queries"), std::string::npos) << first;
+  EXPECT_EQ(first.find("/s"), std::string::npos) << first;
+  // The final line: 199 items in about 20 ms, well under 1e5/s.
+  const size_t rate_at = text.find(" (", text.find("200/200 queries in"));
+  ASSERT_NE(rate_at, std::string::npos) << text;
+  const double rate = std::stod(text.substr(rate_at + 2));
+  EXPECT_GT(rate, 0.0);
+  EXPECT_LT(rate, 1e5) << text;
 }
 
 }  // namespace
