@@ -71,6 +71,8 @@ void AddTrackFlags(ArgParser* p, TrackOptions* o) {
          "search first a window of the frame sized for this many inliers by the last frame's (0 = whole frames)");
   p->Add("min-window-share", &o->min_window_share, "... the window's share of the frame area at least");
   p->Add("min-window-side-px", &o->min_window_side_px, "... and its shorter side at least, px");
+  p->Add("second-window-growth", &o->second_window_growth,
+         "when the window fails, search one of this many times its area before the whole frame (0 = off)");
 }
 
 BuildDbStageSummary RunBuildDbStage(const BuildDbStageOptions& o, const StageProgress& stage_progress) {

@@ -47,6 +47,8 @@ bool TrackOptions::Check() const {
   if (window_target_inliers < 0) return OptionError("track: window-target-inliers must be >= 0 (0 = off)");
   if (!(min_window_share > 0 && min_window_share <= 1)) return OptionError("track: min-window-share must be in (0, 1]");
   if (min_window_side_px < 32) return OptionError("track: min-window-side-px must be >= 32");
+  if (!(second_window_growth == 0 || (second_window_growth > 1 && second_window_growth <= 10)))
+    return OptionError("track: second-window-growth must be 0 (off) or in (1, 10]");
   return true;
 }
 
@@ -92,7 +94,11 @@ void Tracker::Reset() {
 cv::Rect Tracker::Window(cv::Size size, const Rigid2& predicted) const {
   const cv::Rect whole(0, 0, size.width, size.height);
   if (options_.window_target_inliers <= 0 || !(evidence_ > 0)) return whole;
-  const double share = std::max(options_.min_window_share, options_.window_target_inliers / evidence_);
+  return Place(size, predicted, std::max(options_.min_window_share, options_.window_target_inliers / evidence_));
+}
+
+cv::Rect Tracker::Place(cv::Size size, const Rigid2& predicted, double share) const {
+  const cv::Rect whole(0, 0, size.width, size.height);
   // Most of the frame: the whole of it (a window saves little, and a failed one costs a search).
   if (share >= 0.75) return whole;
   double side = std::sqrt(share);
@@ -322,9 +328,21 @@ TrackResult Tracker::TrackFrame(const cv::Mat& gray, const CameraModel* camera, 
     }
     return r;
   };
-  // The window first, when the last frame's evidence says a part of this one suffices.
-  const cv::Rect window = predicted ? Window(gray.size(), *predicted) : cv::Rect();
-  if (predicted && window.area() < static_cast<int>(gray.total())) {
+  // The windows first, when the last frame's evidence says a part of this one suffices.
+  std::vector<cv::Rect> windows;
+  if (predicted) {
+    const cv::Rect first = Window(gray.size(), *predicted);
+    if (first.area() < static_cast<int>(gray.total())) {
+      windows.push_back(first);
+      // A failed window is followed by a larger one before the whole frame.
+      const double share = static_cast<double>(first.area()) / gray.total();
+      if (options_.second_window_growth > 1) {
+        const cv::Rect second = Place(gray.size(), *predicted, options_.second_window_growth * share);
+        if (second.area() < static_cast<int>(gray.total())) windows.push_back(second);
+      }
+    }
+  }
+  for (const cv::Rect& window : windows) {
     auto t0 = Clock::now();
     const FeatureSet part = QueryFeatures(gray, lo.sift, camera, window);
     t_features += Since(t0);
@@ -334,6 +352,7 @@ TrackResult Tracker::TrackFrame(const cv::Mat& gray, const CameraModel* camera, 
       out.mode = TrackMode::kTracked;
       out.window_share = static_cast<double>(window.area()) / gray.total();
       out.window = window;
+      break;
     }
   }
   FeatureSet query;

@@ -71,6 +71,11 @@ struct TrackOptions {
   // part of the frame is covered or blurred), and its shorter side at least this many px.
   double min_window_share = 0.2;
   int min_window_side_px = 160;
+  // When the window fails, a second one of this many times its share (placed alike) before the
+  // whole frame, unless that is most of the frame; 0 = the whole frame at once. On tiles a third
+  // of the windows fail (plain tile between the grout lines), and half a frame costs about half
+  // of a whole one's SIFT (docs/tracking.md).
+  double second_window_growth = 2.0;
 
   bool Check() const;
 };
@@ -99,8 +104,8 @@ class Tracker {
   // frame (frame px of the previous frame from frame px of this one), when known.
   TrackResult Track(const FeatureSet& query, cv::Size frame_size, const Rigid2* last_from_this = nullptr);
   // The same for the frame's image (8- or 16-bit gray, as Localizer::ReadQueryImage gives it):
-  // the tracked search on the features of a window of it (window_target_inliers), then on the
-  // whole frame's, again on the image deblurred along the predicted motion (then for that
+  // the tracked search on the features of a window of it (window_target_inliers), then of a
+  // larger one (second_window_growth), then on the whole frame's, again on the image deblurred along the predicted motion (then for that
   // motion blur with a defocus), then Localizer::LocateFrame with its blurred-frame retries.
   // timings.features includes SIFT and the deconvolutions.
   TrackResult TrackFrame(const cv::Mat& gray, const CameraModel* camera, const Rigid2* last_from_this = nullptr);
@@ -123,6 +128,10 @@ class Tracker {
   // whole frame when the evidence asks for most of it), placed where the prediction puts the
   // most map features that are evidence (not on a pattern the map holds twice).
   cv::Rect Window(cv::Size size, const Rigid2& predicted) const;
+  // A window of `share` of the frame's area at least (min_window_side_px on its shorter side;
+  // the whole frame for 3/4 and more), placed where the prediction puts the most map features
+  // that are evidence.
+  cv::Rect Place(cv::Size size, const Rigid2& predicted, double share) const;
   // The tracked search near `predicted`: localized only when the verdict passes and the pose
   // lies within the gate (else the reason says why).
   LocateResult TrackNear(const FeatureSet& query, cv::Size frame_size, const Rigid2& predicted) const;

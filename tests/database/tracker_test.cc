@@ -191,16 +191,18 @@ TEST_F(Tracking, AWindowOfTheFrameIsSearchedFirstAndTheWholeFrameWhenItFails) {
   cv::Mat patch = images[covered].clone();
   patch(cv::Rect(cam.width / 4, cam.height / 4, cam.width / 2, cam.height / 2)).setTo(cv::Scalar(128));
   images[covered] = patch;
-  auto run = [&](int target, std::vector<TrackResult>* out) {
+  auto run = [&](int target, double growth, std::vector<TrackResult>* out) {
     TrackOptions o;
     o.window_target_inliers = target;
     o.min_window_side_px = 100;
+    o.second_window_growth = growth;
     Tracker tracker(*localizer_, o);
     for (size_t k = 0; k < images.size(); ++k) out->push_back(tracker.TrackFrame(images[k], &cam));
   };
-  std::vector<TrackResult> windowed, whole;
-  run(12, &windowed);
-  run(0, &whole);
+  std::vector<TrackResult> windowed, whole, grown;
+  run(12, 0, &windowed);
+  run(0, 0, &whole);
+  run(12, TrackOptions().second_window_growth, &grown);
   int on_window = 0, tracked = 0, tracked_whole = 0;
   for (size_t k = 0; k < images.size(); ++k) {
     const TrackResult& r = windowed[k];
@@ -219,9 +221,16 @@ TEST_F(Tracking, AWindowOfTheFrameIsSearchedFirstAndTheWholeFrameWhenItFails) {
             << images.size() << "\n";
   EXPECT_GT(on_window, static_cast<int>(images.size()) / 2);
   EXPECT_GE(tracked, tracked_whole - 1);
-  // The covered frame: the window failed, the whole frame gave the tracked pose.
+  // The covered frame: the window failed, the whole frame gave the tracked pose ...
   EXPECT_EQ(windowed[covered].mode, TrackMode::kTracked);
   EXPECT_EQ(windowed[covered].window_share, 1.0);
+  // ... or, with a second window, that one, larger than the first (the frame before had the
+  // same evidence as without it, so its first window is the one that failed above).
+  EXPECT_EQ(grown[covered].mode, TrackMode::kTracked);
+  std::cout << "covered frame: tracked on a share of " << grown[covered].window_share << "\n";
+  EXPECT_LE(Error(grown[covered].locate.map_from_frame, covered), 30.0);
+  for (size_t k = 0; k < covered; ++k) ASSERT_EQ(grown[k].window_share, windowed[k].window_share) << k;
+  EXPECT_GT(grown[covered].window_share, windowed[covered - 1].window_share);
 }
 
 TEST_F(Tracking, TheWindowGoesWhereTheMapFeaturesAreEvidence) {
