@@ -107,9 +107,14 @@ cv::Rect Tracker::Place(cv::Size size, const Rigid2& predicted, double share) co
   // Sides rounded up: the window's share is at least the one asked for.
   const int w = std::min(size.width, static_cast<int>(std::ceil(size.width * side))),
             h = std::min(size.height, static_cast<int>(std::ceil(size.height * side)));
-  // Where in the frame: of kPlaces x kPlaces positions, the one that the prediction puts over
-  // the most map features that are evidence (not on a pattern the map holds twice); the
-  // centre wins ties, then the positions nearest it.
+  // Where in the frame: centred, unless another of kPlaces x kPlaces positions holds
+  // kOverCentre times the map features that are evidence (not on a pattern the map holds twice)
+  // that the prediction puts in the centred one; then the one holding the most (ties: the
+  // nearest the centre). A pose from an off-centre window is less exact at the frame centre
+  // (the hard days' median error 0.08 px centred, 0.23 px always placed on asphalt, 0.11 px at
+  // 1.5), so the centre keeps what it does as well.
+  constexpr int kPlaces = 5;
+  constexpr double kOverCentre = 1.5;
   const MapDatabase& db = localizer_.database();
   const Rigid2 frame_from_map = predicted.Inverse();
   const Eigen::Vector2d centre(0.5 * (size.width - 1), 0.5 * (size.height - 1));
@@ -118,16 +123,20 @@ cv::Rect Tracker::Place(cv::Size size, const Rigid2& predicted, double share) co
     if (!db.repeated.empty() && db.repeated[k]) continue;
     seen.push_back(frame_from_map * Eigen::Vector2d(db.features[k].x, db.features[k].y));
   }
-  constexpr int kPlaces = 5;
-  cv::Rect best((size.width - w) / 2, (size.height - h) / 2, w, h);
-  int best_count = -1;
+  auto count_in = [&](const cv::Rect& r) {
+    int count = 0;
+    for (const Eigen::Vector2d& p : seen) count += p.x() >= r.x && p.x() < r.x + r.width && p.y() >= r.y && p.y() < r.y + r.height;
+    return count;
+  };
+  const cv::Rect centred((size.width - w) / 2, (size.height - h) / 2, w, h);
+  cv::Rect best = centred;
+  int best_count = count_in(centred);
+  const int centred_count = best_count;
   double best_offset = 0;
   for (int j = 0; j < kPlaces; ++j) {
     for (int i = 0; i < kPlaces; ++i) {
       const cv::Rect place((size.width - w) * i / (kPlaces - 1), (size.height - h) * j / (kPlaces - 1), w, h);
-      int count = 0;
-      for (const Eigen::Vector2d& p : seen)
-        count += p.x() >= place.x && p.x() < place.x + w && p.y() >= place.y && p.y() < place.y + h;
+      const int count = count_in(place);
       const double offset = std::hypot(i - (kPlaces - 1) / 2.0, j - (kPlaces - 1) / 2.0);
       if (count > best_count || (count == best_count && offset < best_offset)) {
         best = place;
@@ -136,7 +145,7 @@ cv::Rect Tracker::Place(cv::Size size, const Rigid2& predicted, double share) co
       }
     }
   }
-  return best;
+  return best_count > kOverCentre * centred_count ? best : centred;
 }
 
 std::optional<Rigid2> Tracker::Prediction(const Rigid2* last_from_this) const {

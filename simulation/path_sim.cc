@@ -18,6 +18,8 @@
 #include "database/stages.h"
 #include "mapping/feature_stage.h"
 #include "simulation/noise.h"
+#include "stitching/mosaic.h"
+#include "stitching/photometry.h"
 
 namespace mgps {
 namespace fs = std::filesystem;
@@ -228,10 +230,11 @@ std::string F(double v, int digits = 3) { return FormatFixed(v, digits); }
 
 std::string PoseColumns(const Rigid2& pose) { return F(pose.t.x()) + "," + F(pose.t.y()) + "," + F(pose.theta, 6); }
 
-// Draws the ground, the path and both true trajectories; below them the cross-track error over
-// time on a log scale.
-cv::Mat PlotPaths(const PathSimOptions& options, const SynthOptions& ground_options, const RobotPath& path,
-                  const std::vector<PathSample>& fused, const std::vector<PathSample>& odometry_only) {
+// Draws the map's mosaic (of the capture map_capture), the path and both true trajectories;
+// below them the cross-track error over time on a log scale.
+cv::Mat PlotPaths(const PathSimOptions& options, const SynthOptions& ground_options, const std::string& map_capture,
+                  const RobotPath& path, const std::vector<PathSample>& fused,
+                  const std::vector<PathSample>& odometry_only) {
   const double area_w = ground_options.area_width_m * 1000.0, area_h = ground_options.area_height_m * 1000.0;
   Eigen::Vector2d lo(0, 0), hi(area_w, area_h);
   for (const auto* run : {&fused, &odometry_only})
@@ -248,28 +251,28 @@ cv::Mat PlotPaths(const PathSimOptions& options, const SynthOptions& ground_opti
   const int h = static_cast<int>(std::ceil((hi.y() - lo.y()) / mm_px));
   const int legend_h = 28, chart_h = 240;
   cv::Mat canvas(h + legend_h + chart_h, std::max(w, 600), CV_8UC3, cv::Scalar(40, 40, 40));
-  // The mapped ground, 2 x 2 samples a pixel, dimmed so that the lines stand out.
-  SynthOptions g = ground_options;
-  g.session = "database";
-  const SynthGround ground(g, false);
+  // The map's mosaic under the lines, dimmed so that they stand out: the renderer of `mgps
+  // mosaic` over the map's frames at their truth poses, with its flat field and gains. Output
+  // pixel (u, v) of Render shows map point (x0 + (u + 0.5) / scale - 0.5, ...); canvas pixel
+  // (x, y) shows ground point lo + (x + 0.5) * mm_px, map point that over mm_per_px.
+  const Capture map = ReadCapture(map_capture);
+  std::vector<MosaicFrame> frames;
+  for (const FrameRecord& f : map.frames) frames.push_back({f.index, map.ImagePath(f), f.TruthSimilarity()});
+  MosaicOptions mo;
+  mo.threads = options.threads;
+  mo.photometry.threads = options.threads;
+  MosaicRenderer renderer(map.info.camera, frames, mo);
+  renderer.SetPhotometry(EstimatePhotometry(map.info.camera, frames, mo.photometry));
+  const double map_mm_per_px = ground_options.mm_per_px, scale = map_mm_per_px / mm_px;
+  const cv::Rect rect(static_cast<int>(std::lround((lo.x() / map_mm_per_px + 0.5 - renderer.x0()) * scale)),
+                      static_cast<int>(std::lround((lo.y() / map_mm_per_px + 0.5 - renderer.y0()) * scale)), w, h);
+  cv::Mat coverage;
+  const cv::Mat mosaic = renderer.Render(scale, rect, &coverage);
   for (int y = 0; y < h; ++y) {
     cv::Vec3b* row = canvas.ptr<cv::Vec3b>(y);
     for (int x = 0; x < w; ++x) {
-      double sum = 0;
-      bool inside = true;
-      for (int j = 0; j < 2 && inside; ++j)
-        for (int i = 0; i < 2; ++i) {
-          const double gx = lo.x() + (x + 0.25 + 0.5 * i) * mm_px, gy = lo.y() + (y + 0.25 + 0.5 * j) * mm_px;
-          if (gx < 0 || gy < 0 || gx > area_w || gy > area_h) {
-            inside = false;
-            break;
-          }
-          bool leaf = false;
-          sum += ground.Albedo(gx, gy, &leaf);
-        }
-      if (!inside) continue;
-      const int v = std::clamp(static_cast<int>(std::lround(0.25 * sum * ground.exposure_gain() * 0.42 * 255 * 0.85)),
-                               0, 255);
+      if (!coverage.at<uchar>(y, x)) continue;
+      const uchar v = cv::saturate_cast<uchar>(0.85 * mosaic.at<uchar>(y, x));
       row[x] = cv::Vec3b(v, v, v);
     }
   }
@@ -434,7 +437,7 @@ PathSimSummary RunPathSimStage(const PathSimOptions& options, const StageProgres
   WriteFileAtomic((out / "odometry.csv").string(), odometry_csv);
   WriteFileAtomic((out / "cross_track.csv").string(), cross_csv);
   std::vector<uchar> png;
-  cv::imencode(".png", PlotPaths(options, ground, path, fused, odometry_only), png);
+  cv::imencode(".png", PlotPaths(options, ground, map_dir + "/db", path, fused, odometry_only), png);
   WriteFileAtomic((out / "paths.png").string(), std::string(png.begin(), png.end()));
 
   auto stats = [](const CrossTrackStats& s) {

@@ -7,6 +7,7 @@
 #include <iterator>
 
 #include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
 
 #include "core/csv.h"
 #include "core/error.h"
@@ -185,11 +186,18 @@ TEST(PathSim, FixesKeepTheRobotOnThePathWhereOdometryDrifts) {
     std::ifstream in(p, std::ios::binary);
     return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
   };
-  const std::string before = read(fs::path(o.out) / "fused.csv");
+  const std::string before = read(fs::path(o.out) / "fused.csv"), figure = read(fs::path(o.out) / "paths.png");
+  // The figure draws over the map's mosaic: ground texture where the map is, not a flat fill.
+  const cv::Mat plot = cv::imread((fs::path(o.out) / "paths.png").string(), cv::IMREAD_GRAYSCALE);
+  ASSERT_FALSE(plot.empty());
+  cv::Scalar mean, spread;
+  cv::meanStdDev(plot(cv::Rect(plot.cols / 4, 10, plot.cols / 2, 40)), mean, spread);
+  EXPECT_GT(spread[0], 5.0) << "no ground texture under the paths";
   o.threads = 1;
   const PathSimSummary again = RunPathSimStage(o);
   EXPECT_TRUE(again.map_reused);
   EXPECT_EQ(read(fs::path(o.out) / "fused.csv"), before);
+  EXPECT_EQ(read(fs::path(o.out) / "paths.png"), figure) << "the figure depends on the thread count";
   fs::remove_all(dir);
 }
 
