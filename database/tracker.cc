@@ -111,10 +111,10 @@ cv::Rect Tracker::Place(cv::Size size, const Rigid2& predicted, double share) co
   // kOverCentre times the map features that are evidence (not on a pattern the map holds twice)
   // that the prediction puts in the centred one; then the one holding the most (ties: the
   // nearest the centre). A pose from an off-centre window is less exact at the frame centre
-  // (the hard days' median error 0.08 px centred, 0.23 px always placed on asphalt, 0.11 px at
-  // 1.5), so the centre keeps what it does as well.
+  // (the hard days' median error on asphalt 0.08 px centred, 0.23 px always placed, 0.16 px at
+  // 1.25), so the centre keeps what it does about as well; at 1.5 wood lost a frame more.
   constexpr int kPlaces = 5;
-  constexpr double kOverCentre = 1.5;
+  constexpr double kOverCentre = 1.25;
   const MapDatabase& db = localizer_.database();
   const Rigid2 frame_from_map = predicted.Inverse();
   const Eigen::Vector2d centre(0.5 * (size.width - 1), 0.5 * (size.height - 1));
