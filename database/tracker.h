@@ -60,12 +60,13 @@ struct TrackOptions {
   double deblur_defocus_sigma_px = 2.0;
   // TrackFrame first searches with the features of a window of the frame (the frame's aspect),
   // just large enough for about window_target_inliers inliers as the last tracked frame gave
-  // them (its inliers over the share of the frame it used), placed where the prediction puts
-  // the most map features that are evidence: SIFT costs about the window's share of the whole
-  // frame's. When the window does not localize the frame, the whole frame follows as without
-  // it. 0 = always the whole frame. 10 against 20: the same success on the hard days of all
-  // nine grounds (99.5-100 %, none wrong; wood 99.0 -> 99.5 %), 5-35 % less time per frame
-  // (docs/tracking.md).
+  // them (its inliers over the share of the frame it used), centred unless the prediction puts
+  // far more map features that are evidence elsewhere (Place): SIFT costs about the window's
+  // share of the whole frame's. When the window does not localize the frame, a larger one
+  // (second_window_growth), then the whole frame follow as without it. 0 = always the whole
+  // frame. 10 against 20: the same success on the hard days of all nine grounds (99.5-100 %,
+  // none wrong; wood 99.0 -> 99.5 %), less time per frame, poses a little less exact (median
+  // error 1.3-2x; docs/tracking.md).
   int window_target_inliers = 10;
   // The window's share of the frame's area at least (a smaller one gives too few inliers when
   // part of the frame is covered or blurred), and its shorter side at least this many px.
@@ -124,13 +125,14 @@ class Tracker {
   // The map features within radius_ of centre_map, in database order.
   std::vector<int> NearFeatures(const Eigen::Vector2d& centre_map) const;
   std::vector<MapMatch> SearchNear(const cv::Mat& projected, const Eigen::Vector2d& centre_map) const;
-  // The window TrackFrame searches first in a frame of `size` predicted at `predicted` (the
-  // whole frame when the evidence asks for most of it), placed where the prediction puts the
-  // most map features that are evidence (not on a pattern the map holds twice).
+  // The window TrackFrame searches first in a frame of `size` predicted at `predicted`: its
+  // share from the last frame's evidence (the whole frame when that asks for most of it),
+  // placed by Place.
   cv::Rect Window(cv::Size size, const Rigid2& predicted) const;
   // A window of `share` of the frame's area at least (min_window_side_px on its shorter side;
-  // the whole frame for 3/4 and more), placed where the prediction puts the most map features
-  // that are evidence.
+  // the whole frame for 3/4 and more): centred, unless another position holds 1.25 times the
+  // map features that are evidence (not on a pattern the map holds twice) that the prediction
+  // puts in the centred one; then where they are most.
   cv::Rect Place(cv::Size size, const Rigid2& predicted, double share) const;
   // The tracked search near `predicted`: localized only when the verdict passes and the pose
   // lies within the gate (else the reason says why).
