@@ -68,6 +68,23 @@ Options InFolders(Options options, const std::string& capture, const std::string
   return options;
 }
 
+// The chunk rule of a stage that runs as chunks of `frames` with a merge (match, loops): valid
+// `options` stay valid with a chunk count only when they name a chunk or the merge, not both.
+template <typename Options>
+void ExpectAChunkOrTheMerge(Options options) {
+  EXPECT_TRUE(options.Check());
+  options.frames = {4, -1};
+  EXPECT_FALSE(options.Check());  // neither a chunk nor the merge
+  options.merge = true;
+  EXPECT_TRUE(options.Check());
+  options.frames = {4, 1};
+  EXPECT_FALSE(options.Check());  // a chunk and the merge
+  options.merge = false;
+  EXPECT_TRUE(options.Check());
+  options.frames = {4, 4};
+  EXPECT_FALSE(options.Check());  // a chunk out of range
+}
+
 inline std::string MgpsBinary() {
   if (const char* env = std::getenv("MGPS_BIN")) return env;
   return std::string(MGPS_BINARY_DIR) + "/mgps";

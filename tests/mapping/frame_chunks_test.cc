@@ -54,14 +54,7 @@ TEST(FrameChunks, ASelectionOutOfRangeIsRefused) {
   FeatureStageOptions chunked = f;
   chunked.frames = {4, -1};
   EXPECT_FALSE(chunked.Check());  // features has no merge
-  MatchStageOptions m = ::mgps::testing::InFolders(MatchStageOptions(), "cap", "work");
-  EXPECT_TRUE(m.Check());
-  m.frames = {4, -1};
-  EXPECT_FALSE(m.Check());  // neither a chunk nor the merge
-  m.merge = true;
-  EXPECT_TRUE(m.Check());
-  m.frames = {4, 1};
-  EXPECT_FALSE(m.Check());  // a chunk and the merge
+  ::mgps::testing::ExpectAChunkOrTheMerge(::mgps::testing::InFolders(MatchStageOptions(), "cap", "work"));
 }
 
 TEST(FrameChunks, TheProgramRefusesAChunkOutOfRangeOrNoChunkAtAll) {

@@ -67,18 +67,7 @@ class LoopChunks : public ::testing::Test {
 fs::path* LoopChunks::dir_ = nullptr;
 
 TEST_F(LoopChunks, TheOptionsSayChunkOrMerge) {
-  LoopStageOptions o = Options();
-  EXPECT_TRUE(o.Check());
-  o.frames = {4, -1};
-  EXPECT_FALSE(o.Check());  // neither a chunk nor the merge
-  o.merge = true;
-  EXPECT_TRUE(o.Check());
-  o.frames = {4, 1};
-  EXPECT_FALSE(o.Check());  // a chunk and the merge
-  o.merge = false;
-  EXPECT_TRUE(o.Check());
-  o.frames = {4, 4};
-  EXPECT_FALSE(o.Check());
+  ::mgps::testing::ExpectAChunkOrTheMerge(Options());
   const auto run = ::mgps::testing::RunMgps("loops --capture no-capture --work no-work --chunks 2");
   EXPECT_EQ(run.exit_code, 2) << run.output;
   EXPECT_NE(run.output.find("--chunks needs --chunk k"), std::string::npos) << run.output;
