@@ -13,3 +13,5 @@ find_package(GeographicLib REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(FLANN REQUIRED IMPORTED_TARGET flann)
 pkg_check_modules(LZ4 REQUIRED IMPORTED_TARGET liblz4)
+# libdeflate (whole-buffer inflate) for the fast PNG reader.
+pkg_check_modules(LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)

@@ -10,6 +10,7 @@ add_library(mgps_core
   log.cc
   matching.cc
   options.cc
+  png_reader.cc
   pose_error.cc
   progress.cc
   rigid2.cc
@@ -17,5 +18,5 @@ add_library(mgps_core
   sift_scale_space.cc
 )
 target_include_directories(mgps_core PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(mgps_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} Threads::Threads)
+target_link_libraries(mgps_core PUBLIC Eigen3::Eigen ${OpenCV_LIBS} Threads::Threads PkgConfig::LIBDEFLATE)
 target_include_directories(mgps_core SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})

@@ -9,6 +9,7 @@
 
 #include "core/binary_io.h"
 #include "core/error.h"
+#include "core/png_reader.h"
 
 namespace mgps {
 
@@ -73,6 +74,16 @@ bool PeekJpeg(std::istream& in, int* width, int* height) {
   return false;
 }
 
+// Whether the file starts with the PNG signature.
+bool IsPngFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  char head[8];
+  return in.read(head, 8) && std::memcmp(head, "\x89PNG\r\n\x1a\n", 8) == 0;
+}
+
+// The largest PNG file the fast decoder reads into memory (a frame is a few MiB).
+constexpr uint64_t kMaxImageFileBytes = uint64_t(1) << 30;
+
 }  // namespace
 
 bool PeekImageSize(const std::string& path, int* width, int* height) {
@@ -102,11 +113,18 @@ cv::Mat ReadGrayImage(const std::string& path, int64_t max_pixels) {
   int peek_w = 0, peek_h = 0;
   if (max_pixels > 0 && PeekImageSize(path, &peek_w, &peek_h) && int64_t(peek_w) * peek_h > max_pixels)
     throw too_large(peek_w, peek_h);
-  cv::Mat image = cv::imread(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
+  // PNG frames (what the generator writes, and most captures) go to the fast decoder first; it
+  // gives libpng's pixels and leaves every file it does not take to OpenCV.
+  cv::Mat image;
+  bool rgb = false;
+  if (IsPngFile(path)) {
+    rgb = DecodePngFast(ReadFileBytes(path, kMaxImageFileBytes), &image) && image.channels() == 3;
+  }
+  if (image.empty()) image = cv::imread(path, cv::IMREAD_ANYDEPTH | cv::IMREAD_ANYCOLOR);
   if (image.empty()) throw FileError(path, "cannot decode image (corrupt or unsupported format)");
   if (max_pixels > 0 && int64_t(image.cols) * image.rows > max_pixels) throw too_large(image.cols, image.rows);
   if (image.channels() == 3) {
-    cv::cvtColor(image, image, cv::COLOR_BGR2GRAY);
+    cv::cvtColor(image, image, rgb ? cv::COLOR_RGB2GRAY : cv::COLOR_BGR2GRAY);
   } else if (image.channels() == 4) {
     cv::cvtColor(image, image, cv::COLOR_BGRA2GRAY);
   }

@@ -11,6 +11,7 @@ PACKAGES=(
   libsuitesparse-dev       # SPARSE_NORMAL_CHOLESKY for Ceres
   libflann-dev liblz4-dev libhdf5-dev  # kd-trees for the database (flann.pc requires lz4 and hdf5)
   libopenimageio-dev openimageio-tools  # tiled pyramidal TIFF mosaics (its CMake config needs the tools)
+  libdeflate-dev           # inflate for the fast PNG frame reader
   libgeographiclib-dev     # georeferencing (LocalCartesian)
   nlohmann-json3-dev       # capture.json, report.json
   libgtest-dev libgmock-dev  # tests
