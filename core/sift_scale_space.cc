@@ -41,6 +41,54 @@ inline float Atan2Deg(float y, float x) {
   return a >= 360.0f ? a - 360.0f : a;
 }
 
+// Gradient magnitude and Atan2Deg angle of the pixels x = x0 + k * step, k < count, of a row
+// (dx = row[x + 1] - row[x - 1], dy = up[x] - down[x]): four at a time without branches, the
+// same float operations as the scalar Atan2Deg and sqrt, so the same bits. The rows must lie in
+// a continuous image with a row below `row` (the loads of step 2 reach one float past x + 1).
+void Gradients(const float* row, const float* up, const float* down, int x0, int step, int count, float* mag,
+               float* deg) {
+  int k = 0;
+#if defined(__SSE2__)
+  auto every = [step](const float* p) {
+    if (step == 1) return _mm_loadu_ps(p);
+    return _mm_shuffle_ps(_mm_loadu_ps(p), _mm_loadu_ps(p + 4), _MM_SHUFFLE(2, 0, 2, 0));
+  };
+  if (step == 1 || step == 2) {
+    const __m128 sign = _mm_set1_ps(-0.0f), zero = _mm_setzero_ps();
+    for (; k + 4 <= count; k += 4) {
+      const int x = x0 + k * step;
+      const __m128 dx = _mm_sub_ps(every(row + x + 1), every(row + x - 1));
+      const __m128 dy = _mm_sub_ps(every(up + x), every(down + x));
+      _mm_storeu_ps(mag + k, _mm_sqrt_ps(_mm_add_ps(_mm_mul_ps(dx, dx), _mm_mul_ps(dy, dy))));
+      const __m128 ax = _mm_andnot_ps(sign, dx), ay = _mm_andnot_ps(sign, dy);
+      const __m128 steep = _mm_cmpgt_ps(ay, ax);
+      const __m128 den = _mm_max_ps(ax, ay);
+      const __m128 t = _mm_and_ps(_mm_div_ps(_mm_min_ps(ax, ay), den), _mm_cmpgt_ps(den, zero));
+      const __m128 t2 = _mm_mul_ps(t, t);
+      __m128 p = _mm_add_ps(_mm_set1_ps(-0.0851330f), _mm_mul_ps(t2, _mm_set1_ps(0.0208351f)));
+      p = _mm_add_ps(_mm_set1_ps(0.1801410f), _mm_mul_ps(t2, p));
+      p = _mm_add_ps(_mm_set1_ps(-0.3302995f), _mm_mul_ps(t2, p));
+      p = _mm_add_ps(_mm_set1_ps(0.9998660f), _mm_mul_ps(t2, p));
+      __m128 a = _mm_mul_ps(_mm_mul_ps(t, p), _mm_set1_ps(57.29577951f));
+      auto pick = [](__m128 mask, __m128 yes, __m128 no) {
+        return _mm_or_ps(_mm_and_ps(mask, yes), _mm_andnot_ps(mask, no));
+      };
+      a = pick(steep, _mm_sub_ps(_mm_set1_ps(90.0f), a), a);
+      a = pick(_mm_cmplt_ps(dx, zero), _mm_sub_ps(_mm_set1_ps(180.0f), a), a);
+      a = pick(_mm_cmplt_ps(dy, zero), _mm_sub_ps(_mm_set1_ps(360.0f), a), a);
+      const __m128 full = _mm_set1_ps(360.0f);
+      _mm_storeu_ps(deg + k, pick(_mm_cmpge_ps(a, full), _mm_sub_ps(a, full), a));
+    }
+  }
+#endif
+  for (; k < count; ++k) {
+    const int x = x0 + k * step;
+    const float dx = row[x + 1] - row[x - 1], dy = up[x] - down[x];
+    mag[k] = std::sqrt(dx * dx + dy * dy);
+    deg[k] = Atan2Deg(dy, dx);
+  }
+}
+
 #if defined(__SSE2__)
 // Whether any of the 4 pixels at v can be an extremum of |DoG| > threshold: a necessary test
 // (beyond the threshold and at least, or at most, its left, right, upper and lower neighbour).
@@ -260,10 +308,11 @@ std::vector<cv::KeyPoint> SiftScaleSpace::Orient(const std::vector<cv::KeyPoint>
   std::vector<cv::KeyPoint> out;
   out.reserve(keypoints.size() + keypoints.size() / 4);
   const int n = kOrientationBins;
-  std::vector<float> weight;
+  std::vector<float> weight, mag, deg;
   for (const cv::KeyPoint& kp : keypoints) {
     const int o = kp.octave & 255, l = kp.octave >> 8;
     const cv::Mat& img = Gaussian(o, l);
+    CV_Assert(img.isContinuous());  // Gradients' loads
     const float unit = 1.0f / (1 << o);
     const float scl = kp.size * 0.5f * unit;
     const int px = cvRound(kp.pt.x * unit), py = cvRound(kp.pt.y * unit);
@@ -273,20 +322,22 @@ std::vector<cv::KeyPoint> SiftScaleSpace::Orient(const std::vector<cv::KeyPoint>
     weight.resize(2 * radius + 1);
     for (int i = -radius; i <= radius; ++i) weight[i + radius] = std::exp(-(i * i) / (2.0f * blur * blur));
     float raw[kOrientationBins] = {0};
-    for (int i = -radius; i <= radius; ++i) {
+    // The columns inside the image (0 < x < cols - 1), j in [j0, j1].
+    const int j0 = std::max(-radius, 1 - px), j1 = std::min(radius, img.cols - 2 - px);
+    if (j1 >= j0) {
+      mag.resize(j1 - j0 + 1);
+      deg.resize(j1 - j0 + 1);
+    }
+    for (int i = -radius; i <= radius && j1 >= j0; ++i) {
       const int y = py + i;
       if (y <= 0 || y >= img.rows - 1) continue;
-      const float* row = img.ptr<float>(y);
-      const float* up = img.ptr<float>(y - 1);
-      const float* down = img.ptr<float>(y + 1);
+      Gradients(img.ptr<float>(y), img.ptr<float>(y - 1), img.ptr<float>(y + 1), px + j0, 1, j1 - j0 + 1, mag.data(),
+                deg.data());
       const float wi = weight[i + radius];
-      for (int j = -radius; j <= radius; ++j) {
-        const int x = px + j;
-        if (x <= 0 || x >= img.cols - 1) continue;
-        const float dx = row[x + 1] - row[x - 1], dy = up[x] - down[x];
-        int bin = cvRound(Atan2Deg(dy, dx) * (n / 360.0f));
+      for (int j = j0; j <= j1; ++j) {
+        int bin = cvRound(deg[j - j0] * (n / 360.0f));
         if (bin >= n) bin -= n;
-        raw[bin] += wi * weight[j + radius] * std::sqrt(dx * dx + dy * dy);
+        raw[bin] += wi * weight[j + radius] * mag[j - j0];
       }
     }
     float hist[kOrientationBins];
@@ -317,11 +368,12 @@ cv::Mat SiftScaleSpace::Describe(const std::vector<cv::KeyPoint>& keypoints, int
   // Histogram with a cell of margin on each side in space and one extra orientation bin each way.
   constexpr int hist_len = (d + 2) * (d + 2) * (n + 2);
   float hist[hist_len];
-  std::vector<float> weight;
+  std::vector<float> weight, grad_mag, grad_deg;
   for (size_t k = 0; k < keypoints.size(); ++k) {
     const cv::KeyPoint& kp = keypoints[k];
     const int o = kp.octave & 255, l = kp.octave >> 8;
     const cv::Mat& img = Gaussian(o, l);
+    CV_Assert(img.isContinuous());  // Gradients' loads
     const float unit = 1.0f / (1 << o);
     const float scl = kp.size * 0.5f * unit;
     const int px = cvRound(kp.pt.x * unit), py = cvRound(kp.pt.y * unit);
@@ -369,15 +421,23 @@ cv::Mat SiftScaleSpace::Describe(const std::vector<cv::KeyPoint>& keypoints, int
         while (j1 > hi + 1) j1 -= step;
         j1 = std::max(j1, j0 - step);
       }
+      // The samples inside the image (0 < x < cols - 1), j1 on the grid of j0.
+      while (j0 <= j1 && px + j0 <= 0) j0 += step;
+      if (j1 < j0) continue;
+      j1 = j0 + (j1 - j0) / step * step;
+      while (j1 >= j0 && px + j1 >= img.cols - 1) j1 -= step;
+      if (j1 < j0) continue;
+      const int count = (j1 - j0) / step + 1;
+      grad_mag.resize(count);
+      grad_deg.resize(count);
+      Gradients(row, up, down, px + j0, step, count, grad_mag.data(), grad_deg.data());
       for (int j = j0; j <= j1; j += step) {
-        const int x = px + j;
-        if (x <= 0 || x >= img.cols - 1) continue;
         const float c_rot = j * cos_t - i * sin_t, r_rot = j * sin_t + i * cos_t;
         float rbin = r_rot + d / 2 - 0.5f, cbin = c_rot + d / 2 - 0.5f;
         if (!(rbin > -1 && rbin < d && cbin > -1 && cbin < d)) continue;
-        const float dx = row[x + 1] - row[x - 1], dy = up[x] - down[x];
-        const float mag = std::sqrt(dx * dx + dy * dy) * wi * weight[j + radius];
-        float obin = (Atan2Deg(dy, dx) - ori) * bins_per_deg;
+        const int g = (j - j0) / step;
+        const float mag = grad_mag[g] * wi * weight[j + radius];
+        float obin = (grad_deg[g] - ori) * bins_per_deg;
         const int r0 = cvFloor(rbin), c0 = cvFloor(cbin);
         int o0 = cvFloor(obin);
         rbin -= r0, cbin -= c0, obin -= o0;
