@@ -4,7 +4,6 @@
 #include <cmath>
 #include <cassert>
 #include <limits>
-#include <queue>
 
 #if defined(__SSE2__)
 #include <emmintrin.h>
@@ -92,8 +91,10 @@ float CodeDistance2(const float* u, const float* w, const uint8_t* c, int dims) 
   return s;
 }
 
-// Inserts into best (sorted by distance, then row), keeping at most k.
-void Offer(std::vector<Neighbour>* best, int k, float d2, int row) {
+// Inserts into best (sorted by distance, then row), keeping at most k. With `where`, the same
+// insertion in it (the tree and leaf-order position of each row kept).
+void Offer(std::vector<Neighbour>* best, int k, float d2, int row, std::vector<std::pair<int, int>>* where = nullptr,
+           std::pair<int, int> at = {}) {
   auto less = [](const Neighbour& a, const Neighbour& b) {
     return a.distance2 != b.distance2 ? a.distance2 < b.distance2 : a.index < b.index;
   };
@@ -101,8 +102,11 @@ void Offer(std::vector<Neighbour>* best, int k, float d2, int row) {
   if (static_cast<int>(best->size()) == k) {
     if (!less(n, best->back())) return;
     best->pop_back();
+    if (where) where->pop_back();
   }
-  best->insert(std::upper_bound(best->begin(), best->end(), n, less), n);
+  const auto it = std::upper_bound(best->begin(), best->end(), n, less);
+  if (where) where->insert(where->begin() + (it - best->begin()), at);
+  best->insert(it, n);
 }
 
 }  // namespace
@@ -114,6 +118,16 @@ DescriptorIndex::DescriptorIndex(const float* data, int n, int dims, int leaf_si
   for (int i = 0; i < n; ++i) order[i] = i;
   nodes_.reserve(2 * (n / leaf_size_ + 1));
   if (n > 0) Build(0, n, &order, data);
+  // The descent's view of the nodes, 8 bytes each plus a byte of dimension (a third of Node's
+  // size, so that a map's tree stays in the caches): in preorder a node's left child is the
+  // next node.
+  splits_.resize(nodes_.size());
+  split_dim_.resize(nodes_.size());
+  for (size_t i = 0; i < nodes_.size(); ++i) {
+    assert(nodes_[i].left < 0 || nodes_[i].left == static_cast<int>(i) + 1);
+    splits_[i] = {nodes_[i].split, nodes_[i].right};
+    split_dim_[i] = static_cast<uint16_t>(nodes_[i].dim);
+  }
   // The boxes only choose the splits; the search bounds cells by the splits themselves.
   boxes_.clear();
   boxes_.shrink_to_fit();
@@ -168,8 +182,6 @@ bool DescriptorIndex::UseCodes(const float* offset, const float* step) {
     codes[i] = static_cast<uint8_t>(q);
   }
   codes_ = std::move(codes);
-  position_of_row_.assign(n_, 0);
-  for (int i = 0; i < n_; ++i) position_of_row_[row_[i]] = i;
   code_offset_.assign(offset, offset + dims_);
   code_step_.assign(step, step + dims_);
   code_weight_.resize(dims_);
@@ -185,6 +197,12 @@ void DescriptorIndex::Search(const float* q, int k, int max_leaves, std::vector<
 void DescriptorIndex::SearchJoint(const std::vector<const DescriptorIndex*>& trees, const std::vector<int>& offsets,
                                   const float* q, int k, int max_leaves, std::vector<Neighbour>* out,
                                   int* leaves_scanned) {
+  SearchCells(trees, offsets, q, k, max_leaves, true, out, leaves_scanned);
+}
+
+void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& trees, const std::vector<int>& offsets,
+                                  const float* q, int k, int max_leaves, bool keep_reachable,
+                                  std::vector<Neighbour>* out, int* leaves_scanned) {
   out->clear();
   if (leaves_scanned) *leaves_scanned = 0;
   int total = 0;
@@ -205,12 +223,34 @@ void DescriptorIndex::SearchJoint(const std::vector<const DescriptorIndex*>& tre
   };
   std::vector<float> pool;
   pool.reserve(static_cast<size_t>(dims) * 64);
-  std::vector<Entry> storage;
-  storage.reserve(64);
-  std::priority_queue<Entry, std::vector<Entry>, std::greater<Entry>> queue(std::greater<Entry>(), std::move(storage));
-  pool.assign(dims, 0.0f);  // the query lies inside every root cell
+  // The queue, nearest last. With keep_reachable, a bounded search keeps only the cells that it
+  // can still pop: once it holds k rows it stops after max_leaves leaves, so of the cells
+  // queued then at most the max_leaves - scanned nearest are ever popped. The others are
+  // dropped (their offsets never copied), and the cells popped, in the same order, are those of
+  // the whole queue. Before it holds k rows every cell is kept.
+  std::vector<Entry> queue;
+  queue.reserve(64);
+  int scanned = 0;
+  auto push = [&](const Entry& e, const float* cell_offset, int dim, float value) {
+    const auto before = [](const Entry& a, const Entry& b) { return a > b; };
+    if (keep_reachable && max_leaves > 0 && static_cast<int>(out->size()) >= k) {
+      // The cell being descended is not counted yet: one more than can be popped.
+      const size_t reachable = static_cast<size_t>(std::max(max_leaves - scanned, 1));
+      if (queue.size() > reachable) queue.erase(queue.begin(), queue.begin() + (queue.size() - reachable));
+      if (queue.size() == reachable) {
+        if (!(queue.front() > e)) return;
+        queue.erase(queue.begin());
+      }
+    }
+    Entry kept = e;
+    kept.at = pool.size();
+    pool.insert(pool.end(), cell_offset, cell_offset + dims);
+    if (dim >= 0) pool[kept.at + dim] = value;
+    queue.insert(std::upper_bound(queue.begin(), queue.end(), kept, before), kept);
+  };
+  const std::vector<float> origin(dims, 0.0f);  // the query lies inside every root cell
   for (size_t t = 0; t < trees.size(); ++t)
-    if (trees[t]->n_ > 0) queue.push({0.0f, static_cast<int>(t), 0, 0});
+    if (trees[t]->n_ > 0) push({0.0f, static_cast<int>(t), 0, 0}, origin.data(), -1, 0.0f);
   std::vector<float> offset(dims);
   // A bounded search over coded trees of one grid scans the codes (UseCodes).
   bool coded = max_leaves > 0;
@@ -222,13 +262,13 @@ void DescriptorIndex::SearchJoint(const std::vector<const DescriptorIndex*>& tre
     grid_query.resize(dims);
     for (int d = 0; d < dims; ++d) grid_query[d] = (q[d] - trees[0]->code_offset_[d]) / trees[0]->code_step_[d];
   }
-  int scanned = 0;
   auto worst = [&]() {
     return static_cast<int>(out->size()) < k ? std::numeric_limits<float>::max() : out->back().distance2;
   };
+  std::vector<std::pair<int, int>> found_at;  // coded: tree and leaf-order position of each found
   while (!queue.empty()) {
-    const Entry top = queue.top();
-    queue.pop();
+    const Entry top = queue.back();
+    queue.pop_back();
     if (top.bound > worst()) break;  // exact: nothing nearer remains
     if (max_leaves > 0 && scanned >= max_leaves && static_cast<int>(out->size()) >= k) break;
     const DescriptorIndex& tree = *trees[top.tree];
@@ -237,17 +277,13 @@ void DescriptorIndex::SearchJoint(const std::vector<const DescriptorIndex*>& tre
     int node = top.node;
     // Descend to the leaf on the query's side, queueing the other side of each split with its
     // bound: the query's offset in the split dimension becomes its distance to the split.
-    while (tree.nodes_[node].left >= 0) {
-      const Node& split = tree.nodes_[node];
-      const float diff = q[split.dim] - split.split;
-      const int near = diff < 0 ? split.left : split.right, far = diff < 0 ? split.right : split.left;
-      const float far_bound = bound - offset[split.dim] * offset[split.dim] + diff * diff;
-      if (far_bound <= worst()) {
-        const size_t at = pool.size();
-        pool.insert(pool.end(), offset.begin(), offset.end());
-        pool[at + split.dim] = std::abs(diff);
-        queue.push({far_bound, top.tree, far, at});
-      }
+    while (tree.splits_[node].right >= 0) {
+      const Split& split = tree.splits_[node];
+      const int dim = tree.split_dim_[node];
+      const float diff = q[dim] - split.value;
+      const int near = diff < 0 ? node + 1 : split.right, far = diff < 0 ? split.right : node + 1;
+      const float far_bound = bound - offset[dim] * offset[dim] + diff * diff;
+      if (far_bound <= worst()) push({far_bound, top.tree, far, 0}, offset.data(), dim, std::abs(diff));
       node = near;
     }
     const Node& leaf = tree.nodes_[node];
@@ -255,18 +291,21 @@ void DescriptorIndex::SearchJoint(const std::vector<const DescriptorIndex*>& tre
       const float d2 = coded ? CodeDistance2(grid_query.data(), tree.code_weight_.data(),
                                              &tree.codes_[static_cast<size_t>(i) * dims], dims)
                              : Distance2(q, &tree.data_[static_cast<size_t>(i) * dims], dims);
-      if (static_cast<int>(out->size()) < k || d2 <= out->back().distance2) Offer(out, k, d2, offsets[top.tree] + tree.row_[i]);
+      if (static_cast<int>(out->size()) < k || d2 <= out->back().distance2)
+        Offer(out, k, d2, offsets[top.tree] + tree.row_[i], coded ? &found_at : nullptr, {top.tree, i});
     }
     ++scanned;
   }
   if (coded) {
     // The float distances of the k found, nearest first (ties by row), as the exact search's.
-    for (Neighbour& f : *out) {
-      size_t t = 0;
-      while (t + 1 < trees.size() && !(f.index >= offsets[t] && f.index < offsets[t] + trees[t]->n_)) ++t;
-      const DescriptorIndex& tree = *trees[t];
-      const int at = tree.position_of_row_[f.index - offsets[t]];
-      f.distance2 = Distance2(q, &tree.data_[static_cast<size_t>(at) * dims], dims);
+    // The floats are offset + step * code exactly (UseCodes checks it), so they are decoded
+    // from the codes just scanned rather than read from the floats, a miss each in a large map.
+    std::vector<float> decoded(dims);
+    for (size_t f = 0; f < out->size(); ++f) {
+      const DescriptorIndex& tree = *trees[found_at[f].first];
+      const uint8_t* code = &tree.codes_[static_cast<size_t>(found_at[f].second) * dims];
+      for (int d = 0; d < dims; ++d) decoded[d] = tree.code_offset_[d] + tree.code_step_[d] * code[d];
+      (*out)[f].distance2 = Distance2(q, decoded.data(), dims);
     }
     std::sort(out->begin(), out->end(), [](const Neighbour& a, const Neighbour& b) {
       return a.distance2 != b.distance2 ? a.distance2 < b.distance2 : a.index < b.index;
@@ -277,7 +316,8 @@ void DescriptorIndex::SearchJoint(const std::vector<const DescriptorIndex*>& tre
 
 size_t DescriptorIndex::MemoryBytes() const {
   return data_.size() * sizeof(float) + row_.size() * sizeof(int) + nodes_.size() * sizeof(Node) +
-         boxes_.size() * sizeof(float) + codes_.size() + position_of_row_.size() * sizeof(int);
+         splits_.size() * sizeof(Split) + split_dim_.size() * sizeof(uint16_t) +
+         boxes_.size() * sizeof(float) + codes_.size();
 }
 
 }  // namespace mgps

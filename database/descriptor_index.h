@@ -53,6 +53,12 @@ class DescriptorIndex {
   // the answer is in the same terms as the exact search's. The exact search keeps the floats. Returns false (and changes nothing) when a row is off the
   // grid or a step is not positive.
   bool UseCodes(const float* offset, const float* step);
+
+  // SearchJoint's search. keep_reachable: a bounded search queues only the cells it can still
+  // scan (SearchJoint's way); false: every cell it meets (the same answer, tests compare them).
+  static void SearchCells(const std::vector<const DescriptorIndex*>& trees, const std::vector<int>& offsets,
+                          const float* query, int k, int max_leaves, bool keep_reachable,
+                          std::vector<Neighbour>* out, int* leaves_scanned);
   bool has_codes() const { return !codes_.empty(); }
 
   int size() const { return n_; }
@@ -69,6 +75,12 @@ class DescriptorIndex {
     int dim = 0;
     float split = 0;
   };
+  // A node as the descent reads it: the split value and the right child (-1 at a leaf; the
+  // left child is the next node).
+  struct Split {
+    float value = 0;
+    int right = -1;
+  };
   int Build(int begin, int end, std::vector<int>* order, const float* data);
 
   int n_ = 0;
@@ -78,10 +90,11 @@ class DescriptorIndex {
   std::vector<float> data_;
   std::vector<int> row_;
   std::vector<Node> nodes_;
+  std::vector<Split> splits_;        // per node, for the descent
+  std::vector<uint16_t> split_dim_;  // per node: its split dimension
   // UseCodes: the rows' codes in leaf order, the grid and the weights step^2.
   std::vector<uint8_t> codes_;
   std::vector<float> code_offset_, code_step_, code_weight_;
-  std::vector<int> position_of_row_;  // leaf-order position of each row
   // Per node while building: dims lower bounds then dims upper bounds of its rows (empty after).
   std::vector<float> boxes_;
 };

@@ -3,6 +3,7 @@
 // descriptors.
 #include <algorithm>
 #include <cmath>
+#include <memory>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -145,6 +146,13 @@ TEST(DescriptorIndex, CodedLeavesFindWhatTheirFloatsFind) {
       all = all && a[i].index == b[i].index;
       EXPECT_NEAR(a[i].distance2, b[i].distance2, 1e-4f * (1 + a[i].distance2));
     }
+    // The coded search decodes its neighbours' floats exactly: the same distance to the bit.
+    for (const Neighbour& x : b) {
+      const auto same_row = std::find_if(a.begin(), a.end(), [&](const Neighbour& y) { return y.index == x.index; });
+      if (same_row != a.end()) {
+        EXPECT_EQ(same_row->distance2, x.distance2);
+      }
+    }
     same += all;
     // The exact search is the same search whether or not the index has codes.
     floats.Search(q.data(), 8, 0, &exact_a);
@@ -155,6 +163,61 @@ TEST(DescriptorIndex, CodedLeavesFindWhatTheirFloatsFind) {
     }
   }
   EXPECT_GE(same, 0.98 * queries);
+}
+
+// The bounded search queues only the cells it can still scan; the answer (neighbours, distances
+// and leaves scanned) is that of the search over every cell it meets, over several trees (one of
+// 5 rows), floats and codes, for budgets from 1 leaf, k up to more rows than the budget's leaves
+// hold (leaves of 1 row: the search goes on past its budget until it holds k).
+TEST(DescriptorIndex, KeepingOnlyReachableCellsGivesTheFullQueuesAnswer) {
+  const int dims = 8;
+  std::vector<std::vector<float>> parts = {ClusteredRows(3000, dims, 40, 11), ClusteredRows(700, dims, 10, 12),
+                                           ClusteredRows(5, dims, 2, 13)};
+  std::vector<float> offset(dims, -2.0f), step(dims, 4.0f / 255);
+  for (auto& part : parts)
+    for (size_t i = 0; i < part.size(); ++i)
+      part[i] = offset[i % dims] + step[i % dims] * std::round((part[i] - offset[i % dims]) / step[i % dims]);
+  std::mt19937_64 rng(9);
+  std::normal_distribution<float> noise(0.0f, 0.05f);
+  int compared = 0;
+  for (int leaf_size : {1, 4, 32}) {
+    for (bool codes : {false, true}) {
+      std::vector<std::unique_ptr<DescriptorIndex>> indices;
+      std::vector<const DescriptorIndex*> trees;
+      std::vector<int> offsets;
+      int begin = 0;
+      for (const auto& part : parts) {
+        indices.push_back(std::make_unique<DescriptorIndex>(part.data(), static_cast<int>(part.size() / dims), dims,
+                                                            leaf_size));
+        if (codes) {
+          ASSERT_TRUE(indices.back()->UseCodes(offset.data(), step.data()));
+        }
+        trees.push_back(indices.back().get());
+        offsets.push_back(begin);
+        begin += indices.back()->size();
+      }
+      for (int j = 0; j < 40; ++j) {
+        std::vector<float> q(parts[0].begin() + 17 * j * dims, parts[0].begin() + (17 * j + 1) * dims);
+        for (float& v : q) v += noise(rng);
+        for (int max_leaves : {1, 2, 5, 32}) {
+          for (int k : {1, 8, 40}) {
+            std::vector<Neighbour> kept, full;
+            int kept_leaves = -1, full_leaves = -1;
+            DescriptorIndex::SearchJoint(trees, offsets, q.data(), k, max_leaves, &kept, &kept_leaves);
+            DescriptorIndex::SearchCells(trees, offsets, q.data(), k, max_leaves, false, &full, &full_leaves);
+            ASSERT_EQ(kept.size(), full.size());
+            for (size_t i = 0; i < kept.size(); ++i) {
+              EXPECT_EQ(kept[i].index, full[i].index);
+              EXPECT_EQ(kept[i].distance2, full[i].distance2);
+            }
+            EXPECT_EQ(kept_leaves, full_leaves);
+            ++compared;
+          }
+        }
+      }
+    }
+  }
+  EXPECT_EQ(compared, 3 * 2 * 40 * 4 * 3);
 }
 
 }  // namespace
