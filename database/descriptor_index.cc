@@ -223,30 +223,46 @@ void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& tre
   };
   std::vector<float> pool;
   pool.reserve(static_cast<size_t>(dims) * 64);
-  // The queue, nearest last. With keep_reachable, a bounded search keeps only the cells that it
-  // can still pop: once it holds k rows it stops after max_leaves leaves, so of the cells
+  // The queue, nearest first. With keep_reachable, a bounded search keeps only the cells that
+  // it can still pop: once it holds k rows it stops after max_leaves leaves, so of the cells
   // queued then at most the max_leaves - scanned nearest are ever popped. The others are
   // dropped (their offsets never copied), and the cells popped, in the same order, are those of
-  // the whole queue. Before it holds k rows every cell is kept.
+  // the whole queue. Before it holds k rows every cell is kept. The bounded queue is a sorted
+  // array popped from its front (a few dozen cells); the exact search's, of thousands, a heap.
+  const bool bounded = keep_reachable && max_leaves > 0;
   std::vector<Entry> queue;
   queue.reserve(64);
+  size_t head = 0;  // bounded: queue[head, end) are queued, nearest first
+  const auto nearer = [](const Entry& a, const Entry& b) { return b > a; };
+  const auto farther = [](const Entry& a, const Entry& b) { return a > b; };
   int scanned = 0;
   auto push = [&](const Entry& e, const float* cell_offset, int dim, float value) {
-    const auto before = [](const Entry& a, const Entry& b) { return a > b; };
-    if (keep_reachable && max_leaves > 0 && static_cast<int>(out->size()) >= k) {
+    if (bounded && static_cast<int>(out->size()) >= k) {
       // The cell being descended is not counted yet: one more than can be popped.
       const size_t reachable = static_cast<size_t>(std::max(max_leaves - scanned, 1));
-      if (queue.size() > reachable) queue.erase(queue.begin(), queue.begin() + (queue.size() - reachable));
-      if (queue.size() == reachable) {
-        if (!(queue.front() > e)) return;
-        queue.erase(queue.begin());
+      if (queue.size() - head > reachable) queue.resize(head + reachable);
+      if (queue.size() - head == reachable) {
+        if (!(queue.back() > e)) return;
+        queue.pop_back();
       }
     }
     Entry kept = e;
     kept.at = pool.size();
     pool.insert(pool.end(), cell_offset, cell_offset + dims);
     if (dim >= 0) pool[kept.at + dim] = value;
-    queue.insert(std::upper_bound(queue.begin(), queue.end(), kept, before), kept);
+    if (bounded) {
+      queue.insert(std::upper_bound(queue.begin() + head, queue.end(), kept, nearer), kept);
+    } else {
+      queue.push_back(kept);
+      std::push_heap(queue.begin(), queue.end(), farther);
+    }
+  };
+  auto pop = [&]() {
+    if (bounded) return queue[head++];
+    std::pop_heap(queue.begin(), queue.end(), farther);
+    const Entry top = queue.back();
+    queue.pop_back();
+    return top;
   };
   const std::vector<float> origin(dims, 0.0f);  // the query lies inside every root cell
   for (size_t t = 0; t < trees.size(); ++t)
@@ -266,9 +282,8 @@ void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& tre
     return static_cast<int>(out->size()) < k ? std::numeric_limits<float>::max() : out->back().distance2;
   };
   std::vector<std::pair<int, int>> found_at;  // coded: tree and leaf-order position of each found
-  while (!queue.empty()) {
-    const Entry top = queue.back();
-    queue.pop_back();
+  while (queue.size() > head) {
+    const Entry top = pop();
     if (top.bound > worst()) break;  // exact: nothing nearer remains
     if (max_leaves > 0 && scanned >= max_leaves && static_cast<int>(out->size()) >= k) break;
     const DescriptorIndex& tree = *trees[top.tree];
