@@ -31,6 +31,9 @@
 //     nearest found) against the exact search; Search/MAP/PROFILE-floats: the same bounded search
 //     over the floats instead of the uint8 codes (LocateOptions::search_codes false).
 #include <sys/resource.h>
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
 
 #include <algorithm>
 #include <filesystem>
@@ -366,6 +369,14 @@ int main(int argc, char** argv) {
   int n = static_cast<int>(rest.size());
   benchmark::Initialize(&n, rest.data());
   cv::setNumThreads(1);
+#if defined(__GLIBC__)
+  // A query's buffers (its scale space, about 15 MB) come from the heap and are reused, as in
+  // the mgps program. Left to glibc's adaptive thresholds, the state the multi-threaded database
+  // build leaves behind gave the 1 m^2 row fresh pages for every query (page faults: 26 against
+  // 14 ms of SIFT per query, the same queries as the 20 m^2 row).
+  mallopt(M_MMAP_THRESHOLD, 64 << 20);
+  mallopt(M_TRIM_THRESHOLD, 256 << 20);
+#endif
   mgps::BenchSet set(data);
   mgps::g_set = &set;
   const int queries = static_cast<int>(set.queries().size());
