@@ -23,6 +23,8 @@ uint32_t BigEndian32(const unsigned char* p) {
 constexpr uint32_t kMaxSide = 1000000;
 // The most inflated bytes this reader allocates; a larger image goes to OpenCV and its limits.
 constexpr uint64_t kMaxInflatedBytes = uint64_t(1) << 31;
+// The most a deflate stream can expand (258 bytes from every 2 bits of a block, about 1032:1).
+constexpr uint64_t kMaxDeflateRatio = 1032;
 
 libdeflate_decompressor* ThreadDecompressor() {
   thread_local std::unique_ptr<libdeflate_decompressor, void (*)(libdeflate_decompressor*)> decompressor(
@@ -156,8 +158,11 @@ bool DecodePngFast(const std::string& bytes, cv::Mat* image) {
     stream = reinterpret_cast<const unsigned char*>(joined.data());
     stream_bytes = joined.size();
   }
-  std::vector<uint8_t> inflated(inflated_bytes);
-  if (libdeflate_zlib_decompress(ThreadDecompressor(), stream, stream_bytes, inflated.data(), inflated.size(),
+  // Deflate expands at most 1032:1, so a small file that declares a huge image is refused
+  // before anything is allocated for it.
+  if (inflated_bytes > kMaxDeflateRatio * uint64_t(stream_bytes) + 1024) return false;
+  std::unique_ptr<uint8_t[]> inflated(new uint8_t[inflated_bytes]);
+  if (libdeflate_zlib_decompress(ThreadDecompressor(), stream, stream_bytes, inflated.get(), inflated_bytes,
                                  nullptr) != LIBDEFLATE_SUCCESS)
     return false;
 
@@ -165,7 +170,7 @@ bool DecodePngFast(const std::string& bytes, cv::Mat* image) {
               depth == 16 ? CV_16UC1 : (channels == 3 ? CV_8UC3 : CV_8UC1));
   const std::vector<uint8_t> zeros(row_bytes, 0);
   for (uint32_t y = 0; y < height; ++y) {
-    const uint8_t* raw = inflated.data() + size_t(y) * (row_bytes + 1);
+    const uint8_t* raw = inflated.get() + size_t(y) * (row_bytes + 1);
     const uint8_t* prev = y == 0 ? zeros.data() : out.ptr<uint8_t>(static_cast<int>(y) - 1);
     if (!UnfilterRow(raw[0], raw + 1, prev, out.ptr<uint8_t>(static_cast<int>(y)), row_bytes, bpp)) return false;
   }

@@ -118,9 +118,9 @@ DescriptorIndex::DescriptorIndex(const float* data, int n, int dims, int leaf_si
   for (int i = 0; i < n; ++i) order[i] = i;
   nodes_.reserve(2 * (n / leaf_size_ + 1));
   if (n > 0) Build(0, n, &order, data);
-  // The descent's view of the nodes, 8 bytes each plus a byte of dimension (a third of Node's
-  // size, so that a map's tree stays in the caches): in preorder a node's left child is the
-  // next node.
+  // The descent's view of the nodes, 8 bytes each plus 2 of dimension (less than half of
+  // Node's 24, so that more of a large map's tree stays in the caches): in preorder a node's
+  // left child is the next node.
   splits_.resize(nodes_.size());
   split_dim_.resize(nodes_.size());
   for (size_t i = 0; i < nodes_.size(); ++i) {

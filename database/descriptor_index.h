@@ -44,6 +44,12 @@ class DescriptorIndex {
                           const float* query, int k, int max_leaves, std::vector<Neighbour>* out,
                           int* leaves_scanned = nullptr);
 
+  // SearchJoint's search. keep_reachable: a bounded search queues only the cells it can still
+  // scan (SearchJoint's way); false: every cell it meets (the same answer, tests compare them).
+  static void SearchCells(const std::vector<const DescriptorIndex*>& trees, const std::vector<int>& offsets,
+                          const float* query, int k, int max_leaves, bool keep_reachable,
+                          std::vector<Neighbour>* out, int* leaves_scanned);
+
   // Declares the rows uint8 codes of a per-dimension grid, value = offset[d] + step[d] * code
   // (as a uint8 database decodes its descriptors): a bounded search (max_leaves > 0) then scans
   // each leaf's codes, a quarter of the bytes of its floats, so that a map several times the
@@ -54,11 +60,6 @@ class DescriptorIndex {
   // grid or a step is not positive.
   bool UseCodes(const float* offset, const float* step);
 
-  // SearchJoint's search. keep_reachable: a bounded search queues only the cells it can still
-  // scan (SearchJoint's way); false: every cell it meets (the same answer, tests compare them).
-  static void SearchCells(const std::vector<const DescriptorIndex*>& trees, const std::vector<int>& offsets,
-                          const float* query, int k, int max_leaves, bool keep_reachable,
-                          std::vector<Neighbour>* out, int* leaves_scanned);
   bool has_codes() const { return !codes_.empty(); }
 
   int size() const { return n_; }

@@ -216,12 +216,21 @@ TEST_F(PngReader, CorruptFilesAreRefusedWithoutACrash) {
   EXPECT_EQ(refused, static_cast<int>(png.size()) - 8);
 
   // Under correct CRCs: an IHDR that declares more rows than the image data holds.
+  // The signature and an IHDR of 40 x height, then the 12-row image's chunks after its IHDR
+  // (8 + 25 bytes).
   auto with_ihdr_height = [&](uint32_t height) {
-    PngSpec taller = spec;
-    taller.height = height;
-    // The taller image's signature and IHDR (8 + 25 bytes), then the shorter one's chunks.
-    return EncodePng(taller, RandomRows(taller, 5)).substr(0, 8 + 25) + png.substr(8 + 25);
+    std::string ihdr;
+    PutBigEndian32(&ihdr, 40);
+    PutBigEndian32(&ihdr, height);
+    ihdr += {8, 0, 0, 0, 0};
+    std::string out = "\x89PNG\r\n\x1a\n";
+    AppendChunk(&out, "IHDR", ihdr);
+    return out + png.substr(8 + 25);
   };
+  EXPECT_TRUE(DecodePngFast(with_ihdr_height(12), &image));
+  // A small file that declares 40 x 1,000,000 px (more than its data can inflate to).
+  cv::Mat none;
+  EXPECT_FALSE(DecodePngFast(with_ihdr_height(1000000), &none));
   const std::string short_data = with_ihdr_height(13);
   cv::Mat refused_image;
   EXPECT_FALSE(DecodePngFast(short_data, &refused_image));
