@@ -361,13 +361,12 @@ std::vector<MapMatch> Localizer::Search(const FeatureSet& query, const cv::Mat& 
 
 namespace {
 
-struct MatchGeometry {
-  double rotation;     // map_from_frame rotation the match implies
-  double scale_ratio;  // map feature scale / query feature scale
-};
-
+// The rotation and scale ratio (the matrix left to MatchGeometries).
 MatchGeometry GeometryOf(const Keypoint& k, const DatabaseFeature& d) {
-  return {WrapAngle(d.angle - k.angle), k.scale > 0 ? d.scale / k.scale : 0.0};
+  MatchGeometry g;
+  g.rotation = WrapAngle(d.angle - k.angle);
+  g.scale_ratio = k.scale > 0 ? d.scale / k.scale : 0.0;
+  return g;
 }
 
 // Where the match puts the frame centre at frame scale s (rotation: Rigid2(rotation).R(), which
@@ -511,8 +510,20 @@ VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<MapMatch>&
   return out;
 }
 
+std::vector<MatchGeometry> Localizer::MatchGeometries(const FeatureSet& query,
+                                                      const std::vector<MapMatch>& matches) const {
+  std::vector<MatchGeometry> out;
+  out.reserve(matches.size());
+  for (const MapMatch& m : matches) {
+    out.push_back(GeometryOf(query.keypoints[m.query], db_.features[m.db]));
+    out.back().rotation_matrix = Rigid2(out.back().rotation, 0, 0).R();
+  }
+  return out;
+}
+
 PoseHypothesis Localizer::Verify(const FeatureSet& query, const std::vector<MapMatch>& matches,
-                                 const VotePeak& peak, const Eigen::Vector2d& centre, uint64_t seed) const {
+                                 const VotePeak& peak, const Eigen::Vector2d& centre, uint64_t seed,
+                                 const std::vector<MatchGeometry>* geometry) const {
   PoseHypothesis h;
   const int nb = options_.peak_neighbourhood;
   const double s_peak = scales_[peak.scale_index];
@@ -520,11 +531,16 @@ PoseHypothesis Localizer::Verify(const FeatureSet& query, const std::vector<MapM
   std::vector<int> member;
   std::vector<Eigen::Vector2d> src, dst;
   std::vector<MatchGeometry> geo;
+  std::vector<MatchGeometry> computed;
+  if (!geometry) {
+    computed = MatchGeometries(query, matches);
+    geometry = &computed;
+  }
   for (size_t m = 0; m < matches.size(); ++m) {
     const Keypoint& k = query.keypoints[matches[m].query];
     const DatabaseFeature& d = db_.features[matches[m].db];
-    const MatchGeometry g = GeometryOf(k, d);
-    const Eigen::Vector2d c = CentreVote(k, d, g.rotation, s_peak, centre);
+    const MatchGeometry& g = (*geometry)[m];
+    const Eigen::Vector2d c = CentreVote(k, d, g.rotation_matrix, s_peak, centre);
     if (std::abs(CellOf(c.x(), options_.cell_px) - peak.i) > nb || std::abs(CellOf(c.y(), options_.cell_px) - peak.j) > nb)
       continue;
     member.push_back(static_cast<int>(m));
@@ -726,8 +742,9 @@ LocateResult Localizer::Locate(const FeatureSet& query, VoteMap* votes, cv::Size
 std::vector<PoseHypothesis> Localizer::VerifyPeaks(const FeatureSet& query, const std::vector<MapMatch>& matches,
                                                    const VoteResult& vote, const Eigen::Vector2d& centre) const {
   std::vector<PoseHypothesis> hyps;
+  const std::vector<MatchGeometry> geometry = MatchGeometries(query, matches);
   for (size_t p = 0; p < vote.peaks.size(); ++p) {
-    hyps.push_back(Verify(query, matches, vote.peaks[p], centre, options_.seed + p));
+    hyps.push_back(Verify(query, matches, vote.peaks[p], centre, options_.seed + p, &geometry));
     hyps.back().peak = p;
   }
   return hyps;

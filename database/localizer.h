@@ -214,6 +214,14 @@ struct VotePeak {
   int votes = 0;
 };
 
+// What a match implies for the pose: the map_from_frame rotation (radians, and as a matrix) and
+// the ratio of its feature scales (map / query). Computed once per match for all the peaks.
+struct MatchGeometry {
+  double rotation = 0;
+  double scale_ratio = 0;
+  Eigen::Matrix2d rotation_matrix = Eigen::Matrix2d::Identity();
+};
+
 struct VoteResult {
   // Distinct peaks (no two within 2 * peak_neighbourhood cells), strongest first.
   std::vector<VotePeak> peaks;
@@ -289,8 +297,12 @@ class Localizer {
   // Votes for the frame centre `centre` (query px) at every scale hypothesis.
   VoteResult Vote(const FeatureSet& query, const std::vector<MapMatch>& matches,
                   const Eigen::Vector2d& centre, VoteMap* votes = nullptr) const;
+  // geometry: MatchGeometries of the matches (computed here when null).
   PoseHypothesis Verify(const FeatureSet& query, const std::vector<MapMatch>& matches,
-                        const VotePeak& peak, const Eigen::Vector2d& centre, uint64_t seed) const;
+                        const VotePeak& peak, const Eigen::Vector2d& centre, uint64_t seed,
+                        const std::vector<MatchGeometry>* geometry = nullptr) const;
+  // The geometry of each match.
+  std::vector<MatchGeometry> MatchGeometries(const FeatureSet& query, const std::vector<MapMatch>& matches) const;
   // Fills the verdict fields of result from the hypotheses (one per peak). Inliers on features
   // the database flags repeated (repeats.h) are no evidence: a winner left with fewer than
   // min_inliers others is "ambiguous".
