@@ -13,11 +13,11 @@ namespace mgps {
 namespace {
 
 #if defined(__SSE2__)
-// The sum of acc's four lanes, in a fixed order (the same result in every run).
+// The sum of acc's four lanes, (l0 + l1) + (l2 + l3) (the same result in every run), in
+// registers: a store and four loads of the lanes stalled on the store's forwarding.
 inline float SumOfLanes(__m128 acc) {
-  alignas(16) float lanes[4];
-  _mm_store_ps(lanes, acc);
-  return (lanes[0] + lanes[1]) + (lanes[2] + lanes[3]);
+  const __m128 pairs = _mm_add_ps(acc, _mm_shuffle_ps(acc, acc, _MM_SHUFFLE(2, 3, 0, 1)));
+  return _mm_cvtss_f32(_mm_add_ss(pairs, _mm_movehl_ps(pairs, pairs)));
 }
 #endif
 
@@ -118,16 +118,24 @@ DescriptorIndex::DescriptorIndex(const float* data, int n, int dims, int leaf_si
   for (int i = 0; i < n; ++i) order[i] = i;
   nodes_.reserve(2 * (n / leaf_size_ + 1));
   if (n > 0) Build(0, n, &order, data);
-  // The descent's view of the nodes, 8 bytes each plus 2 of dimension (less than half of
-  // Node's 24, so that more of a large map's tree stays in the caches): in preorder a node's
-  // left child is the next node.
+  // The search's view of the nodes, 8 bytes each plus 2 of dimension (Node, 24 bytes, only
+  // builds the tree), so that more of a large map's tree stays in the caches and a leaf's rows
+  // are read where the descent ends: in preorder a node's left child is the next node.
   splits_.resize(nodes_.size());
   split_dim_.resize(nodes_.size());
   for (size_t i = 0; i < nodes_.size(); ++i) {
     assert(nodes_[i].left < 0 || nodes_[i].left == static_cast<int>(i) + 1);
-    splits_[i] = {nodes_[i].split, nodes_[i].right};
+    if (nodes_[i].left < 0) {
+      splits_[i].begin = nodes_[i].begin;
+      splits_[i].right = -1 - nodes_[i].end;
+    } else {
+      splits_[i].value = nodes_[i].split;
+      splits_[i].right = nodes_[i].right;
+    }
     split_dim_[i] = static_cast<uint16_t>(nodes_[i].dim);
   }
+  nodes_.clear();
+  nodes_.shrink_to_fit();
   // The boxes only choose the splits; the search bounds cells by the splits themselves.
   boxes_.clear();
   boxes_.shrink_to_fit();
@@ -292,7 +300,7 @@ void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& tre
     int node = top.node;
     // Descend to the leaf on the query's side, queueing the other side of each split with its
     // bound: the query's offset in the split dimension becomes its distance to the split.
-    while (tree.splits_[node].right >= 0) {
+    while (!tree.splits_[node].leaf()) {
       const Split& split = tree.splits_[node];
       const int dim = tree.split_dim_[node];
       const float diff = q[dim] - split.value;
@@ -301,8 +309,8 @@ void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& tre
       if (far_bound <= worst()) push({far_bound, top.tree, far, 0}, offset.data(), dim, std::abs(diff));
       node = near;
     }
-    const Node& leaf = tree.nodes_[node];
-    for (int i = leaf.begin; i < leaf.end; ++i) {
+    const Split& leaf = tree.splits_[node];
+    for (int i = leaf.begin, end = leaf.end(); i < end; ++i) {
       const float d2 = coded ? CodeDistance2(grid_query.data(), tree.code_weight_.data(),
                                              &tree.codes_[static_cast<size_t>(i) * dims], dims)
                              : Distance2(q, &tree.data_[static_cast<size_t>(i) * dims], dims);

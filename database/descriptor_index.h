@@ -76,11 +76,16 @@ class DescriptorIndex {
     int dim = 0;
     float split = 0;
   };
-  // A node as the descent reads it: the split value and the right child (-1 at a leaf; the
-  // left child is the next node).
+  // A node as the search reads it, 8 bytes. Internal: the split value and the right child (the
+  // left child is the next node); leaf: its rows [begin, end), the end stored as -1 - end.
   struct Split {
-    float value = 0;
+    union {
+      float value;
+      int begin;
+    };
     int right = -1;
+    bool leaf() const { return right < 0; }
+    int end() const { return -1 - right; }
   };
   int Build(int begin, int end, std::vector<int>* order, const float* data);
 
@@ -90,8 +95,8 @@ class DescriptorIndex {
   // Rows in leaf order, and the original row of each.
   std::vector<float> data_;
   std::vector<int> row_;
-  std::vector<Node> nodes_;
-  std::vector<Split> splits_;        // per node, for the descent
+  std::vector<Node> nodes_;          // while building
+  std::vector<Split> splits_;        // per node, for the search
   std::vector<uint16_t> split_dim_;  // per node: its split dimension
   // UseCodes: the rows' codes in leaf order, the grid and the weights step^2.
   std::vector<uint8_t> codes_;
