@@ -431,11 +431,10 @@ cv::Mat SiftScaleSpace::Describe(const std::vector<cv::KeyPoint>& keypoints, int
       grad_mag.resize(count);
       grad_deg.resize(count);
       Gradients(row, up, down, px + j0, step, count, grad_mag.data(), grad_deg.data());
-      for (int j = j0; j <= j1; j += step) {
+      for (int j = j0, g = 0; j <= j1; j += step, ++g) {
         const float c_rot = j * cos_t - i * sin_t, r_rot = j * sin_t + i * cos_t;
         float rbin = r_rot + d / 2 - 0.5f, cbin = c_rot + d / 2 - 0.5f;
         if (!(rbin > -1 && rbin < d && cbin > -1 && cbin < d)) continue;
-        const int g = (j - j0) / step;
         const float mag = grad_mag[g] * wi * weight[j + radius];
         float obin = (grad_deg[g] - ori) * bins_per_deg;
         const int r0 = cvFloor(rbin), c0 = cvFloor(cbin);
