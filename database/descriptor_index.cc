@@ -290,16 +290,14 @@ void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& tre
     return static_cast<int>(out->size()) < k ? std::numeric_limits<float>::max() : out->back().distance2;
   };
   std::vector<std::pair<int, int>> found_at;  // coded: tree and leaf-order position of each found
-  while (queue.size() > head) {
-    const Entry top = pop();
-    if (top.bound > worst()) break;  // exact: nothing nearer remains
-    if (max_leaves > 0 && scanned >= max_leaves && static_cast<int>(out->size()) >= k) break;
+  // Descends from a popped cell to the leaf on the query's side, queueing the other side of
+  // each split with its bound (the query's offset in the split dimension becomes its distance
+  // to the split); returns the leaf.
+  auto descend = [&](const Entry& top) {
     const DescriptorIndex& tree = *trees[top.tree];
     std::copy_n(&pool[top.at], dims, offset.data());
-    float bound = top.bound;
+    const float bound = top.bound;
     int node = top.node;
-    // Descend to the leaf on the query's side, queueing the other side of each split with its
-    // bound: the query's offset in the split dimension becomes its distance to the split.
     while (!tree.splits_[node].leaf()) {
       const Split& split = tree.splits_[node];
       const int dim = tree.split_dim_[node];
@@ -309,6 +307,10 @@ void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& tre
       if (far_bound <= worst()) push({far_bound, top.tree, far, 0}, offset.data(), dim, std::abs(diff));
       node = near;
     }
+    return node;
+  };
+  auto scan = [&](const Entry& top, int node) {
+    const DescriptorIndex& tree = *trees[top.tree];
     const Split& leaf = tree.splits_[node];
     for (int i = leaf.begin, end = leaf.end(); i < end; ++i) {
       const float d2 = coded ? CodeDistance2(grid_query.data(), tree.code_weight_.data(),
@@ -318,6 +320,48 @@ void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& tre
         Offer(out, k, d2, offsets[top.tree] + tree.row_[i], coded ? &found_at : nullptr, {top.tree, i});
     }
     ++scanned;
+  };
+  auto stop = [&](const Entry& top) {
+    return top.bound > worst() ||  // exact: nothing nearer remains
+           (max_leaves > 0 && scanned >= max_leaves && static_cast<int>(out->size()) >= k);
+  };
+  // The bounded search pops and descends the next cell before it scans this one's leaf, whose
+  // rows it has asked the caches for, so that their arrival overlaps the descent. The cells
+  // popped and the rows scanned are the same: the descent's pushes see the bound of before the
+  // scan, so they queue more cells, never fewer, and a cell the scan's rows rule out is one
+  // that stop() ends the search at, in either order.
+  if (queue.size() > head) {
+    Entry top = pop();
+    int leaf = descend(top);
+    while (true) {
+      Entry next{};
+      int next_leaf = -1;
+      if (bounded) {
+#if defined(__SSE2__)
+        const DescriptorIndex& tree = *trees[top.tree];
+        const Split& cell = tree.splits_[leaf];
+        const char* first = coded ? reinterpret_cast<const char*>(&tree.codes_[static_cast<size_t>(cell.begin) * dims])
+                                  : reinterpret_cast<const char*>(&tree.data_[static_cast<size_t>(cell.begin) * dims]);
+        const size_t bytes = static_cast<size_t>(cell.end() - cell.begin) * dims * (coded ? 1 : sizeof(float));
+        for (size_t at = 0; at < bytes; at += 64) _mm_prefetch(first + at, _MM_HINT_T0);
+#endif
+        if (queue.size() > head) {
+          next = pop();
+          next_leaf = descend(next);
+        }
+      }
+      scan(top, leaf);
+      if (!bounded) {
+        if (queue.size() <= head) break;
+        next = pop();
+        if (stop(next)) break;
+        next_leaf = descend(next);
+      } else if (next_leaf < 0 || stop(next)) {
+        break;
+      }
+      top = next;
+      leaf = next_leaf;
+    }
   }
   if (coded) {
     // The float distances of the k found, nearest first (ties by row), as the exact search's.
