@@ -369,15 +369,11 @@ MatchGeometry GeometryOf(const Keypoint& k, const DatabaseFeature& d) {
   return g;
 }
 
-// Where the match puts the frame centre at frame scale s (rotation: Rigid2(rotation).R(), which
-// Vote computes once per match for all its scales).
+// Where the match puts the frame centre at frame scale s (rotation: the match's
+// MatchGeometry::rotation_matrix, computed once per match for all scales and peaks).
 Eigen::Vector2d CentreVote(const Keypoint& k, const DatabaseFeature& d, const Eigen::Matrix2d& rotation, double s,
                            const Eigen::Vector2d& centre) {
   return Eigen::Vector2d(d.x, d.y) + s * rotation * (centre - Eigen::Vector2d(k.x, k.y));
-}
-Eigen::Vector2d CentreVote(const Keypoint& k, const DatabaseFeature& d, double rotation, double s,
-                           const Eigen::Vector2d& centre) {
-  return CentreVote(k, d, Rigid2(rotation, 0, 0).R(), s, centre);
 }
 
 bool RatioAgrees(double ratio, double scale, double tolerance) {
@@ -439,7 +435,13 @@ class VoteCounter {
 }  // namespace
 
 VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<MapMatch>& matches,
-                           const Eigen::Vector2d& centre, VoteMap* votes) const {
+                           const Eigen::Vector2d& centre, VoteMap* votes,
+                           const std::vector<MatchGeometry>* geometry) const {
+  std::vector<MatchGeometry> computed;
+  if (!geometry) {
+    computed = MatchGeometries(query, matches);
+    geometry = &computed;
+  }
   const int ns = static_cast<int>(scales_.size());
   // One grid per scale hypothesis, all in one open-addressing table of (scale, cell) keys:
   // no allocation per vote. The counts, hence the peaks, are those of one hash map per scale.
@@ -447,13 +449,13 @@ VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<MapMatch>&
   std::vector<double> log_scales(ns);
   for (int h = 0; h < ns; ++h) log_scales[h] = std::log(scales_[h]);
   const double log_tolerance = std::log1p(options_.max_scale_ratio_error);
-  for (const MapMatch& m : matches) {
-    const Keypoint& k = query.keypoints[m.query];
-    const DatabaseFeature& d = db_.features[m.db];
-    const MatchGeometry g = GeometryOf(k, d);
+  for (size_t i = 0; i < matches.size(); ++i) {
+    const Keypoint& k = query.keypoints[matches[i].query];
+    const DatabaseFeature& d = db_.features[matches[i].db];
+    const MatchGeometry& g = (*geometry)[i];
     if (!(g.scale_ratio > 0)) continue;
     const double log_ratio = std::log(g.scale_ratio);
-    const Eigen::Matrix2d rotation = Rigid2(g.rotation, 0, 0).R();
+    const Eigen::Matrix2d& rotation = g.rotation_matrix;
     for (int h = 0; h < ns; ++h) {
       // RatioAgrees, with its logarithm taken only near the boundary.
       const double off = std::abs(log_ratio - log_scales[h]);
@@ -499,10 +501,10 @@ VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<MapMatch>&
   }
   if (votes) {
     const int h = out.peaks.empty() ? unit_scale_index_ : out.peaks[0].scale_index;
-    for (const MapMatch& m : matches) {
-      const Keypoint& k = query.keypoints[m.query];
-      const DatabaseFeature& d = db_.features[m.db];
-      votes->centres.emplace_back(CentreVote(k, d, GeometryOf(k, d).rotation, scales_[h], centre).cast<float>());
+    for (size_t i = 0; i < matches.size(); ++i) {
+      const Keypoint& k = query.keypoints[matches[i].query];
+      const DatabaseFeature& d = db_.features[matches[i].db];
+      votes->centres.emplace_back(CentreVote(k, d, (*geometry)[i].rotation_matrix, scales_[h], centre).cast<float>());
     }
     if (!out.peaks.empty())
       votes->peak = Eigen::Vector2d((out.peaks[0].i + 0.5) * options_.cell_px, (out.peaks[0].j + 0.5) * options_.cell_px);
@@ -727,24 +729,30 @@ LocateResult Localizer::Locate(const FeatureSet& query, VoteMap* votes, cv::Size
   result.matches = static_cast<int>(matches.size());
 
   t0 = Clock::now();
-  const VoteResult vr = Vote(query, matches, centre, votes);
+  const std::vector<MatchGeometry> geometry = MatchGeometries(query, matches);
+  const VoteResult vr = Vote(query, matches, centre, votes, &geometry);
   result.peak_votes = vr.peaks.empty() ? 0 : vr.peaks[0].votes;
   result.second_peak_votes = vr.second_peak_votes;
   result.timings.voting = Since(t0);
 
   t0 = Clock::now();
-  Decide(matches, VerifyPeaks(query, matches, vr, centre), centre, &result);
+  Decide(matches, VerifyPeaks(query, matches, vr, centre, &geometry), centre, &result);
   result.timings.ransac = Since(t0);
   result.timings.total = Since(t_start);
   return result;
 }
 
 std::vector<PoseHypothesis> Localizer::VerifyPeaks(const FeatureSet& query, const std::vector<MapMatch>& matches,
-                                                   const VoteResult& vote, const Eigen::Vector2d& centre) const {
+                                                   const VoteResult& vote, const Eigen::Vector2d& centre,
+                                                   const std::vector<MatchGeometry>* geometry) const {
   std::vector<PoseHypothesis> hyps;
-  const std::vector<MatchGeometry> geometry = MatchGeometries(query, matches);
+  std::vector<MatchGeometry> computed;
+  if (!geometry) {
+    computed = MatchGeometries(query, matches);
+    geometry = &computed;
+  }
   for (size_t p = 0; p < vote.peaks.size(); ++p) {
-    hyps.push_back(Verify(query, matches, vote.peaks[p], centre, options_.seed + p, &geometry));
+    hyps.push_back(Verify(query, matches, vote.peaks[p], centre, options_.seed + p, geometry));
     hyps.back().peak = p;
   }
   return hyps;

@@ -295,9 +295,11 @@ class Localizer {
   cv::Mat Project(const FeatureSet& query) const;
   std::vector<MapMatch> Search(const FeatureSet& query, const cv::Mat& projected) const;
   // Votes for the frame centre `centre` (query px) at every scale hypothesis.
+  // geometry, here and in Verify and VerifyPeaks: MatchGeometries of the matches, when the
+  // caller has them (else computed).
   VoteResult Vote(const FeatureSet& query, const std::vector<MapMatch>& matches,
-                  const Eigen::Vector2d& centre, VoteMap* votes = nullptr) const;
-  // geometry: MatchGeometries of the matches (computed here when null).
+                  const Eigen::Vector2d& centre, VoteMap* votes = nullptr,
+                  const std::vector<MatchGeometry>* geometry = nullptr) const;
   PoseHypothesis Verify(const FeatureSet& query, const std::vector<MapMatch>& matches,
                         const VotePeak& peak, const Eigen::Vector2d& centre, uint64_t seed,
                         const std::vector<MatchGeometry>* geometry = nullptr) const;
@@ -310,7 +312,8 @@ class Localizer {
               const Eigen::Vector2d& centre, LocateResult* result) const;
   // Verify for each peak of a Vote, seeded by the peak's rank (the hypotheses Decide judges).
   std::vector<PoseHypothesis> VerifyPeaks(const FeatureSet& query, const std::vector<MapMatch>& matches,
-                                          const VoteResult& vote, const Eigen::Vector2d& centre) const;
+                                          const VoteResult& vote, const Eigen::Vector2d& centre,
+                                          const std::vector<MatchGeometry>* geometry = nullptr) const;
   // The frame centre in query px for a frame of frame_size (empty: the map's frame size, or
   // the middle of the keypoints' extent when unknown).
   Eigen::Vector2d FrameCentre(const FeatureSet& query, cv::Size frame_size) const;
