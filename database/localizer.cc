@@ -82,6 +82,9 @@ bool LocateOptions::Check() const {
   if (!(max_scale_ratio_error > 0)) return fail("max_scale_ratio_error must be positive");
   if (!(max_perspective >= 0 && max_perspective < 0.5)) return fail("max_perspective must be in [0, 0.5)");
   if (candidate_peaks < 1) return fail("candidate_peaks must be >= 1");
+  if (!(early_stop_ratio == 0 || (early_stop_ratio >= 1 && early_stop_ratio <= 1000)))
+    return fail("early_stop_ratio must be 0 (off) or in [1, 1000]");
+  if (retry_max_features < 0) return fail("retry_max_features must be >= 0");
   if (peak_neighbourhood < 0 || peak_neighbourhood > 5) return fail("peak_neighbourhood must be in [0, 5]");
   if (!(ransac_threshold_px > 0)) return fail("ransac_threshold_px must be positive");
   if (ransac_iterations < 1) return fail("ransac_iterations must be >= 1");
@@ -216,9 +219,14 @@ LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* cam
                                     const FeatureSet* features) const {
   // The votes of the attempt whose result is reported (the first, unless a retry localizes).
   VoteMap first_votes, retry_votes;
-  auto once = [&](const cv::Mat& gray, VoteMap* attempt_votes, const FeatureSet* known) {
+  const SiftOptions first_sift = options_.QuerySift();
+  // Retries keep more keypoints where the map's cap limits the query (retry_max_features).
+  SiftOptions retry_sift = first_sift;
+  const bool wider = first_sift.max_features > 0 && options_.retry_max_features > first_sift.max_features;
+  if (wider) retry_sift.max_features = options_.retry_max_features;
+  auto once = [&](const cv::Mat& gray, VoteMap* attempt_votes, const FeatureSet* known, const SiftOptions& sift) {
     const auto t0 = Clock::now();
-    const FeatureSet f = known ? FeatureSet() : QueryFeatures(gray, options_.QuerySift(), camera);
+    const FeatureSet f = known ? FeatureSet() : QueryFeatures(gray, sift, camera);
     const double t_features = Since(t0);
     if (attempt_votes) *attempt_votes = VoteMap();
     LocateResult r = Locate(known ? *known : f, attempt_votes, image.size());
@@ -226,33 +234,36 @@ LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* cam
     r.timings.total += t_features;
     return r;
   };
-  LocateResult r = once(image, votes ? &first_votes : nullptr, features);
+  LocateResult r = once(image, votes ? &first_votes : nullptr, features, first_sift);
   if (votes) *votes = first_votes;
-  const int retries = options_.deblur_px > 0 ? options_.deblur_directions : 0;
-  if (r.localized || retries == 0) return r;
-  // A frame that fails may be motion-blurred: deconvolve it along each direction in turn,
-  // the weakest-gradient direction first, and judge each attempt with the chance of all.
+  const int directions = options_.deblur_px > 0 ? options_.deblur_directions : 0;
+  // The retries: with more keypoints as it is (when wider), then deconvolved for a motion blur
+  // of deblur_px along each direction in turn, the weakest-gradient direction first, then
+  // (deblur_long_px) again; each is judged with the chance of all the attempts.
+  const int deblurs = options_.deblur_long_px > 0 ? 2 * directions : directions;
+  const int total = (wider ? 1 : 0) + deblurs;
+  if (r.localized || total == 0) return r;
   const auto t0 = Clock::now();
-  const double first = WeakestGradientDirection(image);
+  const double first = directions > 0 ? WeakestGradientDirection(image) : 0.0;
   LocateTimings spent = r.timings;
   spent.features += Since(t0);
   spent.total += Since(t0);
-  // Every direction at deblur_px, then (a longer blur) every direction at deblur_long_px.
-  const int total = options_.deblur_long_px > 0 ? 2 * retries : retries;
   const double log10_attempts = std::log10(1.0 + total);
-  for (int k = 0; k < total; ++k) {
-    const double angle = std::fmod(first + (k % retries) * M_PI / retries, M_PI);
-    const double length = k < retries ? options_.deblur_px : options_.deblur_long_px;
+  for (int attempt = 0; attempt < total; ++attempt) {
+    const int k = attempt - (wider ? 1 : 0);  // the deblur, or -1: the wider retry as it is
+    const double angle = k < 0 ? 0.0 : std::fmod(first + (k % directions) * M_PI / directions, M_PI);
     const auto t1 = Clock::now();
     const cv::Mat sharp =
-        RemoveLineBlur(image, Eigen::Vector2d(std::cos(angle), std::sin(angle)), length, options_.deblur_nsr);
+        k < 0 ? image
+              : RemoveLineBlur(image, Eigen::Vector2d(std::cos(angle), std::sin(angle)),
+                               k < directions ? options_.deblur_px : options_.deblur_long_px, options_.deblur_nsr);
     const double t_deblur = Since(t1);
-    LocateResult retry = once(sharp, votes ? &retry_votes : nullptr, nullptr);
+    LocateResult retry = once(sharp, votes ? &retry_votes : nullptr, nullptr, retry_sift);
     retry.timings.features += t_deblur;
     retry.timings.total += t_deblur;
     spent += retry.timings;
     if (retry.localized && retry.log10_nfa + log10_attempts <= options_.max_log10_nfa) {
-      retry.deblur_deg = angle * 180.0 / M_PI;
+      if (k >= 0) retry.deblur_deg = angle * 180.0 / M_PI;
       retry.timings = spent;
       if (votes) *votes = retry_votes;
       return retry;
@@ -523,32 +534,68 @@ std::vector<MatchGeometry> Localizer::MatchGeometries(const FeatureSet& query,
   return out;
 }
 
+std::vector<int> Localizer::PeakMembers(const FeatureSet& query, const std::vector<MapMatch>& matches,
+                                        const VotePeak& peak, const Eigen::Vector2d& centre,
+                                        const std::vector<MatchGeometry>& geometry) const {
+  const int nb = options_.peak_neighbourhood;
+  const double s_peak = scales_[peak.scale_index];
+  std::vector<int> member;
+  for (size_t m = 0; m < matches.size(); ++m) {
+    const Eigen::Vector2d c = CentreVote(query.keypoints[matches[m].query], db_.features[matches[m].db],
+                                         geometry[m].rotation_matrix, s_peak, centre);
+    if (std::abs(CellOf(c.x(), options_.cell_px) - peak.i) > nb || std::abs(CellOf(c.y(), options_.cell_px) - peak.j) > nb)
+      continue;
+    member.push_back(static_cast<int>(m));
+  }
+  return member;
+}
+
+int Localizer::InlierBound(const std::vector<int>& member, const std::vector<MatchGeometry>& geometry) const {
+  // An inlier's rotation is within max_angle of the model's, so all lie in one window of
+  // 2 max_angle on the circle: the most members any such window holds.
+  const double window = 2.0 * options_.max_angle_error_deg * M_PI / 180.0;
+  if (window >= 2.0 * M_PI) return static_cast<int>(member.size());
+  std::vector<double> a;
+  a.reserve(2 * member.size());
+  for (int m : member) {
+    double r = std::fmod(geometry[m].rotation, 2.0 * M_PI);
+    if (r < 0) r += 2.0 * M_PI;
+    a.push_back(r);
+  }
+  std::sort(a.begin(), a.end());
+  const size_t n = a.size();
+  for (size_t i = 0; i < n; ++i) a.push_back(a[i] + 2.0 * M_PI);
+  size_t most = 0;
+  for (size_t i = 0, j = 0; i < n; ++i) {
+    while (j < i + n && a[j] - a[i] <= window) ++j;
+    most = std::max(most, j - i);
+  }
+  return static_cast<int>(most);
+}
+
 PoseHypothesis Localizer::Verify(const FeatureSet& query, const std::vector<MapMatch>& matches,
                                  const VotePeak& peak, const Eigen::Vector2d& centre, uint64_t seed,
                                  const std::vector<MatchGeometry>* geometry) const {
-  PoseHypothesis h;
-  const int nb = options_.peak_neighbourhood;
-  const double s_peak = scales_[peak.scale_index];
-  // The matches whose vote at the peak's scale lands in the peak's neighbourhood.
-  std::vector<int> member;
-  std::vector<Eigen::Vector2d> src, dst;
-  std::vector<MatchGeometry> geo;
   std::vector<MatchGeometry> computed;
   if (!geometry) {
     computed = MatchGeometries(query, matches);
     geometry = &computed;
   }
-  for (size_t m = 0; m < matches.size(); ++m) {
+  return VerifyMembers(query, matches, PeakMembers(query, matches, peak, centre, *geometry), centre, seed, *geometry);
+}
+
+PoseHypothesis Localizer::VerifyMembers(const FeatureSet& query, const std::vector<MapMatch>& matches,
+                                        const std::vector<int>& member, const Eigen::Vector2d& centre,
+                                        uint64_t seed, const std::vector<MatchGeometry>& geometry) const {
+  PoseHypothesis h;
+  std::vector<Eigen::Vector2d> src, dst;
+  std::vector<MatchGeometry> geo;
+  for (int m : member) {
     const Keypoint& k = query.keypoints[matches[m].query];
     const DatabaseFeature& d = db_.features[matches[m].db];
-    const MatchGeometry& g = (*geometry)[m];
-    const Eigen::Vector2d c = CentreVote(k, d, g.rotation_matrix, s_peak, centre);
-    if (std::abs(CellOf(c.x(), options_.cell_px) - peak.i) > nb || std::abs(CellOf(c.y(), options_.cell_px) - peak.j) > nb)
-      continue;
-    member.push_back(static_cast<int>(m));
     src.emplace_back(k.x, k.y);
     dst.emplace_back(d.x, d.y);
-    geo.push_back(g);
+    geo.push_back(geometry[m]);
   }
   if (src.size() < 2) return h;
   const double max_angle = options_.max_angle_error_deg * M_PI / 180.0;
@@ -751,9 +798,27 @@ std::vector<PoseHypothesis> Localizer::VerifyPeaks(const FeatureSet& query, cons
     computed = MatchGeometries(query, matches);
     geometry = &computed;
   }
+  // Early stop: once the verified hypotheses give a localized verdict, a peak whose inlier
+  // bound (InlierBound) is at most 1 / early_stop_ratio of the winner's inliers can neither
+  // win nor, at the default ratio and verdict thresholds, overturn the verdict as a
+  // competitor; its RANSAC is skipped (an empty hypothesis stands in its place).
+  int best = -1;          // the most inliers so far, as Decide picks it
+  bool localized = false; // Decide's verdict on the hypotheses so far
   for (size_t p = 0; p < vote.peaks.size(); ++p) {
-    hyps.push_back(Verify(query, matches, vote.peaks[p], centre, options_.seed + p, geometry));
+    const std::vector<int> member = PeakMembers(query, matches, vote.peaks[p], centre, *geometry);
+    if (localized && options_.early_stop_ratio * InlierBound(member, *geometry) <= hyps[best].inliers.size()) {
+      hyps.emplace_back();
+      hyps.back().peak = p;
+      continue;
+    }
+    hyps.push_back(VerifyMembers(query, matches, member, centre, options_.seed + p, *geometry));
     hyps.back().peak = p;
+    if (options_.early_stop_ratio <= 0) continue;
+    if (best < 0 || hyps.back().inliers.size() > hyps[best].inliers.size()) best = static_cast<int>(p);
+    LocateResult verdict;
+    verdict.matches = static_cast<int>(matches.size());
+    Decide(matches, hyps, centre, &verdict);
+    localized = verdict.localized;
   }
   return hyps;
 }

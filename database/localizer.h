@@ -77,6 +77,13 @@ struct LocateOptions {
   // Distinct vote peaks verified by RANSAC; the best verified one wins (8 neighbours give more
   // chance peaks, so the true one may rank lower).
   int candidate_peaks = 8;
+  // Early stop: once the peaks verified so far give a localized verdict, a later peak whose
+  // inlier bound (InlierBound: its matches with rotations in one window of the angle tolerance)
+  // is at most 1/early_stop_ratio of the winner's inliers is not verified. At 5 or more, with the verdict thresholds
+  // below at their defaults, no verdict or pose changes (a skipped peak can neither win nor
+  // make the winner ambiguous); second_inliers and confidence may, when a skipped peak would
+  // have been the strongest competitor. 0 = verify every peak.
+  double early_stop_ratio = 5.0;
   // Cells around a peak whose matches go to RANSAC (1 = the 3 x 3 block: origins on a cell
   // border split their votes).
   int peak_neighbourhood = 1;
@@ -121,6 +128,11 @@ struct LocateOptions {
   double deblur_long_px = 11.0;
   // Wiener noise-to-signal ratio of the deconvolution.
   double deblur_nsr = 0.05;
+  // Where the map's SIFT caps the keypoints (sift.max_features), a frame that fails is
+  // extracted again keeping up to this many, located again as it is, and the deblur retries
+  // keep as many (the chance count includes this attempt). Only frames that fail pay for it.
+  // 0 or at most sift.max_features = the map's cap.
+  int retry_max_features = 1200;
   // Seed of RANSAC (deterministic results).
   uint64_t seed = 7;
   // SIFT of the query (must match the database's settings).
@@ -303,6 +315,17 @@ class Localizer {
   PoseHypothesis Verify(const FeatureSet& query, const std::vector<MapMatch>& matches,
                         const VotePeak& peak, const Eigen::Vector2d& centre, uint64_t seed,
                         const std::vector<MatchGeometry>* geometry = nullptr) const;
+  // The matches (indices) whose vote at the peak's scale lands in the peak's neighbourhood
+  // (peak_neighbourhood): those Verify fits.
+  std::vector<int> PeakMembers(const FeatureSet& query, const std::vector<MapMatch>& matches, const VotePeak& peak,
+                               const Eigen::Vector2d& centre, const std::vector<MatchGeometry>& geometry) const;
+  // An upper bound on the inliers Verify can find among these members: the most whose
+  // rotations fit in one window of 2 max_angle_error_deg (an inlier agrees with the model's).
+  int InlierBound(const std::vector<int>& member, const std::vector<MatchGeometry>& geometry) const;
+  // Verify on the given members.
+  PoseHypothesis VerifyMembers(const FeatureSet& query, const std::vector<MapMatch>& matches,
+                               const std::vector<int>& member, const Eigen::Vector2d& centre, uint64_t seed,
+                               const std::vector<MatchGeometry>& geometry) const;
   // The geometry of each match.
   std::vector<MatchGeometry> MatchGeometries(const FeatureSet& query, const std::vector<MapMatch>& matches) const;
   // Fills the verdict fields of result from the hypotheses (one per peak). Inliers on features
