@@ -799,9 +799,9 @@ std::vector<PoseHypothesis> Localizer::VerifyPeaks(const FeatureSet& query, cons
     geometry = &computed;
   }
   // Early stop: once the verified hypotheses give a localized verdict, a peak whose inlier
-  // bound (InlierBound) is at most 1 / early_stop_ratio of the winner's inliers can neither
-  // win nor, at the default ratio and verdict thresholds, overturn the verdict as a
-  // competitor; its RANSAC is skipped (an empty hypothesis stands in its place).
+  // bound (InlierBound) is at most 1 / early_stop_ratio of the winner's inliers cannot win
+  // and, at the default ratio and verdict thresholds, passes the winner's distinctness tests as
+  // a competitor; its RANSAC is skipped (an empty hypothesis stands in its place).
   int best = -1;          // the most inliers so far, as Decide picks it
   bool localized = false; // Decide's verdict on the hypotheses so far
   for (size_t p = 0; p < vote.peaks.size(); ++p) {

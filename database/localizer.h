@@ -79,10 +79,10 @@ struct LocateOptions {
   int candidate_peaks = 8;
   // Early stop: once the peaks verified so far give a localized verdict, a later peak whose
   // inlier bound (InlierBound: its matches with rotations in one window of the angle tolerance)
-  // is at most 1/early_stop_ratio of the winner's inliers is not verified. At 5 or more, with the verdict thresholds
-  // below at their defaults, no verdict or pose changes (a skipped peak can neither win nor
-  // make the winner ambiguous); second_inliers and confidence may, when a skipped peak would
-  // have been the strongest competitor. 0 = verify every peak.
+  // is at most 1/early_stop_ratio of the winner's inliers is not verified. Such a peak cannot
+  // win, and at 5 with the verdict thresholds below at their defaults, as a competitor it
+  // passes the winner's distinctness tests; second_inliers and confidence may change where it
+  // would have been the strongest competitor. 0 = verify every peak.
   double early_stop_ratio = 5.0;
   // Cells around a peak whose matches go to RANSAC (1 = the 3 x 3 block: origins on a cell
   // border split their votes).

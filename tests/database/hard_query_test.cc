@@ -200,6 +200,39 @@ TEST_F(HardQuery, ALongBlurIsUndoneByTheSecondRound) {
   EXPECT_GE(with.deblur_deg, 0);
 }
 
+// A map whose SIFT keeps only the 5 strongest keypoints (sift.max_features; fewer than the
+// verdict's 6 inliers): a query that fails with as few is tried again with retry_max_features, as it is (no deconvolution), and
+// localizes; with the retry off it stays unlocalized.
+TEST_F(HardQuery, AFrameUnderAKeypointCapIsRetriedWithMore) {
+  const SynthOptions o = TestDay();
+  const CameraModel camera = SynthCamera(o);
+  const SynthGround ground(o, true);
+  const PlannedFrame f = FrameAt(o, camera, 1.0, 1.1, Eigen::Vector2d(118, 97));
+  const std::string path = D("query_capped.png");
+  WriteImage(path, RenderFrame(ground, camera, o, true, f, 37));
+  LocateOptions capped;
+  capped.sift.max_features = 5;
+  capped.deblur_px = 0;
+  capped.retry_max_features = 0;
+  const LocateResult without = Localizer(*db_, capped).LocateImage(path, &camera);
+  LocateOptions wider = capped;
+  wider.retry_max_features = 2000;
+  const LocateResult with = Localizer(*db_, wider).LocateImage(path, &camera);
+  std::cout << "5 keypoints: " << (without.localized ? "localized" : without.reason) << "; retried with up to 2000: "
+            << (with.localized ? "localized" : with.reason) << " (" << with.features << " features, "
+            << with.inliers << " inliers)\n";
+  EXPECT_FALSE(without.localized);
+  EXPECT_LE(without.features, 5);
+  ASSERT_TRUE(with.localized) << with.reason;
+  EXPECT_GT(with.features, 5);
+  EXPECT_LT(with.deblur_deg, 0);
+  EXPECT_LT(ComputePoseError(with.map_from_frame, f.map_from_frame, FrameCentre(o.width, o.height)).px, 1.0);
+  // At most the cap: no retry.
+  LocateOptions same = capped;
+  same.retry_max_features = 5;
+  EXPECT_FALSE(Localizer(*db_, same).LocateImage(path, &camera).localized);
+}
+
 // Queries keep more keypoints than map images on faint ground (the adaptive rule fills a query
 // further and lower), and exactly a map image's keypoints on ground above the rule's trigger.
 TEST_F(HardQuery, AFaintQueryKeepsMoreKeypointsThanAMapImage) {

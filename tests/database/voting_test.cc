@@ -254,6 +254,78 @@ TEST(Voting, RansacRejectsAWrongPeak) {
   }
 }
 
+// Early stop: every peak's inliers are within its InlierBound; with early_stop_ratio 5 the
+// localized winner skips the clutter peaks whose bound is at most a fifth of its inliers, and
+// the verdict and pose are those of verifying every peak.
+TEST(Voting, EarlyStopSkipsOnlyPeaksThatCannotWin) {
+  const SyntheticMap m = MakeMap(27000, 3);
+  const Rigid2 truth(0.7, 9000.0, 7000.0);
+  const FeatureSet q = MakeQuery(m, truth, 30, 600, 5);
+  LocateOptions all;
+  all.early_stop_ratio = 0;
+  LocateOptions early;
+  early.early_stop_ratio = 5;
+  const Localizer every(m.db, all), stopping(m.db, early);
+  const Eigen::Vector2d centre = every.FrameCentre(q, cv::Size(640, 512));
+  const std::vector<MapMatch> matches = every.Search(q, every.Project(q));
+  const std::vector<MatchGeometry> geometry = every.MatchGeometries(q, matches);
+  const VoteResult vote = every.Vote(q, matches, centre, nullptr, &geometry);
+  ASSERT_GE(vote.peaks.size(), 4u);
+  const std::vector<PoseHypothesis> a = every.VerifyPeaks(q, matches, vote, centre, &geometry);
+  const std::vector<PoseHypothesis> b = stopping.VerifyPeaks(q, matches, vote, centre, &geometry);
+  ASSERT_EQ(a.size(), vote.peaks.size());
+  ASSERT_EQ(b.size(), a.size());
+  size_t best = 0;
+  for (size_t p = 0; p < a.size(); ++p) {
+    const int bound = every.InlierBound(every.PeakMembers(q, matches, vote.peaks[p], centre, geometry), geometry);
+    EXPECT_LE(static_cast<int>(a[p].inliers.size()), bound) << "peak " << p;
+    if (a[p].inliers.size() > a[best].inliers.size()) best = p;
+  }
+  ASSERT_GE(a[best].inliers.size(), 25u);
+  int skipped = 0;
+  for (size_t p = 0; p < a.size(); ++p) {
+    EXPECT_EQ(b[p].peak, p);
+    if (b[p].ok) {
+      // A verified peak is verified alike (same members, same seed).
+      EXPECT_EQ(b[p].inliers, a[p].inliers) << "peak " << p;
+      continue;
+    }
+    if (!a[p].ok) continue;
+    ++skipped;
+    EXPECT_GT(p, best);
+    const int bound = every.InlierBound(every.PeakMembers(q, matches, vote.peaks[p], centre, geometry), geometry);
+    EXPECT_LE(5 * bound, static_cast<int>(a[best].inliers.size())) << "peak " << p;
+  }
+  EXPECT_GE(skipped, 1);
+  const LocateResult ra = every.Locate(q), rb = stopping.Locate(q);
+  ASSERT_TRUE(ra.localized) << ra.reason;
+  ASSERT_TRUE(rb.localized) << rb.reason;
+  EXPECT_EQ(rb.inliers, ra.inliers);
+  EXPECT_EQ(rb.map_from_frame.t, ra.map_from_frame.t);
+  EXPECT_EQ(rb.map_from_frame.theta, ra.map_from_frame.theta);
+}
+
+// InlierBound counts the members in the fullest window of twice the angle tolerance, across
+// the wrap at +-180 deg.
+TEST(Voting, InlierBoundWrapsAround) {
+  const SyntheticMap m = MakeMap(5000, 3);
+  LocateOptions o;
+  o.max_angle_error_deg = 20;
+  const Localizer localizer(m.db, o);
+  std::vector<MatchGeometry> g(6);
+  const double deg = M_PI / 180.0;
+  const double rotations[] = {179 * deg, -170 * deg, -150 * deg, 0.0, 30 * deg, 100 * deg};
+  for (int i = 0; i < 6; ++i) g[i].rotation = rotations[i];
+  // 179, -170 and -150 deg lie within 31 deg of each other across the wrap.
+  EXPECT_EQ(localizer.InlierBound({0, 1, 2, 3, 4, 5}, g), 3);
+  EXPECT_EQ(localizer.InlierBound({0, 2, 3, 4}, g), 2);
+  EXPECT_EQ(localizer.InlierBound({3, 4}, g), 2);
+  EXPECT_EQ(localizer.InlierBound({3, 5}, g), 1);
+  EXPECT_EQ(localizer.InlierBound({}, g), 0);
+  o.max_angle_error_deg = 10;
+  EXPECT_EQ(Localizer(m.db, o).InlierBound({0, 1, 2, 3, 4, 5}, g), 2);
+}
+
 TEST(Voting, ARepeatedGroundIsNotLocalizedOnTheRepeat) {
   // A 1000 x 900 px block of ground that the map also holds 5000 px to the right.
   const Eigen::Vector2d block(3000.0, 3000.0), size(1000.0, 900.0), shift(5000.0, 0.0);
