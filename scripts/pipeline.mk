@@ -17,8 +17,8 @@ TEST_FRAMES ?= 100
 # Extra flags of the test session (e.g. --occluded-fraction 0.3 --motion-blur-px 8).
 TEST_FLAGS ?=
 # Extra flags of build-db and locate (e.g. the fast profile of docs/database.md:
-# DB_FLAGS="--no-reuse-features --first-octave 0 --max-features 400 --keypoint-grid 4"
-# LOCATE_FLAGS="--search-leaves 32 --kdtree-leaf-size 32" VARIANT=fast).
+# DB_FLAGS="--no-reuse-features --first-octave 0 --max-features 400 --keypoint-grid 4 --sampling persistent"
+# LOCATE_FLAGS="--search-leaves 32 --kdtree-leaf-size 32 --deblur-nsr 0.15 --deblur-directions 8" VARIANT=fast).
 DB_FLAGS ?=
 LOCATE_FLAGS ?=
 THREADS ?= 0
