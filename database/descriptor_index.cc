@@ -219,12 +219,16 @@ void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& tre
   k = std::min(k, total);
   const int dims = trees[0]->dims_;
   // A queued cell: its lower bound (the squared distance from the query to the cell, Arya and
-  // Mount's incremental form: the sum of the per-dimension offsets in `offset`, dims floats
-  // kept at `at` of the pool), tree and node; nearest bound first, ties by tree and node.
+  // Mount's incremental form: the sum of the per-dimension offsets), tree and node; nearest
+  // bound first, ties by tree and node. Its offsets are those of the cell it was queued from
+  // (dims floats kept at `at` of the pool, written once per descent) but in dimension `dim`
+  // (-1: none), where it is `value`.
   struct Entry {
     float bound;
     int tree, node;
-    size_t at;
+    int dim;
+    float value;
+    uint32_t at;
     bool operator>(const Entry& o) const {
       return bound != o.bound ? bound > o.bound : (tree != o.tree ? tree > o.tree : node > o.node);
     }
@@ -234,7 +238,7 @@ void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& tre
   // The queue, nearest first. With keep_reachable, a bounded search keeps only the cells that
   // it can still pop: once it holds k rows it stops after max_leaves leaves, so of the cells
   // queued then at most the max_leaves - scanned nearest are ever popped. The others are
-  // dropped (their offsets never copied), and the cells popped, in the same order, are those of
+  // dropped, and the cells popped, in the same order, are those of
   // the whole queue. Before it holds k rows every cell is kept. The bounded queue is a sorted
   // array popped from its front (a few dozen cells); the exact search's, of thousands, a heap.
   const bool bounded = keep_reachable && max_leaves > 0;
@@ -244,7 +248,7 @@ void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& tre
   const auto nearer = [](const Entry& a, const Entry& b) { return b > a; };
   const auto farther = [](const Entry& a, const Entry& b) { return a > b; };
   int scanned = 0;
-  auto push = [&](const Entry& e, const float* cell_offset, int dim, float value) {
+  auto push = [&](const Entry& e) {
     if (bounded && static_cast<int>(out->size()) >= k) {
       // The cell being descended is not counted yet: one more than can be popped.
       const size_t reachable = static_cast<size_t>(std::max(max_leaves - scanned, 1));
@@ -254,14 +258,10 @@ void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& tre
         queue.pop_back();
       }
     }
-    Entry kept = e;
-    kept.at = pool.size();
-    pool.insert(pool.end(), cell_offset, cell_offset + dims);
-    if (dim >= 0) pool[kept.at + dim] = value;
     if (bounded) {
-      queue.insert(std::upper_bound(queue.begin() + head, queue.end(), kept, nearer), kept);
+      queue.insert(std::upper_bound(queue.begin() + head, queue.end(), e, nearer), e);
     } else {
-      queue.push_back(kept);
+      queue.push_back(e);
       std::push_heap(queue.begin(), queue.end(), farther);
     }
   };
@@ -272,9 +272,9 @@ void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& tre
     queue.pop_back();
     return top;
   };
-  const std::vector<float> origin(dims, 0.0f);  // the query lies inside every root cell
+  pool.assign(dims, 0.0f);  // the roots' offsets at 0: the query lies inside every root cell
   for (size_t t = 0; t < trees.size(); ++t)
-    if (trees[t]->n_ > 0) push({0.0f, static_cast<int>(t), 0, 0}, origin.data(), -1, 0.0f);
+    if (trees[t]->n_ > 0) push({0.0f, static_cast<int>(t), 0, -1, 0.0f, 0});
   std::vector<float> offset(dims);
   // A bounded search over coded trees of one grid scans the codes (UseCodes).
   bool coded = max_leaves > 0;
@@ -296,6 +296,10 @@ void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& tre
   auto descend = [&](const Entry& top) {
     const DescriptorIndex& tree = *trees[top.tree];
     std::copy_n(&pool[top.at], dims, offset.data());
+    if (top.dim >= 0) offset[top.dim] = top.value;
+    // This cell's offsets, the base of every cell queued on the way down.
+    const uint32_t base = static_cast<uint32_t>(pool.size());
+    pool.insert(pool.end(), offset.begin(), offset.end());
     const float bound = top.bound;
     int node = top.node;
     while (!tree.splits_[node].leaf()) {
@@ -304,7 +308,7 @@ void DescriptorIndex::SearchCells(const std::vector<const DescriptorIndex*>& tre
       const float diff = q[dim] - split.value;
       const int near = diff < 0 ? node + 1 : split.right, far = diff < 0 ? split.right : node + 1;
       const float far_bound = bound - offset[dim] * offset[dim] + diff * diff;
-      if (far_bound <= worst()) push({far_bound, top.tree, far, 0}, offset.data(), dim, std::abs(diff));
+      if (far_bound <= worst()) push({far_bound, top.tree, far, dim, std::abs(diff), base});
       node = near;
     }
     return node;
