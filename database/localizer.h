@@ -82,8 +82,10 @@ struct LocateOptions {
   // is at most 1/early_stop_ratio of the winner's inliers is not verified. Such a peak cannot
   // win, and at 5 with the verdict thresholds below at their defaults, as a competitor it
   // passes the winner's distinctness tests; second_inliers and confidence may change where it
-  // would have been the strongest competitor. 0 = verify every peak.
-  double early_stop_ratio = 5.0;
+  // would have been the strongest competitor (then often 0, and confidence 1). 0 = verify every
+  // peak: the default, since RANSAC takes well under a millisecond (the bench set: 0.58 ->
+  // 0.43 ms per query at 5) and the competitor's figures are worth more.
+  double early_stop_ratio = 0.0;
   // Cells around a peak whose matches go to RANSAC (1 = the 3 x 3 block: origins on a cell
   // border split their votes).
   int peak_neighbourhood = 1;
