@@ -223,7 +223,14 @@ LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* cam
   // Retries keep more keypoints where the map's cap limits the query (retry_max_features).
   SiftOptions retry_sift = first_sift;
   const bool wider = first_sift.max_features > 0 && options_.retry_max_features > first_sift.max_features;
-  if (wider) retry_sift.max_features = options_.retry_max_features;
+  if (wider) {
+    retry_sift.max_features = options_.retry_max_features;
+    // A frame with fewer keypoints than that at the contrast threshold is detected again at the
+    // lowest one and filled to as many (the adaptive rule, triggered at that count).
+    const double mpx = 1e-6 * image.cols * image.rows;
+    if (mpx > 0)
+      retry_sift.min_features_per_mpx = std::max(retry_sift.min_features_per_mpx, options_.retry_max_features / mpx);
+  }
   auto once = [&](const cv::Mat& gray, VoteMap* attempt_votes, const FeatureSet* known, const SiftOptions& sift) {
     const auto t0 = Clock::now();
     const FeatureSet f = known ? FeatureSet() : QueryFeatures(gray, sift, camera);

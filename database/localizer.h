@@ -131,8 +131,10 @@ struct LocateOptions {
   // Wiener noise-to-signal ratio of the deconvolution.
   double deblur_nsr = 0.05;
   // Where the map's SIFT caps the keypoints (sift.max_features), a frame that fails is
-  // extracted again keeping up to this many, located again as it is, and the deblur retries
-  // keep as many (the chance count includes this attempt). Only frames that fail pay for it.
+  // extracted again keeping up to this many (a frame with fewer at the contrast threshold is
+  // filled to as many at the lowest threshold, the adaptive rule triggered at this count),
+  // located again as it is, and the deblur retries keep as many (the chance count includes
+  // this attempt). Only frames that fail pay for it.
   // 0 or at most sift.max_features = the map's cap.
   int retry_max_features = 1200;
   // Seed of RANSAC (deterministic results).

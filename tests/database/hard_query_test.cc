@@ -201,8 +201,9 @@ TEST_F(HardQuery, ALongBlurIsUndoneByTheSecondRound) {
 }
 
 // A map whose SIFT keeps only the 5 strongest keypoints (sift.max_features; fewer than the
-// verdict's 6 inliers): a query that fails with as few is tried again with retry_max_features, as it is (no deconvolution), and
-// localizes; with the retry off it stays unlocalized.
+// verdict's 6 inliers): a query that fails with as few is tried again with retry_max_features,
+// as it is (no deconvolution), filled to that many at a lower contrast threshold, and localizes;
+// with the retry off it stays unlocalized.
 TEST_F(HardQuery, AFrameUnderAKeypointCapIsRetriedWithMore) {
   const SynthOptions o = TestDay();
   const CameraModel camera = SynthCamera(o);
@@ -224,7 +225,13 @@ TEST_F(HardQuery, AFrameUnderAKeypointCapIsRetriedWithMore) {
   EXPECT_FALSE(without.localized);
   EXPECT_LE(without.features, 5);
   ASSERT_TRUE(with.localized) << with.reason;
-  EXPECT_GT(with.features, 5);
+  // Filled beyond what the contrast threshold finds, at a lower one (the frame has fewer).
+  SiftOptions uncapped = capped.QuerySift();
+  uncapped.max_features = 0;
+  const size_t at_threshold = ExtractSift(ReadGrayImage(path), uncapped).size();
+  ASSERT_LT(at_threshold, 2000u);
+  EXPECT_GT(with.features, static_cast<int>(at_threshold));
+  EXPECT_LE(with.features, 2000);
   EXPECT_LT(with.deblur_deg, 0);
   EXPECT_LT(ComputePoseError(with.map_from_frame, f.map_from_frame, FrameCentre(o.width, o.height)).px, 1.0);
   // At most the cap: no retry.
