@@ -70,6 +70,17 @@ class HardQuery : public ::testing::Test {
     return f;
   }
 
+  // Renders the test-day frame (untilted) of FrameAt to D(name) with noise seed `seed`; returns
+  // its plan.
+  static PlannedFrame WriteTestFrame(const std::string& name, double scale, double theta,
+                                     const Eigen::Vector2d& centre_mm, uint64_t seed) {
+    const SynthOptions o = TestDay();
+    const CameraModel camera = SynthCamera(o);
+    const PlannedFrame f = FrameAt(o, camera, scale, theta, centre_mm);
+    WriteImage(D(name), RenderFrame(SynthGround(o, true), camera, o, true, f, seed));
+    return f;
+  }
+
   // Renders a test-day frame centred at centre_mm, turned by theta, at frame scale `scale`
   // (camera height over the map's), tilted by tilt_deg towards tilt_dir_deg, and localizes it.
   static void Check(double scale, double tilt_deg, double tilt_dir_deg, const Eigen::Vector2d& centre_mm,
@@ -115,10 +126,8 @@ TEST_F(HardQuery, TiltedCamera25Deg) {
 TEST_F(HardQuery, RigidModelDoesNotCoverScale) {
   const SynthOptions o = TestDay();
   const CameraModel camera = SynthCamera(o);
-  const SynthGround ground(o, true);
-  const PlannedFrame f = FrameAt(o, camera, 1.08, 0.5, Eigen::Vector2d(120, 100));
+  const PlannedFrame f = WriteTestFrame("query_rigid.png", 1.08, 0.5, Eigen::Vector2d(120, 100), 19);
   const std::string path = D("query_rigid.png");
-  WriteImage(path, RenderFrame(ground, camera, o, true, f, 19));
   LocateOptions rigid;
   rigid.max_scale_change = 0;
   rigid.max_perspective = 0;
@@ -207,18 +216,18 @@ TEST_F(HardQuery, ALongBlurIsUndoneByTheSecondRound) {
 TEST_F(HardQuery, AFrameUnderAKeypointCapIsRetriedWithMore) {
   const SynthOptions o = TestDay();
   const CameraModel camera = SynthCamera(o);
-  const SynthGround ground(o, true);
-  const PlannedFrame f = FrameAt(o, camera, 1.0, 1.1, Eigen::Vector2d(118, 97));
+  const PlannedFrame f = WriteTestFrame("query_capped.png", 1.0, 1.1, Eigen::Vector2d(118, 97), 37);
   const std::string path = D("query_capped.png");
-  WriteImage(path, RenderFrame(ground, camera, o, true, f, 37));
   LocateOptions capped;
   capped.sift.max_features = 5;
   capped.deblur_px = 0;
-  capped.retry_max_features = 0;
-  const LocateResult without = Localizer(*db_, capped).LocateImage(path, &camera);
-  LocateOptions wider = capped;
-  wider.retry_max_features = 2000;
-  const LocateResult with = Localizer(*db_, wider).LocateImage(path, &camera);
+  // The frame located with the map's cap of 5 and retries of up to `retry` keypoints.
+  auto locate = [&](int retry) {
+    LocateOptions lo = capped;
+    lo.retry_max_features = retry;
+    return Localizer(*db_, lo).LocateImage(path, &camera);
+  };
+  const LocateResult without = locate(0), with = locate(2000);
   std::cout << "5 keypoints: " << (without.localized ? "localized" : without.reason) << "; retried with up to 2000: "
             << (with.localized ? "localized" : with.reason) << " (" << with.features << " features, "
             << with.inliers << " inliers)\n";
@@ -235,9 +244,7 @@ TEST_F(HardQuery, AFrameUnderAKeypointCapIsRetriedWithMore) {
   EXPECT_LT(with.deblur_deg, 0);
   EXPECT_LT(ComputePoseError(with.map_from_frame, f.map_from_frame, FrameCentre(o.width, o.height)).px, 1.0);
   // At most the cap: no retry.
-  LocateOptions same = capped;
-  same.retry_max_features = 5;
-  EXPECT_FALSE(Localizer(*db_, same).LocateImage(path, &camera).localized);
+  EXPECT_FALSE(locate(5).localized);
 }
 
 // Queries keep more keypoints than map images on faint ground (the adaptive rule fills a query
