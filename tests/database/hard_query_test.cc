@@ -70,15 +70,18 @@ class HardQuery : public ::testing::Test {
     return f;
   }
 
-  // Renders the test-day frame (untilted) of FrameAt to D(name) with noise seed `seed`; returns
-  // its plan.
-  static PlannedFrame WriteTestFrame(const std::string& name, double scale, double theta,
-                                     const Eigen::Vector2d& centre_mm, uint64_t seed) {
+  // The test-day frame (untilted) of FrameAt.
+  static PlannedFrame TestFrameAt(double scale, double theta, const Eigen::Vector2d& centre_mm) {
     const SynthOptions o = TestDay();
-    const CameraModel camera = SynthCamera(o);
-    const PlannedFrame f = FrameAt(o, camera, scale, theta, centre_mm);
-    WriteImage(D(name), RenderFrame(SynthGround(o, true), camera, o, true, f, seed));
-    return f;
+    return FrameAt(o, SynthCamera(o), scale, theta, centre_mm);
+  }
+
+  // Renders the test-day frame f to D(name) with noise seed `seed`; returns the path.
+  static std::string WriteTestFrame(const std::string& name, const PlannedFrame& f, uint64_t seed) {
+    const SynthOptions o = TestDay();
+    const std::string path = D(name);
+    WriteImage(path, RenderFrame(SynthGround(o, true), SynthCamera(o), o, true, f, seed));
+    return path;
   }
 
   // Renders a test-day frame centred at centre_mm, turned by theta, at frame scale `scale`
@@ -126,8 +129,8 @@ TEST_F(HardQuery, TiltedCamera25Deg) {
 TEST_F(HardQuery, RigidModelDoesNotCoverScale) {
   const SynthOptions o = TestDay();
   const CameraModel camera = SynthCamera(o);
-  const PlannedFrame f = WriteTestFrame("query_rigid.png", 1.08, 0.5, Eigen::Vector2d(120, 100), 19);
-  const std::string path = D("query_rigid.png");
+  const PlannedFrame f = TestFrameAt(1.08, 0.5, Eigen::Vector2d(120, 100));
+  const std::string path = WriteTestFrame("query_rigid.png", f, 19);
   LocateOptions rigid;
   rigid.max_scale_change = 0;
   rigid.max_perspective = 0;
@@ -146,13 +149,11 @@ TEST_F(HardQuery, RigidModelDoesNotCoverScale) {
 TEST_F(HardQuery, MotionBlurredFrameLocalizes) {
   const SynthOptions o = TestDay();
   const CameraModel camera = SynthCamera(o);
-  const SynthGround ground(o, true);
-  PlannedFrame f = FrameAt(o, camera, 1.0, 2.2, Eigen::Vector2d(115, 98));
+  PlannedFrame f = TestFrameAt(1.0, 2.2, Eigen::Vector2d(115, 98));
   f.has_hard_day = true;
   f.hard.motion_blur_px = 24;
   f.motion_in_map = Eigen::Vector2d(0.6, 0.8);
-  const std::string path = D("query_blur.png");
-  WriteImage(path, RenderFrame(ground, camera, o, true, f, 23));
+  const std::string path = WriteTestFrame("query_blur.png", f, 23);
   LocateOptions plain;
   plain.deblur_px = 0;
   const LocateResult without = Localizer(*db_, plain).LocateImage(path, &camera);
@@ -175,7 +176,7 @@ TEST_F(HardQuery, MotionBlurredFrameLocalizes) {
   EXPECT_LT((votes.peak - truth_centre).norm(), 2 * LocateOptions().cell_px);
   // The same frame, sharp: localized as it is, no retry.
   f.hard.motion_blur_px = 0;
-  WriteImage(path, RenderFrame(ground, camera, o, true, f, 23));
+  WriteTestFrame("query_blur.png", f, 23);
   const LocateResult sharp = Localizer(*db_, retry).LocateImage(path, &camera);
   ASSERT_TRUE(sharp.localized) << sharp.reason;
   EXPECT_LT(sharp.deblur_deg, 0);
@@ -187,13 +188,11 @@ TEST_F(HardQuery, MotionBlurredFrameLocalizes) {
 TEST_F(HardQuery, ALongBlurIsUndoneByTheSecondRound) {
   const SynthOptions o = TestDay();
   const CameraModel camera = SynthCamera(o);
-  const SynthGround ground(o, true);
-  PlannedFrame f = FrameAt(o, camera, 1.0, -0.7, Eigen::Vector2d(120, 100));
+  PlannedFrame f = TestFrameAt(1.0, -0.7, Eigen::Vector2d(120, 100));
   f.has_hard_day = true;
   f.hard.motion_blur_px = 24;
   f.motion_in_map = Eigen::Vector2d(1.0, 0.0);
-  const std::string path = D("query_long_blur.png");
-  WriteImage(path, RenderFrame(ground, camera, o, true, f, 29));
+  const std::string path = WriteTestFrame("query_long_blur.png", f, 29);
   LocateOptions short_only;
   short_only.deblur_px = 8;
   short_only.deblur_long_px = 0;
@@ -216,8 +215,8 @@ TEST_F(HardQuery, ALongBlurIsUndoneByTheSecondRound) {
 TEST_F(HardQuery, AFrameUnderAKeypointCapIsRetriedWithMore) {
   const SynthOptions o = TestDay();
   const CameraModel camera = SynthCamera(o);
-  const PlannedFrame f = WriteTestFrame("query_capped.png", 1.0, 1.1, Eigen::Vector2d(118, 97), 37);
-  const std::string path = D("query_capped.png");
+  const PlannedFrame f = TestFrameAt(1.0, 1.1, Eigen::Vector2d(118, 97));
+  const std::string path = WriteTestFrame("query_capped.png", f, 37);
   LocateOptions capped;
   capped.sift.max_features = 5;
   capped.deblur_px = 0;
