@@ -162,7 +162,7 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
   p.Add("cell-px", &l.cell_px, "voting cell, px");
   p.Add("candidate-peaks", &l.candidate_peaks, "vote peaks verified by RANSAC");
   p.Add("early-stop-ratio", &l.early_stop_ratio,
-        "once localized, skip a peak whose matches are at most 1/this of the winner's inliers (0 = verify every peak)");
+        "once localized, skip a peak whose inlier bound (its matches in one window of the angle tolerance) is at most 1/this of the winner's inliers (0 = verify every peak)");
   p.Add("peak-neighbourhood", &l.peak_neighbourhood, "cells around a peak given to RANSAC");
   p.Add("ransac-threshold", &l.ransac_threshold_px, "RANSAC inlier threshold, px");
   p.Add("ransac-iterations", &l.ransac_iterations, "RANSAC hypotheses");
@@ -179,7 +179,7 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
   p.Add("deblur-directions", &l.deblur_directions, "blur directions tried in turn, evenly over 180 deg");
   p.Add("deblur-nsr", &l.deblur_nsr, "Wiener noise-to-signal ratio of the deconvolution");
   p.Add("retry-max-features", &l.retry_max_features,
-        "a frame that fails, where the map's --max-features caps the query, is tried again keeping up to this many (0 = the cap)");
+        "a frame that fails, where the map's --max-features caps the query, is tried again keeping up to this many, filled at a lower contrast when it has fewer (0 = the cap)");
   p.Add("seed", &l.seed, "RANSAC seed");
   p.Add("query-adaptive-fill", &l.query_adaptive_fill,
         "adaptive contrast on a query: fill to this multiple of the trigger count at least (0 = the map's)");
