@@ -29,7 +29,7 @@
 //   Search/MAP/PROFILE: the search alone on the projected query features, recall@1 (the first
 //     neighbour is at the exact first neighbour's distance) and recall@8 (share of the exact 8
 //     nearest found) against the exact search; Search/MAP/PROFILE-floats: the same bounded search
-//     over the floats instead of the uint8 codes (LocateOptions::search_codes false).
+//     over the floats instead of the uint8 codes (LocateSearchOptions::codes false).
 #include <sys/resource.h>
 #if defined(__GLIBC__)
 #include <malloc.h>
@@ -68,7 +68,7 @@ struct Profile {
   std::string name;
   SiftOptions sift;
   int search_leaves = 0;
-  int leaf_size = LocateOptions().kdtree_leaf_size;
+  int leaf_size = LocateOptions().search.kdtree_leaf_size;
 };
 
 Profile PaperProfile() { return {"paper", SiftOptions(), 0}; }
@@ -215,22 +215,22 @@ class BenchSet {
     if (!big) {
       RepeatCheckOptions ro;
       ro.locate.sift = profile.sift;
-      ro.locate.search_leaves = profile.search_leaves;
-      ro.locate.kdtree_leaf_size = profile.leaf_size;
+      ro.locate.search.leaves = profile.search_leaves;
+      ro.locate.search.kdtree_leaf_size = profile.leaf_size;
       MarkRepeats(&m->db, load, ro);
     }
     const std::string file = (fs::path(dir_) / ("bench_" + profile.name + (big ? "_20m2" : "_1m2") + ".mgpsdb")).string();
     WriteMapDatabase(file, m->db);
     m->bytes_per_image = static_cast<double>(fs::file_size(file)) / m->db.images.size();
     LocateOptions lo;
-    lo.kdtree_leaf_size = profile.leaf_size;
+    lo.search.kdtree_leaf_size = profile.leaf_size;
     lo.sift = profile.sift;
-    lo.search_leaves = profile.search_leaves;
+    lo.search.leaves = profile.search_leaves;
     m->localizer = std::make_unique<Localizer>(m->db, lo);
-    lo.search_codes = false;
+    lo.search.codes = false;
     m->floats = std::make_unique<Localizer>(m->db, lo);
-    lo.search_codes = true;
-    lo.search_leaves = 0;
+    lo.search.codes = true;
+    lo.search.leaves = 0;
     m->exact = std::make_unique<Localizer>(m->db, lo);
     for (const Query& q : queries_) {
       FeatureSet f = ExtractSift(q.gray, profile.sift);

@@ -304,18 +304,24 @@ std::vector<cv::KeyPoint> SiftScaleSpace::Detect(double contrast_threshold, doub
   return out;
 }
 
+SiftScaleSpace::OctavePoint SiftScaleSpace::AtOctave(const cv::KeyPoint& kp) const {
+  const int o = kp.octave & 255, l = kp.octave >> 8;
+  const cv::Mat& img = Gaussian(o, l);
+  CV_Assert(img.isContinuous());  // Gradients' loads
+  const float unit = 1.0f / (1 << o);
+  return {img, kp.size * 0.5f * unit, cvRound(kp.pt.x * unit), cvRound(kp.pt.y * unit)};
+}
+
 std::vector<cv::KeyPoint> SiftScaleSpace::Orient(const std::vector<cv::KeyPoint>& keypoints) const {
   std::vector<cv::KeyPoint> out;
   out.reserve(keypoints.size() + keypoints.size() / 4);
   const int n = kOrientationBins;
   std::vector<float> weight, mag, deg;
   for (const cv::KeyPoint& kp : keypoints) {
-    const int o = kp.octave & 255, l = kp.octave >> 8;
-    const cv::Mat& img = Gaussian(o, l);
-    CV_Assert(img.isContinuous());  // Gradients' loads
-    const float unit = 1.0f / (1 << o);
-    const float scl = kp.size * 0.5f * unit;
-    const int px = cvRound(kp.pt.x * unit), py = cvRound(kp.pt.y * unit);
+    const OctavePoint at = AtOctave(kp);
+    const cv::Mat& img = at.img;
+    const float scl = at.scl;
+    const int px = at.px, py = at.py;
     const int radius = cvRound(kOrientationRadius * scl);
     const float blur = kOrientationSigma * scl;
     // exp(-(i^2 + j^2) / (2 blur^2)) = w(i) w(j).
@@ -371,12 +377,10 @@ cv::Mat SiftScaleSpace::Describe(const std::vector<cv::KeyPoint>& keypoints, int
   std::vector<float> weight, grad_mag, grad_deg;
   for (size_t k = 0; k < keypoints.size(); ++k) {
     const cv::KeyPoint& kp = keypoints[k];
-    const int o = kp.octave & 255, l = kp.octave >> 8;
-    const cv::Mat& img = Gaussian(o, l);
-    CV_Assert(img.isContinuous());  // Gradients' loads
-    const float unit = 1.0f / (1 << o);
-    const float scl = kp.size * 0.5f * unit;
-    const int px = cvRound(kp.pt.x * unit), py = cvRound(kp.pt.y * unit);
+    const OctavePoint at = AtOctave(kp);
+    const cv::Mat& img = at.img;
+    const float scl = at.scl;
+    const int px = at.px, py = at.py;
     float ori = 360.0f - kp.angle;
     if (std::abs(ori - 360.0f) < FLT_EPSILON) ori = 0.0f;
     const float cell = kDescriptorCell * scl;

@@ -53,6 +53,14 @@ class SiftScaleSpace {
  private:
   const cv::Mat& Gaussian(int octave, int layer) const { return gauss_[octave * (layers_ + 3) + layer]; }
   const cv::Mat& Dog(int octave, int layer) const { return dog_[octave * (layers_ + 2) + layer]; }
+  // A keypoint in the octave it was found in: the Gaussian image of its layer, its scale there
+  // (half its size, in octave px) and its pixel.
+  struct OctavePoint {
+    const cv::Mat& img;
+    float scl;
+    int px, py;
+  };
+  OctavePoint AtOctave(const cv::KeyPoint& kp) const;
 
   int layers_ = 3;
   double sigma_ = 1.6;

@@ -71,33 +71,38 @@ bool LocateOptions::Check() const {
     std::cerr << "locate: " << what << "\n";
     return false;
   };
-  if (kdtree_leaf_size < 1 || kdtree_leaf_size > 10000) return fail("kdtree_leaf_size must be in [1, 10000]");
-  if (search_leaves < 0) return fail("search_leaves must be >= 0 (0 = exact)");
-  if (neighbours < 1 || neighbours > 64) return fail("neighbours must be in [1, 64]");
-  if (!(scale_margin >= 0 && scale_margin < 1)) return fail("scale_margin must be in [0, 1)");
+  const LocateSearchOptions& s = search;
+  if (s.kdtree_leaf_size < 1 || s.kdtree_leaf_size > 10000) return fail("kdtree_leaf_size must be in [1, 10000]");
+  if (s.leaves < 0) return fail("search_leaves must be >= 0 (0 = exact)");
+  if (s.neighbours < 1 || s.neighbours > 64) return fail("neighbours must be in [1, 64]");
+  if (!(s.scale_margin >= 0 && s.scale_margin < 1)) return fail("scale_margin must be in [0, 1)");
+  const LocateVoteOptions& v = vote;
   // Bounded so that map / cell_px stays a small cell count (1e-300 overflowed the grid keys).
-  if (!(cell_px >= 1 && cell_px <= 1e6)) return fail("cell_px must be in [1, 1e6] px");
-  if (!(max_scale_change >= 0 && max_scale_change <= 0.5)) return fail("max_scale_change must be in [0, 0.5]");
-  if (!(scale_step > 0.001 && scale_step <= 0.5)) return fail("scale_step must be in (0.001, 0.5]");
-  if (!(max_scale_ratio_error > 0)) return fail("max_scale_ratio_error must be positive");
-  if (!(max_perspective >= 0 && max_perspective < 0.5)) return fail("max_perspective must be in [0, 0.5)");
-  if (candidate_peaks < 1) return fail("candidate_peaks must be >= 1");
-  if (!(early_stop_ratio == 0 || (early_stop_ratio >= 1 && early_stop_ratio <= 1000)))
+  if (!(v.cell_px >= 1 && v.cell_px <= 1e6)) return fail("cell_px must be in [1, 1e6] px");
+  if (!(v.max_scale_change >= 0 && v.max_scale_change <= 0.5)) return fail("max_scale_change must be in [0, 0.5]");
+  if (!(v.scale_step > 0.001 && v.scale_step <= 0.5)) return fail("scale_step must be in (0.001, 0.5]");
+  if (!(v.max_scale_ratio_error > 0)) return fail("max_scale_ratio_error must be positive");
+  if (v.candidate_peaks < 1) return fail("candidate_peaks must be >= 1");
+  if (v.peak_neighbourhood < 0 || v.peak_neighbourhood > 5) return fail("peak_neighbourhood must be in [0, 5]");
+  const LocateVerifyOptions& r = verify;
+  if (!(r.max_perspective >= 0 && r.max_perspective < 0.5)) return fail("max_perspective must be in [0, 0.5)");
+  if (!(r.early_stop_ratio == 0 || (r.early_stop_ratio >= 1 && r.early_stop_ratio <= 1000)))
     return fail("early_stop_ratio must be 0 (off) or in [1, 1000]");
-  if (retry_max_features < 0) return fail("retry_max_features must be >= 0");
-  if (peak_neighbourhood < 0 || peak_neighbourhood > 5) return fail("peak_neighbourhood must be in [0, 5]");
-  if (!(ransac_threshold_px > 0)) return fail("ransac_threshold_px must be positive");
-  if (ransac_iterations < 1) return fail("ransac_iterations must be >= 1");
-  if (!(max_angle_error_deg > 0)) return fail("max_angle_error_deg must be positive");
-  if (min_inliers < 3) return fail("min_inliers must be >= 3");
-  if (!(max_rms_px > 0)) return fail("max_rms_px must be positive");
-  if (!(min_distinctness >= 1)) return fail("min_distinctness must be >= 1");
-  if (!(min_own_distinctness >= 1)) return fail("min_own_distinctness must be >= 1");
-  if (!(max_log10_split <= 0)) return fail("max_log10_split must be <= 0");
-  if (!(deblur_px >= 0 && deblur_px <= 100)) return fail("deblur_px must be in [0, 100] (0 = off)");
-  if (!(deblur_long_px >= 0 && deblur_long_px <= 100)) return fail("deblur_long_px must be in [0, 100] (0 = off)");
-  if (deblur_directions < 0 || deblur_directions > 36) return fail("deblur_directions must be in [0, 36]");
-  if (!(deblur_nsr > 0 && deblur_nsr < 10)) return fail("deblur_nsr must be in (0, 10)");
+  if (!(r.ransac_threshold_px > 0)) return fail("ransac_threshold_px must be positive");
+  if (r.ransac_iterations < 1) return fail("ransac_iterations must be >= 1");
+  if (!(r.max_angle_error_deg > 0)) return fail("max_angle_error_deg must be positive");
+  const LocateVerdictOptions& d = verdict;
+  if (d.min_inliers < 3) return fail("min_inliers must be >= 3");
+  if (!(d.max_rms_px > 0)) return fail("max_rms_px must be positive");
+  if (!(d.min_distinctness >= 1)) return fail("min_distinctness must be >= 1");
+  if (!(d.min_own_distinctness >= 1)) return fail("min_own_distinctness must be >= 1");
+  if (!(d.max_log10_split <= 0)) return fail("max_log10_split must be <= 0");
+  const LocateRetryOptions& t = retry;
+  if (t.max_features < 0) return fail("retry_max_features must be >= 0");
+  if (!(t.deblur_px >= 0 && t.deblur_px <= 100)) return fail("deblur_px must be in [0, 100] (0 = off)");
+  if (!(t.deblur_long_px >= 0 && t.deblur_long_px <= 100)) return fail("deblur_long_px must be in [0, 100] (0 = off)");
+  if (t.deblur_directions < 0 || t.deblur_directions > 36) return fail("deblur_directions must be in [0, 36]");
+  if (!(t.deblur_nsr > 0 && t.deblur_nsr < 10)) return fail("deblur_nsr must be in (0, 10)");
   if (!(query_adaptive_fill == 0 || (query_adaptive_fill >= 1 && query_adaptive_fill <= 100)))
     return fail("query_adaptive_fill must be 0 (the map's) or in [1, 100]");
   if (!(query_min_contrast_threshold >= 0 && query_min_contrast_threshold <= 1))
@@ -130,9 +135,9 @@ Localizer::Localizer(const MapDatabase& db, const LocateOptions& options, double
     idx->size = static_cast<int>(db.group_begin[g + 1] - db.group_begin[g]);
     if (idx->size > 0)
       idx->index = std::make_unique<DescriptorIndex>(db.descriptors.ptr<float>(idx->begin), idx->size, db.dims,
-                                                     options_.kdtree_leaf_size);
+                                                     options_.search.kdtree_leaf_size);
     // A bounded search scans a uint8 database's own codes (a quarter of the bytes).
-    if (idx->index && options_.search_leaves > 0 && options_.search_codes && db.encoding == DescriptorEncoding::kUint8 &&
+    if (idx->index && options_.search.leaves > 0 && options_.search.codes && db.encoding == DescriptorEncoding::kUint8 &&
         static_cast<int>(db.quant_offset.size()) == db.dims && static_cast<int>(db.quant_step.size()) == db.dims)
       idx->index->UseCodes(db.quant_offset.data(), db.quant_step.data());
     groups_.push_back(std::move(idx));
@@ -143,10 +148,10 @@ Localizer::Localizer(const MapDatabase& db, const LocateOptions& options, double
   map_area_px2_ = area_m2 > 0 ? area_m2 * 1e6 / (db.mm_per_px * db.mm_per_px)
                               : std::max(1.0, (x1 - x0) * (y1 - y0));
   // Scale hypotheses 1 + k * step covering [1 - max_scale_change, 1 + max_scale_change].
-  const int k = options_.max_scale_change > 0
-                    ? static_cast<int>(std::ceil(options_.max_scale_change / options_.scale_step - 1e-9))
+  const int k = options_.vote.max_scale_change > 0
+                    ? static_cast<int>(std::ceil(options_.vote.max_scale_change / options_.vote.scale_step - 1e-9))
                     : 0;
-  for (int i = -k; i <= k; ++i) scales_.push_back(1.0 + i * options_.max_scale_change / std::max(k, 1));
+  for (int i = -k; i <= k; ++i) scales_.push_back(1.0 + i * options_.vote.max_scale_change / std::max(k, 1));
   unit_scale_index_ = k;
   index_seconds_ = Since(t0);
 }
@@ -220,16 +225,16 @@ LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* cam
   // The votes of the attempt whose result is reported (the first, unless a retry localizes).
   VoteMap first_votes, retry_votes;
   const SiftOptions first_sift = options_.QuerySift();
-  // Retries keep more keypoints where the map's cap limits the query (retry_max_features).
+  // Retries keep more keypoints where the map's cap limits the query (retry.max_features).
   SiftOptions retry_sift = first_sift;
-  const bool wider = first_sift.max_features > 0 && options_.retry_max_features > first_sift.max_features;
+  const bool wider = first_sift.max_features > 0 && options_.retry.max_features > first_sift.max_features;
   if (wider) {
-    retry_sift.max_features = options_.retry_max_features;
+    retry_sift.max_features = options_.retry.max_features;
     // A frame with fewer keypoints than that at the contrast threshold is detected again at the
     // lowest one and filled to as many (the adaptive rule, triggered at that count).
     const double mpx = 1e-6 * image.cols * image.rows;
     if (mpx > 0)
-      retry_sift.min_features_per_mpx = std::max(retry_sift.min_features_per_mpx, options_.retry_max_features / mpx);
+      retry_sift.min_features_per_mpx = std::max(retry_sift.min_features_per_mpx, options_.retry.max_features / mpx);
   }
   auto once = [&](const cv::Mat& gray, VoteMap* attempt_votes, const FeatureSet* known, const SiftOptions& sift) {
     const auto t0 = Clock::now();
@@ -243,11 +248,11 @@ LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* cam
   };
   LocateResult r = once(image, votes ? &first_votes : nullptr, features, first_sift);
   if (votes) *votes = first_votes;
-  const int directions = options_.deblur_px > 0 ? options_.deblur_directions : 0;
+  const int directions = options_.retry.deblur_px > 0 ? options_.retry.deblur_directions : 0;
   // The retries: with more keypoints as it is (when wider), then deconvolved for a motion blur
   // of deblur_px along each direction in turn, the weakest-gradient direction first, then
   // (deblur_long_px) again; each is judged with the chance of all the attempts.
-  const int deblurs = options_.deblur_long_px > 0 ? 2 * directions : directions;
+  const int deblurs = options_.retry.deblur_long_px > 0 ? 2 * directions : directions;
   const int total = (wider ? 1 : 0) + deblurs;
   if (r.localized || total == 0) return r;
   const auto t0 = Clock::now();
@@ -263,13 +268,13 @@ LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* cam
     const cv::Mat sharp =
         k < 0 ? image
               : RemoveLineBlur(image, Eigen::Vector2d(std::cos(angle), std::sin(angle)),
-                               k < directions ? options_.deblur_px : options_.deblur_long_px, options_.deblur_nsr);
+                               k < directions ? options_.retry.deblur_px : options_.retry.deblur_long_px, options_.retry.deblur_nsr);
     const double t_deblur = Since(t1);
     LocateResult retry = once(sharp, votes ? &retry_votes : nullptr, nullptr, retry_sift);
     retry.timings.features += t_deblur;
     retry.timings.total += t_deblur;
     spent += retry.timings;
-    if (retry.localized && retry.log10_nfa + log10_attempts <= options_.max_log10_nfa) {
+    if (retry.localized && retry.log10_nfa + log10_attempts <= options_.verdict.max_log10_nfa) {
       if (k >= 0) retry.deblur_deg = angle * 180.0 / M_PI;
       retry.timings = spent;
       if (votes) *votes = retry_votes;
@@ -347,11 +352,11 @@ cv::Mat Localizer::Project(const FeatureSet& query) const {
 
 std::vector<MapMatch> Localizer::Search(const FeatureSet& query, const cv::Mat& projected) const {
   const int n = static_cast<int>(query.size());
-  const int k = options_.neighbours;
+  const int k = options_.search.neighbours;
   // A feature's map scale is its query scale times the frame scale, which may differ from 1 by
   // max_scale_change: search every group that range (widened by scale_margin) reaches.
-  const double lo = (1.0 - options_.max_scale_change) * (1.0 - options_.scale_margin);
-  const double hi = (1.0 + options_.max_scale_change) * (1.0 + options_.scale_margin);
+  const double lo = (1.0 - options_.vote.max_scale_change) * (1.0 - options_.search.scale_margin);
+  const double hi = (1.0 + options_.vote.max_scale_change) * (1.0 + options_.search.scale_margin);
   std::vector<MapMatch> out;
   out.reserve(static_cast<size_t>(n) * k);
   std::vector<Neighbour> found;
@@ -370,7 +375,7 @@ std::vector<MapMatch> Localizer::Search(const FeatureSet& query, const cv::Mat& 
       trees.push_back(groups_[g]->index.get());
       offsets.push_back(groups_[g]->begin);
     }
-    DescriptorIndex::SearchJoint(trees, offsets, projected.ptr<float>(i), k, options_.search_leaves, &found);
+    DescriptorIndex::SearchJoint(trees, offsets, projected.ptr<float>(i), k, options_.search.leaves, &found);
     // Nearest first, ties by map feature.
     for (const Neighbour& f : found) out.push_back({i, f.index, f.distance2});
   }
@@ -466,7 +471,7 @@ VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<MapMatch>&
   VoteCounter counter(matches.size() * static_cast<size_t>(std::min(ns, 4)) + 16);
   std::vector<double> log_scales(ns);
   for (int h = 0; h < ns; ++h) log_scales[h] = std::log(scales_[h]);
-  const double log_tolerance = std::log1p(options_.max_scale_ratio_error);
+  const double log_tolerance = std::log1p(options_.vote.max_scale_ratio_error);
   for (size_t i = 0; i < matches.size(); ++i) {
     const Keypoint& k = query.keypoints[matches[i].query];
     const DatabaseFeature& d = db_.features[matches[i].db];
@@ -478,10 +483,10 @@ VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<MapMatch>&
       // RatioAgrees, with its logarithm taken only near the boundary.
       const double off = std::abs(log_ratio - log_scales[h]);
       if (off > log_tolerance + 1e-9) continue;
-      if (off > log_tolerance - 1e-9 && !RatioAgrees(g.scale_ratio, scales_[h], options_.max_scale_ratio_error))
+      if (off > log_tolerance - 1e-9 && !RatioAgrees(g.scale_ratio, scales_[h], options_.vote.max_scale_ratio_error))
         continue;
       const Eigen::Vector2d c = CentreVote(k, d, rotation, scales_[h], centre);
-      counter.Add(h, CellKey(CellOf(c.x(), options_.cell_px), CellOf(c.y(), options_.cell_px)));
+      counter.Add(h, CellKey(CellOf(c.x(), options_.vote.cell_px), CellOf(c.y(), options_.vote.cell_px)));
     }
   }
   struct Cell {
@@ -501,10 +506,10 @@ VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<MapMatch>&
     if (da != dbs) return da < dbs;
     return a.h != b.h ? a.h < b.h : a.key < b.key;
   };
-  const size_t head = std::min(cells.size(), static_cast<size_t>(64 * options_.candidate_peaks + 64));
+  const size_t head = std::min(cells.size(), static_cast<size_t>(64 * options_.vote.candidate_peaks + 64));
   std::partial_sort(cells.begin(), cells.begin() + head, cells.end(), stronger);
   VoteResult out;
-  const int nb = options_.peak_neighbourhood;
+  const int nb = options_.vote.peak_neighbourhood;
   for (size_t at = 0; at < cells.size(); ++at) {
     if (at == head) std::sort(cells.begin() + head, cells.end(), stronger);
     const Cell& c = cells[at];
@@ -514,8 +519,8 @@ VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<MapMatch>&
     for (const VotePeak& p : out.peaks) near |= std::abs(p.i - ci) <= 2 * nb && std::abs(p.j - cj) <= 2 * nb;
     if (near) continue;
     if (!out.peaks.empty() && out.second_peak_votes == 0) out.second_peak_votes = c.votes;
-    if (static_cast<int>(out.peaks.size()) < options_.candidate_peaks) out.peaks.push_back({ci, cj, c.h, c.votes});
-    if (static_cast<int>(out.peaks.size()) >= options_.candidate_peaks && out.second_peak_votes > 0) break;
+    if (static_cast<int>(out.peaks.size()) < options_.vote.candidate_peaks) out.peaks.push_back({ci, cj, c.h, c.votes});
+    if (static_cast<int>(out.peaks.size()) >= options_.vote.candidate_peaks && out.second_peak_votes > 0) break;
   }
   if (votes) {
     const int h = out.peaks.empty() ? unit_scale_index_ : out.peaks[0].scale_index;
@@ -525,7 +530,7 @@ VoteResult Localizer::Vote(const FeatureSet& query, const std::vector<MapMatch>&
       votes->centres.emplace_back(CentreVote(k, d, (*geometry)[i].rotation_matrix, scales_[h], centre).cast<float>());
     }
     if (!out.peaks.empty())
-      votes->peak = Eigen::Vector2d((out.peaks[0].i + 0.5) * options_.cell_px, (out.peaks[0].j + 0.5) * options_.cell_px);
+      votes->peak = Eigen::Vector2d((out.peaks[0].i + 0.5) * options_.vote.cell_px, (out.peaks[0].j + 0.5) * options_.vote.cell_px);
   }
   return out;
 }
@@ -544,13 +549,13 @@ std::vector<MatchGeometry> Localizer::MatchGeometries(const FeatureSet& query,
 std::vector<int> Localizer::PeakMembers(const FeatureSet& query, const std::vector<MapMatch>& matches,
                                         const VotePeak& peak, const Eigen::Vector2d& centre,
                                         const std::vector<MatchGeometry>& geometry) const {
-  const int nb = options_.peak_neighbourhood;
+  const int nb = options_.vote.peak_neighbourhood;
   const double s_peak = scales_[peak.scale_index];
   std::vector<int> member;
   for (size_t m = 0; m < matches.size(); ++m) {
     const Eigen::Vector2d c = CentreVote(query.keypoints[matches[m].query], db_.features[matches[m].db],
                                          geometry[m].rotation_matrix, s_peak, centre);
-    if (std::abs(CellOf(c.x(), options_.cell_px) - peak.i) > nb || std::abs(CellOf(c.y(), options_.cell_px) - peak.j) > nb)
+    if (std::abs(CellOf(c.x(), options_.vote.cell_px) - peak.i) > nb || std::abs(CellOf(c.y(), options_.vote.cell_px) - peak.j) > nb)
       continue;
     member.push_back(static_cast<int>(m));
   }
@@ -560,7 +565,7 @@ std::vector<int> Localizer::PeakMembers(const FeatureSet& query, const std::vect
 int Localizer::InlierBound(const std::vector<int>& member, const std::vector<MatchGeometry>& geometry) const {
   // An inlier's rotation is within max_angle of the model's, so all lie in one window of
   // 2 max_angle on the circle: the most members any such window holds.
-  const double window = 2.0 * options_.max_angle_error_deg * M_PI / 180.0;
+  const double window = 2.0 * options_.verify.max_angle_error_deg * M_PI / 180.0;
   if (window >= 2.0 * M_PI) return static_cast<int>(member.size());
   std::vector<double> a;
   a.reserve(2 * member.size());
@@ -605,19 +610,19 @@ PoseHypothesis Localizer::VerifyMembers(const FeatureSet& query, const std::vect
     geo.push_back(geometry[m]);
   }
   if (src.size() < 2) return h;
-  const double max_angle = options_.max_angle_error_deg * M_PI / 180.0;
+  const double max_angle = options_.verify.max_angle_error_deg * M_PI / 180.0;
   // An inlier's orientation and SIFT scale ratio must agree with the model.
   auto agrees = [&](int i, double theta, double scale) {
     return AngleDistance(geo[i].rotation, theta) <= max_angle &&
-           RatioAgrees(geo[i].scale_ratio, scale, options_.max_scale_ratio_error);
+           RatioAgrees(geo[i].scale_ratio, scale, options_.vote.max_scale_ratio_error);
   };
   RansacOptions ro;
-  ro.threshold = options_.ransac_threshold_px;
-  ro.max_iterations = options_.ransac_iterations;
+  ro.threshold = options_.verify.ransac_threshold_px;
+  ro.max_iterations = options_.verify.ransac_iterations;
   ro.min_inliers = 2;
   ro.seed = seed;
   // The scale range of the hypotheses, plus half a step each side.
-  const double half_step = 0.5 * (scales_.size() > 1 ? scales_[1] - scales_[0] : options_.scale_step);
+  const double half_step = 0.5 * (scales_.size() > 1 ? scales_[1] - scales_[0] : options_.vote.scale_step);
   ro.min_scale = scales_.front() - half_step;
   ro.max_scale = scales_.back() + half_step;
   const RansacSim2Result rr =
@@ -626,8 +631,8 @@ PoseHypothesis Localizer::VerifyMembers(const FeatureSet& query, const std::vect
   Eigen::Matrix3d model = SimilarityMatrix(rr.model);
   std::vector<int> inliers = rr.inliers;
   bool perspective = false;
-  const double thr2 = options_.ransac_threshold_px * options_.ransac_threshold_px;
-  if (options_.max_perspective > 0 && inliers.size() >= 8) {
+  const double thr2 = options_.verify.ransac_threshold_px * options_.verify.ransac_threshold_px;
+  if (options_.verify.max_perspective > 0 && inliers.size() >= 8) {
     // Perspective refit: a homography on the inliers, re-collecting them twice; kept when it
     // stays a plausible tilt and explains at least as many matches.
     std::vector<int> current = inliers;
@@ -639,7 +644,7 @@ PoseHypothesis Localizer::VerifyMembers(const FeatureSet& query, const std::vect
       }
       bool ok = false;
       const Eigen::Matrix3d hm = FitHomography(a, b, &ok);
-      if (!ok || PerspectiveChange(hm, centre) > options_.max_perspective) break;
+      if (!ok || PerspectiveChange(hm, centre) > options_.verify.max_perspective) break;
       PoseHypothesis probe;
       probe.map_from_frame = hm;
       double scale = 1;
@@ -710,7 +715,7 @@ void Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector<P
     const int best_alone = static_cast<int>(best_queries.size() - shared.size());
     const int other_alone = static_cast<int>(q.size() - shared.size());
     // The competitor that leaves the winner the least evidence of its own decides.
-    if (best_alone - options_.min_own_distinctness * other_alone < own - options_.min_own_distinctness * second_own ||
+    if (best_alone - options_.verdict.min_own_distinctness * other_alone < own - options_.verdict.min_own_distinctness * second_own ||
         second == 0) {
       own = best_alone;
       second_own = other_alone;
@@ -731,8 +736,8 @@ void Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector<P
   // where a given hypothesis puts its query feature with probability pi r^2 / area; there are
   // about area / (pi r^2) distinct positions times 2 pi / angle tolerance rotations times the
   // scale hypotheses to test.
-  const double max_angle = options_.max_angle_error_deg * M_PI / 180.0;
-  const double r = options_.ransac_threshold_px;
+  const double max_angle = options_.verify.max_angle_error_deg * M_PI / 180.0;
+  const double r = options_.verify.ransac_threshold_px;
   const double disc = M_PI * r * r;
   const double lambda = result->matches * disc / map_area_px2_ * (max_angle / M_PI);
   const double log10_tests = std::log10(map_area_px2_ / disc) + std::log10(M_PI / max_angle) +
@@ -740,23 +745,23 @@ void Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector<P
   result->log10_nfa = log10_tests + Log10PoissonTail(lambda, inliers);
   const double nfa = std::pow(10.0, std::min(0.0, result->log10_nfa));
   result->confidence = (1.0 - nfa) * (1.0 - static_cast<double>(second) / inliers);
-  if (inliers < options_.min_inliers) {
-    result->reason = "too few inliers (" + std::to_string(inliers) + " < " + std::to_string(options_.min_inliers) + ")";
-  } else if (h.rms_px > options_.max_rms_px) {
+  if (inliers < options_.verdict.min_inliers) {
+    result->reason = "too few inliers (" + std::to_string(inliers) + " < " + std::to_string(options_.verdict.min_inliers) + ")";
+  } else if (h.rms_px > options_.verdict.max_rms_px) {
     result->reason = "inlier RMS too large";
-  } else if (inliers - repeated < options_.min_inliers) {
+  } else if (inliers - repeated < options_.verdict.min_inliers) {
     result->reason = "ambiguous: " + std::to_string(repeated) + " of " + std::to_string(inliers) +
                      " inliers lie on a pattern the map holds twice";
-  } else if (second >= options_.min_inliers
+  } else if (second >= options_.verdict.min_inliers
                  // A competitor with a verdict-worthy support: is the winner's own evidence more
                  // than a repeat's even split?
-                 ? (own < options_.min_inliers || own < options_.min_own_distinctness * second_own ||
-                    Log10HalfBinomialTail(own + second_own, own) > options_.max_log10_split)
+                 ? (own < options_.verdict.min_inliers || own < options_.verdict.min_own_distinctness * second_own ||
+                    Log10HalfBinomialTail(own + second_own, own) > options_.verdict.max_log10_split)
                  // A chance competitor: the winner must just outweigh it.
-                 : inliers < options_.min_distinctness * second) {
+                 : inliers < options_.verdict.min_distinctness * second) {
     result->reason = "ambiguous: a competing pose has " + std::to_string(second) + " inliers (" +
                      std::to_string(second_own) + " of its own vs " + std::to_string(own) + ")";
-  } else if (result->log10_nfa > options_.max_log10_nfa) {
+  } else if (result->log10_nfa > options_.verdict.max_log10_nfa) {
     result->reason = "not significant";
   } else {
     result->localized = true;
@@ -813,14 +818,14 @@ std::vector<PoseHypothesis> Localizer::VerifyPeaks(const FeatureSet& query, cons
   bool localized = false; // Decide's verdict on the hypotheses so far
   for (size_t p = 0; p < vote.peaks.size(); ++p) {
     const std::vector<int> member = PeakMembers(query, matches, vote.peaks[p], centre, *geometry);
-    if (localized && options_.early_stop_ratio * InlierBound(member, *geometry) <= hyps[best].inliers.size()) {
+    if (localized && options_.verify.early_stop_ratio * InlierBound(member, *geometry) <= hyps[best].inliers.size()) {
       hyps.emplace_back();
       hyps.back().peak = p;
       continue;
     }
     hyps.push_back(VerifyMembers(query, matches, member, centre, options_.seed + p, *geometry));
     hyps.back().peak = p;
-    if (options_.early_stop_ratio <= 0) continue;
+    if (options_.verify.early_stop_ratio <= 0) continue;
     if (best < 0 || hyps.back().inliers.size() > hyps[best].inliers.size()) best = static_cast<int>(p);
     LocateResult verdict;
     verdict.matches = static_cast<int>(matches.size());

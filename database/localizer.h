@@ -3,7 +3,7 @@
 //   Project: SIFT descriptors of the query onto the database's PCA basis;
 //   Search:  the `neighbours` nearest map features of each query feature in the kd-trees of
 //            the scale groups its scale, times any camera-height change allowed, can reach
-//            (exact, or bounded to search_leaves buckets: database/descriptor_index.h);
+//            (exact, or bounded to search.leaves buckets: database/descriptor_index.h);
 //   Vote:    each match proposes map_from_frame = map_from_feature_db * frame_from_feature_q^-1
 //            for each hypothesised frame scale s (the camera height relative to the map's),
 //            and votes for where the query's CENTRE lands, on a grid of cell_px cells per scale;
@@ -31,7 +31,12 @@
 
 namespace mgps {
 
-struct LocateOptions {
+// Each step of Localizer::Locate reads its own part of LocateOptions: Search reads `search`,
+// Vote `vote`, Verify `verify` and Decide `verdict`; LocateFrame's retries of a frame that fails
+// read `retry`.
+
+// Localizer::Search: the map features each query feature is matched with.
+struct LocateSearchOptions {
   // Points per leaf (bucket) of each scale group's kd-tree (database/descriptor_index.h).
   int kdtree_leaf_size = 10;
   // Leaves (buckets) the search scans per query feature and scale group, nearest first; 0 =
@@ -41,11 +46,11 @@ struct LocateOptions {
   // cost per query independent of the map's size (an exact search in 8 or 16 dimensions visits
   // a growing share of a growing map); its recall against the exact search is in
   // docs/database.md.
-  int search_leaves = 0;
+  int leaves = 0;
   // A bounded search over a uint8 database scans the database's own 8-bit codes in each leaf (a
   // quarter of the bytes of the floats; DescriptorIndex::UseCodes) and reports the float
   // distances of what it finds; false = the floats. No effect on the exact search.
-  bool search_codes = true;
+  bool codes = true;
   // Map features matched to each query feature, nearest first (paper: 1). With 2, a ground
   // pattern that the map holds twice gives both copies the same support, so the verdict's
   // distinctness test sees the repeat; the nearest neighbour in few PCA dimensions is often
@@ -56,8 +61,12 @@ struct LocateOptions {
   // Also search the neighbouring scale group when the query scale is within this relative
   // distance of a group cut (0 = only the feature's own group, as the paper; 0.15 finds ~15%
   // more true matches on feature-poor ground, measured in docs/database.md). The allowed
-  // camera-height change max_scale_change widens it further.
+  // camera-height change (LocateVoteOptions::max_scale_change) widens it further.
   double scale_margin = 0.15;
+};
+
+// Localizer::Vote: the votes of the matches for the frame centre, and their peaks.
+struct LocateVoteOptions {
   // Largest relative change of the frame scale (camera height) from the map's: hypotheses
   // cover [1 - max_scale_change, 1 + max_scale_change] (0 = the paper's rigid model).
   double max_scale_change = 0.10;
@@ -67,34 +76,42 @@ struct LocateOptions {
   // (map feature scale / query feature scale), and an inlier's ratio must agree with the
   // model's scale as well.
   double max_scale_ratio_error = 0.4;
-  // Perspective refit: a homography on the similarity's inliers, kept when it explains at least
-  // as many matches; its perspective may change the scale by at most this fraction between the
-  // frame centre and a corner (a 2.5 deg tilt of a 1280x1024 camera at the paper's height is
-  // 0.022). 0 = similarity only.
-  double max_perspective = 0.05;
   // Voting grid cell, map px (paper: 50); Check() wants [1, 1e6].
   double cell_px = 50.0;
   // Distinct vote peaks verified by RANSAC; the best verified one wins (8 neighbours give more
   // chance peaks, so the true one may rank lower).
   int candidate_peaks = 8;
-  // Early stop: once the peaks verified so far give a localized verdict, a later peak whose
-  // inlier bound (InlierBound: its matches with rotations in one window of the angle tolerance)
-  // is at most 1/early_stop_ratio of the winner's inliers is not verified. Such a peak cannot
-  // win, and at 5 with the verdict thresholds below at their defaults, as a competitor it
-  // passes the winner's distinctness tests; second_inliers and confidence may change where it
-  // would have been the strongest competitor (then often 0, and confidence 1). 0 = verify every
-  // peak: the default, since RANSAC takes well under a millisecond (the bench set: 0.58 ->
-  // 0.43 ms per query at 5) and the competitor's figures are worth more.
-  double early_stop_ratio = 0.0;
   // Cells around a peak whose matches go to RANSAC (1 = the 3 x 3 block: origins on a cell
   // border split their votes).
   int peak_neighbourhood = 1;
+};
+
+// Localizer::Verify: RANSAC on the matches of each peak.
+struct LocateVerifyOptions {
   // RANSAC inlier threshold, px (paper: 5).
   double ransac_threshold_px = 5.0;
   // RANSAC hypotheses (paper: 1000).
   int ransac_iterations = 1000;
   // Inliers must also agree in feature orientation with the fitted rotation, degrees.
   double max_angle_error_deg = 20.0;
+  // Perspective refit: a homography on the similarity's inliers, kept when it explains at least
+  // as many matches; its perspective may change the scale by at most this fraction between the
+  // frame centre and a corner (a 2.5 deg tilt of a 1280x1024 camera at the paper's height is
+  // 0.022). 0 = similarity only.
+  double max_perspective = 0.05;
+  // Early stop: once the peaks verified so far give a localized verdict, a later peak whose
+  // inlier bound (InlierBound: its matches with rotations in one window of the angle tolerance)
+  // is at most 1/early_stop_ratio of the winner's inliers is not verified. Such a peak cannot
+  // win, and at 5 with the verdict's thresholds at their defaults, as a competitor it
+  // passes the winner's distinctness tests; second_inliers and confidence may change where it
+  // would have been the strongest competitor (then often 0, and confidence 1). 0 = verify every
+  // peak: the default, since RANSAC takes well under a millisecond (the bench set: 0.58 ->
+  // 0.43 ms per query at 5) and the competitor's figures are worth more.
+  double early_stop_ratio = 0.0;
+};
+
+// Localizer::Decide: the verdict on the best verified pose.
+struct LocateVerdictOptions {
   // Verdict: at least this many inliers.
   int min_inliers = 6;
   // Verdict: inlier RMS residual of the fitted model at most this, px. Chance inliers spread over
@@ -113,6 +130,10 @@ struct LocateOptions {
   double max_log10_split = -2.0;
   // Verdict: log10 of the expected number of chance hypotheses this good at most this.
   double max_log10_nfa = -6.0;
+};
+
+// LocateFrame: the retries of a frame that is not localized.
+struct LocateRetryOptions {
   // Blurred frames: a frame that is not localized is deconvolved (core/deblur.h) for a motion
   // blur of deblur_px px along each of deblur_directions directions in turn (spaced evenly over
   // 180 deg from the direction of its weakest gradients), and located again until one
@@ -130,13 +151,21 @@ struct LocateOptions {
   double deblur_long_px = 11.0;
   // Wiener noise-to-signal ratio of the deconvolution.
   double deblur_nsr = 0.05;
-  // Where the map's SIFT caps the keypoints (sift.max_features), a frame that fails is
+  // Where the map's SIFT caps the keypoints (the map's sift.max_features), a frame that fails is
   // extracted again keeping up to this many (a frame with fewer at the contrast threshold is
   // filled to as many at the lowest threshold, the adaptive rule triggered at this count),
   // located again as it is, and the deblur retries keep as many (the chance count includes
   // this attempt). Only frames that fail pay for it.
-  // 0 or at most sift.max_features = the map's cap.
-  int retry_max_features = 1200;
+  // 0 or at most the map's sift.max_features = the map's cap.
+  int max_features = 1200;
+};
+
+struct LocateOptions {
+  LocateSearchOptions search;
+  LocateVoteOptions vote;
+  LocateVerifyOptions verify;
+  LocateVerdictOptions verdict;
+  LocateRetryOptions retry;
   // Seed of RANSAC (deterministic results).
   uint64_t seed = 7;
   // SIFT of the query (must match the database's settings).

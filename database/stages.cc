@@ -59,19 +59,19 @@ void AddTrackFlags(ArgParser* p, TrackOptions* o) {
   p->Add("search-radius-px", &o->search_radius_px,
          "map features searched around the predicted centre, map px (0 = 3/4 of the frame diagonal)");
   p->Add("max-query-features", &o->max_query_features, "strongest query features the tracked search uses (0 = all)");
-  p->Add("gate-px", &o->gate_px, "a tracked pose within this of the prediction, map px (0 = half the diagonal)");
-  p->Add("gate-deg", &o->gate_deg, "... and within this many degrees");
+  p->Add("gate-px", &o->gate.px, "a tracked pose within this of the prediction, map px (0 = half the diagonal)");
+  p->Add("gate-deg", &o->gate.deg, "... and within this many degrees");
   p->Add("global-fallback", &o->global_fallback, "localize globally when tracking fails");
   p->Add("max-coast-frames", &o->max_coast_frames, "lost frames in a row still predicted from the last pose");
   p->Add("deblur-along-motion", &o->deblur_along_motion,
          "a frame the tracked search fails is deconvolved along the predicted motion (--deblur-px) and tracked again");
   p->Add("deblur-defocus-sigma-px", &o->deblur_defocus_sigma_px,
          "... then for that motion blur with a defocus of this Gaussian sigma, px (0 = not)");
-  p->Add("window-target-inliers", &o->window_target_inliers,
+  p->Add("window-target-inliers", &o->window.target_inliers,
          "search first a window of the frame sized for this many inliers by the last frame's (0 = whole frames)");
-  p->Add("min-window-share", &o->min_window_share, "... the window's share of the frame area at least");
-  p->Add("min-window-side-px", &o->min_window_side_px, "... and its shorter side at least, px");
-  p->Add("second-window-growth", &o->second_window_growth,
+  p->Add("min-window-share", &o->window.min_share, "... the window's share of the frame area at least");
+  p->Add("min-window-side-px", &o->window.min_side_px, "... and its shorter side at least, px");
+  p->Add("second-window-growth", &o->window.second_growth,
          "when the window fails, search one of this many times its area before the whole frame (0 = off)");
 }
 
@@ -663,7 +663,7 @@ LocateStageSummary RunLocateStage(const LocateStageOptions& o, const StageProgre
   for (size_t i = 0; i < votes.size(); ++i) {
     const std::string stem = fs::path(set.queries[i].shown).stem().string();
     WriteImage((fs::path(o.debug_dir) / (stem + "_votes.png")).string(),
-               RenderVoteHeatMap(db, votes[i], o.locate.cell_px));
+               RenderVoteHeatMap(db, votes[i], o.locate.vote.cell_px));
   }
   Tally(set, &rows, &summary);
   WriteLocateResults(o, db, set, rows, summary);

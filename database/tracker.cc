@@ -37,17 +37,17 @@ FeatureSet Strongest(const FeatureSet& f, int n) {
 }  // namespace
 
 bool TrackOptions::Check() const {
-  if (!(search_radius_px >= 0 && search_radius_px < 1e7) || !(gate_px >= 0 && gate_px < 1e7))
+  if (!(search_radius_px >= 0 && search_radius_px < 1e7) || !(gate.px >= 0 && gate.px < 1e7))
     return OptionError("track: search-radius-px and gate-px must be in [0, 1e7)");
   if (max_coast_frames < 0) return OptionError("track: max-coast-frames must be >= 0");
   if (max_query_features < 0) return OptionError("track: max-query-features must be >= 0");
-  if (!(gate_deg > 0 && gate_deg <= 180)) return OptionError("track: gate-deg must be in (0, 180]");
+  if (!(gate.deg > 0 && gate.deg <= 180)) return OptionError("track: gate-deg must be in (0, 180]");
   if (!(deblur_defocus_sigma_px >= 0 && deblur_defocus_sigma_px <= 20))
     return OptionError("track: deblur-defocus-sigma-px must be in [0, 20] (0 = off)");
-  if (window_target_inliers < 0) return OptionError("track: window-target-inliers must be >= 0 (0 = off)");
-  if (!(min_window_share > 0 && min_window_share <= 1)) return OptionError("track: min-window-share must be in (0, 1]");
-  if (min_window_side_px < 32) return OptionError("track: min-window-side-px must be >= 32");
-  if (!(second_window_growth == 0 || (second_window_growth > 1 && second_window_growth <= 10)))
+  if (window.target_inliers < 0) return OptionError("track: window-target-inliers must be >= 0 (0 = off)");
+  if (!(window.min_share > 0 && window.min_share <= 1)) return OptionError("track: min-window-share must be in (0, 1]");
+  if (window.min_side_px < 32) return OptionError("track: min-window-side-px must be >= 32");
+  if (!(window.second_growth == 0 || (window.second_growth > 1 && window.second_growth <= 10)))
     return OptionError("track: second-window-growth must be 0 (off) or in (1, 10]");
   return true;
 }
@@ -68,7 +68,7 @@ Tracker::Tracker(const Localizer& localizer, const TrackOptions& options) : loca
   const MapDatabase& db = localizer_.database();
   const double diag = db.frame_width > 0 ? std::hypot(db.frame_width, db.frame_height) : 1000.0;
   radius_ = options_.search_radius_px > 0 ? options_.search_radius_px : 0.75 * diag;
-  gate_px_ = options_.gate_px > 0 ? options_.gate_px : 0.5 * diag;
+  gate_px_ = options_.gate.px > 0 ? options_.gate.px : 0.5 * diag;
   cell_ = radius_;
   for (size_t k = 0; k < db.features.size(); ++k) {
     const DatabaseFeature& f = db.features[k];
@@ -93,8 +93,8 @@ void Tracker::Reset() {
 
 cv::Rect Tracker::Window(cv::Size size, const Rigid2& predicted) const {
   const cv::Rect whole(0, 0, size.width, size.height);
-  if (options_.window_target_inliers <= 0 || !(evidence_ > 0)) return whole;
-  return Place(size, predicted, std::max(options_.min_window_share, options_.window_target_inliers / evidence_));
+  if (options_.window.target_inliers <= 0 || !(evidence_ > 0)) return whole;
+  return Place(size, predicted, std::max(options_.window.min_share, options_.window.target_inliers / evidence_));
 }
 
 cv::Rect Tracker::Place(cv::Size size, const Rigid2& predicted, double share) const {
@@ -102,7 +102,7 @@ cv::Rect Tracker::Place(cv::Size size, const Rigid2& predicted, double share) co
   // Most of the frame: the whole of it (a window saves little, and a failed one costs a search).
   if (share >= 0.75) return whole;
   double side = std::sqrt(share);
-  side = std::max(side, static_cast<double>(options_.min_window_side_px) / std::min(size.width, size.height));
+  side = std::max(side, static_cast<double>(options_.window.min_side_px) / std::min(size.width, size.height));
   if (side >= 0.85) return whole;
   // Sides rounded up: the window's share is at least the one asked for.
   const int w = std::min(size.width, static_cast<int>(std::ceil(size.width * side))),
@@ -183,7 +183,7 @@ std::vector<MapMatch> Tracker::SearchNear(const cv::Mat& projected, const Eigen:
   const std::vector<int> near = NearFeatures(centre_map);
   std::vector<MapMatch> matches;
   if (near.empty()) return matches;
-  const int k_best = std::max(1, std::min<int>(localizer_.options().neighbours, static_cast<int>(near.size())));
+  const int k_best = std::max(1, std::min<int>(localizer_.options().search.neighbours, static_cast<int>(near.size())));
   const int dims = projected.cols;
   const size_t n = near.size();
   // The near descriptors one dimension after another, so that the distances to all of them
@@ -254,7 +254,7 @@ LocateResult Tracker::TrackNear(const FeatureSet& query, cv::Size frame_size, co
   if (r.localized) {
     const double moved = (r.map_from_frame * centre - predicted * centre).norm();
     const double turned = AngleDistance(r.map_from_frame.theta, predicted.theta);
-    if (moved > gate_px_ || turned > options_.gate_deg * M_PI / 180.0) {
+    if (moved > gate_px_ || turned > options_.gate.deg * M_PI / 180.0) {
       r.localized = false;
       r.reason = "outside the gate of the prediction";
     }
@@ -331,7 +331,7 @@ TrackResult Tracker::TrackFrame(const cv::Mat& gray, const CameraModel* camera, 
     LocateResult r = TrackNear(features, gray.size(), *predicted);
     spent += r.timings;
     ++attempts;
-    if (r.localized && r.log10_nfa + std::log10(static_cast<double>(attempts)) > lo.max_log10_nfa) {
+    if (r.localized && r.log10_nfa + std::log10(static_cast<double>(attempts)) > lo.verdict.max_log10_nfa) {
       r.localized = false;
       r.reason = "not significant after " + std::to_string(attempts) + " tracked attempts";
     }
@@ -345,8 +345,8 @@ TrackResult Tracker::TrackFrame(const cv::Mat& gray, const CameraModel* camera, 
       windows.push_back(first);
       // A failed window is followed by a larger one before the whole frame.
       const double share = static_cast<double>(first.area()) / gray.total();
-      if (options_.second_window_growth > 1) {
-        const cv::Rect second = Place(gray.size(), *predicted, options_.second_window_growth * share);
+      if (options_.window.second_growth > 1) {
+        const cv::Rect second = Place(gray.size(), *predicted, options_.window.second_growth * share);
         if (second.area() < static_cast<int>(gray.total())) windows.push_back(second);
       }
     }
@@ -380,15 +380,15 @@ TrackResult Tracker::TrackFrame(const cv::Mat& gray, const CameraModel* camera, 
     else out.fallback_reason = out.locate.reason;
     const std::optional<Eigen::Vector2d> motion =
         PredictedMotion(last_from_this, localizer_.FrameCentre(query, gray.size()));
-    if (out.mode != TrackMode::kTracked && options_.deblur_along_motion && lo.deblur_px > 0 && motion &&
+    if (out.mode != TrackMode::kTracked && options_.deblur_along_motion && lo.retry.deblur_px > 0 && motion &&
         motion->norm() >= 1.0) {
       // The motion blur alone, then with a defocus.
-      const cv::Mat line = LineBlurKernel(motion->normalized(), lo.deblur_px);
+      const cv::Mat line = LineBlurKernel(motion->normalized(), lo.retry.deblur_px);
       std::vector<cv::Mat> kernels = {line};
       if (options_.deblur_defocus_sigma_px > 0) kernels.push_back(DefocusKernel(line, options_.deblur_defocus_sigma_px));
       for (size_t k = 0; k < kernels.size() && out.mode != TrackMode::kTracked; ++k) {
         auto t0 = Clock::now();
-        const cv::Mat sharp = RemoveBlur(gray, kernels[k], lo.deblur_nsr);
+        const cv::Mat sharp = RemoveBlur(gray, kernels[k], lo.retry.deblur_nsr);
         const FeatureSet sharp_query = QueryFeatures(sharp, lo.sift, camera);
         t_features += Since(t0);
         LocateResult retry = attempt(sharp_query);

@@ -27,6 +27,37 @@
 
 namespace mgps {
 
+// The gate a tracked pose must pass: it moves the frame centre at most px from the prediction,
+// map px (0 = half the map's frame diagonal), and turns it at most deg (180 = any turn: a robot
+// may turn on the spot between two frames; on the concrete hard day 20 deg sent 40 more frames
+// to global localization and lost one more).
+struct TrackGateOptions {
+  double px = 0.0;
+  double deg = 180.0;
+};
+
+// TrackFrame first searches with the features of a window of the frame (the frame's aspect),
+// just large enough for about target_inliers inliers as the last tracked frame gave them (its
+// inliers over the share of the frame it used), centred unless the prediction puts far more map
+// features that are evidence elsewhere (Place): SIFT costs about the window's share of the
+// whole frame's. When the window does not localize the frame, a larger one (second_growth),
+// then the whole frame follow as without it.
+struct TrackWindowOptions {
+  // 0 = always the whole frame. 10 against 20: the same success on the hard days of all nine
+  // grounds (99.5-100 %, none wrong; wood 99.0 -> 99.5 %), less time per frame, poses a little
+  // less exact (median error 1.3-2x; docs/tracking.md).
+  int target_inliers = 10;
+  // The window's share of the frame's area at least (a smaller one gives too few inliers when
+  // part of the frame is covered or blurred), and its shorter side at least this many px.
+  double min_share = 0.2;
+  int min_side_px = 160;
+  // When the window fails, a second one of this many times its share (placed alike) before the
+  // whole frame, unless that is most of the frame; 0 = the whole frame at once. On tiles a third
+  // of the windows fail (plain tile between the grout lines), and half a frame costs about half
+  // of a whole one's SIFT (docs/tracking.md).
+  double second_growth = 2.0;
+};
+
 struct TrackOptions {
   // Map features searched: those within this distance of the predicted frame centre, map px
   // (0 = three quarters of the map's frame diagonal: the footprint's corners and a margin for
@@ -36,12 +67,7 @@ struct TrackOptions {
   // prediction leaves few places to tell apart, so a few hundred suffice; global localization
   // uses them all.
   int max_query_features = 500;
-  // A tracked pose must move the frame centre at most this far from the prediction, map px
-  // (0 = half the map's frame diagonal), and turn it at most gate_deg (180 = any turn: a robot
-  // may turn on the spot between two frames; on the concrete hard day 20 deg sent 40 more
-  // frames to global localization and lost one more).
-  double gate_px = 0.0;
-  double gate_deg = 180.0;
+  TrackGateOptions gate;
   // Localize globally when tracking fails (else the frame is lost at once).
   bool global_fallback = true;
   // Frames lost in a row that still get a prediction (the last pose moved on by the last
@@ -58,25 +84,8 @@ struct TrackOptions {
   // of this Gaussian sigma, px (0 = not). Hard-day frames often have both (tiles: 97.0 -> 99.0 %
   // tracked with 2 px, the same with 3; 1 px gave 97.5 %; docs/tracking.md).
   double deblur_defocus_sigma_px = 2.0;
-  // TrackFrame first searches with the features of a window of the frame (the frame's aspect),
-  // just large enough for about window_target_inliers inliers as the last tracked frame gave
-  // them (its inliers over the share of the frame it used), centred unless the prediction puts
-  // far more map features that are evidence elsewhere (Place): SIFT costs about the window's
-  // share of the whole frame's. When the window does not localize the frame, a larger one
-  // (second_window_growth), then the whole frame follow as without it. 0 = always the whole
-  // frame. 10 against 20: the same success on the hard days of all nine grounds (99.5-100 %,
-  // none wrong; wood 99.0 -> 99.5 %), less time per frame, poses a little less exact (median
-  // error 1.3-2x; docs/tracking.md).
-  int window_target_inliers = 10;
-  // The window's share of the frame's area at least (a smaller one gives too few inliers when
-  // part of the frame is covered or blurred), and its shorter side at least this many px.
-  double min_window_share = 0.2;
-  int min_window_side_px = 160;
-  // When the window fails, a second one of this many times its share (placed alike) before the
-  // whole frame, unless that is most of the frame; 0 = the whole frame at once. On tiles a third
-  // of the windows fail (plain tile between the grout lines), and half a frame costs about half
-  // of a whole one's SIFT (docs/tracking.md).
-  double second_window_growth = 2.0;
+  // The window of the frame TrackFrame searches first.
+  TrackWindowOptions window;
 
   bool Check() const;
 };
@@ -105,8 +114,8 @@ class Tracker {
   // frame (frame px of the previous frame from frame px of this one), when known.
   TrackResult Track(const FeatureSet& query, cv::Size frame_size, const Rigid2* last_from_this = nullptr);
   // The same for the frame's image (8- or 16-bit gray, as Localizer::ReadQueryImage gives it):
-  // the tracked search on the features of a window of it (window_target_inliers), then of a
-  // larger one (second_window_growth), then on the whole frame's, again on the image deblurred along the predicted motion (then for that
+  // the tracked search on the features of a window of it (window.target_inliers), then of a
+  // larger one (window.second_growth), then on the whole frame's, again on the image deblurred along the predicted motion (then for that
   // motion blur with a defocus), then Localizer::LocateFrame with its blurred-frame retries.
   // timings.features includes SIFT and the deconvolutions.
   TrackResult TrackFrame(const cv::Mat& gray, const CameraModel* camera, const Rigid2* last_from_this = nullptr);
@@ -129,7 +138,7 @@ class Tracker {
   // share from the last frame's evidence (the whole frame when that asks for most of it),
   // placed by Place.
   cv::Rect Window(cv::Size size, const Rigid2& predicted) const;
-  // A window of `share` of the frame's area at least (min_window_side_px on its shorter side;
+  // A window of `share` of the frame's area at least (window.min_side_px on its shorter side;
   // the whole frame for 3/4 and more): centred, unless another position holds 1.25 times the
   // map features that are evidence (not on a pattern the map holds twice) that the prediction
   // puts in the centred one; then where they are most.

@@ -105,6 +105,12 @@ bool Capture::HasTruth() const {
   return true;
 }
 
+std::unordered_map<FrameId, const FrameRecord*> Capture::FramesById() const {
+  std::unordered_map<FrameId, const FrameRecord*> by_id;
+  for (const FrameRecord& f : frames) by_id[f.index] = &f;
+  return by_id;
+}
+
 std::string GeoAnchorProblem(const GeoAnchor& a) {
   auto within = [](double v, double bound) { return std::isfinite(v) && std::abs(v) <= bound; };
   if (within(a.latitude_deg, 90) && within(a.longitude_deg, 360) && within(a.height_m, 1e7) &&

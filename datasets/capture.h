@@ -12,6 +12,7 @@
 #include <limits>
 #include <optional>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "core/camera.h"
@@ -118,6 +119,8 @@ struct Capture {
 
   std::string ImagePath(const FrameRecord& frame) const;
   bool HasTruth() const;
+  // The frames by index (pointers into `frames`: valid while it is not changed).
+  std::unordered_map<FrameId, const FrameRecord*> FramesById() const;
 };
 
 // Reads capture.json and frames.csv. frames.csv columns are bound by the names of its header

@@ -64,8 +64,7 @@ struct EvalMap {
 // A mapped map has its own origin: align it to the truth once (SE(2) over the map frames, as
 // the ATE does) so that query errors measure localization, not the map's gauge.
 void AlignToTruth(EvalMap* map, EvalSummary* s) {
-  std::map<FrameId, const FrameRecord*> by_id;
-  for (const FrameRecord& f : map->capture.frames) by_id[f.index] = &f;
+  const std::unordered_map<FrameId, const FrameRecord*> by_id = map->capture.FramesById();
   std::vector<Sim2> estimate, truth;
   for (size_t k = 0; k < map->view->size(); ++k) {
     const MapView::Image& m = map->view->image(k);

@@ -93,7 +93,7 @@ std::shared_ptr<const FeatureSet> MapView::Features(size_t k) const {
 }
 
 bool ProtocolOptions::Check() const {
-  if (!(max_translation_px > 0) || !(max_rotation_deg > 0)) return OptionError("eval: thresholds must be positive");
+  if (!thresholds.Check()) return OptionError("eval: thresholds must be positive");
   if (min_correspondences < 3) return OptionError("eval: min-correspondences must be >= 3");
   if (!(min_overlap >= 0 && min_overlap <= 1)) return OptionError("eval: min-overlap must be in [0, 1]");
   return match.Check() && ransac.Check();
@@ -122,13 +122,8 @@ ProtocolVerdict VerifyPrediction(const FeatureSet& query, const Rigid2& predicte
   const PoseError difference = ComputePoseError(v.fitted, Sim2(predicted), centre);
   v.translation_px = difference.px;
   v.rotation_deg = difference.deg;
-  if (v.translation_px > options.max_translation_px) {
-    v.reason = "translation";
-  } else if (v.rotation_deg > options.max_rotation_deg) {
-    v.reason = "rotation";
-  } else {
-    v.pass = true;
-  }
+  v.pass = options.thresholds.IsCorrect(difference);
+  if (!v.pass) v.reason = difference.px <= options.thresholds.max_px ? "rotation" : "translation";
   return v;
 }
 

@@ -13,6 +13,7 @@
 
 #include "core/features.h"
 #include "core/matching.h"
+#include "core/pose_error.h"
 #include "core/rigid2.h"
 #include "core/rigid_fit.h"
 #include "datasets/capture.h"
@@ -60,10 +61,10 @@ class MapView {
 };
 
 struct ProtocolOptions {
-  // A prediction fails when the fitted pose is farther than this at the frame centre, px.
-  double max_translation_px = 30.0;
-  // ... or turned more than this, degrees.
-  double max_rotation_deg = 1.5;
+  // A prediction fails when the fitted pose is farther than thresholds.max_px at the frame
+  // centre, or turned more than thresholds.max_deg (the paper's 30 px and 1.5 degrees, the same
+  // test as against ground truth).
+  CorrectPoseThresholds thresholds;
   // ... or fewer RANSAC inliers than this support the fit.
   int min_correspondences = 10;
   // Minimum shared footprint of query and map image to attempt the check.

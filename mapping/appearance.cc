@@ -78,7 +78,7 @@ std::vector<LoopCandidate> AppearanceIndex::Propose(size_t k, const FeatureSet& 
   for (const PoseHypothesis& hyp : hyps) {
     if (static_cast<int>(out.size()) >= max_pairs) break;
     if (!hyp.ok || static_cast<int>(hyp.inliers.size()) < options_.min_frame_inliers) continue;
-    if (hyp.rms_px > options_.locate.max_rms_px) continue;
+    if (hyp.rms_px > options_.locate.verdict.max_rms_px) continue;
     std::unordered_map<uint32_t, int> per_image;
     for (int m : hyp.inliers) ++per_image[db_.features[matches[m].db].image];
     uint32_t image = 0;

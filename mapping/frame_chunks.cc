@@ -14,6 +14,15 @@ bool ChunkSelection::Check(const std::string& stage) const {
   return true;
 }
 
+bool ChunkSelection::CheckWithMerge(const std::string& stage, bool merge, const std::string& one) const {
+  if (!Check(stage)) return false;
+  if (merge && (whole() || chunk >= 0))
+    return OptionError(stage + ": --merge takes --chunks K (the chunks to merge) and no --chunk");
+  if (!merge && !whole() && chunk < 0)
+    return OptionError(stage + ": --chunks needs --chunk k (" + one + ") or --merge (merge them)");
+  return true;
+}
+
 FrameChunk ChunkOfFrames(size_t frames, int chunks, int chunk) {
   assert(chunks > 0 && chunk >= 0 && chunk < chunks);
   const auto k = static_cast<unsigned long long>(chunk);

@@ -29,6 +29,10 @@ struct ChunkSelection {
   // Logs and returns false when chunk is out of range, or given without chunks. `stage` names
   // the stage in the message ("features").
   bool Check(const std::string& stage) const;
+  // Check, and for a stage that can merge its chunk files (`merge`): a merge takes chunks and no
+  // chunk, and chunks without a merge take a chunk. `one` says what one chunk's run does, for
+  // the message ("match one chunk").
+  bool CheckWithMerge(const std::string& stage, bool merge, const std::string& one) const;
 };
 
 // Chunk k of K over n frames: [floor(k n / K), floor((k + 1) n / K)). Every frame lies in exactly

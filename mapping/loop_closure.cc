@@ -38,11 +38,7 @@ bool LoopStageOptions::Check() const {
     return OptionError("loops: max-deviation-px and max-deviation-deg must be positive");
   if (threads < 0) return OptionError("loops: threads must be >= 0");
   if (max_rounds < 1) return OptionError("loops: max-rounds must be >= 1");
-  if (!frames.Check("loops")) return false;
-  if (merge && (frames.whole() || frames.chunk >= 0))
-    return OptionError("loops: --merge takes --chunks K (the chunks to merge) and no --chunk");
-  if (!merge && !frames.whole() && frames.chunk < 0)
-    return OptionError("loops: --chunks needs --chunk k (match one chunk's candidates) or --merge (merge them)");
+  if (!frames.CheckWithMerge("loops", merge, "match one chunk's candidates")) return false;
   return candidates.Check() && appearance.Check() && places.Check() && pair.Check();
 }
 

@@ -27,11 +27,7 @@ bool MatchStageOptions::Check() const {
   if (window < 1) return OptionError("match: window must be >= 1");
   if (stop_after < 0) return OptionError("match: stop-after must be >= 0");
   if (threads < 0) return OptionError("match: threads must be >= 0");
-  if (!frames.Check("match")) return false;
-  if (merge && (frames.whole() || frames.chunk >= 0))
-    return OptionError("match: --merge takes --chunks K (the chunks to merge) and no --chunk");
-  if (!merge && !frames.whole() && frames.chunk < 0)
-    return OptionError("match: --chunks needs --chunk k (match one chunk) or --merge (merge them)");
+  if (!frames.CheckWithMerge("match", merge, "match one chunk")) return false;
   return pair.Check();
 }
 

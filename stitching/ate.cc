@@ -41,8 +41,7 @@ AteResult ComputeAte(const std::vector<Sim2>& estimate, const std::vector<Sim2>&
 
 AteResult ComputeCaptureAte(const Capture& capture, const std::vector<FramePose>& poses,
                             int component) {
-  std::unordered_map<FrameId, const FrameRecord*> record;
-  for (const FrameRecord& f : capture.frames) record[f.index] = &f;
+  const std::unordered_map<FrameId, const FrameRecord*> record = capture.FramesById();
   std::vector<Sim2> est;
   std::vector<Sim2> tru;
   for (const FramePose& p : poses) {

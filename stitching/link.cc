@@ -41,8 +41,7 @@ bool LinkStageOptions::Check() const {
 }
 
 void WritePosesTum(const std::string& path, const Capture& capture, const std::vector<FramePose>& poses, int map) {
-  std::unordered_map<FrameId, const FrameRecord*> record;
-  for (const FrameRecord& f : capture.frames) record[f.index] = &f;
+  const std::unordered_map<FrameId, const FrameRecord*> record = capture.FramesById();
   std::vector<TrajectoryPose> trajectory;
   for (const FramePose& p : poses) {
     if (p.component != map) continue;
@@ -276,8 +275,7 @@ LinkResult LinkRegions(const Capture& capture, const std::vector<RegionPoses>& r
 
 void WriteMicroGpsDatabase(const std::string& path, const Capture& capture,
                            const std::vector<FramePose>& poses, int map) {
-  std::unordered_map<FrameId, const FrameRecord*> record;
-  for (const FrameRecord& f : capture.frames) record[f.index] = &f;
+  const std::unordered_map<FrameId, const FrameRecord*> record = capture.FramesById();
   std::ostringstream t;
   char line[512];
   for (const FramePose& p : poses) {
@@ -347,8 +345,7 @@ LinkStageSummary RunLinkStage(const LinkStageOptions& stage, const StageProgress
       "maps: " + std::to_string(r.map_sizes.size()) + ", unposed frames: " + std::to_string(r.unposed.size())};
   // Why each unposed frame stayed apart: a frame with fewer keypoints than a pair needs inliers
   // cannot be matched at all (no texture, a blank or covered frame).
-  std::unordered_map<FrameId, const FrameRecord*> record;
-  for (const FrameRecord& f : capture.frames) record[f.index] = &f;
+  const std::unordered_map<FrameId, const FrameRecord*> record = capture.FramesById();
   const int needed = FrameMatchOptions().min_inliers;
   // The capture's typical sharpness, from up to 31 frames spread over it (only if some frame
   // with texture has no pose).

@@ -328,8 +328,7 @@ std::string MosaicTiffGeneration(const std::string& path) {
 
 std::vector<MosaicFrame> MosaicFramesOf(const Capture& capture, const std::vector<FramePose>& poses,
                                         int map) {
-  std::unordered_map<FrameId, const FrameRecord*> record;
-  for (const FrameRecord& f : capture.frames) record[f.index] = &f;
+  const std::unordered_map<FrameId, const FrameRecord*> record = capture.FramesById();
   std::vector<MosaicFrame> frames;
   for (const FramePose& p : poses) {
     if (p.component != map) continue;
@@ -404,12 +403,17 @@ cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFr
   const double w = camera.width, h = camera.height;
   const Eigen::Vector2d centre((w - 1) / 2, (h - 1) / 2);
   const int thickness = std::max(1, static_cast<int>(std::round(std::max(pw, ph) / 1500.0)));
+  // A frame's outline in the preview (its corners, clockwise from the top left).
+  auto outline = [&](const MosaicFrame& f) {
+    std::vector<cv::Point> poly;
+    for (const Eigen::Vector2d& c : {Eigen::Vector2d(0, 0), Eigen::Vector2d(w - 1, 0), Eigen::Vector2d(w - 1, h - 1),
+                                     Eigen::Vector2d(0, h - 1)})
+      poly.push_back(to_preview(f.map_from_frame * c));
+    return poly;
+  };
   if (options.outlines) {
     for (const MosaicFrame& f : frames) {
-      std::vector<cv::Point> poly;
-      for (const Eigen::Vector2d& c : {Eigen::Vector2d(0, 0), Eigen::Vector2d(w - 1, 0), Eigen::Vector2d(w - 1, h - 1),
-                                       Eigen::Vector2d(0, h - 1)})
-        poly.push_back(to_preview(f.map_from_frame * c));
+      const std::vector<cv::Point> poly = outline(f);
       cv::polylines(bgr, poly, true, cv::Scalar(255, 200, 0), thickness, cv::LINE_AA);
     }
   }
@@ -429,10 +433,7 @@ cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFr
   }
   if (draw_unposed) {
     for (const MosaicFrame& f : unposed) {
-      std::vector<cv::Point> poly;
-      for (const Eigen::Vector2d& c : {Eigen::Vector2d(0, 0), Eigen::Vector2d(w - 1, 0), Eigen::Vector2d(w - 1, h - 1),
-                                       Eigen::Vector2d(0, h - 1)})
-        poly.push_back(to_preview(f.map_from_frame * c));
+      const std::vector<cv::Point> poly = outline(f);
       cv::polylines(bgr, poly, true, cv::Scalar(0, 0, 255), thickness, cv::LINE_AA);
       cv::line(bgr, poly[0], poly[2], cv::Scalar(0, 0, 255), thickness, cv::LINE_AA);
       cv::line(bgr, poly[1], poly[3], cv::Scalar(0, 0, 255), thickness, cv::LINE_AA);
@@ -452,11 +453,7 @@ cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFr
 
 bool MosaicStageOptions::Check() const {
   if (capture.empty() || work.empty()) return OptionError("mosaic: the capture and work folders are required");
-  if (!parts.Check("mosaic")) return false;
-  if (merge && (parts.whole() || parts.chunk >= 0))
-    return OptionError("mosaic: --merge takes --chunks K (the parts to merge) and no --chunk");
-  if (!merge && !parts.whole() && parts.chunk < 0)
-    return OptionError("mosaic: --chunks needs --chunk k (render one part) or --merge (merge them)");
+  if (!parts.CheckWithMerge("mosaic", merge, "render one part")) return false;
   if (!parts.whole() && !mosaic.tiff) return OptionError("mosaic: --chunks renders parts of the TIFF: it needs --tiff");
   return mosaic.Check();
 }

@@ -150,35 +150,35 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
         track ? "sharded map: search the tiles within this many metres of the track's last pose (before it: of the prior)"
               : "sharded map: search the tiles within this many metres of the prior");
   p.Add("shard-cache", &o.shard_cache.max_searches, "sharded map: tile sets (with their kd-trees) kept between queries");
-  p.Add("kdtree-leaf-size", &l.kdtree_leaf_size, "points per leaf (bucket) of the kd-tree of each scale group");
-  p.Add("search-leaves", &l.search_leaves,
+  p.Add("kdtree-leaf-size", &l.search.kdtree_leaf_size, "points per leaf (bucket) of the kd-tree of each scale group");
+  p.Add("search-leaves", &l.search.leaves,
         "leaves the search scans per query feature and scale group (0 = exact; a bound makes the cost independent of the map size)");
-  p.Add("neighbours", &l.neighbours, "map features matched per query feature (nearest first)");
-  p.Add("scale-margin", &l.scale_margin, "also search the next scale group within this relative margin");
-  p.Add("max-scale-change", &l.max_scale_change, "largest relative frame scale change from the map's (0 = rigid)");
-  p.Add("scale-step", &l.scale_step, "spacing of the voting scale hypotheses (relative)");
-  p.Add("max-scale-ratio-error", &l.max_scale_ratio_error, "a match's SIFT scale ratio vs the frame scale, relative");
-  p.Add("max-perspective", &l.max_perspective, "perspective refit: largest centre-to-corner scale change (0 = off)");
-  p.Add("cell-px", &l.cell_px, "voting cell, px");
-  p.Add("candidate-peaks", &l.candidate_peaks, "vote peaks verified by RANSAC");
-  p.Add("early-stop-ratio", &l.early_stop_ratio,
+  p.Add("neighbours", &l.search.neighbours, "map features matched per query feature (nearest first)");
+  p.Add("scale-margin", &l.search.scale_margin, "also search the next scale group within this relative margin");
+  p.Add("max-scale-change", &l.vote.max_scale_change, "largest relative frame scale change from the map's (0 = rigid)");
+  p.Add("scale-step", &l.vote.scale_step, "spacing of the voting scale hypotheses (relative)");
+  p.Add("max-scale-ratio-error", &l.vote.max_scale_ratio_error, "a match's SIFT scale ratio vs the frame scale, relative");
+  p.Add("max-perspective", &l.verify.max_perspective, "perspective refit: largest centre-to-corner scale change (0 = off)");
+  p.Add("cell-px", &l.vote.cell_px, "voting cell, px");
+  p.Add("candidate-peaks", &l.vote.candidate_peaks, "vote peaks verified by RANSAC");
+  p.Add("early-stop-ratio", &l.verify.early_stop_ratio,
         "once localized, skip a peak whose inlier bound (its matches in one window of the angle tolerance) is at most 1/this of the winner's inliers (0 = verify every peak)");
-  p.Add("peak-neighbourhood", &l.peak_neighbourhood, "cells around a peak given to RANSAC");
-  p.Add("ransac-threshold", &l.ransac_threshold_px, "RANSAC inlier threshold, px");
-  p.Add("ransac-iterations", &l.ransac_iterations, "RANSAC hypotheses");
-  p.Add("max-angle-error-deg", &l.max_angle_error_deg, "inlier orientation tolerance, degrees");
-  p.Add("min-inliers", &l.min_inliers, "verdict: minimum inliers");
-  p.Add("max-rms", &l.max_rms_px, "verdict: maximum inlier RMS, px");
-  p.Add("min-distinctness", &l.min_distinctness, "verdict: inliers / a chance competitor's inliers at least");
-  p.Add("min-own-distinctness", &l.min_own_distinctness, "verdict: own inliers / a supported competitor's own inliers at least");
-  p.Add("max-log10-split", &l.max_log10_split, "verdict: log10 chance of so lopsided a split on a repeated ground");
-  p.Add("max-log10-nfa", &l.max_log10_nfa, "verdict: log10 expected chance hypotheses at most");
-  p.Add("deblur-px", &l.deblur_px, "a frame that fails is deconvolved for a motion blur this long (px) and located again (0 = off)");
-  p.Add("deblur-long-px", &l.deblur_long_px,
+  p.Add("peak-neighbourhood", &l.vote.peak_neighbourhood, "cells around a peak given to RANSAC");
+  p.Add("ransac-threshold", &l.verify.ransac_threshold_px, "RANSAC inlier threshold, px");
+  p.Add("ransac-iterations", &l.verify.ransac_iterations, "RANSAC hypotheses");
+  p.Add("max-angle-error-deg", &l.verify.max_angle_error_deg, "inlier orientation tolerance, degrees");
+  p.Add("min-inliers", &l.verdict.min_inliers, "verdict: minimum inliers");
+  p.Add("max-rms", &l.verdict.max_rms_px, "verdict: maximum inlier RMS, px");
+  p.Add("min-distinctness", &l.verdict.min_distinctness, "verdict: inliers / a chance competitor's inliers at least");
+  p.Add("min-own-distinctness", &l.verdict.min_own_distinctness, "verdict: own inliers / a supported competitor's own inliers at least");
+  p.Add("max-log10-split", &l.verdict.max_log10_split, "verdict: log10 chance of so lopsided a split on a repeated ground");
+  p.Add("max-log10-nfa", &l.verdict.max_log10_nfa, "verdict: log10 expected chance hypotheses at most");
+  p.Add("deblur-px", &l.retry.deblur_px, "a frame that fails is deconvolved for a motion blur this long (px) and located again (0 = off)");
+  p.Add("deblur-long-px", &l.retry.deblur_long_px,
         "a frame no --deblur-px attempt localizes is tried again for a blur this long (px; 0 = off)");
-  p.Add("deblur-directions", &l.deblur_directions, "blur directions tried in turn, evenly over 180 deg");
-  p.Add("deblur-nsr", &l.deblur_nsr, "Wiener noise-to-signal ratio of the deconvolution");
-  p.Add("retry-max-features", &l.retry_max_features,
+  p.Add("deblur-directions", &l.retry.deblur_directions, "blur directions tried in turn, evenly over 180 deg");
+  p.Add("deblur-nsr", &l.retry.deblur_nsr, "Wiener noise-to-signal ratio of the deconvolution");
+  p.Add("retry-max-features", &l.retry.max_features,
         "a frame that fails, where the map's --max-features caps the query, is tried again keeping up to this many, filled at a lower contrast when it has fewer (0 = the cap)");
   p.Add("seed", &l.seed, "RANSAC seed");
   p.Add("query-adaptive-fill", &l.query_adaptive_fill,

@@ -44,8 +44,8 @@ int EvalCommand(int argc, const char* const* argv) {
   p.Add("db", &o.db, "the .mgpsdb or sharded map manifest the results came from (its dims are recorded for reports)");
   p.Add("variant", &o.variant, "the experiment's variable, e.g. 'occluded 0.3' (for summaries)");
   p.Add("threads", &o.threads, "threads over queries (0 = all)");
-  p.Add("max-translation-px", &o.protocol.max_translation_px, "protocol: translation threshold, px");
-  p.Add("max-rotation-deg", &o.protocol.max_rotation_deg, "protocol: rotation threshold, degrees");
+  p.Add("max-translation-px", &o.protocol.thresholds.max_px, "protocol: translation threshold, px");
+  p.Add("max-rotation-deg", &o.protocol.thresholds.max_deg, "protocol: rotation threshold, degrees");
   p.Add("min-correspondences", &o.protocol.min_correspondences, "protocol: fewest inliers of the check");
   p.Add("jump-factor", &o.coherence.jump_factor, "coherence: jump = this many median steps");
   p.Add("min-jump-px", &o.coherence.min_jump_px, "coherence: smallest jump, px");

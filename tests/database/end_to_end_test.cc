@@ -139,8 +139,8 @@ TEST_F(EndToEnd, TheFastProfileLocatesFromTheSameWorkFolder) {
     b.db.sift.first_octave = own ? 0 : -1;
     b.db.sift.max_features = 150;
     b.db.sift.keypoint_grid = 4;
-    b.repeats.locate.kdtree_leaf_size = 32;
-    b.repeats.locate.search_leaves = 32;
+    b.repeats.locate.search.kdtree_leaf_size = 32;
+    b.repeats.locate.search.leaves = 32;
     const BuildDbStageSummary bs = RunBuildDbStage(b);
     EXPECT_EQ(bs.reused_feature_files, 0u);
     const MapDatabase db = ReadMapDatabase(b.out);
@@ -152,8 +152,8 @@ TEST_F(EndToEnd, TheFastProfileLocatesFromTheSameWorkFolder) {
     o.capture = D("test");
     o.out = D(name + ".csv");
     o.threads = 2;
-    o.locate.kdtree_leaf_size = 32;
-    o.locate.search_leaves = 32;
+    o.locate.search.kdtree_leaf_size = 32;
+    o.locate.search.leaves = 32;
     const LocateStageSummary s = RunLocateStage(o);
     ASSERT_EQ(s.queries, 16u) << name;
     EXPECT_GE(s.correct, 12u) << name;

@@ -528,10 +528,10 @@ TEST(LocateOptions, CellSizeIsBounded) {
   EXPECT_TRUE(o.Check());
   for (double cell : {1e-300, 0.5, 0.0, -50.0, 1e7, std::numeric_limits<double>::quiet_NaN(),
                       std::numeric_limits<double>::infinity()}) {
-    o.cell_px = cell;
+    o.vote.cell_px = cell;
     EXPECT_FALSE(o.Check()) << cell;
   }
-  o.cell_px = 1;
+  o.vote.cell_px = 1;
   EXPECT_TRUE(o.Check());
 }
 

@@ -132,9 +132,9 @@ TEST_F(HardQuery, RigidModelDoesNotCoverScale) {
   const PlannedFrame f = TestFrameAt(1.08, 0.5, Eigen::Vector2d(120, 100));
   const std::string path = WriteTestFrame("query_rigid.png", f, 19);
   LocateOptions rigid;
-  rigid.max_scale_change = 0;
-  rigid.max_perspective = 0;
-  rigid.deblur_px = 0;  // the model alone (a deconvolved retry is another frame)
+  rigid.vote.max_scale_change = 0;
+  rigid.verify.max_perspective = 0;
+  rigid.retry.deblur_px = 0;  // the model alone (a deconvolved retry is another frame)
   const LocateResult r = Localizer(*db_, rigid).LocateImage(path, &camera);
   const double error_px =
       r.localized ? ComputePoseError(r.map_from_frame, f.map_from_frame, FrameCentre(o.width, o.height)).px : 0.0;
@@ -155,10 +155,10 @@ TEST_F(HardQuery, MotionBlurredFrameLocalizes) {
   f.motion_in_map = Eigen::Vector2d(0.6, 0.8);
   const std::string path = WriteTestFrame("query_blur.png", f, 23);
   LocateOptions plain;
-  plain.deblur_px = 0;
+  plain.retry.deblur_px = 0;
   const LocateResult without = Localizer(*db_, plain).LocateImage(path, &camera);
   LocateOptions retry;
-  retry.deblur_px = 24;
+  retry.retry.deblur_px = 24;
   const LocateResult with = Localizer(*db_, retry).LocateImage(path, &camera);
   std::cout << "24 px motion blur: as it is " << (without.localized ? "localized" : without.reason) << " ("
             << without.inliers << " inliers); with retries " << (with.localized ? "localized" : with.reason) << " ("
@@ -173,7 +173,7 @@ TEST_F(HardQuery, MotionBlurredFrameLocalizes) {
   const LocateResult again = Localizer(*db_, retry).LocateImage(path, &camera, &votes);
   ASSERT_TRUE(again.localized);
   const Eigen::Vector2d truth_centre = f.map_from_frame * Eigen::Vector2d(camera.cx, camera.cy);
-  EXPECT_LT((votes.peak - truth_centre).norm(), 2 * LocateOptions().cell_px);
+  EXPECT_LT((votes.peak - truth_centre).norm(), 2 * LocateOptions().vote.cell_px);
   // The same frame, sharp: localized as it is, no retry.
   f.hard.motion_blur_px = 0;
   WriteTestFrame("query_blur.png", f, 23);
@@ -194,11 +194,11 @@ TEST_F(HardQuery, ALongBlurIsUndoneByTheSecondRound) {
   f.motion_in_map = Eigen::Vector2d(1.0, 0.0);
   const std::string path = WriteTestFrame("query_long_blur.png", f, 29);
   LocateOptions short_only;
-  short_only.deblur_px = 8;
-  short_only.deblur_long_px = 0;
+  short_only.retry.deblur_px = 8;
+  short_only.retry.deblur_long_px = 0;
   const LocateResult without = Localizer(*db_, short_only).LocateImage(path, &camera);
   LocateOptions both = short_only;
-  both.deblur_long_px = 24;
+  both.retry.deblur_long_px = 24;
   const LocateResult with = Localizer(*db_, both).LocateImage(path, &camera);
   std::cout << "24 px blur: 8 px rounds " << (without.localized ? "localized" : without.reason) << ", with the "
             << "24 px round " << (with.localized ? "localized" : with.reason) << " (" << with.inliers << " inliers)\n";
@@ -209,7 +209,7 @@ TEST_F(HardQuery, ALongBlurIsUndoneByTheSecondRound) {
 }
 
 // A map whose SIFT keeps only the 5 strongest keypoints (sift.max_features; fewer than the
-// verdict's 6 inliers): a query that fails with as few is tried again with retry_max_features,
+// verdict's 6 inliers): a query that fails with as few is tried again with retry.max_features,
 // as it is (no deconvolution), filled to that many at a lower contrast threshold, and localizes;
 // with the retry off it stays unlocalized.
 TEST_F(HardQuery, AFrameUnderAKeypointCapIsRetriedWithMore) {
@@ -219,11 +219,11 @@ TEST_F(HardQuery, AFrameUnderAKeypointCapIsRetriedWithMore) {
   const std::string path = WriteTestFrame("query_capped.png", f, 37);
   LocateOptions capped;
   capped.sift.max_features = 5;
-  capped.deblur_px = 0;
+  capped.retry.deblur_px = 0;
   // The frame located with the map's cap of 5 and retries of up to `retry` keypoints.
   auto locate = [&](int retry) {
     LocateOptions lo = capped;
-    lo.retry_max_features = retry;
+    lo.retry.max_features = retry;
     return Localizer(*db_, lo).LocateImage(path, &camera);
   };
   const LocateResult without = locate(0), with = locate(2000);

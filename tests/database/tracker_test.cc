@@ -134,7 +134,7 @@ TEST_F(Tracking, OdometryMovesThePrediction) {
   EXPECT_NEAR(p->theta, expected.theta, 1e-12);
   EXPECT_LT((p->t - expected.t).norm(), 1e-9);
   TrackOptions bad;
-  bad.gate_deg = 0;
+  bad.gate.deg = 0;
   EXPECT_FALSE(bad.Check());
 }
 
@@ -193,16 +193,16 @@ TEST_F(Tracking, AWindowOfTheFrameIsSearchedFirstAndTheWholeFrameWhenItFails) {
   images[covered] = patch;
   auto run = [&](int target, double growth, std::vector<TrackResult>* out) {
     TrackOptions o;
-    o.window_target_inliers = target;
-    o.min_window_side_px = 100;
-    o.second_window_growth = growth;
+    o.window.target_inliers = target;
+    o.window.min_side_px = 100;
+    o.window.second_growth = growth;
     Tracker tracker(*localizer_, o);
     for (size_t k = 0; k < images.size(); ++k) out->push_back(tracker.TrackFrame(images[k], &cam));
   };
   std::vector<TrackResult> windowed, whole, grown;
   run(12, 0, &windowed);
   run(0, 0, &whole);
-  run(12, TrackOptions().second_window_growth, &grown);
+  run(12, TrackOptions().window.second_growth, &grown);
   int on_window = 0, tracked = 0, tracked_whole = 0;
   for (size_t k = 0; k < images.size(); ++k) {
     const TrackResult& r = windowed[k];
@@ -214,7 +214,7 @@ TEST_F(Tracking, AWindowOfTheFrameIsSearchedFirstAndTheWholeFrameWhenItFails) {
     if (r.mode != TrackMode::kTracked) continue;
     if (r.window_share < 1.0) {
       ++on_window;
-      EXPECT_GE(r.window_share, TrackOptions().min_window_share - 1e-9) << k;
+      EXPECT_GE(r.window_share, TrackOptions().window.min_share - 1e-9) << k;
     }
   }
   std::cout << "tracked " << tracked << " (" << on_window << " on a window), " << tracked_whole << " on whole frames, of "
@@ -248,8 +248,8 @@ TEST_F(Tracking, TheWindowGoesWhereTheMapFeaturesAreEvidence) {
   lo.sift = *db.sift;
   const Localizer localizer(db, lo);
   TrackOptions o;
-  o.window_target_inliers = 12;
-  o.min_window_side_px = 100;
+  o.window.target_inliers = 12;
+  o.window.min_side_px = 100;
   Tracker tracker(localizer, o);
   int over_border = 0, right_of_centre = 0;
   for (size_t k = 0; k < test_->frames.size(); ++k) {
@@ -283,7 +283,7 @@ TEST_F(Tracking, AFrameBlurredAlongTheMotionIsTrackedAfterDeblurringAlongThePred
   const Eigen::Vector2d c(0.5 * (cam.width - 1), 0.5 * (cam.height - 1));
   cv::theRNG().state = 5;
   LocateOptions lo = localizer_->options();
-  lo.deblur_px = kBlurPx;
+  lo.retry.deblur_px = kBlurPx;
   const Localizer localizer(*db_, lo);
   std::vector<cv::Mat> blurred;
   for (size_t k = 0; k < test_->frames.size(); ++k) {

@@ -199,9 +199,9 @@ TEST(Voting, TheSearchIsExactAndTheSameInEveryLocalizer) {
   const SyntheticMap m = MakeMap(20000, 11);
   const FeatureSet q = MakeQuery(m, Rigid2(0.2, 5000.0, 4000.0), 30, 300, 3);
   LocateOptions o;
-  o.neighbours = 8;
-  o.max_scale_change = 0;  // one scale group per query feature: comparable with brute force
-  o.scale_margin = 0;
+  o.search.neighbours = 8;
+  o.vote.max_scale_change = 0;  // one scale group per query feature: comparable with brute force
+  o.search.scale_margin = 0;
   const Localizer a(m.db, o), b(m.db, o);
   const cv::Mat pa = a.Project(q);
   const std::vector<MapMatch> ma = a.Search(q, pa), mb = b.Search(q, b.Project(q));
@@ -238,7 +238,7 @@ TEST(Voting, RansacRejectsAWrongPeak) {
   {
     // Only the (false) strongest peak is verified: it must not become a pose.
     LocateOptions o;
-    o.candidate_peaks = 1;
+    o.vote.candidate_peaks = 1;
     const Localizer localizer(db, o);
     const LocateResult r = localizer.Locate(q);
     EXPECT_GE(r.peak_votes, 40);
@@ -262,9 +262,9 @@ TEST(Voting, EarlyStopSkipsOnlyPeaksThatCannotWin) {
   const Rigid2 truth(0.7, 9000.0, 7000.0);
   const FeatureSet q = MakeQuery(m, truth, 30, 600, 5);
   LocateOptions all;
-  all.early_stop_ratio = 0;
+  all.verify.early_stop_ratio = 0;
   LocateOptions early;
-  early.early_stop_ratio = 5;
+  early.verify.early_stop_ratio = 5;
   const Localizer every(m.db, all), stopping(m.db, early);
   const Eigen::Vector2d centre = every.FrameCentre(q, cv::Size(640, 512));
   const std::vector<MapMatch> matches = every.Search(q, every.Project(q));
@@ -310,7 +310,7 @@ TEST(Voting, EarlyStopSkipsOnlyPeaksThatCannotWin) {
 TEST(Voting, InlierBoundWrapsAround) {
   const SyntheticMap m = MakeMap(5000, 3);
   LocateOptions o;
-  o.max_angle_error_deg = 20;
+  o.verify.max_angle_error_deg = 20;
   const Localizer localizer(m.db, o);
   std::vector<MatchGeometry> g(6);
   const double deg = M_PI / 180.0;
@@ -322,7 +322,7 @@ TEST(Voting, InlierBoundWrapsAround) {
   EXPECT_EQ(localizer.InlierBound({3, 4}, g), 2);
   EXPECT_EQ(localizer.InlierBound({3, 5}, g), 1);
   EXPECT_EQ(localizer.InlierBound({}, g), 0);
-  o.max_angle_error_deg = 10;
+  o.verify.max_angle_error_deg = 10;
   EXPECT_EQ(Localizer(m.db, o).InlierBound({0, 1, 2, 3, 4, 5}, g), 2);
 }
 
@@ -335,7 +335,7 @@ TEST(Voting, ARepeatedGroundIsNotLocalizedOnTheRepeat) {
   // (the default) show both copies to the verdict.
   for (int neighbours : {2, 3}) {
     LocateOptions o;
-    o.neighbours = neighbours;
+    o.search.neighbours = neighbours;
     const Localizer localizer(m.db, o);
     const LocateResult r = localizer.Locate(MakeQuery(m, on_repeat, 40, 400, 12));
     EXPECT_FALSE(r.localized) << neighbours << " neighbours: claimed " << r.map_from_frame.t.transpose();
