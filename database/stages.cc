@@ -22,6 +22,7 @@
 #include "core/log.h"
 #include "core/parallel.h"
 #include "core/pose_error.h"
+#include "core/stats.h"
 #include "database/results_file.h"
 #include "datasets/capture.h"
 #include "datasets/geo_anchor.h"
@@ -450,10 +451,7 @@ void Tally(const QuerySet& set, std::vector<ResultRow>* rows, LocateStageSummary
   }
   if (!rows->empty())
     for (double LocateTimings::*step : kLocateSteps) summary->mean.*step /= static_cast<double>(rows->size());
-  if (!errors.empty()) {
-    std::nth_element(errors.begin(), errors.begin() + errors.size() / 2, errors.end());
-    summary->median_error_px = errors[errors.size() / 2];
-  }
+  summary->median_error_px = UpperMedian(std::move(errors));
 }
 
 // The localized poses as a TUM trajectory: times from the capture's timestamps, else the
@@ -532,7 +530,8 @@ void LocateInShards(const LocateStageOptions& o, ShardedMap* map, const QuerySet
                     const std::vector<std::optional<Eigen::Vector2d>>& priors, std::vector<ResultRow>* rows,
                     std::vector<std::string>* failure, LocateStageSummary* summary, const ProgressCallback& progress) {
   const double radius_px = o.prior_radius_m * 1000.0 / map->manifest().mm_per_px;
-  std::vector<double> tiles_searched(set.queries.size(), 0), area(set.queries.size(), 0);
+  std::vector<size_t> tiles_searched(set.queries.size(), 0);
+  std::vector<double> area(set.queries.size(), 0);
   const std::vector<int> all = map->AllTiles();
   const SingleThreadedOpenCv cv_threads;
   ParallelForWithProgress(set.queries.size(), o.threads, progress, [&](size_t i) {
@@ -543,22 +542,14 @@ void LocateInShards(const LocateStageOptions& o, ShardedMap* map, const QuerySet
     }
     // Loading a tile can fail (a missing or corrupt file): that stops the stage, not a frame.
     const std::shared_ptr<const ShardSearch> search = map->Search(tiles);
-    tiles_searched[i] = static_cast<double>(tiles.size());
+    tiles_searched[i] = tiles.size();
     area[i] = search->area_m2;
     Attempt(i, set, rows, failure, [&]() {
       (*rows)[i].locate = search->localizer->LocateImage(set.queries[i].path, set.camera, nullptr);
     });
   });
-  for (size_t i = 0; i < set.queries.size(); ++i) {
-    summary->queries_with_prior += priors[i].has_value();
-    summary->mean_tiles_searched += tiles_searched[i];
-    summary->mean_area_searched_m2 += area[i];
-  }
-  summary->queries_all_tiles = set.queries.size() - summary->queries_with_prior;
-  if (!set.queries.empty()) {
-    summary->mean_tiles_searched /= static_cast<double>(set.queries.size());
-    summary->mean_area_searched_m2 /= static_cast<double>(set.queries.size());
-  }
+  for (size_t i = 0; i < set.queries.size(); ++i) summary->shards.Add(priors[i].has_value(), tiles_searched[i], area[i]);
+  summary->shards.Finish(set.queries.size());
 }
 
 // A sequence tracked over a sharded map: the tiles within the prior radius of the track's last
@@ -583,18 +574,29 @@ void TrackInShards(const LocateStageOptions& o, ShardedMap* map, const QuerySet&
       tracker = std::move(next);
       search = s;
     }
-    summary->queries_with_prior += near.has_value();
-    summary->mean_tiles_searched += static_cast<double>(tiles.size());
-    summary->mean_area_searched_m2 += s->area_m2;
+    summary->shards.Add(near.has_value(), tiles.size(), s->area_m2);
     return *tracker;
   };
   TrackSequence(o, tracker_for, map->header(), set, rows, failure, summary, progress);
-  summary->queries_all_tiles = set.queries.size() - summary->queries_with_prior;
-  if (!set.queries.empty()) {
-    summary->mean_tiles_searched /= static_cast<double>(set.queries.size());
-    summary->mean_area_searched_m2 /= static_cast<double>(set.queries.size());
-  }
+  summary->shards.Finish(set.queries.size());
 }
+
+}  // namespace
+
+void ShardSearchSummary::Add(bool with_prior, size_t tiles_searched, double area_m2) {
+  queries_with_prior += with_prior;
+  mean_tiles_searched += static_cast<double>(tiles_searched);
+  mean_area_searched_m2 += area_m2;
+}
+
+void ShardSearchSummary::Finish(size_t queries) {
+  queries_all_tiles = queries - queries_with_prior;
+  if (queries == 0) return;
+  mean_tiles_searched /= static_cast<double>(queries);
+  mean_area_searched_m2 /= static_cast<double>(queries);
+}
+
+namespace {
 
 double PeakRssBytes() {
   struct rusage ru;
@@ -678,7 +680,7 @@ LocateStageSummary RunShardedLocateStage(const LocateStageOptions& o, const Prog
   // The first tile's header stands for the map (frame size, SIFT settings, source).
   ShardedMap map(o.db, o.locate, o.shard_cache);
   map.SetLocateOptions(SettingsFromDatabase(o, map.header()));
-  summary.tiles = map.manifest().tiles.size();
+  summary.shards.tiles = map.manifest().tiles.size();
   const QuerySet set = ReadQueries(o, map.header(), &summary);
   summary.queries = set.queries.size();
   const std::vector<std::optional<Eigen::Vector2d>> priors = QueryPriors(o, map.manifest(), set);
@@ -695,8 +697,8 @@ LocateStageSummary RunShardedLocateStage(const LocateStageOptions& o, const Prog
   summary.wall_seconds = Since(t0);
   summary.load_seconds = header_seconds + map.load_seconds();
   summary.index_seconds = map.index_seconds();
-  summary.tile_loads = map.tile_loads();
-  summary.searches_built = map.searches_built();
+  summary.shards.tile_loads = map.tile_loads();
+  summary.shards.searches_built = map.searches_built();
   uint64_t bytes = 0, images = 0;
   for (const ShardTile& t : map.manifest().tiles) {
     std::error_code ec;

@@ -116,6 +116,25 @@ struct LocateStageOptions {
   bool Check() const;
 };
 
+// The search of a sharded map: its tiles; queries searched near a prior and over every tile; the
+// tiles and ground area (m^2) searched per query (means over the queries tried); tile loads and
+// searches (tile sets) built, with the cache.
+struct ShardSearchSummary {
+  size_t tiles = 0;
+  size_t queries_with_prior = 0;
+  size_t queries_all_tiles = 0;
+  double mean_tiles_searched = 0;
+  double mean_area_searched_m2 = 0;
+  size_t tile_loads = 0;
+  size_t searches_built = 0;
+
+  // Counts one query's search (sums until Finish).
+  void Add(bool with_prior, size_t tiles_searched, double area_m2);
+  // After the Add of each of `queries` queries (one that was not searched adds nothing): the
+  // queries over every tile, and the sums turned into means.
+  void Finish(size_t queries);
+};
+
 struct LocateStageSummary {
   size_t queries = 0;
   size_t localized = 0;
@@ -141,17 +160,9 @@ struct LocateStageSummary {
   // queries (getrusage), bytes.
   double db_bytes_per_image = 0;
   double peak_rss_bytes = 0;
-  // A sharded map: its tiles; queries searched near a prior and over every tile; the tiles and
-  // ground area (m^2) searched per query (means over the queries tried); tile loads and searches
-  // (tile sets) built, with the cache.
+  // A sharded map (then `shards` holds its search's figures).
   bool sharded = false;
-  size_t tiles = 0;
-  size_t queries_with_prior = 0;
-  size_t queries_all_tiles = 0;
-  double mean_tiles_searched = 0;
-  double mean_area_searched_m2 = 0;
-  size_t tile_loads = 0;
-  size_t searches_built = 0;
+  ShardSearchSummary shards;
 };
 
 // Binds the flags of the tracker's options (`mgps track`, `mgps simulate-path`): --search-radius-px,

@@ -1,5 +1,6 @@
 #include "eval/coherence.h"
 #include "core/options.h"
+#include "core/stats.h"
 
 #include <algorithm>
 #include <iostream>
@@ -28,8 +29,7 @@ std::vector<Coherence> CheckCoherence(const std::vector<std::optional<Rigid2>>& 
   }
   std::vector<Coherence> out(n, Coherence::kUnknown);
   if (steps.empty()) return out;
-  std::nth_element(steps.begin(), steps.begin() + steps.size() / 2, steps.end());
-  const double median_step = steps[steps.size() / 2];
+  const double median_step = UpperMedian(std::move(steps));
   auto limit = [&](int gap) { return std::max(options.min_jump_px, options.jump_factor * median_step * gap); };
   auto neighbour = [&](int i, int dir) {
     for (int k = 1; k <= options.window; ++k) {

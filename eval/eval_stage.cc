@@ -16,6 +16,7 @@
 #include "core/log.h"
 #include "core/image_io.h"
 #include "core/parallel.h"
+#include "core/stats.h"
 #include "database/map_database.h"
 #include "database/shards.h"
 #include "datasets/capture.h"
@@ -40,12 +41,6 @@ bool EvalStageOptions::Check() const {
 }
 
 namespace {
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return -1;
-  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-  return v[v.size() / 2];
-}
 
 struct QuerySource {
   std::string image_path;
@@ -187,8 +182,8 @@ void Summarize(std::vector<QueryEvaluation>* queries, const std::vector<Coherenc
     (pass ? (q.truly_correct ? s->pass_correct : s->pass_wrong)
           : (q.truly_correct ? s->fail_correct : s->fail_wrong))++;
   }
-  s->median_error_px = Median(errors_px);
-  s->median_error_deg = Median(errors_deg);
+  s->median_error_px = UpperMedian(errors_px, -1);
+  s->median_error_deg = UpperMedian(errors_deg, -1);
 }
 
 // Success per hard-day condition, when the test capture records conditions.

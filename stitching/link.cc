@@ -23,6 +23,7 @@
 #include "core/options.h"
 #include "core/error.h"
 #include "core/rigid_fit.h"
+#include "core/stats.h"
 #include "datasets/trajectory.h"
 #include "mapping/frame_matcher.h"
 #include "mapping/match_graph.h"
@@ -355,8 +356,7 @@ LinkStageSummary RunLinkStage(const LinkStageOptions& stage, const StageProgress
     std::vector<double> s;
     const size_t n = capture.frames.size(), step = std::max<size_t>(1, n / 31);
     for (size_t k = 0; k < n; k += step) s.push_back(FrameSharpness(ReadGrayImage(capture.ImagePath(capture.frames[k]))));
-    std::nth_element(s.begin(), s.begin() + s.size() / 2, s.end());
-    typical = std::max(s[s.size() / 2], 1e-12);
+    typical = std::max(UpperMedian(std::move(s)), 1e-12);
     return typical;
   };
   for (FrameId id : r.unposed) {

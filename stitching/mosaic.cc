@@ -59,8 +59,8 @@ bool MosaicOptions::Check() const {
   if (map < 0) return OptionError("mosaic: map must be >= 0");
   if (tile < 16 || tile % 16 != 0) return OptionError("mosaic: tile must be a multiple of 16 (TIFF), >= 16");
   if (levels < 0 || levels > 20) return OptionError("mosaic: levels must be in [0, 20]");
-  if (!(preview_scale >= 0 && preview_scale <= 1)) return OptionError("mosaic: preview-scale must be in [0, 1]");
-  if (preview_max_side < 16) return OptionError("mosaic: preview-max-side must be >= 16");
+  if (!(preview.scale >= 0 && preview.scale <= 1)) return OptionError("mosaic: preview-scale must be in [0, 1]");
+  if (preview.max_side < 16) return OptionError("mosaic: preview-max-side must be >= 16");
   if (!(feather_px > 0) || margin_px < 0 || cache_frames < 1 || threads < 0)
     return OptionError("mosaic: feather-px must be positive, margin-px >= 0, cache-frames >= 1, threads >= 0");
   return photometry.Check();
@@ -381,8 +381,8 @@ cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFr
                       const CameraModel& camera, const std::vector<FramePair>& loops,
                       const MosaicOptions& options, double* scale_used,
                       const std::vector<MosaicFrame>& unposed) {
-  const double scale = std::min(options.preview_scale,
-                                double(options.preview_max_side) / std::max(renderer.width(), renderer.height()));
+  const double scale = std::min(options.preview.scale,
+                                double(options.preview.max_side) / std::max(renderer.width(), renderer.height()));
   const int pw = std::max(1, static_cast<int>(std::ceil(renderer.width() * scale)));
   const int ph = std::max(1, static_cast<int>(std::ceil(renderer.height() * scale)));
   // Rendered in bands so that the threads share the work.
@@ -393,8 +393,8 @@ cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFr
     renderer.Render(scale, r).copyTo(gray(r));
   });
   if (scale_used) *scale_used = scale;
-  const bool draw_unposed = options.unposed && !unposed.empty();
-  if (!options.outlines && !options.path && !options.loop_edges && !draw_unposed) return gray;
+  const bool draw_unposed = options.preview.unposed && !unposed.empty();
+  if (!options.preview.outlines && !options.preview.path && !options.preview.loop_edges && !draw_unposed) return gray;
   cv::Mat bgr;
   cv::cvtColor(gray, bgr, cv::COLOR_GRAY2BGR);
   auto to_preview = [&](const Eigen::Vector2d& m) {
@@ -411,7 +411,7 @@ cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFr
       poly.push_back(to_preview(f.map_from_frame * c));
     return poly;
   };
-  if (options.outlines) {
+  if (options.preview.outlines) {
     for (const MosaicFrame& f : frames) {
       const std::vector<cv::Point> poly = outline(f);
       cv::polylines(bgr, poly, true, cv::Scalar(255, 200, 0), thickness, cv::LINE_AA);
@@ -419,7 +419,7 @@ cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFr
   }
   std::unordered_map<FrameId, const MosaicFrame*> by_id;
   for (const MosaicFrame& f : frames) by_id[f.index] = &f;
-  if (options.loop_edges) {
+  if (options.preview.loop_edges) {
     for (const FramePair& p : loops) {
       auto a = by_id.find(p.i), b = by_id.find(p.j);
       if (a == by_id.end() || b == by_id.end()) continue;
@@ -442,7 +442,7 @@ cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFr
                   cv::Scalar(0, 0, 255), thickness, cv::LINE_AA);
     }
   }
-  if (options.path) {
+  if (options.preview.path) {
     std::vector<cv::Point> path;
     for (const MosaicFrame& f : frames) path.push_back(to_preview(f.map_from_frame * centre));
     cv::polylines(bgr, path, false, cv::Scalar(0, 0, 255), thickness, cv::LINE_AA);
@@ -637,7 +637,7 @@ MosaicStageSummary RunMosaicStage(const MosaicStageOptions& stage, const StagePr
   // An output this run does not write goes, so that the folder holds one run only.
   std::error_code ec;
   if (!options.tiff) fs::remove(tif, ec);
-  if (!(options.preview_scale > 0)) fs::remove(png, ec);
+  if (!(options.preview.scale > 0)) fs::remove(png, ec);
   if (options.tiff && stage.merge)
     WriteMosaicTiff(from_parts, renderer.width(), renderer.height(), renderer.x0(), renderer.y0(), tif, options,
                     &summary, progress, generation);
@@ -660,11 +660,11 @@ MosaicStageSummary RunMosaicStage(const MosaicStageOptions& stage, const StagePr
   }
   double scale = 0;
   std::string preview_bytes;
-  if (options.preview_scale > 0) {
+  if (options.preview.scale > 0) {
     std::vector<FramePair> loops;
-    if (options.loop_edges && fs::exists(work.LoopPairs())) loops = ReadPairs(work.LoopPairs()).pairs;
+    if (options.preview.loop_edges && fs::exists(work.LoopPairs())) loops = ReadPairs(work.LoopPairs()).pairs;
     std::vector<FrameId> unposed;
-    if (options.unposed)
+    if (options.preview.unposed)
       for (const UnposedFrame& u : ReadUnposedFrames(poses_path)) unposed.push_back(u.index);
     const std::vector<MosaicFrame> guessed = GuessUnposed(capture, ReadPoseTable(poses_path), unposed, options.map);
     const cv::Mat preview = RenderPreview(renderer, frames, capture.info.camera, loops, options, &scale, guessed);
@@ -690,7 +690,7 @@ MosaicStageSummary RunMosaicStage(const MosaicStageOptions& stage, const StagePr
   if (options.tiff) t << "tif_bytes " << fs::file_size(tif) << "\n";
   if (!world_text.empty())
     t << "utm_zone " << summary.utm_zone << "\ntfw_fnv1a64 " << Hex64(Fnv1a64(world_text.data(), world_text.size())) << "\n";
-  if (options.preview_scale > 0)
+  if (options.preview.scale > 0)
     t << "preview_bytes " << preview_bytes.size() << "\npreview_fnv1a64 " << Hex64(Fnv1a64(preview_bytes.data(), preview_bytes.size()))
       << "\n";
   WriteFileAtomic(work.MosaicInfo(), t.str());

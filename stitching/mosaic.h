@@ -31,6 +31,22 @@
 
 namespace mgps {
 
+// The preview PNG (WORK/mosaic/preview.png) and what is drawn over it.
+struct MosaicPreviewOptions {
+  // Output px per map px (0 = no preview).
+  double scale = 0.1;
+  // Largest side, px (the scale is reduced to fit).
+  int max_side = 4096;
+  // Overlays: frame outlines, the path through frame centres, loop-closure edges coloured by
+  // their residual (green <= 0.5 px, yellow 1 px, red >= 2 px).
+  bool outlines = false;
+  bool path = false;
+  bool loop_edges = false;
+  // Overlay: the frames without a pose (poses.csv's `# unposed frame` lines), outlined in red
+  // where their sequence neighbours in the map suggest they lie, with their id.
+  bool unposed = true;
+};
+
 struct MosaicOptions {
   // Map (component of poses.csv) to render.
   int map = 0;
@@ -40,24 +56,13 @@ struct MosaicOptions {
   int levels = 0;
   // Write the tiled pyramidal BigTIFF (WORK/mosaic/mosaic.tif).
   bool tiff = true;
-  // Preview PNG scale, output px per map px (WORK/mosaic/preview.png; 0 = no preview).
-  double preview_scale = 0.1;
-  // Largest preview side, px (the scale is reduced to fit).
-  int preview_max_side = 4096;
+  MosaicPreviewOptions preview;
   // Feather width: blending weight ramps from 0 at a frame border to 1 this far inside, px.
   double feather_px = 64.0;
   // Border around the frames' footprints, map px.
   int margin_px = 8;
   // Frames kept decoded at once (memory bound: about this many frames x 1.33 x frame bytes).
   int cache_frames = 48;
-  // Preview overlays: frame outlines, the path through frame centres, loop-closure edges
-  // coloured by their residual (green <= 0.5 px, yellow 1 px, red >= 2 px).
-  bool outlines = false;
-  bool path = false;
-  bool loop_edges = false;
-  // Preview overlay: the frames without a pose (poses.csv's `# unposed frame` lines), outlined in
-  // red where their sequence neighbours in the map suggest they lie, with their id.
-  bool unposed = true;
   // Threads over tiles (0 = all).
   int threads = 0;
   // Photometric compensation: flat field and per-frame gains (photometry.h; its threads follow
@@ -196,8 +201,8 @@ void WriteMosaicTiff(const MosaicTileSource& tiles, int width, int height, int x
 // FileError if OpenImageIO cannot open it.
 std::string MosaicTiffGeneration(const std::string& path);
 
-// The preview image at options.preview_scale (BGR if overlays are on, else gray). `unposed`:
-// guessed placements of frames without a pose (GuessUnposed), drawn when options.unposed.
+// The preview image at options.preview.scale (BGR if overlays are on, else gray). `unposed`:
+// guessed placements of frames without a pose (GuessUnposed), drawn when options.preview.unposed.
 cv::Mat RenderPreview(const MosaicRenderer& renderer, const std::vector<MosaicFrame>& frames,
                       const CameraModel& camera, const std::vector<FramePair>& loops,
                       const MosaicOptions& options, double* scale_used = nullptr,

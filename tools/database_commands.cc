@@ -215,15 +215,15 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
           FormatFixed(s.db_bytes_per_image / 1024.0, 2) + " KiB per map image; peak RSS " +
           FormatFixed(s.peak_rss_bytes / 1048576.0, 1) + " MiB";
   if (s.sharded) {
-    line += "; " + std::to_string(s.tiles) + " tiles: ";
-    if (s.queries_with_prior)
-      line += std::to_string(s.queries_with_prior) + " queries searched within " + FormatFixed(o.prior_radius_m, 1) +
-              " m of their prior" + (s.queries_all_tiles ? ", " : "");
-    if (s.queries_all_tiles)
-      line += std::to_string(s.queries_all_tiles) + " queries searched all tiles (no prior)";
-    line += ", " + FormatFixed(s.mean_tiles_searched, 2) + " tiles and " + FormatFixed(s.mean_area_searched_m2, 2) +
-            " m^2 searched per query, " + std::to_string(s.searches_built) + " tile sets built (" +
-            std::to_string(s.tile_loads) + " tile loads)";
+    line += "; " + std::to_string(s.shards.tiles) + " tiles: ";
+    if (s.shards.queries_with_prior)
+      line += std::to_string(s.shards.queries_with_prior) + " queries searched within " + FormatFixed(o.prior_radius_m, 1) +
+              " m of their prior" + (s.shards.queries_all_tiles ? ", " : "");
+    if (s.shards.queries_all_tiles)
+      line += std::to_string(s.shards.queries_all_tiles) + " queries searched all tiles (no prior)";
+    line += ", " + FormatFixed(s.shards.mean_tiles_searched, 2) + " tiles and " + FormatFixed(s.shards.mean_area_searched_m2, 2) +
+            " m^2 searched per query, " + std::to_string(s.shards.searches_built) + " tile sets built (" +
+            std::to_string(s.shards.tile_loads) + " tile loads)";
   }
   if (s.failed)
     line += "; " + std::to_string(s.failed) + " frames failed (unreadable or refused images: see the reason column)";

@@ -12,6 +12,7 @@
 #include "tests/core/sift_test_util.h"
 #include "core/matching.h"
 #include "core/sift_scale_space.h"
+#include "core/stats.h"
 
 namespace mgps {
 namespace {
@@ -78,8 +79,8 @@ TEST(SiftScaleSpace, SameGeometryAsOpenCvsSift) {
     const FeatureMatch& mt = fit.matches[i];
     ratios.push_back(b.keypoints[mt.train].scale / a.keypoints[mt.query].scale);
   }
-  std::nth_element(ratios.begin(), ratios.begin() + ratios.size() / 2, ratios.end());
-  EXPECT_NEAR(ratios[ratios.size() / 2], 1.0, 0.05);
+  ASSERT_FALSE(ratios.empty());
+  EXPECT_NEAR(UpperMedian(ratios), 1.0, 0.05);
 }
 
 TEST(SiftScaleSpace, KeypointOfABlobIsAtTheBlob) {

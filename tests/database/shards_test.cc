@@ -351,15 +351,15 @@ TEST_F(ShardedLocate, APriorSearchesOnlyTheNearTilesAndFindsQueriesAtTileBorders
   const LocateStageSummary whole = Locate(D("work/map.mgpsdb"), D("whole.csv"));
   const LocateStageSummary near = Locate(D("shards/map.mgpsshards"), D("near.csv"), D("priors.csv"));
   EXPECT_TRUE(near.sharded);
-  EXPECT_EQ(near.queries_with_prior, centres.size());
-  EXPECT_EQ(near.queries_all_tiles, 0u);
+  EXPECT_EQ(near.shards.queries_with_prior, centres.size());
+  EXPECT_EQ(near.shards.queries_all_tiles, 0u);
   // A 5 mm disc touches at most the 4 tiles around a corner, most often one.
-  EXPECT_LE(near.mean_tiles_searched, 2.5);
-  EXPECT_GE(near.mean_tiles_searched, 1.0);
-  EXPECT_LT(near.tile_loads, 2 * near.searches_built);
+  EXPECT_LE(near.shards.mean_tiles_searched, 2.5);
+  EXPECT_GE(near.shards.mean_tiles_searched, 1.0);
+  EXPECT_LT(near.shards.tile_loads, 2 * near.shards.searches_built);
   // The chance model's area is the part searched, less than the whole map's.
-  EXPECT_GT(near.mean_area_searched_m2, 0.0);
-  EXPECT_LT(near.mean_area_searched_m2, 0.9 * 0.16 * 0.16);
+  EXPECT_GT(near.shards.mean_area_searched_m2, 0.0);
+  EXPECT_LT(near.shards.mean_area_searched_m2, 0.9 * 0.16 * 0.16);
   EXPECT_EQ(near.wrong_localized, 0u);
   EXPECT_GE(near.correct + 1, whole.correct);
   // Queries whose centre is within a quarter frame of a tile border localize.
@@ -394,27 +394,27 @@ TEST_F(ShardedLocate, ASequenceIsTrackedOverTheTilesNearItsLastPose) {
   EXPECT_EQ(sharded.wrong_localized, 0u);
   EXPECT_GE(sharded.localized + 1, whole.localized);
   // The first frame searches every tile; once the track has a pose, only those near it.
-  EXPECT_GE(sharded.queries_with_prior + 1, sharded.queries);
-  EXPECT_LT(sharded.mean_tiles_searched, 0.75 * static_cast<double>(tiles));
+  EXPECT_GE(sharded.shards.queries_with_prior + 1, sharded.queries);
+  EXPECT_LT(sharded.shards.mean_tiles_searched, 0.75 * static_cast<double>(tiles));
   const std::vector<ResultRow> rows = ReadResultsCsv(D("track-tiles.csv"));
   ASSERT_EQ(rows.size(), sharded.queries);
   for (const ResultRow& r : rows) EXPECT_TRUE(r.mode == "tracked" || r.mode == "global" || r.mode == "lost") << r.mode;
   std::cout << "track over " << tiles << " tiles: " << sharded.localized << " of " << sharded.queries << " ("
-            << sharded.tracked << " tracked), " << sharded.mean_tiles_searched << " tiles per frame; one database: "
+            << sharded.tracked << " tracked), " << sharded.shards.mean_tiles_searched << " tiles per frame; one database: "
             << whole.localized << " (" << whole.tracked << " tracked)\n";
 }
 
 TEST_F(ShardedLocate, WithoutAPriorEveryTileIsSearched) {
   const size_t tiles = ReadShardManifest(D("shards/map.mgpsshards")).tiles.size();
   const LocateStageSummary all = Locate(D("shards/map.mgpsshards"), D("all.csv"));
-  EXPECT_EQ(all.tiles, tiles);
-  EXPECT_EQ(all.queries_with_prior, 0u);
-  EXPECT_EQ(all.queries_all_tiles, all.queries);
-  EXPECT_DOUBLE_EQ(all.mean_tiles_searched, static_cast<double>(tiles));
-  EXPECT_EQ(all.searches_built, 1u);
-  EXPECT_EQ(all.tile_loads, tiles);
+  EXPECT_EQ(all.shards.tiles, tiles);
+  EXPECT_EQ(all.shards.queries_with_prior, 0u);
+  EXPECT_EQ(all.shards.queries_all_tiles, all.queries);
+  EXPECT_DOUBLE_EQ(all.shards.mean_tiles_searched, static_cast<double>(tiles));
+  EXPECT_EQ(all.shards.searches_built, 1u);
+  EXPECT_EQ(all.shards.tile_loads, tiles);
   const LocateStageSummary whole = Locate(D("work/map.mgpsdb"), D("whole.csv"));
-  EXPECT_NEAR(all.mean_area_searched_m2, ReadMapDatabase(D("work/map.mgpsdb")).CoveredAreaM2(), 1e-3);
+  EXPECT_NEAR(all.shards.mean_area_searched_m2, ReadMapDatabase(D("work/map.mgpsdb")).CoveredAreaM2(), 1e-3);
   EXPECT_EQ(all.wrong_localized, 0u);
   EXPECT_GE(all.correct + 1, whole.correct);
   // Byte-identical results whatever the thread count.
@@ -465,9 +465,9 @@ TEST_F(ShardedLocate, ALatitudeLongitudePriorOnAGeoreferencedMap) {
   const LocateStageSummary s = RunLocateStage(o);
   const std::vector<int> expected = m.TilesNear(centre, 0.001 * 1000 / m.mm_per_px);
   ASSERT_FALSE(expected.empty());
-  EXPECT_EQ(s.queries_with_prior, s.queries);
-  EXPECT_DOUBLE_EQ(s.mean_tiles_searched, static_cast<double>(expected.size()));
-  EXPECT_EQ(s.searches_built, 1u);
+  EXPECT_EQ(s.shards.queries_with_prior, s.queries);
+  EXPECT_DOUBLE_EQ(s.shards.mean_tiles_searched, static_cast<double>(expected.size()));
+  EXPECT_EQ(s.shards.searches_built, 1u);
   // The first frame is found there, on the globe; frames elsewhere are not found in its tiles
   // (and never with a wrong pose).
   const std::vector<ResultRow> rows = ReadResultsCsv(D("geo.csv"));

@@ -68,7 +68,7 @@ TEST_F(MosaicFiles, AMixedSetIsDetected) {
   // The old preview beside the new txt of a run with another preview scale (a preview of the
   // same content would pass: it is checked by its bytes).
   MosaicStageOptions smaller = options_;
-  smaller.mosaic.preview_scale = 0.25;
+  smaller.mosaic.preview.scale = 0.25;
   RunMosaicStage(smaller);
   EXPECT_NO_THROW(ReadMosaicInfo(WorkDir(work_)));
   WriteFileAtomic(M("preview.png"), old_png);
@@ -86,7 +86,7 @@ TEST_F(MosaicFiles, OutputsNotWrittenByARunAreRemoved) {
   ASSERT_TRUE(fs::exists(M("mosaic.tif")));
   MosaicStageOptions no_tiff = options_;
   no_tiff.mosaic.tiff = false;
-  no_tiff.mosaic.preview_scale = 0;
+  no_tiff.mosaic.preview.scale = 0;
   RunMosaicStage(no_tiff);
   EXPECT_FALSE(fs::exists(M("mosaic.tif")));
   EXPECT_FALSE(fs::exists(M("preview.png")));

@@ -59,7 +59,7 @@ class MosaicParts : public ::mgps::testing::MosaicScene {
  protected:
   void SetUp() override {
     MosaicScene::SetUp();
-    options_.mosaic.outlines = true;
+    options_.mosaic.preview.outlines = true;
   }
   MosaicStageOptions Part(int k, int c) const {
     MosaicStageOptions o = options_;

@@ -26,7 +26,7 @@ class MosaicScene : public TempDirTest {
     options_.work = work_;
     options_.mosaic.threads = 2;
     options_.mosaic.tile = 64;
-    options_.mosaic.preview_scale = 0.5;
+    options_.mosaic.preview.scale = 0.5;
   }
   // WORK/mosaic/name.
   std::string M(const std::string& name) const { return (std::filesystem::path(work_) / "mosaic" / name).string(); }
