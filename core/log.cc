@@ -50,6 +50,10 @@ std::string FormatDuration(double seconds) {
   return buf;
 }
 
+std::string FormatPercent(double part, double whole, int digits) {
+  return FormatFixed(whole != 0 ? 100.0 * part / whole : 0.0, digits) + "%";
+}
+
 std::string FormatFixed(double v, int digits) {
   std::ostringstream s;
   s << std::fixed << std::setprecision(digits) << v;

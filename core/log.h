@@ -21,5 +21,7 @@ std::string FormatDuration(double seconds);
 
 // v with `digits` decimals ("%.*f"), for summaries, CSV and reports.
 std::string FormatFixed(double v, int digits);
+// part / whole as a percentage with `digits` decimals and a % sign ("97.50%"); 0 when whole is 0.
+std::string FormatPercent(double part, double whole, int digits);
 
 }  // namespace mgps

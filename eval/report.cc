@@ -91,7 +91,7 @@ json ReadJson(const std::string& path) {
   }
 }
 
-std::string Percent(double fraction) { return FormatFixed(100.0 * fraction, 2) + "%"; }
+std::string Percent(double fraction) { return FormatPercent(fraction, 1, 2); }
 
 // Runs a gnuplot script; the data files sit beside it.
 void RunGnuplot(const std::string& gnuplot, const std::string& script_path, const std::string& script) {

@@ -199,13 +199,13 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
   const LocateTimings& t = s.mean;
   std::string line = std::string(track ? "track: " : "locate: ") + std::to_string(s.localized) + " of " +
                      std::to_string(s.queries) + " localized (" +
-                     FormatFixed(100.0 * s.localized / std::max<size_t>(s.queries, 1), 1) + "%)";
+                     FormatPercent(s.localized, s.queries, 1) + ")";
   if (track)
     line += ": " + std::to_string(s.tracked) + " tracked (" + std::to_string(s.tracked_on_window) + " on a window), " +
             std::to_string(s.localized - s.tracked) + " global, " + std::to_string(s.queries - s.localized) + " lost";
   if (s.has_truth)
     line += ", correct " + std::to_string(s.correct) + " (" +
-            FormatFixed(100.0 * s.correct / std::max<size_t>(s.queries, 1), 1) + "%), wrong localized " +
+            FormatPercent(s.correct, s.queries, 1) + "), wrong localized " +
             std::to_string(s.wrong_localized) + ", median error " + FormatFixed(s.median_error_px, 2) + " px";
   line += "; db load " + FormatFixed(s.load_seconds * 1e3, 0) + " ms + index " + FormatFixed(s.index_seconds * 1e3, 0) +
           " ms; per query ms: features " + FormatFixed(t.features * 1e3, 1) + ", projection " +

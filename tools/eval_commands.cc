@@ -1,6 +1,5 @@
 #include "tools/commands.h"
 
-#include <cstdio>
 #include <filesystem>
 #include <sstream>
 
@@ -14,14 +13,6 @@
 
 namespace mgps {
 namespace fs = std::filesystem;
-
-namespace {
-std::string Percent(size_t a, size_t b) {
-  char buf[32];
-  std::snprintf(buf, sizeof(buf), "%.2f%%", b ? 100.0 * a / b : 0.0);
-  return buf;
-}
-}  // namespace
 
 int EvalCommand(int argc, const char* const* argv) {
   EvalStageOptions o;
@@ -55,10 +46,10 @@ int EvalCommand(int argc, const char* const* argv) {
   const std::string json = EvalDir(o.out_dir).Json();
   const EvalSummary& s = r.summary;
   std::string line = "eval: " + s.label + ": " + std::to_string(s.protocol_pass) + "/" +
-                     std::to_string(s.queries) + " pass the protocol (" + Percent(s.protocol_pass, s.queries) +
+                     std::to_string(s.queries) + " pass the protocol (" + FormatPercent(s.protocol_pass, s.queries, 2) +
                      "), " + std::to_string(s.localized) + " localized, " + std::to_string(s.jumps) + " jumps";
   if (s.has_truth) {
-    line += "; truth: " + std::to_string(s.truly_correct) + " correct (" + Percent(s.truly_correct, s.queries) +
+    line += "; truth: " + std::to_string(s.truly_correct) + " correct (" + FormatPercent(s.truly_correct, s.queries, 2) +
             "), " + std::to_string(s.wrong_localized) + " wrong but localized, protocol/truth agree on " +
             std::to_string(s.pass_correct + s.fail_wrong) + "/" + std::to_string(s.localized);
   }
