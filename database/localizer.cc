@@ -72,41 +72,41 @@ bool LocateOptions::Check() const {
     return false;
   };
   const LocateSearchOptions& s = search;
-  if (s.kdtree_leaf_size < 1 || s.kdtree_leaf_size > 10000) return fail("kdtree_leaf_size must be in [1, 10000]");
-  if (s.leaves < 0) return fail("search_leaves must be >= 0 (0 = exact)");
+  if (s.kdtree_leaf_size < 1 || s.kdtree_leaf_size > 10000) return fail("kdtree-leaf-size must be in [1, 10000]");
+  if (s.leaves < 0) return fail("search-leaves must be >= 0 (0 = exact)");
   if (s.neighbours < 1 || s.neighbours > 64) return fail("neighbours must be in [1, 64]");
-  if (!(s.scale_margin >= 0 && s.scale_margin < 1)) return fail("scale_margin must be in [0, 1)");
+  if (!(s.scale_margin >= 0 && s.scale_margin < 1)) return fail("scale-margin must be in [0, 1)");
   const LocateVoteOptions& v = vote;
   // Bounded so that map / cell_px stays a small cell count (1e-300 overflowed the grid keys).
-  if (!(v.cell_px >= 1 && v.cell_px <= 1e6)) return fail("cell_px must be in [1, 1e6] px");
-  if (!(v.max_scale_change >= 0 && v.max_scale_change <= 0.5)) return fail("max_scale_change must be in [0, 0.5]");
-  if (!(v.scale_step > 0.001 && v.scale_step <= 0.5)) return fail("scale_step must be in (0.001, 0.5]");
-  if (!(v.max_scale_ratio_error > 0)) return fail("max_scale_ratio_error must be positive");
-  if (v.candidate_peaks < 1) return fail("candidate_peaks must be >= 1");
-  if (v.peak_neighbourhood < 0 || v.peak_neighbourhood > 5) return fail("peak_neighbourhood must be in [0, 5]");
+  if (!(v.cell_px >= 1 && v.cell_px <= 1e6)) return fail("cell-px must be in [1, 1e6] px");
+  if (!(v.max_scale_change >= 0 && v.max_scale_change <= 0.5)) return fail("max-scale-change must be in [0, 0.5]");
+  if (!(v.scale_step > 0.001 && v.scale_step <= 0.5)) return fail("scale-step must be in (0.001, 0.5]");
+  if (!(v.max_scale_ratio_error > 0)) return fail("max-scale-ratio-error must be positive");
+  if (v.candidate_peaks < 1) return fail("candidate-peaks must be >= 1");
+  if (v.peak_neighbourhood < 0 || v.peak_neighbourhood > 5) return fail("peak-neighbourhood must be in [0, 5]");
   const LocateVerifyOptions& r = verify;
-  if (!(r.max_perspective >= 0 && r.max_perspective < 0.5)) return fail("max_perspective must be in [0, 0.5)");
+  if (!(r.max_perspective >= 0 && r.max_perspective < 0.5)) return fail("max-perspective must be in [0, 0.5)");
   if (!(r.early_stop_ratio == 0 || (r.early_stop_ratio >= 1 && r.early_stop_ratio <= 1000)))
-    return fail("early_stop_ratio must be 0 (off) or in [1, 1000]");
-  if (!(r.ransac_threshold_px > 0)) return fail("ransac_threshold_px must be positive");
-  if (r.ransac_iterations < 1) return fail("ransac_iterations must be >= 1");
-  if (!(r.max_angle_error_deg > 0)) return fail("max_angle_error_deg must be positive");
+    return fail("early-stop-ratio must be 0 (off) or in [1, 1000]");
+  if (!(r.ransac_threshold_px > 0)) return fail("ransac-threshold must be positive");
+  if (r.ransac_iterations < 1) return fail("ransac-iterations must be >= 1");
+  if (!(r.max_angle_error_deg > 0)) return fail("max-angle-error-deg must be positive");
   const LocateVerdictOptions& d = verdict;
-  if (d.min_inliers < 3) return fail("min_inliers must be >= 3");
-  if (!(d.max_rms_px > 0)) return fail("max_rms_px must be positive");
-  if (!(d.min_distinctness >= 1)) return fail("min_distinctness must be >= 1");
-  if (!(d.min_own_distinctness >= 1)) return fail("min_own_distinctness must be >= 1");
-  if (!(d.max_log10_split <= 0)) return fail("max_log10_split must be <= 0");
+  if (d.min_inliers < 3) return fail("min-inliers must be >= 3");
+  if (!(d.max_rms_px > 0)) return fail("max-rms must be positive");
+  if (!(d.min_distinctness >= 1)) return fail("min-distinctness must be >= 1");
+  if (!(d.min_own_distinctness >= 1)) return fail("min-own-distinctness must be >= 1");
+  if (!(d.max_log10_split <= 0)) return fail("max-log10-split must be <= 0");
   const LocateRetryOptions& t = retry;
-  if (t.max_features < 0) return fail("retry_max_features must be >= 0");
-  if (!(t.deblur_px >= 0 && t.deblur_px <= 100)) return fail("deblur_px must be in [0, 100] (0 = off)");
-  if (!(t.deblur_long_px >= 0 && t.deblur_long_px <= 100)) return fail("deblur_long_px must be in [0, 100] (0 = off)");
-  if (t.deblur_directions < 0 || t.deblur_directions > 36) return fail("deblur_directions must be in [0, 36]");
-  if (!(t.deblur_nsr > 0 && t.deblur_nsr < 10)) return fail("deblur_nsr must be in (0, 10)");
+  if (t.max_features < 0) return fail("retry-max-features must be >= 0");
+  if (!(t.deblur_px >= 0 && t.deblur_px <= 100)) return fail("deblur-px must be in [0, 100] (0 = off)");
+  if (!(t.deblur_long_px >= 0 && t.deblur_long_px <= 100)) return fail("deblur-long-px must be in [0, 100] (0 = off)");
+  if (t.deblur_directions < 0 || t.deblur_directions > 36) return fail("deblur-directions must be in [0, 36]");
+  if (!(t.deblur_nsr > 0 && t.deblur_nsr < 10)) return fail("deblur-nsr must be in (0, 10)");
   if (!(query_adaptive_fill == 0 || (query_adaptive_fill >= 1 && query_adaptive_fill <= 100)))
-    return fail("query_adaptive_fill must be 0 (the map's) or in [1, 100]");
+    return fail("query-adaptive-fill must be 0 (the map's) or in [1, 100]");
   if (!(query_min_contrast_threshold >= 0 && query_min_contrast_threshold <= 1))
-    return fail("query_min_contrast_threshold must be in [0, 1] (0 = the map's)");
+    return fail("query-min-contrast-threshold must be in [0, 1] (0 = the map's)");
   return sift.Check();
 }
 

@@ -88,6 +88,7 @@ TEST_F(ProtocolTest, PassesTheTruePoseAndFlagsShiftedOnes) {
     shifted.t += Eigen::Vector2d(40.0 * std::cos(0.3), 40.0 * std::sin(0.3));
     const ProtocolVerdict moved = VerifyPrediction(query, shifted, *map, options);
     EXPECT_FALSE(moved.pass) << f.file;
+    EXPECT_EQ(moved.reason, "translation") << f.file;
     // Turned by 2 degrees about the frame centre.
     const Eigen::Vector2d c(0.5 * (map->width() - 1), 0.5 * (map->height() - 1));
     const Rigid2 turn_about_centre = Rigid2(0, (truth * c)) * Rigid2(2.0 * M_PI / 180.0, 0, 0) *
