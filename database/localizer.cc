@@ -103,6 +103,8 @@ bool LocateOptions::Check() const {
   if (!(t.deblur_long_px >= 0 && t.deblur_long_px <= 100)) return fail("deblur-long-px must be in [0, 100] (0 = off)");
   if (t.deblur_directions < 0 || t.deblur_directions > 36) return fail("deblur-directions must be in [0, 36]");
   if (!(t.deblur_nsr > 0 && t.deblur_nsr < 10)) return fail("deblur-nsr must be in (0, 10)");
+  if (!(t.soft_nsr >= 0 && t.soft_nsr < 10)) return fail("deblur-soft-nsr must be in [0, 10) (0 = off)");
+  if (t.soft_directions < 0 || t.soft_directions > 36) return fail("deblur-soft-directions must be in [0, 36]");
   if (!(query_adaptive_fill == 0 || (query_adaptive_fill >= 1 && query_adaptive_fill <= 100)))
     return fail("query-adaptive-fill must be 0 (the map's) or in [1, 100]");
   if (!(query_min_contrast_threshold >= 0 && query_min_contrast_threshold <= 1))
@@ -248,41 +250,56 @@ LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* cam
   };
   LocateResult r = once(image, votes ? &first_votes : nullptr, features, first_sift);
   if (votes) *votes = first_votes;
-  const int directions = options_.retry.deblur_px > 0 ? options_.retry.deblur_directions : 0;
-  // The retries: with more keypoints as it is (when wider), then deconvolved for a motion blur
-  // of deblur_px along each direction in turn, the weakest-gradient direction first, then
-  // (deblur_long_px) again; each is judged with the chance of all the attempts.
-  const int deblurs = options_.retry.deblur_long_px > 0 ? 2 * directions : directions;
-  const int total = (wider ? 1 : 0) + deblurs;
+  // The retries: with more keypoints as it is (when wider), then the rounds of deconvolution
+  // (DeblurRounds), each along its directions in turn from the weakest-gradient direction; each
+  // attempt is judged with the chance of all the attempts.
+  const std::vector<DeblurRound> rounds = DeblurRounds(options_.retry);
+  int total = wider ? 1 : 0;
+  for (const DeblurRound& round : rounds) total += round.directions;
   if (r.localized || total == 0) return r;
   const auto t0 = Clock::now();
-  const double first = directions > 0 ? WeakestGradientDirection(image) : 0.0;
+  const double first = rounds.empty() ? 0.0 : WeakestGradientDirection(image);
   LocateTimings spent = r.timings;
   spent.features += Since(t0);
   spent.total += Since(t0);
   const double log10_attempts = std::log10(1.0 + total);
-  for (int attempt = 0; attempt < total; ++attempt) {
-    const int k = attempt - (wider ? 1 : 0);  // the deblur, or -1: the wider retry as it is
-    const double angle = k < 0 ? 0.0 : std::fmod(first + (k % directions) * M_PI / directions, M_PI);
-    const auto t1 = Clock::now();
-    const cv::Mat sharp =
-        k < 0 ? image
-              : RemoveLineBlur(image, Eigen::Vector2d(std::cos(angle), std::sin(angle)),
-                               k < directions ? options_.retry.deblur_px : options_.retry.deblur_long_px, options_.retry.deblur_nsr);
-    const double t_deblur = Since(t1);
-    LocateResult retry = once(sharp, votes ? &retry_votes : nullptr, nullptr, retry_sift);
+  // One attempt on `gray` (deblur_deg: its direction in degrees, or negative: as it is); true
+  // when it localizes the frame, in r.
+  auto attempt = [&](const cv::Mat& gray, double deblur_deg, double t_deblur) {
+    LocateResult retry = once(gray, votes ? &retry_votes : nullptr, nullptr, retry_sift);
     retry.timings.features += t_deblur;
     retry.timings.total += t_deblur;
     spent += retry.timings;
-    if (retry.localized && retry.log10_nfa + log10_attempts <= options_.verdict.max_log10_nfa) {
-      if (k >= 0) retry.deblur_deg = angle * 180.0 / M_PI;
-      retry.timings = spent;
-      if (votes) *votes = retry_votes;
-      return retry;
+    if (!(retry.localized && retry.log10_nfa + log10_attempts <= options_.verdict.max_log10_nfa)) return false;
+    if (deblur_deg >= 0) retry.deblur_deg = deblur_deg;
+    retry.timings = spent;
+    if (votes) *votes = retry_votes;
+    r = std::move(retry);
+    return true;
+  };
+  if (wider && attempt(image, -1, 0)) return r;
+  for (const DeblurRound& round : rounds) {
+    for (int j = 0; j < round.directions; ++j) {
+      const double angle = std::fmod(first + j * M_PI / round.directions, M_PI);
+      const auto t1 = Clock::now();
+      const cv::Mat sharp =
+          RemoveLineBlur(image, Eigen::Vector2d(std::cos(angle), std::sin(angle)), round.length_px, round.nsr);
+      if (attempt(sharp, angle * 180.0 / M_PI, Since(t1))) return r;
     }
   }
   r.timings = spent;
   return r;
+}
+
+std::vector<DeblurRound> DeblurRounds(const LocateRetryOptions& o) {
+  std::vector<DeblurRound> rounds;
+  if (!(o.deblur_px > 0) || o.deblur_directions <= 0) return rounds;
+  std::vector<double> lengths = {o.deblur_px};
+  if (o.deblur_long_px > 0) lengths.push_back(o.deblur_long_px);
+  for (double length : lengths) rounds.push_back({length, o.deblur_nsr, o.deblur_directions});
+  if (o.soft_nsr > 0 && o.soft_nsr != o.deblur_nsr && o.soft_directions > 0)
+    for (double length : lengths) rounds.push_back({length, o.soft_nsr, o.soft_directions});
+  return rounds;
 }
 
 namespace {

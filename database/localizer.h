@@ -151,6 +151,18 @@ struct LocateRetryOptions {
   double deblur_long_px = 11.0;
   // Wiener noise-to-signal ratio of the deconvolution.
   double deblur_nsr = 0.05;
+  // The soft rounds: a frame that those rounds do not localize is tried again for both lengths
+  // with this gentler noise-to-signal ratio along soft_directions directions (0, or soft_nsr =
+  // deblur_nsr: not). The sharper deconvolution suits the real asphalt photo (its frames
+  // recovered with 48-54 inliers at 0.05, 5-16 at 0.15), the gentler one the synthetic tiles and
+  // wood (3-4 inliers at 0.05, 8-19 at 0.15): at 0.15 along 8 directions, hard day at 8 dims,
+  // tiles 97.0 -> 99.5 %, wood 97.5 -> 99.0 %, the seven other grounds the same, no wrong verdict
+  // (docs/evaluation.md). Off by default: over queries off the searched map (a sharded search
+  // near a prior) their 16 more attempts gave a chance pose of 6 inliers on 2 distinct points
+  // (the orientations of one keypoint share its position), which the chance model took for
+  // evidence. Costs only frames that fail every round before it.
+  double soft_nsr = 0.0;
+  int soft_directions = 8;
   // Where the map's SIFT caps the keypoints (the map's sift.max_features), a frame that fails is
   // extracted again keeping up to this many (a frame with fewer at the contrast threshold is
   // filled to as many at the lowest threshold, the adaptive rule triggered at this count),
@@ -159,6 +171,19 @@ struct LocateRetryOptions {
   // 0 or at most the map's sift.max_features = the map's cap.
   int max_features = 1200;
 };
+
+// One round of the deconvolution retries: a motion blur of length_px along `directions`
+// directions spaced evenly over 180 deg, Wiener noise-to-signal ratio nsr.
+struct DeblurRound {
+  double length_px = 0;
+  double nsr = 0;
+  int directions = 0;
+};
+
+// The rounds LocateFrame tries on a frame that fails, in order: deblur_px, then deblur_long_px
+// (when > 0), at deblur_nsr along deblur_directions; then, with soft_nsr, the same lengths at
+// soft_nsr along soft_directions. None when deblur_px or deblur_directions is 0.
+std::vector<DeblurRound> DeblurRounds(const LocateRetryOptions& options);
 
 struct LocateOptions {
   LocateSearchOptions search;

@@ -76,6 +76,17 @@ class HardQuery : public ::testing::Test {
     return FrameAt(o, SynthCamera(o), scale, theta, centre_mm);
   }
 
+  // The test-day frame of TestFrameAt (scale 1) with a motion blur of blur_px px along
+  // motion_in_map.
+  static PlannedFrame BlurredFrameAt(double theta, const Eigen::Vector2d& centre_mm, double blur_px,
+                                     const Eigen::Vector2d& motion_in_map) {
+    PlannedFrame f = TestFrameAt(1.0, theta, centre_mm);
+    f.has_hard_day = true;
+    f.hard.motion_blur_px = blur_px;
+    f.motion_in_map = motion_in_map;
+    return f;
+  }
+
   // Renders the test-day frame f to D(name) with noise seed `seed`; returns the path.
   static std::string WriteTestFrame(const std::string& name, const PlannedFrame& f, uint64_t seed) {
     const SynthOptions o = TestDay();
@@ -149,10 +160,7 @@ TEST_F(HardQuery, RigidModelDoesNotCoverScale) {
 TEST_F(HardQuery, MotionBlurredFrameLocalizes) {
   const SynthOptions o = TestDay();
   const CameraModel camera = SynthCamera(o);
-  PlannedFrame f = TestFrameAt(1.0, 2.2, Eigen::Vector2d(115, 98));
-  f.has_hard_day = true;
-  f.hard.motion_blur_px = 24;
-  f.motion_in_map = Eigen::Vector2d(0.6, 0.8);
+  PlannedFrame f = BlurredFrameAt(2.2, Eigen::Vector2d(115, 98), 24, Eigen::Vector2d(0.6, 0.8));
   const std::string path = WriteTestFrame("query_blur.png", f, 23);
   LocateOptions plain;
   plain.retry.deblur_px = 0;
@@ -188,20 +196,73 @@ TEST_F(HardQuery, MotionBlurredFrameLocalizes) {
 TEST_F(HardQuery, ALongBlurIsUndoneByTheSecondRound) {
   const SynthOptions o = TestDay();
   const CameraModel camera = SynthCamera(o);
-  PlannedFrame f = TestFrameAt(1.0, -0.7, Eigen::Vector2d(120, 100));
-  f.has_hard_day = true;
-  f.hard.motion_blur_px = 24;
-  f.motion_in_map = Eigen::Vector2d(1.0, 0.0);
+  const PlannedFrame f = BlurredFrameAt(-0.7, Eigen::Vector2d(120, 100), 24, Eigen::Vector2d(1.0, 0.0));
   const std::string path = WriteTestFrame("query_long_blur.png", f, 29);
   LocateOptions short_only;
   short_only.retry.deblur_px = 8;
   short_only.retry.deblur_long_px = 0;
+  short_only.retry.soft_nsr = 0;  // the second round alone
   const LocateResult without = Localizer(*db_, short_only).LocateImage(path, &camera);
   LocateOptions both = short_only;
   both.retry.deblur_long_px = 24;
   const LocateResult with = Localizer(*db_, both).LocateImage(path, &camera);
   std::cout << "24 px blur: 8 px rounds " << (without.localized ? "localized" : without.reason) << ", with the "
             << "24 px round " << (with.localized ? "localized" : with.reason) << " (" << with.inliers << " inliers)\n";
+  EXPECT_FALSE(without.localized);
+  ASSERT_TRUE(with.localized) << with.reason;
+  EXPECT_LT(ComputePoseError(with.map_from_frame, f.map_from_frame, FrameCentre(o.width, o.height)).px, 1.0);
+  EXPECT_GE(with.deblur_deg, 0);
+}
+
+// The rounds LocateFrame tries, in order: deblur_px then deblur_long_px at deblur_nsr, then the
+// same lengths at soft_nsr along soft_directions; none without deblur_px, no soft round at the
+// same ratio.
+TEST(DeblurRounds, OrderAndSwitches) {
+  LocateRetryOptions o;
+  o.deblur_px = 8;
+  o.deblur_long_px = 11;
+  o.deblur_nsr = 0.05;
+  o.deblur_directions = 4;
+  o.soft_nsr = 0;
+  EXPECT_EQ(DeblurRounds(o).size(), 2u);
+  o.soft_nsr = 0.15;
+  o.soft_directions = 8;
+  const std::vector<DeblurRound> rounds = DeblurRounds(o);
+  ASSERT_EQ(rounds.size(), 4u);
+  const double want[4][3] = {{8, 0.05, 4}, {11, 0.05, 4}, {8, 0.15, 8}, {11, 0.15, 8}};
+  for (size_t k = 0; k < 4; ++k) {
+    EXPECT_EQ(rounds[k].length_px, want[k][0]) << k;
+    EXPECT_EQ(rounds[k].nsr, want[k][1]) << k;
+    EXPECT_EQ(rounds[k].directions, want[k][2]) << k;
+  }
+  o.deblur_long_px = 0;
+  EXPECT_EQ(DeblurRounds(o).size(), 2u);
+  o.soft_nsr = o.deblur_nsr;
+  EXPECT_EQ(DeblurRounds(o).size(), 1u);
+  o.deblur_px = 0;
+  EXPECT_TRUE(DeblurRounds(o).empty());
+}
+
+// The 24 px motion blur of MotionBlurredFrameLocalizes, with rounds whose noise-to-signal ratio
+// (9) smooths the deconvolution into a blur of its own: the frame stays unlocalized, and the
+// soft round at 0.05 localizes it within 1 px.
+TEST_F(HardQuery, TheSoftRoundTriesAnotherNoiseToSignalRatio) {
+  const SynthOptions o = TestDay();
+  const CameraModel camera = SynthCamera(o);
+  const PlannedFrame f = BlurredFrameAt(2.2, Eigen::Vector2d(115, 98), 24, Eigen::Vector2d(0.6, 0.8));
+  const std::string path = WriteTestFrame("query_soft.png", f, 23);
+  LocateOptions hard;
+  hard.retry.deblur_px = 24;
+  hard.retry.deblur_long_px = 0;
+  hard.retry.deblur_nsr = 9;
+  hard.retry.soft_nsr = 0;
+  const LocateResult without = Localizer(*db_, hard).LocateImage(path, &camera);
+  LocateOptions soft = hard;
+  soft.retry.soft_nsr = 0.05;
+  soft.retry.soft_directions = 4;
+  const LocateResult with = Localizer(*db_, soft).LocateImage(path, &camera);
+  std::cout << "24 px blur at nsr 9: " << (without.localized ? "localized" : without.reason) << "; with the soft round "
+            << (with.localized ? "localized" : with.reason) << " (" << with.inliers << " inliers)\n";
   EXPECT_FALSE(without.localized);
   ASSERT_TRUE(with.localized) << with.reason;
   EXPECT_LT(ComputePoseError(with.map_from_frame, f.map_from_frame, FrameCentre(o.width, o.height)).px, 1.0);
