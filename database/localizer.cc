@@ -7,6 +7,7 @@
 #include <iterator>
 #include <iostream>
 #include <limits>
+#include <set>
 #include <unordered_map>
 
 #include <Eigen/Geometry>
@@ -693,6 +694,9 @@ PoseHypothesis Localizer::VerifyMembers(const FeatureSet& query, const std::vect
   h.perspective = perspective;
   h.rms_px = std::sqrt(sum2 / inliers.size());
   for (int i : inliers) h.inliers.push_back(member[i]);
+  std::set<std::pair<double, double>> points;
+  for (int i : inliers) points.emplace(src[i].x(), src[i].y());
+  h.distinct_points = static_cast<int>(points.size());
   return h;
 }
 
@@ -759,7 +763,9 @@ void Localizer::Decide(const std::vector<MapMatch>& matches, const std::vector<P
   const double lambda = result->matches * disc / map_area_px2_ * (max_angle / M_PI);
   const double log10_tests = std::log10(map_area_px2_ / disc) + std::log10(M_PI / max_angle) +
                              std::log10(static_cast<double>(scales_.size()));
-  result->log10_nfa = log10_tests + Log10PoissonTail(lambda, inliers);
+  // Chance inliers on one query point come together (its SIFT orientations match alike), so the
+  // tail counts the distinct points: 6 inliers on 2 points are no evidence.
+  result->log10_nfa = log10_tests + Log10PoissonTail(lambda, h.distinct_points);
   const double nfa = std::pow(10.0, std::min(0.0, result->log10_nfa));
   result->confidence = (1.0 - nfa) * (1.0 - static_cast<double>(second) / inliers);
   if (inliers < options_.verdict.min_inliers) {

@@ -157,11 +157,12 @@ struct LocateRetryOptions {
   // recovered with 48-54 inliers at 0.05, 5-16 at 0.15), the gentler one the synthetic tiles and
   // wood (3-4 inliers at 0.05, 8-19 at 0.15): at 0.15 along 8 directions, hard day at 8 dims,
   // tiles 97.0 -> 99.5 %, wood 97.5 -> 99.0 %, the seven other grounds the same, no wrong verdict
-  // (docs/evaluation.md). Off by default: over queries off the searched map (a sharded search
-  // near a prior) their 16 more attempts gave a chance pose of 6 inliers on 2 distinct points
-  // (the orientations of one keypoint share its position), which the chance model took for
-  // evidence. Costs only frames that fail every round before it.
-  double soft_nsr = 0.0;
+  // (docs/evaluation.md). Over queries off the searched map (a sharded search near a prior)
+  // their 16 more attempts gave a chance pose of 6 inliers on 2 distinct points (the
+  // orientations of one keypoint share its position), which the chance model refuses since it
+  // counts distinct points (PoseHypothesis::distinct_points). Costs only frames that fail every
+  // round before it.
+  double soft_nsr = 0.15;
   int soft_directions = 8;
   // Where the map's SIFT caps the keypoints (the map's sift.max_features), a frame that fails is
   // extracted again keeping up to this many (a frame with fewer at the contrast threshold is
@@ -307,6 +308,9 @@ struct PoseHypothesis {
   bool perspective = false;
   // Indices into the match list.
   std::vector<int> inliers;
+  // The distinct query positions among them: the orientations SIFT gives one keypoint share its
+  // position, and its copies match alike, so the chance model counts these, not the inliers.
+  int distinct_points = 0;
   double rms_px = 0;
   // Index of the peak it came from.
   size_t peak = 0;

@@ -179,7 +179,7 @@ int LocateOrTrack(int argc, const char* const* argv, bool track) {
   p.Add("deblur-directions", &l.retry.deblur_directions, "blur directions tried in turn, evenly over 180 deg");
   p.Add("deblur-nsr", &l.retry.deblur_nsr, "Wiener noise-to-signal ratio of the deconvolution");
   p.Add("deblur-soft-nsr", &l.retry.soft_nsr,
-        "a frame those attempts miss is tried again for both lengths at this gentler noise-to-signal ratio, e.g. 0.15 (0 = off)");
+        "a frame those attempts miss is tried again for both lengths at this gentler noise-to-signal ratio (0 = off)");
   p.Add("deblur-soft-directions", &l.retry.soft_directions, "blur directions of the --deblur-soft-nsr round");
   p.Add("retry-max-features", &l.retry.max_features,
         "a frame that fails, where the map's --max-features caps the query, is tried again keeping up to this many, filled at a lower contrast when it has fewer (0 = the cap)");

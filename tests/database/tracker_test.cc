@@ -229,7 +229,10 @@ TEST_F(Tracking, AWindowOfTheFrameIsSearchedFirstAndTheWholeFrameWhenItFails) {
   EXPECT_EQ(grown[covered].mode, TrackMode::kTracked);
   std::cout << "covered frame: tracked on a share of " << grown[covered].window_share << "\n";
   EXPECT_LE(Error(grown[covered].locate.map_from_frame, covered), 30.0);
-  for (size_t k = 0; k < covered; ++k) ASSERT_EQ(grown[k].window_share, windowed[k].window_share) << k;
+  // The frame before the covered one left both runs with the same evidence (earlier frames may
+  // differ: where a first window failed, the second run tried a second one).
+  ASSERT_EQ(grown[covered - 1].window_share, windowed[covered - 1].window_share);
+  ASSERT_EQ(grown[covered - 1].locate.inliers, windowed[covered - 1].locate.inliers);
   EXPECT_GT(grown[covered].window_share, windowed[covered - 1].window_share);
 }
 
