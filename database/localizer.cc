@@ -251,13 +251,14 @@ LocateResult Localizer::LocateFrame(const cv::Mat& image, const CameraModel* cam
   };
   LocateResult r = once(image, votes ? &first_votes : nullptr, features, first_sift);
   if (votes) *votes = first_votes;
+  if (r.localized) return r;
   // The retries: with more keypoints as it is (when wider), then the rounds of deconvolution
   // (DeblurRounds), each along its directions in turn from the weakest-gradient direction; each
   // attempt is judged with the chance of all the attempts.
   const std::vector<DeblurRound> rounds = DeblurRounds(options_.retry);
   int total = wider ? 1 : 0;
   for (const DeblurRound& round : rounds) total += round.directions;
-  if (r.localized || total == 0) return r;
+  if (total == 0) return r;
   const auto t0 = Clock::now();
   const double first = rounds.empty() ? 0.0 : WeakestGradientDirection(image);
   LocateTimings spent = r.timings;
@@ -679,13 +680,18 @@ PoseHypothesis Localizer::VerifyMembers(const FeatureSet& query, const std::vect
     }
   }
   // A query feature counts once, though several of its neighbours (the same ground point in
-  // overlapping map images) may fit.
+  // overlapping map images) may fit; the chance model counts its distinct positions.
   {
     std::vector<int> unique;
     std::unordered_map<int, int> seen;
-    for (int i : inliers)
-      if (seen.emplace(matches[member[i]].query, i).second) unique.push_back(i);
+    std::set<std::pair<double, double>> points;
+    for (int i : inliers) {
+      if (!seen.emplace(matches[member[i]].query, i).second) continue;
+      unique.push_back(i);
+      points.emplace(src[i].x(), src[i].y());
+    }
     inliers = std::move(unique);
+    h.distinct_points = static_cast<int>(points.size());
   }
   double sum2 = 0;
   for (int i : inliers) sum2 += (ApplyHomography(model, src[i]) - dst[i]).squaredNorm();
@@ -694,9 +700,6 @@ PoseHypothesis Localizer::VerifyMembers(const FeatureSet& query, const std::vect
   h.perspective = perspective;
   h.rms_px = std::sqrt(sum2 / inliers.size());
   for (int i : inliers) h.inliers.push_back(member[i]);
-  std::set<std::pair<double, double>> points;
-  for (int i : inliers) points.emplace(src[i].x(), src[i].y());
-  h.distinct_points = static_cast<int>(points.size());
   return h;
 }
 
